@@ -1,0 +1,295 @@
+//! Dense row-major 2-D grids and cell positions.
+//!
+//! A [`Grid`] is the storage for every per-cell quantity in the crate (ground truth, belief
+//! precision and information, target log-odds, responsible maps). A [`Pos`] is a cell coordinate;
+//! a [`Rect`] is a clipped window, used for sensor footprints and dirty regions.
+
+use serde::{Deserialize, Serialize};
+
+/// A cell coordinate: `x` is the column in `0..width`, `y` the row in `0..height`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default)]
+pub struct Pos {
+    /// Column, in cells.
+    pub x: i32,
+    /// Row, in cells.
+    pub y: i32,
+}
+
+impl Pos {
+    /// A position from its column and row.
+    pub const fn new(x: i32, y: i32) -> Self {
+        Self { x, y }
+    }
+
+    /// Chebyshev distance: the number of king moves between two cells.
+    pub fn chebyshev(self, other: Pos) -> i32 {
+        (self.x - other.x).abs().max((self.y - other.y).abs())
+    }
+
+    /// Euclidean distance, in cells.
+    pub fn distance(self, other: Pos) -> f64 {
+        let dx = f64::from(self.x - other.x);
+        let dy = f64::from(self.y - other.y);
+        (dx * dx + dy * dy).sqrt()
+    }
+}
+
+/// An axis-aligned window of cells `[x0, x1) × [y0, y1)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rect {
+    /// First column.
+    pub x0: i32,
+    /// First row.
+    pub y0: i32,
+    /// One past the last column.
+    pub x1: i32,
+    /// One past the last row.
+    pub y1: i32,
+}
+
+impl Rect {
+    /// The square of half-width `r` around `c`, clipped to a `width × height` grid.
+    pub fn around(c: Pos, r: i32, width: usize, height: usize) -> Rect {
+        Rect {
+            x0: (c.x - r).max(0),
+            y0: (c.y - r).max(0),
+            x1: (c.x + r + 1).min(width as i32),
+            y1: (c.y + r + 1).min(height as i32),
+        }
+    }
+
+    /// Number of columns (0 when empty).
+    pub fn width(&self) -> usize {
+        (self.x1 - self.x0).max(0) as usize
+    }
+
+    /// Number of rows (0 when empty).
+    pub fn height(&self) -> usize {
+        (self.y1 - self.y0).max(0) as usize
+    }
+
+    /// Number of cells.
+    pub fn area(&self) -> usize {
+        self.width() * self.height()
+    }
+
+    /// Whether the window holds no cell.
+    pub fn is_empty(&self) -> bool {
+        self.area() == 0
+    }
+
+    /// The smallest window holding both.
+    pub fn union(&self, other: &Rect) -> Rect {
+        if self.is_empty() {
+            return *other;
+        }
+        if other.is_empty() {
+            return *self;
+        }
+        Rect {
+            x0: self.x0.min(other.x0),
+            y0: self.y0.min(other.y0),
+            x1: self.x1.max(other.x1),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
+    /// This window grown by `r` cells on every side, clipped to the grid.
+    pub fn grow(&self, r: i32, width: usize, height: usize) -> Rect {
+        Rect {
+            x0: (self.x0 - r).max(0),
+            y0: (self.y0 - r).max(0),
+            x1: (self.x1 + r).min(width as i32),
+            y1: (self.y1 + r).min(height as i32),
+        }
+    }
+
+    /// Whether `p` lies inside.
+    pub fn contains(&self, p: Pos) -> bool {
+        p.x >= self.x0 && p.x < self.x1 && p.y >= self.y0 && p.y < self.y1
+    }
+
+    /// The cells, row by row.
+    pub fn cells(&self) -> impl Iterator<Item = Pos> + '_ {
+        (self.y0..self.y1).flat_map(move |y| (self.x0..self.x1).map(move |x| Pos::new(x, y)))
+    }
+}
+
+/// A dense `width × height` grid stored row by row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Grid<T> {
+    width: usize,
+    height: usize,
+    data: Vec<T>,
+}
+
+impl<T: Clone> Grid<T> {
+    /// A grid with every cell set to `value`.
+    pub fn filled(width: usize, height: usize, value: T) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
+    }
+}
+
+impl<T> Grid<T> {
+    /// A grid from row-major data; `None` if the length does not match.
+    pub fn from_vec(width: usize, height: usize, data: Vec<T>) -> Option<Self> {
+        (data.len() == width * height).then_some(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// A grid whose cell `(x, y)` is `f(x, y)`.
+    pub fn from_fn(width: usize, height: usize, mut f: impl FnMut(usize, usize) -> T) -> Self {
+        let mut data = Vec::with_capacity(width * height);
+        for y in 0..height {
+            for x in 0..width {
+                data.push(f(x, y));
+            }
+        }
+        Self {
+            width,
+            height,
+            data,
+        }
+    }
+
+    /// Number of columns.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Number of rows.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    /// Whether the grid has no cell.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// Whether `p` is a cell of this grid.
+    pub fn in_bounds(&self, p: Pos) -> bool {
+        p.x >= 0 && p.y >= 0 && (p.x as usize) < self.width && (p.y as usize) < self.height
+    }
+
+    /// Row-major index of `p`; callers check bounds first.
+    #[inline]
+    pub fn index(&self, p: Pos) -> usize {
+        debug_assert!(self.in_bounds(p));
+        p.y as usize * self.width + p.x as usize
+    }
+
+    /// The cell at a row-major index.
+    #[inline]
+    pub fn pos_of(&self, i: usize) -> Pos {
+        Pos::new((i % self.width) as i32, (i / self.width) as i32)
+    }
+
+    /// The value at `p`, or `None` outside the grid.
+    pub fn get(&self, p: Pos) -> Option<&T> {
+        self.in_bounds(p).then(|| &self.data[self.index(p)])
+    }
+
+    /// The whole grid as a row-major slice.
+    pub fn as_slice(&self) -> &[T] {
+        &self.data
+    }
+
+    /// The whole grid as a mutable row-major slice.
+    pub fn as_mut_slice(&mut self) -> &mut [T] {
+        &mut self.data
+    }
+
+    /// Row `y` as a slice.
+    pub fn row(&self, y: usize) -> &[T] {
+        &self.data[y * self.width..(y + 1) * self.width]
+    }
+
+    /// The full-grid window.
+    pub fn rect(&self) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: self.width as i32,
+            y1: self.height as i32,
+        }
+    }
+
+    /// A grid of the same shape with `f` applied to every value.
+    pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> Grid<U> {
+        Grid {
+            width: self.width,
+            height: self.height,
+            data: self.data.iter().map(f).collect(),
+        }
+    }
+
+    /// Consume the grid, returning its row-major data.
+    pub fn into_vec(self) -> Vec<T> {
+        self.data
+    }
+}
+
+impl<T> std::ops::Index<Pos> for Grid<T> {
+    type Output = T;
+    fn index(&self, p: Pos) -> &T {
+        &self.data[Grid::index(self, p)]
+    }
+}
+
+impl<T> std::ops::IndexMut<Pos> for Grid<T> {
+    fn index_mut(&mut self, p: Pos) -> &mut T {
+        let i = Grid::index(self, p);
+        &mut self.data[i]
+    }
+}
+
+impl Grid<f32> {
+    /// Largest value (`f32::MIN` for an empty grid).
+    pub fn max_value(&self) -> f32 {
+        self.data.iter().copied().fold(f32::MIN, f32::max)
+    }
+
+    /// Smallest value (`f32::MAX` for an empty grid).
+    pub fn min_value(&self) -> f32 {
+        self.data.iter().copied().fold(f32::MAX, f32::min)
+    }
+
+    /// Sum of all values, accumulated in `f64` in row-major order.
+    pub fn sum(&self) -> f64 {
+        self.data.iter().map(|&v| f64::from(v)).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rect_around_clips_at_borders() {
+        let r = Rect::around(Pos::new(0, 9), 2, 10, 10);
+        assert_eq!(r, Rect { x0: 0, y0: 7, x1: 3, y1: 10 });
+        assert_eq!(r.area(), 9);
+        assert_eq!(r.cells().count(), 9);
+    }
+
+    #[test]
+    fn index_and_pos_round_trip() {
+        let g = Grid::filled(7, 3, 0u8);
+        for i in 0..g.len() {
+            assert_eq!(g.index(g.pos_of(i)), i);
+        }
+    }
+}

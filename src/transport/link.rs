@@ -1,0 +1,1 @@
+//! The link model (see the module docs of transport).
