@@ -3,3 +3,8 @@
 pub mod grid;
 pub mod rng;
 pub mod transport;
+pub mod belief;
+pub mod config;
+pub mod kernel;
+pub mod sensor;
+pub mod world;

@@ -1,0 +1,513 @@
+//! An agent's belief: the field in information form and the targets in log-odds.
+//!
+//! Per cell, [`Belief`] keeps the precision `Λ` and information `η` that readings add
+//! (`w/σ0²` and `w·z/σ0²`, a Kalman filter of a static value) and the summed log-likelihood
+//! ratios of target detections. The accumulators are fixed-point integers: addition is then exact,
+//! so fusing the same observations in any order gives bit-identical beliefs — the property the
+//! consensus layer relies on. [`Belief::predict`] fills unvisited cells GP-style by Gaussian
+//! smoothing of information and precision; [`map_error`] compares a prediction with the truth
+//! (used only by the report).
+
+use std::collections::BTreeSet;
+
+use crate::grid::{Grid, Pos, Rect};
+use crate::kernel::{self, Kernel1d, Scratch};
+use crate::rng::mix64;
+use crate::sensor::{Measurement, Sensor};
+use crate::world::Prior;
+
+/// Fixed-point scale of precision and information: `2^20` units per 1.0.
+pub const FIELD_SCALE: f64 = (1u64 << 20) as f64;
+/// Fixed-point scale of log-likelihood ratios: `2^24` units per nat.
+pub const LLR_SCALE: f64 = (1u64 << 24) as f64;
+
+/// A sensor's per-offset tables in fixed point, ready to add into a belief.
+#[derive(Debug, Clone)]
+pub struct FixedSensor {
+    side: usize,
+    radius: i32,
+    precision: Vec<i64>,
+    precision_f: Vec<f64>,
+    llr_quiet: Vec<i64>,
+    llr_alarm_minus_quiet: Vec<i64>,
+}
+
+impl FixedSensor {
+    /// Convert a sensor's tables.
+    pub fn new(s: &Sensor) -> Self {
+        let (alarm, quiet) = s.llrs();
+        Self {
+            side: s.side(),
+            radius: s.radius,
+            precision: s.precisions().iter().map(|&p| (f64::from(p) * FIELD_SCALE).round() as i64).collect(),
+            precision_f: s.precisions().iter().map(|&p| (f64::from(p) * FIELD_SCALE).round()).collect(),
+            llr_quiet: quiet.iter().map(|&q| (f64::from(q) * LLR_SCALE).round() as i64).collect(),
+            llr_alarm_minus_quiet: alarm
+                .iter()
+                .zip(quiet)
+                .map(|(&a, &q)| (f64::from(a) * LLR_SCALE).round() as i64 - (f64::from(q) * LLR_SCALE).round() as i64)
+                .collect(),
+        }
+    }
+
+    /// Footprint half-width.
+    pub fn radius(&self) -> i32 {
+        self.radius
+    }
+}
+
+/// The field belief's posterior at one cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellPosterior {
+    /// Posterior mean.
+    pub mean: f64,
+    /// Posterior variance.
+    pub var: f64,
+}
+
+/// A predicted map: mean and variance per cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predicted {
+    /// Predicted field mean.
+    pub mean: Grid<f32>,
+    /// Predicted variance.
+    pub var: Grid<f32>,
+}
+
+/// An agent's belief about the field and the targets.
+#[derive(Debug, Clone)]
+pub struct Belief {
+    width: usize,
+    height: usize,
+    prior_prec: Vec<f32>,
+    prior_info: Vec<f32>,
+    prec: Vec<i64>,
+    info: Vec<i64>,
+    evidence: Vec<i64>,
+    prior_logodds: f64,
+    confirm_logodds: f64,
+    marked: BTreeSet<Pos>,
+    dirty: Rect,
+    updates: u64,
+}
+
+impl Belief {
+    /// A belief starting from `prior`, with per-cell target prior probability `target_prior` and
+    /// the confirm threshold `confirm` (posterior probability).
+    pub fn new(prior: &Prior, target_prior: f64, confirm: f64) -> Belief {
+        let n = prior.mean.len();
+        let prior_prec: Vec<f32> = prior.var.as_slice().iter().map(|&v| 1.0 / v).collect();
+        let prior_info = prior_prec.iter().zip(prior.mean.as_slice()).map(|(p, m)| p * m).collect();
+        Belief {
+            width: prior.mean.width(),
+            height: prior.mean.height(),
+            prior_prec,
+            prior_info,
+            prec: vec![0; n],
+            info: vec![0; n],
+            evidence: vec![0; n],
+            prior_logodds: logit(target_prior),
+            confirm_logodds: logit(confirm),
+            marked: BTreeSet::new(),
+            dirty: Rect { x0: 0, y0: 0, x1: 0, y1: 0 },
+            updates: 0,
+        }
+    }
+
+    /// Grid width.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Grid height.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Fuse one measurement taken with `sensor` (own or a peer's). Returns the cells whose target
+    /// posterior passed the confirm threshold with this update and were not marked before; they
+    /// are now marked.
+    pub fn apply(&mut self, sensor: &FixedSensor, m: &Measurement) -> Vec<Pos> {
+        let rect = m.rect;
+        debug_assert!(rect.x0 >= 0 && rect.y0 >= 0);
+        debug_assert!(rect.x1 as usize <= self.width && rect.y1 as usize <= self.height);
+        debug_assert_eq!(m.readings.len(), rect.area());
+        let rw = rect.width();
+        for (row, y) in (rect.y0..rect.y1).enumerate() {
+            let base = y as usize * self.width + rect.x0 as usize;
+            let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
+            let o0 = oy + (rect.x0 - m.pos.x + sensor.radius) as usize;
+            let prec = &mut self.prec[base..base + rw];
+            let info = &mut self.info[base..base + rw];
+            let ev = &mut self.evidence[base..base + rw];
+            let sp = &sensor.precision[o0..o0 + rw];
+            let spf = &sensor.precision_f[o0..o0 + rw];
+            let sq = &sensor.llr_quiet[o0..o0 + rw];
+            let z = &m.readings[row * rw..(row + 1) * rw];
+            for i in 0..rw {
+                prec[i] += sp[i];
+                info[i] += (f64::from(z[i]) * spf[i]).round() as i64;
+                ev[i] += sq[i];
+            }
+        }
+        let mut newly = Vec::new();
+        for &j in &m.alarms {
+            let j = j as usize;
+            let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
+            let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
+            let i = c.y as usize * self.width + c.x as usize;
+            self.evidence[i] += sensor.llr_alarm_minus_quiet[o];
+            if self.logodds_at(i) >= self.confirm_logodds && self.marked.insert(c) {
+                newly.push(c);
+            }
+        }
+        self.dirty = self.dirty.union(&rect);
+        self.updates += 1;
+        newly
+    }
+
+    /// Log-odds of a target at row-major cell `i`.
+    #[inline]
+    pub fn logodds_at(&self, i: usize) -> f64 {
+        self.prior_logodds + self.evidence[i] as f64 / LLR_SCALE
+    }
+
+    /// Posterior probability of a target at `c`.
+    pub fn target_probability(&self, c: Pos) -> f64 {
+        sigmoid(self.logodds_at(self.idx(c)))
+    }
+
+    /// Target log-odds of every cell.
+    pub fn logodds_grid(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| self.logodds_at(y * self.width + x) as f32)
+    }
+
+    /// Cells this belief has confirmed (marked), in order.
+    pub fn marked(&self) -> &BTreeSet<Pos> {
+        &self.marked
+    }
+
+    /// Whether the target posterior at `c` has passed the confirm threshold.
+    pub fn is_confirmed(&self, c: Pos) -> bool {
+        self.logodds_at(self.idx(c)) >= self.confirm_logodds
+    }
+
+    /// Posterior mean and variance of the field at `c` (no smoothing).
+    pub fn posterior(&self, c: Pos) -> CellPosterior {
+        let i = self.idx(c);
+        let p = f64::from(self.prior_prec[i]) + self.prec[i] as f64 / FIELD_SCALE;
+        let e = f64::from(self.prior_info[i]) + self.info[i] as f64 / FIELD_SCALE;
+        CellPosterior { mean: e / p, var: 1.0 / p }
+    }
+
+    /// Posterior precision of every cell (prior plus readings).
+    pub fn precision_grid(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| {
+            let i = y * self.width + x;
+            self.prior_prec[i] + (self.prec[i] as f64 / FIELD_SCALE) as f32
+        })
+    }
+
+    /// Raw posterior mean of every cell (no smoothing: unvisited cells keep the prior mean).
+    pub fn mean_grid(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| self.posterior(Pos::new(x as i32, y as i32)).mean as f32)
+    }
+
+    /// Precision added by readings only, per cell (no prior).
+    pub fn reading_precision(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| (self.prec[y * self.width + x] as f64 / FIELD_SCALE) as f32)
+    }
+
+    /// Information added by readings only, per cell (no prior).
+    pub fn reading_information(&self) -> Grid<f32> {
+        Grid::from_fn(self.width, self.height, |x, y| (self.info[y * self.width + x] as f64 / FIELD_SCALE) as f32)
+    }
+
+    /// The predicted map: readings' information and precision smoothed with a Gaussian of std
+    /// `length_scale`, added to the prior — a kernel-regression stand-in for a Gaussian process.
+    pub fn predict(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Predicted {
+        let n = self.width * self.height;
+        scratch.prec.resize(n, 0.0);
+        scratch.info.resize(n, 0.0);
+        scratch.sprec.resize(n, 0.0);
+        scratch.sinfo.resize(n, 0.0);
+        for i in 0..n {
+            scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
+            scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
+        }
+        let (w, h) = (self.width, self.height);
+        kernel::convolve(&scratch.prec, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sprec);
+        kernel::convolve(&scratch.info, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sinfo);
+        let mut mean = Vec::with_capacity(n);
+        let mut var = Vec::with_capacity(n);
+        for i in 0..n {
+            let p = self.prior_prec[i] + scratch.sprec[i].max(0.0);
+            let e = self.prior_info[i] + scratch.sinfo[i];
+            mean.push(e / p);
+            var.push(1.0 / p);
+        }
+        Predicted {
+            mean: Grid::from_vec(w, h, mean).unwrap_or_else(|| Grid::filled(w, h, 0.0)),
+            var: Grid::from_vec(w, h, var).unwrap_or_else(|| Grid::filled(w, h, 0.0)),
+        }
+    }
+
+    /// The region changed since the last [`Belief::take_dirty`].
+    pub fn take_dirty(&mut self) -> Rect {
+        std::mem::replace(&mut self.dirty, Rect { x0: 0, y0: 0, x1: 0, y1: 0 })
+    }
+
+    /// Number of measurements fused so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// A 64-bit hash of the whole belief state (accumulators and marks), for determinism checks.
+    pub fn hash(&self) -> u64 {
+        let mut h = mix64(self.width as u64 ^ ((self.height as u64) << 32));
+        for i in 0..self.prec.len() {
+            h = mix64(h ^ self.prec[i] as u64);
+            h = mix64(h ^ self.info[i] as u64);
+            h = mix64(h ^ self.evidence[i] as u64);
+        }
+        for m in &self.marked {
+            h = mix64(h ^ ((m.x as u64) << 32 | m.y as u32 as u64));
+        }
+        h
+    }
+
+    /// The raw accumulators `(precision, information, evidence)` in fixed point, row-major.
+    pub fn accumulators(&self) -> (&[i64], &[i64], &[i64]) {
+        (&self.prec, &self.info, &self.evidence)
+    }
+
+    #[inline]
+    fn idx(&self, c: Pos) -> usize {
+        debug_assert!(c.x >= 0 && c.y >= 0 && (c.x as usize) < self.width && (c.y as usize) < self.height);
+        c.y as usize * self.width + c.x as usize
+    }
+}
+
+/// The predicted map's smoothing kernel.
+#[derive(Debug, Clone)]
+pub struct Smoother {
+    kernel: Kernel1d,
+}
+
+impl Smoother {
+    /// A smoother of std `length_scale` cells, truncated at 3 std.
+    pub fn new(length_scale: f64) -> Self {
+        let r = (3.0 * length_scale).ceil() as usize;
+        Self {
+            kernel: Kernel1d::gaussian(r, length_scale),
+        }
+    }
+}
+
+/// Reusable buffers for [`Belief::predict`].
+#[derive(Debug, Default, Clone)]
+pub struct PredictScratch {
+    prec: Vec<f32>,
+    info: Vec<f32>,
+    sprec: Vec<f32>,
+    sinfo: Vec<f32>,
+    k: Scratch,
+}
+
+/// `ln(p / (1 − p))`.
+pub fn logit(p: f64) -> f64 {
+    (p / (1.0 - p)).ln()
+}
+
+/// `1 / (1 + e^−x)`.
+pub fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Error of a predicted field against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MapError {
+    /// KL divergence of the normalised truth to the normalised prediction, nats.
+    pub kl: f64,
+    /// Root-mean-square error of the prediction, field units.
+    pub rmse: f64,
+}
+
+/// KL(truth ‖ prediction) of both normalised to sum 1 (predictions clipped below at 1e-6), and
+/// the RMSE. Only the report calls this: agents never see the truth.
+pub fn map_error(truth: &Grid<f32>, predicted: &Grid<f32>) -> MapError {
+    debug_assert_eq!(truth.len(), predicted.len());
+    let eps = 1e-6f64;
+    let st: f64 = truth.as_slice().iter().map(|&v| f64::from(v).max(0.0)).sum();
+    let sp: f64 = predicted.as_slice().iter().map(|&v| f64::from(v).max(eps)).sum();
+    let mut kl = 0.0;
+    let mut se = 0.0;
+    for (&t, &p) in truth.as_slice().iter().zip(predicted.as_slice()) {
+        let pt = f64::from(t).max(0.0) / st;
+        let pp = f64::from(p).max(eps) / sp;
+        if pt > 0.0 {
+            kl += pt * (pt / pp).ln();
+        }
+        let d = f64::from(t) - f64::from(p);
+        se += d * d;
+    }
+    MapError {
+        kl: kl.max(0.0),
+        rmse: (se / truth.len() as f64).sqrt(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::SensorConfig;
+    use crate::rng::{self, Purpose};
+    use crate::world::World;
+
+    fn prior(w: usize, h: usize, mean: f32, var: f32) -> Prior {
+        Prior {
+            mean: Grid::filled(w, h, mean),
+            var: Grid::filled(w, h, var),
+        }
+    }
+
+    fn sensor(noise: f64) -> Sensor {
+        Sensor::new(&SensorConfig {
+            radius: 2,
+            spread: 1.0,
+            noise,
+            detect: 0.9,
+            false_alarm: 0.01,
+        })
+    }
+
+    /// After n readings z_i of precision λ_i at a cell with prior (μ0, Λ0), the posterior
+    /// precision is Λ0 + Σλ_i and the mean is (Λ0μ0 + Σλ_i z_i) / (Λ0 + Σλ_i).
+    #[test]
+    fn posterior_matches_closed_form() {
+        let s = sensor(0.2);
+        let fs = FixedSensor::new(&s);
+        let (mu0, var0) = (0.5f64, 0.25f64);
+        let mut b = Belief::new(&prior(9, 9, mu0 as f32, var0 as f32), 0.01, 0.99);
+        let world = World::from_parts(Grid::filled(9, 9, 0.3), Grid::filled(9, 9, 0.5), vec![]);
+        let mut r = rng::stream(1, Purpose::Test, 0, 0, 0);
+        let mut sum_l = 0.0f64;
+        let mut sum_lz = 0.0f64;
+        let cell = Pos::new(5, 4);
+        for k in 0..25 {
+            let at = Pos::new(4 + (k % 3), 3 + (k % 2));
+            let m = s.measure(&world, at, &mut r);
+            let j = (cell.y - m.rect.y0) as usize * m.rect.width() + (cell.x - m.rect.x0) as usize;
+            let o = s.offset_index(at, cell);
+            let lam = f64::from(s.precisions()[o]);
+            sum_l += lam;
+            sum_lz += lam * f64::from(m.readings[j]);
+            b.apply(&fs, &m);
+        }
+        let post = b.posterior(cell);
+        let l0 = 1.0 / var0;
+        let expect_var = 1.0 / (l0 + sum_l);
+        let expect_mean = (l0 * mu0 + sum_lz) / (l0 + sum_l);
+        assert!((post.var - expect_var).abs() / expect_var < 1e-5, "{} vs {}", post.var, expect_var);
+        assert!((post.mean - expect_mean).abs() < 1e-5, "{} vs {}", post.mean, expect_mean);
+    }
+
+    /// Fusing the same measurements in any order gives the identical belief.
+    #[test]
+    fn fusion_order_does_not_matter() {
+        let s = sensor(0.3);
+        let fs = FixedSensor::new(&s);
+        let world = World::from_parts(Grid::filled(12, 12, 0.4), Grid::filled(12, 12, 0.5), vec![Pos::new(6, 6)]);
+        let mut r = rng::stream(2, Purpose::Test, 0, 0, 0);
+        let ms: Vec<_> = (0..40).map(|k| s.measure(&world, Pos::new(k % 12, (k * 7) % 12), &mut r)).collect();
+        let mut a = Belief::new(&prior(12, 12, 0.5, 0.1), 0.01, 0.99);
+        let mut b = a.clone();
+        for m in &ms {
+            a.apply(&fs, m);
+        }
+        for m in ms.iter().rev() {
+            b.apply(&fs, m);
+        }
+        assert_eq!(a.accumulators(), b.accumulators());
+        assert_eq!(a.hash(), b.hash());
+    }
+
+    /// Repeated detections at a target push its posterior past the threshold and mark it once.
+    #[test]
+    fn detections_mark_a_target_once() {
+        let s = sensor(0.3);
+        let fs = FixedSensor::new(&s);
+        let t = Pos::new(4, 4);
+        let world = World::from_parts(Grid::filled(9, 9, 0.4), Grid::filled(9, 9, 0.5), vec![t]);
+        let mut b = Belief::new(&prior(9, 9, 0.5, 0.1), 0.001, 0.99);
+        let mut r = rng::stream(3, Purpose::Test, 0, 0, 0);
+        let mut marks = Vec::new();
+        for _ in 0..20 {
+            marks.extend(b.apply(&fs, &s.measure(&world, t, &mut r)));
+        }
+        assert_eq!(marks, vec![t]);
+        assert!(b.target_probability(t) > 0.99);
+        assert!(b.target_probability(Pos::new(0, 0)) < 0.01);
+    }
+
+    /// Map error falls as random readings accumulate, and the predicted map beats the raw mean on
+    /// the cells no reading touched.
+    #[test]
+    fn map_error_falls_and_prediction_beats_raw_mean() {
+        let cfg = crate::config::WorldConfig {
+            width: 48,
+            height: 48,
+            ..Default::default()
+        };
+        let world = World::generate(&cfg, 21);
+        let s = Sensor::new(&SensorConfig {
+            radius: 1,
+            spread: 1.0,
+            noise: 0.05,
+            detect: 0.9,
+            false_alarm: 0.01,
+        });
+        let fs = FixedSensor::new(&s);
+        let mut b = Belief::new(&prior(48, 48, 0.5, 1.0 / 12.0), 0.003, 0.99);
+        let smoother = Smoother::new(2.0);
+        let mut scratch = PredictScratch::default();
+        let mut r = rng::stream(4, Purpose::Test, 0, 0, 0);
+        use rand::Rng as _;
+        let mut errors = Vec::new();
+        let mut touched = Grid::filled(48, 48, false);
+        for step in 0..=200 {
+            if step % 50 == 0 {
+                errors.push(map_error(&world.field, &b.predict(&smoother, &mut scratch).mean).kl);
+            }
+            let at = Pos::new(r.random_range(0..48), r.random_range(0..48));
+            let m = s.measure(&world, at, &mut r);
+            for c in m.rect.cells() {
+                touched[c] = true;
+            }
+            b.apply(&fs, &m);
+        }
+        assert!(errors.windows(2).all(|w| w[1] < w[0]), "KL should fall: {errors:?}");
+        let pred = b.predict(&smoother, &mut scratch).mean;
+        let raw = b.mean_grid();
+        let (mut ep, mut er, mut n) = (0.0f64, 0.0f64, 0);
+        for i in 0..pred.len() {
+            if !touched.as_slice()[i] {
+                let t = f64::from(world.field.as_slice()[i]);
+                ep += (f64::from(pred.as_slice()[i]) - t).powi(2);
+                er += (f64::from(raw.as_slice()[i]) - t).powi(2);
+                n += 1;
+            }
+        }
+        assert!(n > 100, "enough unvisited cells: {n}");
+        assert!(ep < 0.8 * er, "prediction {:.4} vs raw {:.4} (sum of squares)", ep, er);
+    }
+
+    #[test]
+    fn kl_is_zero_for_the_truth_itself() {
+        let g = Grid::from_fn(8, 8, |x, y| 0.1 + (x * y) as f32 / 64.0);
+        let e = map_error(&g, &g);
+        assert!(e.kl.abs() < 1e-12 && e.rmse == 0.0);
+        let flat = Grid::filled(8, 8, 0.5f32);
+        assert!(map_error(&g, &flat).kl > 0.01);
+    }
+}

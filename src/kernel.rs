@@ -1,0 +1,154 @@
+//! Separable Gaussian kernels and their convolution over grids.
+//!
+//! Footprints, the predicted map's smoothing and the responsible map's gain rates are all
+//! convolutions with separable Gaussians: a 2-D pass costs two 1-D passes (rows, then columns).
+//! Borders are handled by truncating the kernel (zero padding), which is what a clipped sensor
+//! footprint does.
+
+/// A 1-D Gaussian kernel `exp(-d²/2s²)` for `d` in `-r..=r` (unnormalised: the centre weight is 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Kernel1d {
+    radius: usize,
+    taps: Vec<f32>,
+}
+
+impl Kernel1d {
+    /// A kernel of half-width `radius` and std `spread` (cells). `spread` must be positive.
+    pub fn gaussian(radius: usize, spread: f64) -> Self {
+        assert!(spread > 0.0 && spread.is_finite(), "kernel spread must be positive");
+        let taps = (0..=2 * radius)
+            .map(|i| {
+                let d = i as f64 - radius as f64;
+                (-d * d / (2.0 * spread * spread)).exp() as f32
+            })
+            .collect();
+        Self { radius, taps }
+    }
+
+    /// Half-width, cells.
+    pub fn radius(&self) -> usize {
+        self.radius
+    }
+
+    /// The taps, `2·radius + 1` of them, centre in the middle.
+    pub fn taps(&self) -> &[f32] {
+        &self.taps
+    }
+
+    /// Weight at offset `d` (|d| ≤ radius).
+    #[inline]
+    pub fn at(&self, d: i32) -> f32 {
+        self.taps[(d + self.radius as i32) as usize]
+    }
+
+    /// Sum of the 2-D kernel `k(dx)·k(dy)` over its full square.
+    pub fn sum_2d(&self) -> f64 {
+        let s: f64 = self.taps.iter().map(|&t| f64::from(t)).sum();
+        s * s
+    }
+}
+
+/// Scratch space for [`convolve`], reused across calls so the hot path does not allocate.
+#[derive(Debug, Default, Clone)]
+pub struct Scratch {
+    tmp: Vec<f32>,
+}
+
+/// `out = k ⊛ src` over a `width × height` row-major grid with the separable kernel `k(x)·k(y)`,
+/// zero outside the grid. Only rows `y0..y1` of `out` are written (all columns); pass `0..height`
+/// for the whole grid.
+pub fn convolve(
+    src: &[f32],
+    width: usize,
+    height: usize,
+    k: &Kernel1d,
+    rows: std::ops::Range<usize>,
+    scratch: &mut Scratch,
+    out: &mut [f32],
+) {
+    debug_assert_eq!(src.len(), width * height);
+    debug_assert_eq!(out.len(), width * height);
+    let r = k.radius;
+    let taps = &k.taps;
+    // Horizontal pass over the rows the vertical pass needs.
+    let need0 = rows.start.saturating_sub(r);
+    let need1 = (rows.end + r).min(height);
+    scratch.tmp.resize(width * height, 0.0);
+    let tmp = &mut scratch.tmp;
+    for y in need0..need1 {
+        let row = &src[y * width..(y + 1) * width];
+        let trow = &mut tmp[y * width..(y + 1) * width];
+        for (x, t) in trow.iter_mut().enumerate() {
+            let lo = x.saturating_sub(r);
+            let hi = (x + r + 1).min(width);
+            let kt = &taps[lo + r - x..hi + r - x];
+            let mut acc = 0.0f32;
+            for (a, b) in row[lo..hi].iter().zip(kt) {
+                acc += a * b;
+            }
+            *t = acc;
+        }
+    }
+    // Vertical pass, accumulated row by row so the inner loop runs along contiguous memory.
+    for y in rows {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r + 1).min(height);
+        let orow = &mut out[y * width..(y + 1) * width];
+        orow.iter_mut().for_each(|v| *v = 0.0);
+        for yy in lo..hi {
+            let wgt = taps[yy + r - y];
+            let trow = &tmp[yy * width..(yy + 1) * width];
+            for (o, t) in orow.iter_mut().zip(trow) {
+                *o += wgt * t;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit impulse convolves into the kernel itself, and the 2-D sum matches `sum_2d`.
+    #[test]
+    fn impulse_response_is_the_kernel() {
+        let (w, h) = (21, 17);
+        let mut src = vec![0.0f32; w * h];
+        src[8 * w + 10] = 1.0;
+        let k = Kernel1d::gaussian(4, 1.7);
+        let mut out = vec![0.0f32; w * h];
+        convolve(&src, w, h, &k, 0..h, &mut Scratch::default(), &mut out);
+        for dy in -4i32..=4 {
+            for dx in -4i32..=4 {
+                let v = out[((8 + dy) as usize) * w + (10 + dx) as usize];
+                assert!((v - k.at(dx) * k.at(dy)).abs() < 1e-6);
+            }
+        }
+        let total: f64 = out.iter().map(|&v| f64::from(v)).sum();
+        assert!((total - k.sum_2d()).abs() < 1e-4);
+    }
+
+    /// The separable pass equals the direct 2-D sum, including at borders.
+    #[test]
+    fn separable_equals_direct() {
+        let (w, h) = (13, 9);
+        let src: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32 / 11.0).collect();
+        let k = Kernel1d::gaussian(3, 1.2);
+        let mut out = vec![0.0f32; w * h];
+        convolve(&src, w, h, &k, 0..h, &mut Scratch::default(), &mut out);
+        for y in 0..h as i32 {
+            for x in 0..w as i32 {
+                let mut acc = 0.0f64;
+                for dy in -3..=3 {
+                    for dx in -3..=3 {
+                        let (xx, yy) = (x + dx, y + dy);
+                        if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
+                            acc += f64::from(src[yy as usize * w + xx as usize] * k.at(dx) * k.at(dy));
+                        }
+                    }
+                }
+                assert!((acc - f64::from(out[y as usize * w + x as usize])).abs() < 1e-4);
+            }
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! Sensor models: Gaussian footprints, noisy field readings and target detections.
+//!
+//! A [`Sensor`] is built once from a kind's [`SensorConfig`]. Per cell at offset `d` from the
+//! footprint centre the weight is `w = exp(-|d|²/2s²)`; the field reading is `z = p + N(0, σ0²/w)`
+//! (noise grows outward); a target there raises an alarm with probability
+//! `pd·w + (1 − pd·w)·pfa`, an empty cell with probability `pfa`. [`Sensor::measure`] draws a
+//! [`Measurement`] from the world (the only place the truth is read); the belief consumes it
+//! through the same sensor's precomputed weights and log-likelihood ratios.
+
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+use crate::config::SensorConfig;
+use crate::grid::{Pos, Rect};
+use crate::rng::{self, Rng};
+use crate::world::World;
+
+/// A kind's sensor with its footprint tables precomputed.
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    /// Footprint half-width, cells.
+    pub radius: i32,
+    /// Footprint std, cells.
+    pub spread: f64,
+    /// Reading noise std at the centre.
+    pub noise: f64,
+    /// Detection probability at the centre.
+    pub detect: f64,
+    /// False-alarm probability per cell.
+    pub false_alarm: f64,
+    side: usize,
+    /// Footprint weight `w` per offset, row-major over the full `(2r+1)²` square.
+    weight: Vec<f32>,
+    /// Reading precision `w/σ0²` per offset.
+    precision: Vec<f32>,
+    /// P(alarm | target) per offset.
+    p_alarm_target: Vec<f64>,
+    /// Log-likelihood ratio of an alarm, per offset.
+    llr_alarm: Vec<f32>,
+    /// Log-likelihood ratio of no alarm, per offset.
+    llr_quiet: Vec<f32>,
+}
+
+/// One reading of a footprint, as taken at a position. Readings and alarms are relative to the
+/// clipped footprint `rect`, row-major.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Where the agent stood.
+    pub pos: Pos,
+    /// The footprint clipped to the grid.
+    pub rect: Rect,
+    /// Field readings `z`, one per cell of `rect`, row-major.
+    pub readings: Vec<f32>,
+    /// Indices (row-major within `rect`) of cells that raised an alarm, ascending.
+    pub alarms: Vec<u32>,
+}
+
+/// Log-odds are kept within this bound so that no single reading can make a cell certain.
+pub const LOGODDS_CLAMP: f32 = 30.0;
+
+impl Sensor {
+    /// Build a sensor from a validated config.
+    pub fn new(cfg: &SensorConfig) -> Sensor {
+        let r = cfg.radius as i32;
+        let side = (2 * r + 1) as usize;
+        let mut s = Sensor {
+            radius: r,
+            spread: cfg.spread,
+            noise: cfg.noise,
+            detect: cfg.detect,
+            false_alarm: cfg.false_alarm,
+            side,
+            weight: Vec::with_capacity(side * side),
+            precision: Vec::with_capacity(side * side),
+            p_alarm_target: Vec::with_capacity(side * side),
+            llr_alarm: Vec::with_capacity(side * side),
+            llr_quiet: Vec::with_capacity(side * side),
+        };
+        let pfa = cfg.false_alarm.max(1e-9);
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let d2 = f64::from(dx * dx + dy * dy);
+                let w = (-d2 / (2.0 * cfg.spread * cfg.spread)).exp();
+                let pt = cfg.detect * w + (1.0 - cfg.detect * w) * cfg.false_alarm;
+                s.weight.push(w as f32);
+                s.precision.push((w / (cfg.noise * cfg.noise)) as f32);
+                s.p_alarm_target.push(pt);
+                s.llr_alarm.push(((pt / pfa).ln() as f32).min(LOGODDS_CLAMP));
+                s.llr_quiet.push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
+            }
+        }
+        s
+    }
+
+    /// Footprint side, `2r + 1` cells.
+    pub fn side(&self) -> usize {
+        self.side
+    }
+
+    /// Offset table index of cell `c` in a footprint centred at `centre`.
+    #[inline]
+    pub fn offset_index(&self, centre: Pos, c: Pos) -> usize {
+        let dx = c.x - centre.x + self.radius;
+        let dy = c.y - centre.y + self.radius;
+        debug_assert!(dx >= 0 && dy >= 0 && (dx as usize) < self.side && (dy as usize) < self.side);
+        dy as usize * self.side + dx as usize
+    }
+
+    /// Footprint weight per offset, row-major over the `(2r+1)²` square.
+    pub fn weights(&self) -> &[f32] {
+        &self.weight
+    }
+
+    /// Reading precision `w/σ0²` per offset.
+    pub fn precisions(&self) -> &[f32] {
+        &self.precision
+    }
+
+    /// Log-likelihood ratios of an alarm and of silence, per offset.
+    pub fn llrs(&self) -> (&[f32], &[f32]) {
+        (&self.llr_alarm, &self.llr_quiet)
+    }
+
+    /// The footprint at `pos`, clipped to a `width × height` grid.
+    pub fn footprint(&self, pos: Pos, width: usize, height: usize) -> Rect {
+        Rect::around(pos, self.radius, width, height)
+    }
+
+    /// Take a measurement of the world at `pos`, drawing noise and alarms from `rng`.
+    pub fn measure(&self, world: &World, pos: Pos, rng: &mut Rng) -> Measurement {
+        let rect = self.footprint(pos, world.width(), world.height());
+        let mut readings = Vec::with_capacity(rect.area());
+        let mut alarms = Vec::new();
+        for (j, c) in rect.cells().enumerate() {
+            let o = self.offset_index(pos, c);
+            let w = f64::from(self.weight[o]);
+            let p = f64::from(world.field[c]);
+            let std = self.noise / w.sqrt();
+            readings.push((p + std * rng::normal(rng)) as f32);
+            let pa = if world.has_target[c] {
+                self.p_alarm_target[o]
+            } else {
+                self.false_alarm
+            };
+            if rng.random::<f64>() < pa {
+                alarms.push(j as u32);
+            }
+        }
+        Measurement {
+            pos,
+            rect,
+            readings,
+            alarms,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::rng::Purpose;
+
+    fn sensor() -> Sensor {
+        Sensor::new(&SensorConfig {
+            radius: 3,
+            spread: 1.5,
+            noise: 0.1,
+            detect: 0.9,
+            false_alarm: 0.01,
+        })
+    }
+
+    #[test]
+    fn footprint_is_clipped_at_borders() {
+        let s = sensor();
+        let world = World::from_parts(Grid::filled(10, 6, 0.5), Grid::filled(10, 6, 0.5), vec![]);
+        let m = s.measure(&world, Pos::new(0, 5), &mut rng::stream(1, Purpose::Test, 0, 0, 0));
+        assert_eq!(m.rect, Rect { x0: 0, y0: 2, x1: 4, y1: 6 });
+        assert_eq!(m.readings.len(), 16);
+    }
+
+    /// Reading noise grows outward: the empirical variance at the centre is σ0², at offset d it is
+    /// σ0²/w(d).
+    #[test]
+    fn noise_grows_outward() {
+        let s = sensor();
+        let world = World::from_parts(Grid::filled(7, 7, 0.5), Grid::filled(7, 7, 0.5), vec![]);
+        let mut r = rng::stream(2, Purpose::Test, 0, 0, 0);
+        let (mut c, mut e) = (Vec::new(), Vec::new());
+        for _ in 0..4000 {
+            let m = s.measure(&world, Pos::new(3, 3), &mut r);
+            c.push(f64::from(m.readings[3 * 7 + 3]) - 0.5);
+            e.push(f64::from(m.readings[3 * 7 + 6]) - 0.5); // offset (3, 0)
+        }
+        let var = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64;
+        let w_edge = (-9.0f64 / (2.0 * 1.5 * 1.5)).exp();
+        assert!((var(&c) / 0.01 - 1.0).abs() < 0.1, "centre var {}", var(&c));
+        assert!((var(&e) / (0.01 / w_edge) - 1.0).abs() < 0.1, "edge var {}", var(&e));
+    }
+
+    #[test]
+    fn detections_follow_pd_w_and_false_alarms_pfa() {
+        let s = sensor();
+        let world = World::from_parts(Grid::filled(7, 7, 0.5), Grid::filled(7, 7, 0.5), vec![Pos::new(3, 3)]);
+        let mut r = rng::stream(3, Purpose::Test, 0, 0, 0);
+        let n = 20_000;
+        let (mut hit, mut fa) = (0usize, 0usize);
+        for _ in 0..n {
+            let m = s.measure(&world, Pos::new(3, 3), &mut r);
+            hit += m.alarms.contains(&(3 * 7 + 3)) as usize;
+            fa += m.alarms.iter().filter(|&&j| j != 24).count();
+        }
+        let p_hit = hit as f64 / n as f64;
+        let p_fa = fa as f64 / (n as f64 * 48.0);
+        let expect_hit = 0.9 + 0.1 * 0.01;
+        assert!((p_hit - expect_hit).abs() < 0.01, "hit {p_hit}");
+        assert!((p_fa - 0.01).abs() < 0.002, "false alarm {p_fa}");
+    }
+}
