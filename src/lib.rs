@@ -8,3 +8,4 @@ pub mod config;
 pub mod kernel;
 pub mod sensor;
 pub mod world;
+pub mod decompose;

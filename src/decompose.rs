@@ -1,0 +1,281 @@
+//! The responsible map: which kind should search where.
+//!
+//! For each kind, the expected information gain of one of its measurements is computed per cell
+//! from the current belief ([`Decomposer::gain`]): the field information `½·ln(1 + 1/(σ0²Λ))`
+//! weighted by the predicted field raised to the focus γ (likely areas are worth more), plus the
+//! mutual information between target presence and the kind's detection outcome. Convolving it
+//! with the kind's footprint (a separable Gaussian) and scaling by its speed gives the kind's
+//! gain rate; each cell, and each tile, goes to the kind with the highest rate
+//! ([`ResponsibleMap`]). Broad, fast kinds win the low plateaus; accurate kinds win where the
+//! field is high or a target is suspected.
+
+use crate::belief::{Belief, Predicted};
+use crate::config::{DecomposeConfig, KindConfig};
+use crate::grid::{Grid, Pos, Rect};
+use crate::kernel::{self, Kernel1d, Scratch};
+use crate::sensor::LOGODDS_CLAMP;
+
+/// Number of entries of the mutual-information lookup table over log-odds.
+const MI_LUT: usize = 1201;
+
+/// One kind's model for the decomposition.
+#[derive(Debug, Clone)]
+pub struct KindGain {
+    /// The kind's name.
+    pub name: String,
+    /// Cells per tick.
+    pub speed: f32,
+    footprint: Kernel1d,
+    inv_noise2: f32,
+    mi: Vec<f32>,
+}
+
+impl KindGain {
+    /// Build a kind's gain model.
+    pub fn new(k: &KindConfig) -> Self {
+        let s = &k.sensor;
+        let pt = s.detect + (1.0 - s.detect) * s.false_alarm;
+        let mi = (0..MI_LUT)
+            .map(|i| {
+                let l = -f64::from(LOGODDS_CLAMP) + 2.0 * f64::from(LOGODDS_CLAMP) * i as f64 / (MI_LUT - 1) as f64;
+                let q = crate::belief::sigmoid(l);
+                mutual_information(q, pt, s.false_alarm) as f32
+            })
+            .collect();
+        Self {
+            name: k.name.clone(),
+            speed: k.speed as f32,
+            footprint: Kernel1d::gaussian(s.radius as usize, s.spread),
+            inv_noise2: (1.0 / (s.noise * s.noise)) as f32,
+            mi,
+        }
+    }
+
+    /// Mutual information of one centre-weight look at a cell with target log-odds `l`.
+    #[inline]
+    pub fn target_information(&self, l: f64) -> f32 {
+        let c = f64::from(LOGODDS_CLAMP);
+        let t = ((l.clamp(-c, c) + c) / (2.0 * c)) * (MI_LUT - 1) as f64;
+        let i = (t as usize).min(MI_LUT - 2);
+        let f = (t - i as f64) as f32;
+        self.mi[i] * (1.0 - f) + self.mi[i + 1] * f
+    }
+
+    /// Field information of one centre-weight reading at a cell of precision `lambda`.
+    #[inline]
+    pub fn field_information(&self, lambda: f32) -> f32 {
+        0.5 * (self.inv_noise2 / lambda).ln_1p()
+    }
+}
+
+/// Binary entropy in nats.
+fn entropy(p: f64) -> f64 {
+    let h = |x: f64| if x > 0.0 { -x * x.ln() } else { 0.0 };
+    h(p) + h(1.0 - p)
+}
+
+/// I(target; alarm) for prior `q`, P(alarm | target) = `pt`, P(alarm | none) = `pf`, in nats.
+pub fn mutual_information(q: f64, pt: f64, pf: f64) -> f64 {
+    let pa = q * pt + (1.0 - q) * pf;
+    (entropy(pa) - q * entropy(pt) - (1.0 - q) * entropy(pf)).max(0.0)
+}
+
+/// The responsible map at cell and tile resolution, with each kind's gain rate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResponsibleMap {
+    /// Kind index responsible for each cell.
+    pub cells: Grid<u8>,
+    /// Kind index responsible for each tile.
+    pub tiles: Grid<u8>,
+    /// Tile edge, cells.
+    pub tile: usize,
+    /// Gain rate of each kind per cell (nats per tick).
+    pub rates: Vec<Grid<f32>>,
+}
+
+impl ResponsibleMap {
+    /// The kind responsible for cell `c`.
+    pub fn kind_at(&self, c: Pos) -> usize {
+        usize::from(self.cells[c])
+    }
+
+    /// The tile holding cell `c`.
+    pub fn tile_of(&self, c: Pos) -> Pos {
+        Pos::new(c.x / self.tile as i32, c.y / self.tile as i32)
+    }
+
+    /// The kind responsible for tile `t`.
+    pub fn tile_kind(&self, t: Pos) -> usize {
+        usize::from(self.tiles[t])
+    }
+
+    /// The cells of tile `t`.
+    pub fn tile_rect(&self, t: Pos) -> Rect {
+        let s = self.tile as i32;
+        Rect {
+            x0: t.x * s,
+            y0: t.y * s,
+            x1: ((t.x + 1) * s).min(self.cells.width() as i32),
+            y1: ((t.y + 1) * s).min(self.cells.height() as i32),
+        }
+    }
+
+    /// Tile-grid shape `(columns, rows)`.
+    pub fn tile_shape(&self) -> (usize, usize) {
+        (self.tiles.width(), self.tiles.height())
+    }
+}
+
+/// Computes responsible maps for a team's kinds, reusing its buffers.
+#[derive(Debug, Clone)]
+pub struct Decomposer {
+    kinds: Vec<KindGain>,
+    focus: f32,
+    tile: usize,
+    gain: Vec<f32>,
+    scratch: Scratch,
+}
+
+impl Decomposer {
+    /// A decomposer for `kinds` (in the team's kind order).
+    pub fn new(kinds: &[KindConfig], cfg: &DecomposeConfig) -> Self {
+        Self {
+            kinds: kinds.iter().map(KindGain::new).collect(),
+            focus: cfg.focus as f32,
+            tile: cfg.tile,
+            gain: Vec::new(),
+            scratch: Scratch::default(),
+        }
+    }
+
+    /// The kinds' gain models.
+    pub fn kinds(&self) -> &[KindGain] {
+        &self.kinds
+    }
+
+    /// Expected information of one measurement of kind `k` per cell, into `out`.
+    pub fn gain(&self, k: usize, pred: &Predicted, belief: &Belief, out: &mut Vec<f32>) {
+        let kind = &self.kinds[k];
+        let n = pred.mean.len();
+        out.resize(n, 0.0);
+        let mean = pred.mean.as_slice();
+        let var = pred.var.as_slice();
+        let focus = self.focus;
+        for i in 0..n {
+            let v = mean[i].clamp(0.0, 1.0);
+            let value = if focus == 0.0 { 1.0 } else { v.powf(focus) };
+            let field = value * kind.field_information(1.0 / var[i].max(1e-9));
+            out[i] = field + kind.target_information(belief.logodds_at(i));
+        }
+    }
+
+    /// Compute the responsible map from a belief and its predicted map.
+    pub fn decompose(&mut self, pred: &Predicted, belief: &Belief) -> ResponsibleMap {
+        let (w, h) = (pred.mean.width(), pred.mean.height());
+        let mut rates = Vec::with_capacity(self.kinds.len());
+        let mut gain = std::mem::take(&mut self.gain);
+        for k in 0..self.kinds.len() {
+            self.gain(k, pred, belief, &mut gain);
+            let mut rate = vec![0.0f32; w * h];
+            kernel::convolve(&gain, w, h, &self.kinds[k].footprint, 0..h, &mut self.scratch, &mut rate);
+            let speed = self.kinds[k].speed;
+            rate.iter_mut().for_each(|r| *r *= speed);
+            rates.push(Grid::from_vec(w, h, rate).unwrap_or_else(|| Grid::filled(w, h, 0.0)));
+        }
+        self.gain = gain;
+        let cells = Grid::from_fn(w, h, |x, y| argmax(rates.iter().map(|r| r.as_slice()[y * w + x])) as u8);
+        let t = self.tile;
+        let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
+        let mut sums = vec![0.0f64; tw * th * rates.len()];
+        for (k, r) in rates.iter().enumerate() {
+            for y in 0..h {
+                for x in 0..w {
+                    sums[((y / t) * tw + x / t) * rates.len() + k] += f64::from(r.as_slice()[y * w + x]);
+                }
+            }
+        }
+        let nk = rates.len();
+        let tiles = Grid::from_fn(tw, th, |x, y| {
+            let i = (y * tw + x) * nk;
+            argmax(sums[i..i + nk].iter().map(|&s| s as f32)) as u8
+        });
+        ResponsibleMap {
+            cells,
+            tiles,
+            tile: t,
+            rates,
+        }
+    }
+}
+
+/// Index of the largest value; ties go to the lowest index.
+fn argmax(it: impl Iterator<Item = f32>) -> usize {
+    let mut best = (0usize, f32::NEG_INFINITY);
+    for (i, v) in it.enumerate() {
+        if v > best.1 {
+            best = (i, v);
+        }
+    }
+    best.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::{PredictScratch, Smoother};
+    use crate::config::{parse_kind, BUILTIN_KINDS};
+    use crate::world::Prior;
+
+    fn kind(name: &str) -> KindConfig {
+        let text = BUILTIN_KINDS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).unwrap_or("");
+        parse_kind(text).expect("built-in kind")
+    }
+
+    /// A sharp high-probability blob on a low plateau: the accurate kind gets the blob, the
+    /// broad, fast kind gets the plateau.
+    #[test]
+    fn blob_goes_to_the_accurate_kind_and_plateau_to_the_broad_one() {
+        let (w, h) = (64, 64);
+        let centre = Pos::new(40, 24);
+        let field = Grid::from_fn(w, h, |x, y| {
+            let d2 = ((x as i32 - centre.x).pow(2) + (y as i32 - centre.y).pow(2)) as f32;
+            (-d2 / (2.0 * 1.0f32.powi(2))).exp().max(0.1)
+        });
+        // The agents' prior is the field itself, with the flat prior variance of an empty map.
+        let prior = Prior {
+            mean: field.clone(),
+            var: Grid::filled(w, h, 1.0 / 12.0),
+        };
+        let belief = Belief::new(&prior, 6.0 / 4096.0, 0.99);
+        let pred = belief.predict(&Smoother::new(2.0), &mut PredictScratch::default());
+        let kinds = [kind("uav"), kind("ugv")];
+        let mut d = Decomposer::new(&kinds, &DecomposeConfig::default());
+        let map = d.decompose(&pred, &belief);
+        assert_eq!(map.kind_at(centre), 1, "the blob goes to the accurate ugv");
+        for far in [Pos::new(5, 5), Pos::new(10, 50), Pos::new(60, 60)] {
+            assert_eq!(map.kind_at(far), 0, "the plateau at {far:?} goes to the broad uav");
+        }
+        let share_ugv = map.cells.as_slice().iter().filter(|&&k| k == 1).count() as f64 / (w * h) as f64;
+        assert!(share_ugv < 0.05, "the accurate kind holds only the blob: {share_ugv}");
+        assert_eq!(map.tile_kind(map.tile_of(Pos::new(5, 5))), 0);
+    }
+
+    /// A suspected target (alarms raised its log-odds) pulls the accurate kind.
+    #[test]
+    fn suspected_target_goes_to_the_accurate_kind() {
+        let kinds = [kind("uav"), kind("ugv")];
+        let d = Decomposer::new(&kinds, &DecomposeConfig::default());
+        let (uav, ugv) = (&d.kinds()[0], &d.kinds()[1]);
+        assert!(ugv.target_information(0.0) > uav.target_information(0.0));
+        assert!(uav.target_information(-29.0) < 1e-6, "nothing to learn where a target is ruled out");
+    }
+
+    #[test]
+    fn mutual_information_bounds() {
+        for &q in &[0.001, 0.1, 0.5, 0.9] {
+            let mi = mutual_information(q, 0.9, 0.01);
+            assert!(mi > 0.0 && mi <= entropy(q) + 1e-12);
+        }
+        assert!(mutual_information(0.3, 0.5, 0.5) < 1e-12, "an uninformative sensor gives nothing");
+    }
+}
