@@ -9,3 +9,4 @@ pub mod kernel;
 pub mod sensor;
 pub mod world;
 pub mod decompose;
+pub mod wire;

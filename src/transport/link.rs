@@ -1,1 +1,217 @@
-//! The link model (see the module docs of transport).
+//! The link model, applied by each receiver to every message it admits.
+//!
+//! [`LinkModel::admit`] decides, for one message from one sender, whether this receiver gets it
+//! and at which tick: a partition fault cuts it, the radio range (from the sender's position in
+//! the header) may be too short, the Gilbert–Elliott chain of the directed link may be in its bad
+//! state, Bernoulli loss may strike, and delay plus jitter set the delivery tick. Every draw is a
+//! stateless function of (run seed, receiver, sender, sequence), so the outcome does not depend
+//! on which transport carried the bytes or when they arrived. [`Bandwidth`] caps the bytes a
+//! receiver accepts per tick.
+
+use std::collections::BTreeMap;
+
+use crate::config::{CommsConfig, FaultConfig};
+use crate::grid::Pos;
+use crate::rng::{self, Purpose};
+use crate::wire::DropCause;
+
+/// A cut between two groups of agents during `[from, to)`.
+#[derive(Debug, Clone, PartialEq)]
+struct Cut {
+    a: Vec<u32>,
+    b: Vec<u32>,
+    from: u64,
+    to: u64,
+}
+
+impl Cut {
+    fn separates(&self, x: u32, y: u32) -> bool {
+        (self.a.contains(&x) && self.b.contains(&y)) || (self.a.contains(&y) && self.b.contains(&x))
+    }
+}
+
+/// One receiver's link model.
+#[derive(Debug, Clone)]
+pub struct LinkModel {
+    seed: u64,
+    me: u32,
+    comms: CommsConfig,
+    cuts: Vec<Cut>,
+    /// Gilbert–Elliott state per sender: `true` = bad.
+    bad: BTreeMap<u32, bool>,
+}
+
+impl LinkModel {
+    /// The link model of receiver `me`.
+    pub fn new(seed: u64, me: u32, comms: &CommsConfig, faults: &[FaultConfig]) -> Self {
+        let cuts = faults
+            .iter()
+            .filter_map(|f| match f {
+                FaultConfig::Partition { groups, from, to } => Some(Cut {
+                    a: groups[0].iter().map(|&i| i as u32).collect(),
+                    b: groups[1].iter().map(|&i| i as u32).collect(),
+                    from: *from,
+                    to: *to,
+                }),
+                _ => None,
+            })
+            .collect();
+        Self {
+            seed,
+            me,
+            comms: comms.clone(),
+            cuts,
+            bad: BTreeMap::new(),
+        }
+    }
+
+    /// Whether the link between `a` and `b` is cut at `tick`.
+    pub fn is_cut(&self, a: u32, b: u32, tick: u64) -> bool {
+        self.cuts.iter().any(|c| tick >= c.from && tick < c.to && c.separates(a, b))
+    }
+
+    /// Decide one message from `sender` (sequence `seq`, sent at `sent_tick` from `sender_pos`)
+    /// to this receiver at `my_pos`. Messages from one sender must be admitted in sequence order.
+    /// Returns the tick at which it is delivered, or why it is dropped.
+    pub fn admit(&mut self, sender: u32, seq: u64, sent_tick: u64, sender_pos: Pos, my_pos: Pos) -> Result<u64, DropCause> {
+        if self.is_cut(self.me, sender, sent_tick) {
+            return Err(DropCause::Partition);
+        }
+        if self.comms.range > 0 && sender_pos.distance(my_pos) > f64::from(self.comms.range) {
+            return Err(DropCause::Range);
+        }
+        let (me, s) = (u64::from(self.me), u64::from(sender));
+        if let Some(b) = self.comms.burst {
+            let state = self.bad.entry(sender).or_insert(false);
+            let u = rng::unit(self.seed, Purpose::Burst, me, s, seq);
+            *state = if *state { u >= b.leave } else { u < b.enter };
+            if *state {
+                let v = rng::unit(self.seed, Purpose::Burst, me, s, seq ^ (1 << 63));
+                if v < b.loss {
+                    return Err(DropCause::Burst);
+                }
+            }
+        }
+        if self.comms.loss > 0.0 && rng::unit(self.seed, Purpose::Loss, me, s, seq) < self.comms.loss {
+            return Err(DropCause::Loss);
+        }
+        let jitter = if self.comms.jitter > 0 {
+            let u = rng::unit(self.seed, Purpose::Jitter, me, s, seq);
+            ((u * f64::from(self.comms.jitter + 1)) as u64).min(u64::from(self.comms.jitter))
+        } else {
+            0
+        };
+        Ok(sent_tick + 1 + u64::from(self.comms.delay) + jitter)
+    }
+}
+
+/// A receiver's per-tick byte budget.
+#[derive(Debug, Clone)]
+pub struct Bandwidth {
+    limit: u64,
+    tick: u64,
+    used: u64,
+}
+
+impl Bandwidth {
+    /// A budget of `limit` bytes per tick; 0 = unlimited.
+    pub fn new(limit: u64) -> Self {
+        Self { limit, tick: 0, used: 0 }
+    }
+
+    /// Take `bytes` from the budget of `tick`; false if it does not fit.
+    pub fn take(&mut self, tick: u64, bytes: u64) -> bool {
+        if self.limit == 0 {
+            return true;
+        }
+        if tick != self.tick {
+            self.tick = tick;
+            self.used = 0;
+        }
+        if self.used + bytes > self.limit {
+            return false;
+        }
+        self.used += bytes;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::BurstConfig;
+
+    fn comms() -> CommsConfig {
+        CommsConfig::default()
+    }
+
+    #[test]
+    fn bernoulli_loss_matches_its_rate() {
+        let mut c = comms();
+        c.loss = 0.3;
+        let mut l = LinkModel::new(5, 0, &c, &[]);
+        let n = 20_000;
+        let lost = (0..n).filter(|&q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err()).count();
+        let rate = lost as f64 / n as f64;
+        // Binomial std at n = 20,000 is ~0.0032; allow 4 sigma.
+        assert!((rate - 0.3).abs() < 0.013, "rate {rate}");
+    }
+
+    #[test]
+    fn delay_and_jitter_set_the_delivery_tick() {
+        let mut c = comms();
+        c.delay = 3;
+        c.jitter = 2;
+        let mut l = LinkModel::new(5, 0, &c, &[]);
+        let ticks: Vec<u64> = (0..2000).map(|q| l.admit(1, q, 10, Pos::new(0, 0), Pos::new(0, 0)).unwrap_or(0)).collect();
+        assert!(ticks.iter().all(|&t| (14..=16).contains(&t)));
+        for t in 14..=16 {
+            let share = ticks.iter().filter(|&&x| x == t).count() as f64 / 2000.0;
+            assert!((share - 1.0 / 3.0).abs() < 0.05, "tick {t}: {share}");
+        }
+    }
+
+    #[test]
+    fn range_and_partition_cut_links() {
+        let mut c = comms();
+        c.range = 10;
+        let faults = [FaultConfig::Partition {
+            groups: [vec![0], vec![2]],
+            from: 5,
+            to: 8,
+        }];
+        let mut l = LinkModel::new(1, 0, &c, &faults);
+        assert_eq!(l.admit(1, 0, 0, Pos::new(20, 0), Pos::new(0, 0)), Err(DropCause::Range));
+        assert!(l.admit(1, 1, 0, Pos::new(6, 8), Pos::new(0, 0)).is_ok());
+        assert_eq!(l.admit(2, 0, 6, Pos::new(1, 1), Pos::new(0, 0)), Err(DropCause::Partition));
+        assert!(l.admit(2, 1, 8, Pos::new(1, 1), Pos::new(0, 0)).is_ok(), "healed at tick 8");
+    }
+
+    /// Gilbert–Elliott: the long-run loss is enter/(enter+leave) × loss, and losses come in bursts.
+    #[test]
+    fn burst_loss_has_the_stationary_rate_and_clusters() {
+        let mut c = comms();
+        c.burst = Some(BurstConfig {
+            enter: 0.05,
+            leave: 0.2,
+            loss: 1.0,
+        });
+        let mut l = LinkModel::new(9, 0, &c, &[]);
+        let n = 50_000;
+        let lost: Vec<bool> = (0..n).map(|q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err()).collect();
+        let rate = lost.iter().filter(|&&x| x).count() as f64 / n as f64;
+        assert!((rate - 0.2).abs() < 0.02, "stationary rate {rate}");
+        let after_loss = lost.windows(2).filter(|w| w[0]).count() as f64;
+        let both = lost.windows(2).filter(|w| w[0] && w[1]).count() as f64;
+        assert!(both / after_loss > 0.7, "a loss is followed by a loss ~80% of the time");
+    }
+
+    #[test]
+    fn bandwidth_caps_bytes_per_tick() {
+        let mut b = Bandwidth::new(100);
+        assert!(b.take(1, 60));
+        assert!(!b.take(1, 60));
+        assert!(b.take(1, 40));
+        assert!(b.take(2, 100), "the budget renews each tick");
+    }
+}

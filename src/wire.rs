@@ -1,0 +1,428 @@
+//! Messages and their bounded encoding — the one place the codec lives.
+//!
+//! Three families travel in a run: [`PeerMessage`] (agent to agents: observations, and the
+//! consensus messages that build on them), [`Control`] (world to one agent: its measurement, or
+//! stop) and [`Action`] (agent to world: its move and marks, on request a map snapshot, and a final
+//! report). Every message carries [`VERSION`]; [`encode`] refuses to produce more than
+//! [`MAX_MESSAGE`] bytes and [`decode`] refuses to read more, rejects trailing bytes, and never
+//! panics on hostile input. Semantic validation (known sender, cells in range, finite values)
+//! happens in [`validate_peer`], with the context only the receiver has.
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use crate::config::Scenario;
+use crate::grid::{Pos, Rect};
+use crate::sensor::Measurement;
+
+/// Protocol version; a message of another version is dropped.
+pub const VERSION: u8 = 1;
+
+/// Largest encoded message, bytes. An observation of the largest footprint (radius 64) fits.
+pub const MAX_MESSAGE: usize = 96 * 1024;
+
+/// Why a message was rejected or not delivered. Every cause is counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DropCause {
+    /// Bytes that do not decode (garbage, truncated, trailing bytes).
+    Malformed,
+    /// More than [`MAX_MESSAGE`] bytes.
+    Oversized,
+    /// Another protocol version.
+    Version,
+    /// A sender id outside the team, or the receiver's own id.
+    UnknownSender,
+    /// A sender id claimed from another publisher than the one that id was first seen from.
+    Forged,
+    /// The kind or footprint does not match the sender's kind.
+    KindMismatch,
+    /// A cell or position outside the grid, or inconsistent lengths.
+    OutOfRange,
+    /// A NaN, infinite or absurd value.
+    NonFinite,
+    /// A tick in the future.
+    FromFuture,
+    /// An (agent, sequence) already received.
+    Duplicate,
+    /// Bernoulli loss of the link model.
+    Loss,
+    /// Gilbert–Elliott burst loss.
+    Burst,
+    /// Sender out of radio range.
+    Range,
+    /// Receiver's bandwidth for the tick exhausted.
+    Bandwidth,
+    /// Link cut by a partition fault.
+    Partition,
+}
+
+impl DropCause {
+    /// Causes that mean the message itself was bad (as opposed to the link model dropping it).
+    pub fn is_rejection(self) -> bool {
+        !matches!(
+            self,
+            DropCause::Loss | DropCause::Burst | DropCause::Range | DropCause::Bandwidth | DropCause::Partition | DropCause::Duplicate
+        )
+    }
+}
+
+/// The header every peer message carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    /// Must equal [`VERSION`].
+    pub version: u8,
+    /// The sending agent's id.
+    pub sender: u32,
+    /// Per-sender sequence number, from 0, one per message.
+    pub seq: u64,
+    /// Tick at which it was sent.
+    pub tick: u64,
+    /// The sender's position when it sent (for the range model).
+    pub pos: Pos,
+}
+
+/// One agent's observation: a measurement it took, to be fused by its peers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// The agent that took it.
+    pub agent: u32,
+    /// Index of the agent's kind in the scenario.
+    pub kind: u16,
+    /// The agent's observation counter: (agent, number) identifies an observation uniquely.
+    pub number: u64,
+    /// Tick at which it was taken.
+    pub tick: u64,
+    /// The measurement.
+    pub measurement: Measurement,
+}
+
+/// What a peer message carries.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PeerBody {
+    /// A fresh observation.
+    Observation(Observation),
+}
+
+/// A message from one agent to the others.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PeerMessage {
+    /// The header.
+    pub header: Header,
+    /// The body.
+    pub body: PeerBody,
+}
+
+/// World to agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// Tick `tick`: here is your measurement; act.
+    Measure {
+        /// Protocol version.
+        version: u8,
+        /// The tick.
+        tick: u64,
+        /// The measurement at the agent's position.
+        measurement: Measurement,
+        /// Whether to include a snapshot of the predicted map in the action.
+        snapshot: bool,
+    },
+    /// The run is over: send the final report and exit.
+    Stop {
+        /// Protocol version.
+        version: u8,
+    },
+}
+
+/// A move: one of the 8 neighbours or stay, scaled by the kind's speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Move {
+    /// −1, 0 or 1.
+    pub dx: i8,
+    /// −1, 0 or 1.
+    pub dy: i8,
+}
+
+impl Move {
+    /// Stay in place.
+    pub const STAY: Move = Move { dx: 0, dy: 0 };
+
+    /// The nine moves, stay first.
+    pub const ALL: [Move; 9] = [
+        Move { dx: 0, dy: 0 },
+        Move { dx: 1, dy: 0 },
+        Move { dx: 1, dy: 1 },
+        Move { dx: 0, dy: 1 },
+        Move { dx: -1, dy: 1 },
+        Move { dx: -1, dy: 0 },
+        Move { dx: -1, dy: -1 },
+        Move { dx: 0, dy: -1 },
+        Move { dx: 1, dy: -1 },
+    ];
+
+    /// Where this move takes an agent of `speed` from `pos`, clipped to the grid.
+    pub fn apply(self, pos: Pos, speed: u32, width: usize, height: usize) -> Pos {
+        let s = speed as i32;
+        Pos::new(
+            (pos.x + i32::from(self.dx.signum()) * s).clamp(0, width as i32 - 1),
+            (pos.y + i32::from(self.dy.signum()) * s).clamp(0, height as i32 - 1),
+        )
+    }
+
+    /// The move from `from` toward `to` (sign of the difference).
+    pub fn toward(from: Pos, to: Pos) -> Move {
+        Move {
+            dx: (to.x - from.x).signum() as i8,
+            dy: (to.y - from.y).signum() as i8,
+        }
+    }
+}
+
+/// Per-agent message counters, reported at the end of a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MessageCounters {
+    /// Peer messages this agent published.
+    pub sent: u64,
+    /// Bytes it published.
+    pub sent_bytes: u64,
+    /// Peer messages delivered to it (after the link model).
+    pub delivered: u64,
+    /// Bytes delivered to it.
+    pub delivered_bytes: u64,
+    /// Peer observations it fused (each at most once).
+    pub fused: u64,
+    /// Messages dropped at this receiver, by cause.
+    pub dropped: std::collections::BTreeMap<DropCause, u64>,
+}
+
+impl MessageCounters {
+    /// Count one drop.
+    pub fn drop_one(&mut self, cause: DropCause) {
+        *self.dropped.entry(cause).or_insert(0) += 1;
+    }
+
+    /// Total drops.
+    pub fn dropped_total(&self) -> u64 {
+        self.dropped.values().sum()
+    }
+
+    /// Add another agent's counters.
+    pub fn add(&mut self, o: &MessageCounters) {
+        self.sent += o.sent;
+        self.sent_bytes += o.sent_bytes;
+        self.delivered += o.delivered;
+        self.delivered_bytes += o.delivered_bytes;
+        self.fused += o.fused;
+        for (k, v) in &o.dropped {
+            *self.dropped.entry(*k).or_insert(0) += v;
+        }
+    }
+}
+
+/// An agent's final report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FinalReport {
+    /// Hash of the agent's whole final belief.
+    pub belief_hash: u64,
+    /// Its message counters.
+    pub messages: MessageCounters,
+    /// Its final predicted mean map, row-major.
+    pub mean: Vec<f32>,
+    /// Its final predicted variance map, row-major.
+    pub var: Vec<f32>,
+    /// Its final responsible map (kind per cell), row-major; empty if it never computed one.
+    pub responsible: Vec<u8>,
+}
+
+/// Agent to world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Action {
+    /// The agent's decision for `tick`.
+    Act {
+        /// Protocol version.
+        version: u8,
+        /// The acting agent.
+        agent: u32,
+        /// The tick acted on.
+        tick: u64,
+        /// The move.
+        mv: Move,
+        /// Cells it newly confirmed as targets.
+        marks: Vec<Pos>,
+        /// Its predicted mean map, if the world asked for one.
+        snapshot: Option<Vec<f32>>,
+    },
+    /// The agent's report after [`Control::Stop`].
+    Final {
+        /// Protocol version.
+        version: u8,
+        /// The reporting agent.
+        agent: u32,
+        /// The report.
+        report: Box<FinalReport>,
+    },
+}
+
+/// Errors of the codec.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    /// Encoding would exceed [`MAX_MESSAGE`].
+    #[error("message would exceed {MAX_MESSAGE} bytes")]
+    TooLarge,
+    /// Encoding failed.
+    #[error("encode: {0}")]
+    Encode(String),
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_MESSAGE>()
+}
+
+/// Encode a message, bounded by [`MAX_MESSAGE`].
+pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, WireError> {
+    let bytes = bincode::serde::encode_to_vec(msg, config()).map_err(|e| WireError::Encode(e.to_string()))?;
+    if bytes.len() > MAX_MESSAGE {
+        return Err(WireError::TooLarge);
+    }
+    Ok(bytes)
+}
+
+/// Decode a message from untrusted bytes: bounded, whole (no trailing bytes), never panics.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DropCause> {
+    if bytes.len() > MAX_MESSAGE {
+        return Err(DropCause::Oversized);
+    }
+    match bincode::serde::decode_from_slice::<T, _>(bytes, config()) {
+        Ok((v, used)) if used == bytes.len() => Ok(v),
+        Ok(_) => Err(DropCause::Malformed),
+        Err(bincode::error::DecodeError::LimitExceeded) => Err(DropCause::Oversized),
+        Err(_) => Err(DropCause::Malformed),
+    }
+}
+
+/// Largest absolute reading accepted: readings are the field (in [0, 1]) plus noise.
+pub const MAX_READING: f32 = 1.0e3;
+
+/// Check a decoded peer message against what the receiver knows: the team, the kinds, the grid.
+/// `me` is the receiver's id; `tick` its current tick.
+pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64) -> Result<(), DropCause> {
+    let h = &msg.header;
+    if h.version != VERSION {
+        return Err(DropCause::Version);
+    }
+    let n = scenario.team_size() as u32;
+    if h.sender >= n || h.sender == me {
+        return Err(DropCause::UnknownSender);
+    }
+    if h.tick > tick {
+        return Err(DropCause::FromFuture);
+    }
+    let (w, hgt) = (scenario.config.world.width, scenario.config.world.height);
+    let in_grid = |p: Pos| p.x >= 0 && p.y >= 0 && (p.x as usize) < w && (p.y as usize) < hgt;
+    if !in_grid(h.pos) {
+        return Err(DropCause::OutOfRange);
+    }
+    match &msg.body {
+        PeerBody::Observation(o) => validate_observation(o, scenario, tick),
+    }
+}
+
+/// Check one observation (fresh, or relayed by another agent).
+pub fn validate_observation(o: &Observation, scenario: &Scenario, tick: u64) -> Result<(), DropCause> {
+    let n = scenario.team_size() as u32;
+    if o.agent >= n {
+        return Err(DropCause::UnknownSender);
+    }
+    if o.tick > tick {
+        return Err(DropCause::FromFuture);
+    }
+    let kind = scenario.agents[o.agent as usize].kind;
+    if usize::from(o.kind) != kind {
+        return Err(DropCause::KindMismatch);
+    }
+    let (w, hgt) = (scenario.config.world.width, scenario.config.world.height);
+    let m = &o.measurement;
+    let p = m.pos;
+    if !(p.x >= 0 && p.y >= 0 && (p.x as usize) < w && (p.y as usize) < hgt) {
+        return Err(DropCause::OutOfRange);
+    }
+    let radius = scenario.kinds[kind].sensor.radius as i32;
+    if m.rect != Rect::around(p, radius, w, hgt) {
+        return Err(DropCause::KindMismatch);
+    }
+    let area = m.rect.area();
+    if m.readings.len() != area {
+        return Err(DropCause::OutOfRange);
+    }
+    if m.readings.iter().any(|z| !z.is_finite() || z.abs() > MAX_READING) {
+        return Err(DropCause::NonFinite);
+    }
+    let mut last: Option<u32> = None;
+    for &a in &m.alarms {
+        if a as usize >= area || last.is_some_and(|l| a <= l) {
+            return Err(DropCause::OutOfRange);
+        }
+        last = Some(a);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn msg() -> PeerMessage {
+        PeerMessage {
+            header: Header {
+                version: VERSION,
+                sender: 1,
+                seq: 3,
+                tick: 2,
+                pos: Pos::new(3, 3),
+            },
+            body: PeerBody::Observation(Observation {
+                agent: 1,
+                kind: 0,
+                number: 3,
+                tick: 2,
+                measurement: Measurement {
+                    pos: Pos::new(3, 3),
+                    rect: Rect { x0: 0, y0: 0, x1: 4, y1: 4 },
+                    readings: vec![0.5; 16],
+                    alarms: vec![1, 5],
+                },
+            }),
+        }
+    }
+
+    #[test]
+    fn round_trip() {
+        let m = msg();
+        let b = encode(&m).expect("encode");
+        assert_eq!(decode::<PeerMessage>(&b), Ok(m));
+    }
+
+    #[test]
+    fn truncated_trailing_and_garbage_bytes_are_malformed() {
+        let b = encode(&msg()).expect("encode");
+        for cut in [0, 1, b.len() / 2, b.len() - 1] {
+            assert!(decode::<PeerMessage>(&b[..cut]).is_err(), "cut at {cut}");
+        }
+        let mut longer = b.clone();
+        longer.push(0);
+        assert_eq!(decode::<PeerMessage>(&longer), Err(DropCause::Malformed));
+        assert_eq!(decode::<PeerMessage>(&vec![0u8; MAX_MESSAGE + 1]), Err(DropCause::Oversized));
+        // A length prefix claiming a huge vector must not allocate or panic.
+        let huge = [0u8, 1, 3, 2, 0xfc, 0xff, 0xff, 0xff, 0x7f];
+        assert!(decode::<PeerMessage>(&huge).is_err());
+    }
+
+    proptest::proptest! {
+        /// No byte string makes the decoder panic.
+        #[test]
+        fn decoding_random_bytes_never_panics(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..512)) {
+            let _ = decode::<PeerMessage>(&bytes);
+            let _ = decode::<Action>(&bytes);
+            let _ = decode::<Control>(&bytes);
+        }
+    }
+}
