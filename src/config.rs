@@ -200,6 +200,11 @@ impl PolicyKind {
         }
     }
 
+    /// Whether this build provides the policy.
+    pub fn is_available(self) -> bool {
+        matches!(self, PolicyKind::Greedy | PolicyKind::Lawnmower | PolicyKind::Random)
+    }
+
     /// Parse a config name.
     pub fn parse(s: &str) -> Option<PolicyKind> {
         Self::ALL.into_iter().find(|p| p.name() == s)
@@ -508,6 +513,16 @@ impl Scenario {
                     kinds.len() - 1
                 }
             };
+            if !entry.policy.is_available() {
+                return Err(ConfigError::new(
+                    format!("{path}.policy"),
+                    format!(
+                        "policy `{}` is not available in this build; available: {}",
+                        entry.policy.name(),
+                        PolicyKind::ALL.iter().filter(|p| p.is_available()).map(|p| p.name()).collect::<Vec<_>>().join(", ")
+                    ),
+                ));
+            }
             if entry.model.is_some() && entry.policy != PolicyKind::Td {
                 return Err(ConfigError::new(
                     format!("{path}.model"),

@@ -10,3 +10,6 @@ pub mod sensor;
 pub mod world;
 pub mod decompose;
 pub mod wire;
+pub mod policy;
+pub mod agent;
+pub mod runtime;

@@ -115,6 +115,17 @@ pub struct PeerMessage {
 /// World to agent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
+    /// Rows `rows[0]..rows[1]` of the a-priori map (with `prior = "given"`), before tick 0.
+    Prior {
+        /// Protocol version.
+        version: u8,
+        /// First row and one past the last.
+        rows: [u32; 2],
+        /// Prior mean, row-major over the rows.
+        mean: Vec<f32>,
+        /// Prior variance, row-major over the rows.
+        var: Vec<f32>,
+    },
     /// Tick `tick`: here is your measurement; act.
     Measure {
         /// Protocol version.
@@ -123,7 +134,7 @@ pub enum Control {
         tick: u64,
         /// The measurement at the agent's position.
         measurement: Measurement,
-        /// Whether to include a snapshot of the predicted map in the action.
+        /// Whether to send the predicted map (as [`Action::MapRows`]) before the action.
         snapshot: bool,
     },
     /// The run is over: send the final report and exit.
@@ -225,17 +236,35 @@ pub struct FinalReport {
     pub belief_hash: u64,
     /// Its message counters.
     pub messages: MessageCounters,
-    /// Its final predicted mean map, row-major.
-    pub mean: Vec<f32>,
-    /// Its final predicted variance map, row-major.
-    pub var: Vec<f32>,
-    /// Its final responsible map (kind per cell), row-major; empty if it never computed one.
-    pub responsible: Vec<u8>,
 }
 
 /// Agent to world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Action {
+    /// The agent is connected and listening.
+    Hello {
+        /// Protocol version.
+        version: u8,
+        /// The agent.
+        agent: u32,
+    },
+    /// Rows of the agent's maps: a snapshot for the report when asked, and its final maps.
+    MapRows {
+        /// Protocol version.
+        version: u8,
+        /// The agent.
+        agent: u32,
+        /// The tick of the snapshot.
+        tick: u64,
+        /// First row and one past the last.
+        rows: [u32; 2],
+        /// Predicted mean, row-major over the rows.
+        mean: Vec<f32>,
+        /// Predicted variance (final maps only; empty otherwise).
+        var: Vec<f32>,
+        /// Responsible kind per cell (final maps only; empty otherwise).
+        responsible: Vec<u8>,
+    },
     /// The agent's decision for `tick`.
     Act {
         /// Protocol version.
@@ -248,8 +277,8 @@ pub enum Action {
         mv: Move,
         /// Cells it newly confirmed as targets.
         marks: Vec<Pos>,
-        /// Its predicted mean map, if the world asked for one.
-        snapshot: Option<Vec<f32>>,
+        /// Its cumulative peer messages sent, delivered to it, and dropped at it.
+        counters: [u64; 3],
     },
     /// The agent's report after [`Control::Stop`].
     Final {
@@ -271,6 +300,11 @@ pub enum WireError {
     /// Encoding failed.
     #[error("encode: {0}")]
     Encode(String),
+}
+
+/// Rows of a `width`-wide map that fit in one message carrying `bytes_per_cell` per cell.
+pub fn rows_per_chunk(width: usize, bytes_per_cell: usize) -> usize {
+    ((MAX_MESSAGE - 256) / (width.max(1) * bytes_per_cell.max(1))).max(1)
 }
 
 fn config() -> impl bincode::config::Config {

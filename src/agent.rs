@@ -1,0 +1,467 @@
+//! The agent: a synchronous, deterministic core and a thin async loop that moves bytes.
+//!
+//! [`Agent::step`] wires the stages for one tick — fuse its own measurement and what peers sent,
+//! refresh its predicted and responsible maps, ask its policy for a move, and emit its
+//! observation for the peers — from its own state only. A [`Mailbox`] sits in front of it: every
+//! received byte string is decoded, validated and bound to the publisher it came from, then the
+//! link model (loss, burst loss, delay, jitter, range, partitions, bandwidth) decides whether and
+//! when it is delivered; duplicates are dropped; every outcome is counted. [`run_agent`] is the
+//! actor loop over a transport's endpoints; it can be driven in tasks or in processes alike.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
+
+use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
+use crate::config::Scenario;
+use crate::decompose::{Decomposer, ResponsibleMap};
+use crate::grid::{Grid, Pos};
+use crate::policy::{self, PeerState, Policy, View};
+use crate::rng::{self, Purpose, Rng};
+use crate::sensor::{Measurement, Sensor};
+use crate::transport::link::{Bandwidth, LinkModel};
+use crate::transport::{Endpoint, Origin, TransportError};
+use crate::wire::{self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage};
+use crate::world::Prior;
+
+/// Errors of an agent.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// Its policy could not be built.
+    #[error(transparent)]
+    Policy(#[from] policy::PolicyError),
+    /// Its transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A message of its own could not be encoded.
+    #[error(transparent)]
+    Wire(#[from] wire::WireError),
+    /// The world closed before the run ended.
+    #[error("the world went away")]
+    WorldGone,
+}
+
+/// Receive-side state: validation, origin binding, link model, delay queue, deduplication.
+#[derive(Debug)]
+pub struct Mailbox {
+    me: u32,
+    scenario: Arc<Scenario>,
+    link: LinkModel,
+    bandwidth: Bandwidth,
+    /// Validated messages not yet admitted (their send tick is not yet past).
+    pending: Vec<(PeerMessage, u64)>,
+    /// Admitted messages waiting for their delivery tick, keyed (tick, sender, seq).
+    delayed: BTreeMap<(u64, u32, u64), (PeerMessage, u64)>,
+    /// The publisher each sender id was first heard from.
+    origins: BTreeMap<u32, Origin>,
+    /// Per sender: every sequence below this was seen; and the ones seen above it.
+    seen_below: BTreeMap<u32, u64>,
+    seen_above: BTreeMap<u32, BTreeSet<u64>>,
+    /// Counters.
+    pub counters: MessageCounters,
+}
+
+impl Mailbox {
+    /// The mailbox of agent `me`.
+    pub fn new(scenario: Arc<Scenario>, me: u32) -> Self {
+        let c = &scenario.config;
+        Self {
+            me,
+            link: LinkModel::new(c.seed, me, &c.comms, &c.faults),
+            bandwidth: Bandwidth::new(c.comms.bandwidth),
+            scenario,
+            pending: Vec::new(),
+            delayed: BTreeMap::new(),
+            origins: BTreeMap::new(),
+            seen_below: BTreeMap::new(),
+            seen_above: BTreeMap::new(),
+            counters: MessageCounters::default(),
+        }
+    }
+
+    /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
+    pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
+        let msg: PeerMessage = match wire::decode(bytes) {
+            Ok(m) => m,
+            Err(cause) => return self.counters.drop_one(cause),
+        };
+        if let Err(cause) = wire::validate_peer(&msg, &self.scenario, self.me, now) {
+            return self.counters.drop_one(cause);
+        }
+        let sender = msg.header.sender;
+        match self.origins.get(&sender) {
+            Some(&o) if o != origin => return self.counters.drop_one(DropCause::Forged),
+            Some(_) => {}
+            None => {
+                self.origins.insert(sender, origin);
+            }
+        }
+        let PeerBody::Observation(o) = &msg.body;
+        if o.agent != sender {
+            return self.counters.drop_one(DropCause::Forged);
+        }
+        self.pending.push((msg, bytes.len() as u64));
+    }
+
+    fn is_duplicate(&mut self, sender: u32, seq: u64) -> bool {
+        let below = self.seen_below.entry(sender).or_insert(0);
+        if seq < *below {
+            return true;
+        }
+        let above = self.seen_above.entry(sender).or_default();
+        if !above.insert(seq) {
+            return true;
+        }
+        while above.remove(below) {
+            *below += 1;
+        }
+        false
+    }
+
+    /// The messages delivered at tick `now` to a receiver at `my_pos`, in (sender, seq) order.
+    ///
+    /// Only messages sent before `now` are admitted, each exactly at the tick after it was sent,
+    /// so the outcome does not depend on how early a fast peer's next message arrived.
+    pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
+        let mut ready: Vec<(PeerMessage, u64)> = Vec::new();
+        let mut keep = Vec::new();
+        for (m, len) in self.pending.drain(..) {
+            if m.header.tick < now {
+                ready.push((m, len));
+            } else {
+                keep.push((m, len));
+            }
+        }
+        self.pending = keep;
+        ready.sort_by_key(|(m, _)| (m.header.sender, m.header.seq));
+        for (m, len) in ready {
+            let h = m.header;
+            if self.is_duplicate(h.sender, h.seq) {
+                self.counters.drop_one(DropCause::Duplicate);
+                continue;
+            }
+            match self.link.admit(h.sender, h.seq, h.tick, h.pos, my_pos) {
+                Ok(at) => {
+                    self.delayed.insert((at.max(now), h.sender, h.seq), (m, len));
+                }
+                Err(cause) => self.counters.drop_one(cause),
+            }
+        }
+        let mut out = Vec::new();
+        while let Some(entry) = self.delayed.first_entry() {
+            if entry.key().0 > now {
+                break;
+            }
+            let (m, len) = entry.remove();
+            if self.bandwidth.take(now, len) {
+                self.counters.delivered += 1;
+                self.counters.delivered_bytes += len;
+                out.push(m);
+            } else {
+                self.counters.drop_one(DropCause::Bandwidth);
+            }
+        }
+        out
+    }
+}
+
+/// What one step produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// Messages for the peers.
+    pub outbox: Vec<PeerMessage>,
+    /// The move.
+    pub mv: Move,
+    /// Cells newly confirmed as targets.
+    pub marks: Vec<Pos>,
+}
+
+/// An agent: its kind, belief, maps, policy and message state.
+pub struct Agent {
+    id: u32,
+    kind: usize,
+    scenario: Arc<Scenario>,
+    sensors: Vec<FixedSensor>,
+    belief: Belief,
+    smoother: Smoother,
+    scratch: PredictScratch,
+    decomposer: Decomposer,
+    predicted: Predicted,
+    responsible: ResponsibleMap,
+    last_refresh: Option<u64>,
+    policy: Box<dyn Policy>,
+    rng: Rng,
+    rank: (usize, usize),
+    seq: u64,
+    observations: u64,
+    peers: BTreeMap<u32, PeerState>,
+    owned_tiles: Vec<Pos>,
+    /// The receive side.
+    pub mailbox: Mailbox,
+}
+
+impl Agent {
+    /// Agent `id` of `scenario`, starting from `prior`.
+    pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior) -> Result<Agent, AgentError> {
+        let spec = &scenario.agents[id as usize];
+        let cfg = &scenario.config;
+        let belief = Belief::new(prior, scenario.target_prior(), cfg.belief.confirm);
+        let smoother = Smoother::new(cfg.belief.length_scale);
+        let mut scratch = PredictScratch::default();
+        let predicted = belief.predict(&smoother, &mut scratch);
+        let mut decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose);
+        let responsible = decomposer.decompose(&predicted, &belief);
+        let same: Vec<u32> = scenario.agents.iter().filter(|a| a.kind == spec.kind).map(|a| a.id).collect();
+        let rank = (same.iter().position(|&a| a == id).unwrap_or(0), same.len());
+        Ok(Agent {
+            id,
+            kind: spec.kind,
+            sensors: scenario.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect(),
+            belief,
+            smoother,
+            scratch,
+            decomposer,
+            predicted,
+            responsible,
+            last_refresh: None,
+            policy: policy::build(spec.policy, &scenario, id)?,
+            rng: rng::stream(cfg.seed, Purpose::Policy, u64::from(id), 0, 0),
+            rank,
+            seq: 0,
+            observations: 0,
+            peers: BTreeMap::new(),
+            owned_tiles: Vec::new(),
+            mailbox: Mailbox::new(scenario.clone(), id),
+            scenario,
+        })
+    }
+
+    /// This agent's id.
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// Its belief.
+    pub fn belief(&self) -> &Belief {
+        &self.belief
+    }
+
+    /// Its latest predicted map.
+    pub fn predicted(&self) -> &Predicted {
+        &self.predicted
+    }
+
+    /// Its latest responsible map.
+    pub fn responsible(&self) -> &ResponsibleMap {
+        &self.responsible
+    }
+
+    /// One tick: fuse the own measurement and the delivered peer messages, refresh the maps when
+    /// due, choose a move, and emit the observation for the peers.
+    pub fn step(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> StepOutput {
+        let before = self.belief.updates();
+        let mut marks = self.belief.apply(&self.sensors[self.kind], m);
+        for msg in inbox {
+            let PeerBody::Observation(o) = &msg.body;
+            self.peers.insert(
+                msg.header.sender,
+                PeerState {
+                    pos: msg.header.pos,
+                    tick: msg.header.tick,
+                    kind: usize::from(o.kind),
+                },
+            );
+            marks.extend(self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement));
+            self.mailbox.counters.fused += 1;
+        }
+        let every = u64::from(self.scenario.config.decompose.every);
+        let refreshed = self.last_refresh.is_none_or(|t| tick >= t + every);
+        if refreshed {
+            self.refresh_maps();
+            self.last_refresh = Some(tick);
+        }
+        let spec = &self.scenario.kinds[self.kind];
+        let view = View {
+            id: self.id,
+            tick,
+            pos: m.pos,
+            kind: self.kind,
+            speed: spec.speed,
+            radius: spec.sensor.radius as i32,
+            rank: self.rank,
+            width: self.belief.width(),
+            height: self.belief.height(),
+            belief: &self.belief,
+            predicted: &self.predicted,
+            responsible: &self.responsible,
+            refreshed,
+            owned_tiles: &self.owned_tiles,
+            peers: &self.peers,
+        };
+        let reward = (self.belief.updates() - before) as f64;
+        self.policy.learn(reward, &view);
+        let mv = self.policy.select(&view, &mut self.rng);
+        let obs = PeerMessage {
+            header: Header {
+                version: wire::VERSION,
+                sender: self.id,
+                seq: self.seq,
+                tick,
+                pos: m.pos,
+            },
+            body: PeerBody::Observation(Observation {
+                agent: self.id,
+                kind: self.kind as u16,
+                number: self.observations,
+                tick,
+                measurement: m.clone(),
+            }),
+        };
+        self.seq += 1;
+        self.observations += 1;
+        marks.sort();
+        StepOutput {
+            outbox: vec![obs],
+            mv,
+            marks,
+        }
+    }
+
+    fn refresh_maps(&mut self) {
+        self.predicted = self.belief.predict(&self.smoother, &mut self.scratch);
+        self.responsible = self.decomposer.decompose(&self.predicted, &self.belief);
+    }
+
+    /// The final report (belief hash and counters), with the maps refreshed for the last time.
+    pub fn final_report(&mut self) -> FinalReport {
+        self.refresh_maps();
+        FinalReport {
+            belief_hash: self.belief.hash(),
+            messages: self.mailbox.counters.clone(),
+        }
+    }
+
+    /// Recompute the predicted map now (for a snapshot).
+    pub fn refresh_predicted(&mut self) {
+        self.predicted = self.belief.predict(&self.smoother, &mut self.scratch);
+    }
+}
+
+/// Send the agent's predicted map (and with `full`, variance and responsible map) in row chunks.
+fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) -> Result<(), AgentError> {
+    let w = a.belief.width();
+    let h = a.belief.height();
+    let per = wire::rows_per_chunk(w, if full { 9 } else { 4 });
+    let mut y0 = 0;
+    while y0 < h {
+        let y1 = (y0 + per).min(h);
+        let span = y0 * w..y1 * w;
+        let msg = Action::MapRows {
+            version: wire::VERSION,
+            agent: a.id,
+            tick,
+            rows: [y0 as u32, y1 as u32],
+            mean: a.predicted.mean.as_slice()[span.clone()].to_vec(),
+            var: if full { a.predicted.var.as_slice()[span.clone()].to_vec() } else { Vec::new() },
+            responsible: if full { a.responsible.cells.as_slice()[span].to_vec() } else { Vec::new() },
+        };
+        control.publish(&wire::encode(&msg)?)?;
+        y0 = y1;
+    }
+    Ok(())
+}
+
+/// The actor loop of one agent: wait for the world's control messages; on each measurement,
+/// drain the peers' messages, step, publish the observation, then the action. Returns when the
+/// world says stop (after sending the final report) or goes away.
+///
+/// `control` subscribes to this agent's control topic and publishes on the actions topic;
+/// `peers` publishes and subscribes on the peer topic. With `prior = "given"` the world first
+/// sends the a-priori map in row chunks.
+pub async fn run_agent<C: Endpoint, P: Endpoint>(
+    scenario: Arc<Scenario>,
+    id: u32,
+    mut control: C,
+    mut peers: P,
+) -> Result<(), AgentError> {
+    let (w, h) = (scenario.config.world.width, scenario.config.world.height);
+    let b = &scenario.config.belief;
+    let mut prior = Prior {
+        mean: Grid::filled(w, h, b.prior_mean as f32),
+        var: Grid::filled(w, h, b.prior_var as f32),
+    };
+    let mut agent: Option<Agent> = None;
+    control.publish(&wire::encode(&Action::Hello {
+        version: wire::VERSION,
+        agent: id,
+    })?)?;
+    let mut queue: Vec<Control> = Vec::new();
+    loop {
+        control.readable().await?;
+        control.drain(&mut |_, bytes| {
+            // The control topic has one publisher, the world; anything undecodable is ignored.
+            if let Ok(c) = wire::decode::<Control>(bytes) {
+                queue.push(c);
+            }
+        })?;
+        for c in queue.drain(..) {
+            match c {
+                Control::Prior { rows, mean, var, .. } => {
+                    let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+                    if y0 < y1 && y1 <= h && mean.len() == (y1 - y0) * w && var.len() == mean.len() {
+                        prior.mean.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&mean);
+                        prior.var.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&var);
+                    }
+                }
+                Control::Measure {
+                    tick,
+                    measurement,
+                    snapshot,
+                    ..
+                } => {
+                    if agent.is_none() {
+                        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
+                    }
+                    let Some(a) = agent.as_mut() else { continue };
+                    peers.drain(&mut |origin, bytes| a.mailbox.receive(origin, bytes, tick))?;
+                    let inbox = a.mailbox.deliver(tick, measurement.pos);
+                    let out = a.step(tick, &measurement, &inbox);
+                    for msg in &out.outbox {
+                        let bytes = wire::encode(msg)?;
+                        a.mailbox.counters.sent += 1;
+                        a.mailbox.counters.sent_bytes += bytes.len() as u64;
+                        peers.publish(&bytes)?;
+                    }
+                    if snapshot {
+                        a.refresh_predicted();
+                        publish_maps(&mut control, a, tick, false)?;
+                    }
+                    let c = &a.mailbox.counters;
+                    let act = Action::Act {
+                        version: wire::VERSION,
+                        agent: id,
+                        tick,
+                        mv: out.mv,
+                        marks: out.marks,
+                        counters: [c.sent, c.delivered, c.dropped_total()],
+                    };
+                    control.publish(&wire::encode(&act)?)?;
+                }
+                Control::Stop { .. } => {
+                    if agent.is_none() {
+                        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
+                    }
+                    if let Some(a) = agent.as_mut() {
+                        let report = Box::new(a.final_report());
+                        publish_maps(&mut control, a, u64::MAX, true)?;
+                        control.publish(&wire::encode(&Action::Final {
+                            version: wire::VERSION,
+                            agent: id,
+                            report,
+                        })?)?;
+                    }
+                    return Ok(());
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,99 @@
+//! Greedy information gain: go where the agent's own kind gains information fastest.
+//!
+//! Whenever its maps are refreshed (or it reaches its goal), the agent scores every cell by its
+//! kind's gain rate, discounted by travel time, boosted where its kind is responsible (and in
+//! tiles it owns), and damped near peers' last known positions so that the team spreads out; it
+//! then heads for the best cell. Cells it has just covered are damped until the next refresh.
+
+use super::{Policy, View};
+use crate::grid::{Grid, Pos, Rect};
+use crate::rng::Rng;
+use crate::wire::Move;
+
+/// Travel-time discount: a cell `τ` ticks away is worth half as much.
+const TAU_TICKS: f32 = 8.0;
+/// Boost for cells of the agent's own responsibility.
+const OWN_KIND_BOOST: f32 = 2.0;
+/// Boost for cells in tiles the agent owns.
+const OWN_TILE_BOOST: f32 = 2.0;
+/// Damping near a peer of the same kind, and of another kind.
+const PEER_SAME: f32 = 0.2;
+const PEER_OTHER: f32 = 0.7;
+
+/// The greedy policy's state.
+#[derive(Debug, Clone, Default)]
+pub struct Greedy {
+    goal: Option<Pos>,
+    /// Cells covered since the last refresh, as a damping mask.
+    visited: Option<Grid<bool>>,
+    weights: Vec<f32>,
+}
+
+impl Greedy {
+    fn pick_goal(&mut self, view: &View<'_>) -> Option<Pos> {
+        let (w, h) = (view.width, view.height);
+        let rate = view.responsible.rates.get(view.kind)?;
+        self.weights.clear();
+        self.weights.resize(w * h, 1.0);
+        for p in view.peers.values() {
+            let damp = if p.kind == view.kind { PEER_SAME } else { PEER_OTHER };
+            for c in Rect::around(p.pos, view.radius.max(1), w, h).cells() {
+                self.weights[c.y as usize * w + c.x as usize] *= damp;
+            }
+        }
+        if let Some(v) = &self.visited {
+            for (i, &seen) in v.as_slice().iter().enumerate() {
+                if seen {
+                    self.weights[i] *= 0.1;
+                }
+            }
+        }
+        for t in view.owned_tiles {
+            for c in view.responsible.tile_rect(*t).cells() {
+                self.weights[c.y as usize * w + c.x as usize] *= OWN_TILE_BOOST;
+            }
+        }
+        // Large grids: score every other cell; the goal only needs to be roughly right.
+        let stride = if w * h > 128 * 128 { 2 } else { 1 };
+        let speed = view.speed.max(1) as f32;
+        let mut best: Option<(f32, Pos)> = None;
+        for y in (0..h).step_by(stride) {
+            for x in (0..w).step_by(stride) {
+                let i = y * w + x;
+                let c = Pos::new(x as i32, y as i32);
+                let own = usize::from(view.responsible.cells.as_slice()[i]) == view.kind;
+                let ticks = c.chebyshev(view.pos) as f32 / speed;
+                let s = rate.as_slice()[i]
+                    * self.weights[i]
+                    * if own { OWN_KIND_BOOST } else { 1.0 }
+                    / (1.0 + ticks / TAU_TICKS);
+                if best.is_none_or(|(b, _)| s > b) {
+                    best = Some((s, c));
+                }
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+}
+
+impl Policy for Greedy {
+    fn select(&mut self, view: &View<'_>, _rng: &mut Rng) -> Move {
+        let (w, h) = (view.width, view.height);
+        if view.refreshed || self.visited.is_none() {
+            self.visited = Some(Grid::filled(w, h, false));
+        }
+        if let Some(v) = self.visited.as_mut() {
+            for c in Rect::around(view.pos, view.radius, w, h).cells() {
+                v[c] = true;
+            }
+        }
+        let reached = self.goal.is_none_or(|g| g.chebyshev(view.pos) < view.speed.max(1) as i32);
+        if view.refreshed || reached {
+            self.goal = self.pick_goal(view);
+        }
+        match self.goal {
+            Some(g) => Move::toward(view.pos, g),
+            None => Move::STAY,
+        }
+    }
+}

@@ -1,0 +1,100 @@
+//! Search policies: one trait, several strategies.
+//!
+//! A [`Policy`] picks a [`Move`] from the agent's own [`View`]: its belief, its predicted and
+//! responsible maps, its owned tiles and its peers' last known positions — never the truth.
+//! [`Policy::learn`] is called after every step with the step's reward so that learning policies
+//! update online; the others ignore it. [`build`] turns a [`PolicyKind`] from the config into an
+//! implementation.
+
+mod greedy;
+mod lawnmower;
+mod random;
+
+use std::collections::BTreeMap;
+
+pub use greedy::Greedy;
+pub use lawnmower::Lawnmower;
+pub use random::RandomWalk;
+
+use crate::belief::{Belief, Predicted};
+use crate::config::{PolicyKind, Scenario};
+use crate::decompose::ResponsibleMap;
+use crate::grid::Pos;
+use crate::rng::Rng;
+use crate::wire::Move;
+
+/// What an agent knows of a peer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PeerState {
+    /// Last position heard of.
+    pub pos: Pos,
+    /// Tick it was heard of.
+    pub tick: u64,
+    /// The peer's kind index.
+    pub kind: usize,
+}
+
+/// The agent's own view, all a policy may look at.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    /// The agent's id.
+    pub id: u32,
+    /// The current tick.
+    pub tick: u64,
+    /// Where the agent is.
+    pub pos: Pos,
+    /// Its kind index.
+    pub kind: usize,
+    /// Its speed, cells per tick.
+    pub speed: u32,
+    /// Its footprint half-width, cells.
+    pub radius: i32,
+    /// Its rank among the agents of its kind, and how many there are.
+    pub rank: (usize, usize),
+    /// Grid width.
+    pub width: usize,
+    /// Grid height.
+    pub height: usize,
+    /// Its belief.
+    pub belief: &'a Belief,
+    /// Its predicted map (refreshed every `decompose.every` ticks).
+    pub predicted: &'a Predicted,
+    /// Its responsible map (refreshed with the predicted map).
+    pub responsible: &'a ResponsibleMap,
+    /// Whether the maps were refreshed this tick.
+    pub refreshed: bool,
+    /// Tiles it owns (empty when ownership negotiation is off).
+    pub owned_tiles: &'a [Pos],
+    /// Peers' last known states.
+    pub peers: &'a BTreeMap<u32, PeerState>,
+}
+
+/// A search strategy.
+pub trait Policy: Send {
+    /// Choose this tick's move.
+    fn select(&mut self, view: &View<'_>, rng: &mut Rng) -> Move;
+
+    /// The reward earned by the last move (for learning policies). Default: ignored.
+    fn learn(&mut self, _reward: f64, _view: &View<'_>) {}
+}
+
+/// Errors building a policy.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    /// The policy is not available.
+    #[error("policy `{0}` is not available; available: greedy, lawnmower, random")]
+    Unavailable(&'static str),
+}
+
+/// Policies this build provides.
+pub const AVAILABLE: [PolicyKind; 3] = [PolicyKind::Greedy, PolicyKind::Lawnmower, PolicyKind::Random];
+
+/// Build the policy for agent `id` of a scenario.
+pub fn build(kind: PolicyKind, _scenario: &Scenario, _id: u32) -> Result<Box<dyn Policy>, PolicyError> {
+    match kind {
+        PolicyKind::Greedy => Ok(Box::new(Greedy::default())),
+        PolicyKind::Lawnmower => Ok(Box::new(Lawnmower::default())),
+        PolicyKind::Random => Ok(Box::new(RandomWalk)),
+        other => Err(PolicyError::Unavailable(other.name())),
+    }
+}

@@ -1,0 +1,324 @@
+//! The run's report: `results.json`, `timeline.csv` and the figures a paper would show.
+//!
+//! [`Results`] is the JSON summary built from a [`RunRecord`]; [`write`] puts it, the timeline and
+//! the PNG figures (ground truth with trajectories and targets, predicted mean, variance,
+//! responsible map, map error over time) into the output directory. The report is the only place
+//! where beliefs are compared with the truth.
+
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::config::{RuntimeMode, ScenarioConfig};
+use crate::figures::{self, Palette, Series, TargetMark, Track};
+use crate::grid::{Grid, Pos};
+use crate::runtime::RunRecord;
+use crate::wire::DropCause;
+
+/// Errors writing a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// JSON serialisation failed.
+    #[error("results.json: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A figure failed.
+    #[error("figure {name}: {source}")]
+    Figure {
+        /// The figure.
+        name: String,
+        /// The cause.
+        source: figures::FigureError,
+    },
+}
+
+/// Map error summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapErrorSummary {
+    /// KL of the normalised truth to the sampled agents' final predicted maps (mean), nats.
+    pub kl_final: Option<f64>,
+    /// RMSE of the same, field units.
+    pub rmse_final: Option<f64>,
+    /// Agents whose maps were sampled.
+    pub sampled_agents: Vec<u32>,
+}
+
+/// Message summary over all agents.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MessageSummary {
+    /// Peer messages published.
+    pub sent: u64,
+    /// Bytes published.
+    pub sent_bytes: u64,
+    /// Deliveries (one message to one receiver).
+    pub delivered: u64,
+    /// Drops at receivers, all causes.
+    pub dropped: u64,
+    /// Drops by cause.
+    pub dropped_by_cause: BTreeMap<DropCause, u64>,
+    /// Peer observations fused.
+    pub fused: u64,
+    /// Deliveries plus drops: every (message, receiver) pair the link model decided on.
+    pub offered: u64,
+}
+
+/// One agent's line in the results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgentSummary {
+    /// Agent id.
+    pub id: u32,
+    /// Kind name.
+    pub kind: String,
+    /// Policy name.
+    pub policy: String,
+    /// Euclidean distance travelled, cells.
+    pub distance: f64,
+    /// Tick it was declared lost, if it was.
+    pub lost_at: Option<u64>,
+    /// Why it was declared lost.
+    pub lost_reason: Option<String>,
+    /// Hash of its final belief (hex), if it reported.
+    pub belief_hash: Option<String>,
+}
+
+/// One target's line.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetSummary {
+    /// Where it is.
+    pub pos: Pos,
+    /// Tick it was first marked.
+    pub marked_at: Option<u64>,
+}
+
+/// `results.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Results {
+    /// The run seed.
+    pub seed: u64,
+    /// `tasks` or `processes`.
+    pub mode: RuntimeMode,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Number of targets.
+    pub targets_total: usize,
+    /// Targets marked.
+    pub targets_marked: usize,
+    /// Ticks until every target was marked; null if not all were.
+    pub ticks_to_mark_all: Option<u64>,
+    /// Per target.
+    pub targets: Vec<TargetSummary>,
+    /// Map error.
+    pub map_error: MapErrorSummary,
+    /// Final coverage: fraction of cells inside any footprint.
+    pub coverage: f64,
+    /// Messages.
+    pub messages: MessageSummary,
+    /// Marks on cells without a target.
+    pub false_marks: u64,
+    /// Per agent.
+    pub agents: Vec<AgentSummary>,
+    /// A hash over every agent's final belief hash (hex), for determinism checks.
+    pub belief_hash: String,
+    /// Wall time of the ticks, seconds (wall clock).
+    pub wall_seconds: f64,
+    /// Ticks per second (wall clock).
+    pub ticks_per_second: f64,
+    /// Launch to first tick, seconds (wall clock).
+    pub startup_seconds: f64,
+    /// The configuration as validated.
+    pub config: ScenarioConfig,
+}
+
+/// Keys of `results.json` that depend on the wall clock; everything else is a function of the
+/// scenario and seed.
+pub const WALL_CLOCK_KEYS: [&str; 3] = ["wall_seconds", "ticks_per_second", "startup_seconds"];
+
+impl Results {
+    /// Summarise a run.
+    pub fn from_record(r: &RunRecord) -> Results {
+        let sc = &r.scenario;
+        let msgs = r.messages();
+        let dropped = msgs.dropped_total();
+        let agents = sc
+            .agents
+            .iter()
+            .map(|a| AgentSummary {
+                id: a.id,
+                kind: sc.kinds[a.kind].name.clone(),
+                policy: a.policy.name().to_string(),
+                distance: r.distance[a.id as usize],
+                lost_at: r.lost[a.id as usize].as_ref().map(|l| l.0),
+                lost_reason: r.lost[a.id as usize].as_ref().map(|l| l.1.clone()),
+                belief_hash: r.finals[a.id as usize].as_ref().map(|f| format!("{:016x}", f.belief_hash)),
+            })
+            .collect();
+        let mut h = 0u64;
+        for f in &r.finals {
+            h = crate::rng::mix64(h ^ f.as_ref().map_or(0, |f| f.belief_hash));
+        }
+        let covered = r.covered.as_slice().iter().filter(|&&c| c).count();
+        Results {
+            seed: sc.config.seed,
+            mode: sc.config.runtime.mode,
+            ticks: r.ticks,
+            targets_total: r.world.targets.len(),
+            targets_marked: r.marked_at.iter().filter(|m| m.is_some()).count(),
+            ticks_to_mark_all: r.ticks_to_mark_all(),
+            targets: r
+                .world
+                .targets
+                .iter()
+                .zip(&r.marked_at)
+                .map(|(&pos, &marked_at)| TargetSummary { pos, marked_at })
+                .collect(),
+            map_error: MapErrorSummary {
+                kl_final: r.final_error.map(|e| e.kl),
+                rmse_final: r.final_error.map(|e| e.rmse),
+                sampled_agents: r.maps.keys().copied().collect(),
+            },
+            coverage: covered as f64 / r.covered.len() as f64,
+            messages: MessageSummary {
+                sent: msgs.sent,
+                sent_bytes: msgs.sent_bytes,
+                delivered: msgs.delivered,
+                dropped,
+                offered: msgs.delivered + dropped,
+                dropped_by_cause: msgs.dropped.clone(),
+                fused: msgs.fused,
+            },
+            false_marks: r.false_marks,
+            agents,
+            belief_hash: format!("{h:016x}"),
+            wall_seconds: r.wall_seconds,
+            ticks_per_second: if r.wall_seconds > 0.0 { r.ticks as f64 / r.wall_seconds } else { 0.0 },
+            startup_seconds: r.startup_seconds,
+            config: sc.config.clone(),
+        }
+    }
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
+    move |source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Write `results.json`, `timeline.csv` and (unless disabled) the figures into `dir`.
+pub fn write(dir: &Path, record: &RunRecord) -> Result<Results, ReportError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let results = Results::from_record(record);
+    let path = dir.join("results.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&results)?).map_err(io_err(&path))?;
+    write_timeline(&dir.join("timeline.csv"), record)?;
+    if record.scenario.config.report.figures {
+        write_figures(dir, record)?;
+    }
+    Ok(results)
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x:.6}"))
+}
+
+fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
+    let f = std::fs::File::create(path).map_err(io_err(path))?;
+    let mut out = std::io::BufWriter::new(f);
+    let mut body = String::from("tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,live\n");
+    for t in &r.timeline {
+        body.push_str(&format!(
+            "{},{},{},{:.6},{},{},{},{},{}\n",
+            t.tick,
+            opt(t.kl),
+            opt(t.rmse),
+            t.coverage,
+            t.targets_marked,
+            t.sent,
+            t.delivered,
+            t.dropped,
+            t.live
+        ));
+    }
+    out.write_all(body.as_bytes()).map_err(io_err(path))?;
+    out.flush().map_err(io_err(path))
+}
+
+fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
+    let sc = &r.scenario;
+    let fig = |name: &str, res: Result<(), figures::FigureError>| {
+        res.map_err(|source| ReportError::Figure {
+            name: name.to_string(),
+            source,
+        })
+    };
+    let tracks: Vec<Track> = sc
+        .agents
+        .iter()
+        .map(|a| Track {
+            label: format!("{} {}", sc.kinds[a.kind].name, a.id),
+            color: figures::category_color(a.kind),
+            points: &r.trajectories[a.id as usize],
+        })
+        .collect();
+    let targets: Vec<TargetMark> = r
+        .world
+        .targets
+        .iter()
+        .zip(&r.marked_at)
+        .map(|(&pos, m)| TargetMark { pos, found: m.is_some() })
+        .collect();
+    fig(
+        "ground_truth",
+        figures::heatmap(&dir.join("ground_truth.png"), "Ground truth, trajectories and targets", &r.world.field, Palette::Viridis, &tracks, &targets),
+    )?;
+    if let Some((id, maps)) = r.maps.iter().next() {
+        fig(
+            "predicted_mean",
+            figures::heatmap(&dir.join("predicted_mean.png"), &format!("Predicted mean (agent {id})"), &maps.mean, Palette::Viridis, &[], &targets),
+        )?;
+        fig(
+            "predicted_var",
+            figures::heatmap(&dir.join("predicted_var.png"), &format!("Predicted variance (agent {id})"), &maps.var, Palette::Magma, &[], &[]),
+        )?;
+        let labels: Vec<String> = sc.kinds.iter().map(|k| k.name.clone()).collect();
+        let resp: Grid<u32> = maps.responsible.map(|&k| u32::from(k));
+        fig(
+            "responsible",
+            figures::category_map(&dir.join("responsible.png"), &format!("Responsible map (agent {id})"), &resp, &labels, &tracks, &targets),
+        )?;
+    }
+    let kl: Vec<(f64, f64)> = r.timeline.iter().filter_map(|t| t.kl.map(|k| (t.tick as f64, k))).collect();
+    let rmse: Vec<(f64, f64)> = r.timeline.iter().filter_map(|t| t.rmse.map(|k| (t.tick as f64, k))).collect();
+    fig(
+        "map_error",
+        figures::line_chart(
+            &dir.join("map_error.png"),
+            "Map error over time",
+            "tick",
+            "error",
+            &[
+                Series {
+                    label: "KL (nats)".into(),
+                    color: figures::category_color(0),
+                    points: &kl,
+                },
+                Series {
+                    label: "RMSE".into(),
+                    color: figures::category_color(1),
+                    points: &rmse,
+                },
+            ],
+            false,
+        ),
+    )?;
+    Ok(())
+}

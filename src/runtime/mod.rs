@@ -1,0 +1,492 @@
+//! Launching a run: the world as environment, the lockstep clock, and supervision.
+//!
+//! [`drive`] is the world's loop, the same for every mode: each tick it measures every live
+//! agent at its position (the only place the truth is read), sends each its measurement, and
+//! waits for every live agent's action until a deadline; an agent whose task or process ended, or
+//! that misses the deadline, is declared lost and the run goes on without it. It applies moves,
+//! checks reported marks against the targets, records the timeline, and ends when every target
+//! is marked or at `max_ticks`. [`tasks::run`] runs agents as tokio tasks over the in-process
+//! transport.
+
+pub mod tasks;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::{Duration, Instant};
+
+use tokio::sync::mpsc;
+
+use crate::belief::{map_error, MapError};
+use crate::config::{FaultConfig, PriorKind, Scenario};
+use crate::grid::{Grid, Pos};
+use crate::rng::{self, Purpose};
+use crate::sensor::Sensor;
+use crate::transport::{Endpoint, TransportError};
+use crate::wire::{self, Action, Control, FinalReport, MessageCounters, Move};
+use crate::world::World;
+
+/// Errors of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A control message could not be encoded.
+    #[error(transparent)]
+    Wire(#[from] wire::WireError),
+    /// Launching agents failed.
+    #[error("launch: {0}")]
+    Launch(String),
+    /// The run was interrupted (Ctrl-C or SIGTERM).
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// What supervises the agents: kills on purpose, and reports deaths.
+pub trait Supervisor: Send {
+    /// Kill agent `id` now (a fault on purpose).
+    fn kill(&mut self, id: u32);
+}
+
+/// Progress callbacks, e.g. a progress bar. The no-op implementation is `()`.
+pub trait Progress: Send {
+    /// Called after each tick with the number of targets marked so far.
+    fn tick(&mut self, _tick: u64, _marked: usize) {}
+}
+
+impl Progress for () {}
+
+/// One row of the timeline.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TimelineRow {
+    /// The tick.
+    pub tick: u64,
+    /// Mean KL of sampled agents' predicted maps to the truth (latest sample).
+    pub kl: Option<f64>,
+    /// Mean RMSE of the same (latest sample).
+    pub rmse: Option<f64>,
+    /// Fraction of cells inside any footprint so far.
+    pub coverage: f64,
+    /// Targets marked so far.
+    pub targets_marked: usize,
+    /// Peer messages sent so far (all agents).
+    pub sent: u64,
+    /// Peer messages delivered so far (all receivers).
+    pub delivered: u64,
+    /// Peer messages dropped so far (all receivers, all causes).
+    pub dropped: u64,
+    /// Live agents.
+    pub live: usize,
+}
+
+/// An agent's final maps, as it reported them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentMaps {
+    /// Predicted mean.
+    pub mean: Grid<f32>,
+    /// Predicted variance.
+    pub var: Grid<f32>,
+    /// Responsible kind per cell.
+    pub responsible: Grid<u8>,
+}
+
+/// Everything a run produced, for the report.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The truth.
+    pub world: World,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Per target (in `world.targets` order), the tick it was first marked.
+    pub marked_at: Vec<Option<u64>>,
+    /// Marks on cells without a target.
+    pub false_marks: u64,
+    /// Per agent, its positions at every tick it was alive.
+    pub trajectories: Vec<Vec<Pos>>,
+    /// Per agent, Euclidean distance travelled, cells.
+    pub distance: Vec<f64>,
+    /// Per agent, the tick it was declared lost and why.
+    pub lost: Vec<Option<(u64, String)>>,
+    /// Per tick.
+    pub timeline: Vec<TimelineRow>,
+    /// Per agent, its final report (None if lost).
+    pub finals: Vec<Option<FinalReport>>,
+    /// Final maps of the sampled agents.
+    pub maps: BTreeMap<u32, AgentMaps>,
+    /// Final map error of the sampled agents, mean.
+    pub final_error: Option<MapError>,
+    /// Cells covered by any footprint.
+    pub covered: Grid<bool>,
+    /// Wall time of the ticks, seconds.
+    pub wall_seconds: f64,
+    /// Wall time from launch to the first tick, seconds.
+    pub startup_seconds: f64,
+}
+
+impl RunRecord {
+    /// Tick at which the last target was marked, if all were.
+    pub fn ticks_to_mark_all(&self) -> Option<u64> {
+        self.marked_at.iter().copied().try_fold(0u64, |acc, t| t.map(|t| acc.max(t + 1)))
+    }
+
+    /// Message counters summed over agents that reported.
+    pub fn messages(&self) -> MessageCounters {
+        let mut c = MessageCounters::default();
+        for f in self.finals.iter().flatten() {
+            c.add(&f.messages);
+        }
+        c
+    }
+}
+
+/// Agents whose maps are sampled for the report: at most 8, evenly spaced, agent 0 first.
+pub fn sampled_agents(n: usize) -> Vec<u32> {
+    let step = n.div_ceil(8).max(1);
+    (0..n).step_by(step).map(|i| i as u32).collect()
+}
+
+/// Per-agent snapshot rows being assembled.
+#[derive(Debug, Default)]
+struct Assembly {
+    rows: usize,
+    mean: Vec<f32>,
+    var: Vec<f32>,
+    responsible: Vec<u8>,
+}
+
+impl Assembly {
+    fn add(&mut self, w: usize, h: usize, rows: [u32; 2], mean: &[f32], var: &[f32], resp: &[u8]) {
+        let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+        if y0 >= y1 || y1 > h || mean.len() != (y1 - y0) * w {
+            return;
+        }
+        if self.mean.len() != w * h {
+            self.mean = vec![0.0; w * h];
+        }
+        self.mean[y0 * w..y1 * w].copy_from_slice(mean);
+        if var.len() == mean.len() {
+            self.var.resize(w * h, 0.0);
+            self.var[y0 * w..y1 * w].copy_from_slice(var);
+        }
+        if resp.len() == mean.len() {
+            self.responsible.resize(w * h, 0);
+            self.responsible[y0 * w..y1 * w].copy_from_slice(resp);
+        }
+        self.rows += y1 - y0;
+    }
+}
+
+/// The world's loop. `controls[i]` publishes on agent i's control topic; `actions` subscribes to
+/// the actions topic; `deaths` yields the id of every agent whose task or process ended.
+pub async fn drive<C: Endpoint, A: Endpoint>(
+    scenario: &Scenario,
+    controls: &mut [C],
+    actions: &mut A,
+    deaths: &mut mpsc::UnboundedReceiver<u32>,
+    supervisor: &mut dyn Supervisor,
+    progress: &mut dyn Progress,
+    launched: Instant,
+) -> Result<RunRecord, RunError> {
+    let cfg = &scenario.config;
+    let n = scenario.team_size();
+    let (w, h) = (cfg.world.width, cfg.world.height);
+    let world = World::generate(&cfg.world, cfg.seed);
+    let sensors: Vec<Sensor> = scenario.kinds.iter().map(|k| Sensor::new(&k.sensor)).collect();
+    let deadline = Duration::from_millis(cfg.runtime.deadline_ms);
+    let sampled = sampled_agents(n);
+
+    let mut pos: Vec<Pos> = scenario.agents.iter().map(|a| a.start).collect();
+    let mut live: BTreeSet<u32> = (0..n as u32).collect();
+    let mut lost: Vec<Option<(u64, String)>> = vec![None; n];
+    let mut trajectories: Vec<Vec<Pos>> = pos.iter().map(|&p| vec![p]).collect();
+    let mut distance = vec![0.0f64; n];
+    let mut marked_at: Vec<Option<u64>> = vec![None; world.targets.len()];
+    let target_index: BTreeMap<Pos, usize> = world.targets.iter().enumerate().map(|(i, &p)| (p, i)).collect();
+    let mut false_marks = 0u64;
+    let mut covered = Grid::filled(w, h, false);
+    let mut covered_count = 0usize;
+    let mut timeline = Vec::new();
+    let mut counters: Vec<[u64; 3]> = vec![[0; 3]; n];
+    let mut last_error: Option<MapError> = None;
+    let mut finals: Vec<Option<FinalReport>> = vec![None; n];
+    let mut maps: BTreeMap<u32, AgentMaps> = BTreeMap::new();
+
+    // Hello: every agent is connected before tick 0, so no early message is lost.
+    let mut waiting: BTreeSet<u32> = live.clone();
+    let hello_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(10));
+    while !waiting.is_empty() {
+        actions.drain(&mut |_, bytes| {
+            if let Ok(Action::Hello { agent, .. }) = wire::decode::<Action>(bytes) {
+                waiting.remove(&agent);
+            }
+        })?;
+        if waiting.is_empty() {
+            break;
+        }
+        tokio::select! {
+            r = actions.readable() => r?,
+            Some(d) = deaths.recv() => {
+                if waiting.remove(&d) {
+                    live.remove(&d);
+                    lost[d as usize] = Some((0, "exited before the first tick".into()));
+                }
+            }
+            _ = tokio::time::sleep_until(hello_deadline) => {
+                for &a in &waiting {
+                    live.remove(&a);
+                    lost[a as usize] = Some((0, "never connected".into()));
+                }
+                waiting.clear();
+            }
+        }
+    }
+    if cfg.world.prior == PriorKind::Given {
+        let b = &cfg.belief;
+        let prior = world.prior(PriorKind::Given, b.prior_mean, b.prior_var, cfg.world.prior_noise, cfg.seed);
+        let per = wire::rows_per_chunk(w, 8);
+        for &a in &live {
+            let mut y0 = 0;
+            while y0 < h {
+                let y1 = (y0 + per).min(h);
+                let msg = Control::Prior {
+                    version: wire::VERSION,
+                    rows: [y0 as u32, y1 as u32],
+                    mean: prior.mean.as_slice()[y0 * w..y1 * w].to_vec(),
+                    var: prior.var.as_slice()[y0 * w..y1 * w].to_vec(),
+                };
+                controls[a as usize].publish(&wire::encode(&msg)?)?;
+                y0 = y1;
+            }
+        }
+    }
+
+    let start = Instant::now();
+    let startup_seconds = start.duration_since(launched).as_secs_f64();
+    let every = u64::from(cfg.report.every);
+    let mut ticks = 0u64;
+    for tick in 0..cfg.max_ticks {
+        ticks = tick + 1;
+        for f in &cfg.faults {
+            if let FaultConfig::Kill { agent, tick: t } = f {
+                if *t == tick && live.contains(&(*agent as u32)) {
+                    supervisor.kill(*agent as u32);
+                }
+            }
+        }
+        let paused = |a: u32| {
+            cfg.faults.iter().any(|f| {
+                matches!(f, FaultConfig::Pause { agent, tick: t, ticks } if *agent as u32 == a && tick >= *t && tick < t + ticks)
+            })
+        };
+        let snapshot = tick % every == 0;
+        let mut waiting: BTreeSet<u32> = BTreeSet::new();
+        for &a in &live {
+            if paused(a) {
+                continue;
+            }
+            let spec = &scenario.agents[a as usize];
+            let mut r = rng::stream(cfg.seed, Purpose::Sensor, u64::from(a), tick, 0);
+            let m = sensors[spec.kind].measure(&world, pos[a as usize], &mut r);
+            for c in m.rect.cells() {
+                if !covered[c] {
+                    covered[c] = true;
+                    covered_count += 1;
+                }
+            }
+            let msg = Control::Measure {
+                version: wire::VERSION,
+                tick,
+                measurement: m,
+                snapshot: snapshot && sampled.contains(&a),
+            };
+            controls[a as usize].publish(&wire::encode(&msg)?)?;
+            waiting.insert(a);
+        }
+        let mut moves: BTreeMap<u32, Move> = BTreeMap::new();
+        let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
+        let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();
+        let tick_deadline = tokio::time::Instant::now() + deadline;
+        let mut dead: Vec<u32> = Vec::new();
+        loop {
+            actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+                Ok(Action::Act {
+                    agent,
+                    tick: t,
+                    mv,
+                    marks: mk,
+                    counters: c,
+                    ..
+                }) if t == tick && waiting.remove(&agent) => {
+                    moves.insert(agent, mv);
+                    marks.insert(agent, mk);
+                    counters[agent as usize] = c;
+                }
+                Ok(Action::MapRows {
+                    agent,
+                    tick: t,
+                    rows,
+                    mean,
+                    ..
+                }) if t == tick && waiting.contains(&agent) => {
+                    snaps.entry(agent).or_default().add(w, h, rows, &mean, &[], &[]);
+                }
+                _ => {}
+            })?;
+            // A death is acted on only after a drain, so whatever the agent sent first counts.
+            for d in dead.drain(..) {
+                if live.remove(&d) {
+                    waiting.remove(&d);
+                    moves.remove(&d);
+                    lost[d as usize] = Some((tick, "exited".into()));
+                    tracing::warn!(agent = d, tick, "agent exited; the run goes on without it");
+                }
+            }
+            if waiting.is_empty() {
+                break;
+            }
+            tokio::select! {
+                r = actions.readable() => r?,
+                Some(d) = deaths.recv() => dead.push(d),
+                _ = tokio::time::sleep_until(tick_deadline) => {
+                    for &a in &waiting {
+                        live.remove(&a);
+                        lost[a as usize] = Some((tick, format!("missed the {} ms deadline", cfg.runtime.deadline_ms)));
+                        tracing::warn!(agent = a, tick, "agent missed its deadline; declared lost");
+                    }
+                    waiting.clear();
+                }
+            }
+        }
+        for (&a, mv) in &moves {
+            let spec = &scenario.agents[a as usize];
+            let from = pos[a as usize];
+            let to = mv.apply(from, scenario.kinds[spec.kind].speed, w, h);
+            distance[a as usize] += from.distance(to);
+            pos[a as usize] = to;
+            trajectories[a as usize].push(to);
+        }
+        for mk in marks.values() {
+            for c in mk {
+                match target_index.get(c) {
+                    Some(&i) => {
+                        if marked_at[i].is_none() {
+                            marked_at[i] = Some(tick);
+                        }
+                    }
+                    None => false_marks += 1,
+                }
+            }
+        }
+        let errors: Vec<MapError> = snaps
+            .values()
+            .filter(|s| s.rows == h)
+            .filter_map(|s| Grid::from_vec(w, h, s.mean.clone()))
+            .map(|g| map_error(&world.field, &g))
+            .collect();
+        if !errors.is_empty() {
+            let k = errors.len() as f64;
+            last_error = Some(MapError {
+                kl: errors.iter().map(|e| e.kl).sum::<f64>() / k,
+                rmse: errors.iter().map(|e| e.rmse).sum::<f64>() / k,
+            });
+        }
+        let marked = marked_at.iter().filter(|m| m.is_some()).count();
+        timeline.push(TimelineRow {
+            tick,
+            kl: last_error.map(|e| e.kl),
+            rmse: last_error.map(|e| e.rmse),
+            coverage: covered_count as f64 / (w * h) as f64,
+            targets_marked: marked,
+            sent: counters.iter().map(|c| c[0]).sum(),
+            delivered: counters.iter().map(|c| c[1]).sum(),
+            dropped: counters.iter().map(|c| c[2]).sum(),
+            live: live.len(),
+        });
+        progress.tick(tick, marked);
+        if marked == marked_at.len() || live.is_empty() {
+            break;
+        }
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+
+    // Stop: collect final reports and the sampled agents' final maps.
+    for &a in &live {
+        controls[a as usize].publish(&wire::encode(&Control::Stop { version: wire::VERSION })?)?;
+    }
+    let mut waiting: BTreeSet<u32> = live.clone();
+    let mut assemblies: BTreeMap<u32, Assembly> = BTreeMap::new();
+    let stop_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(5));
+    let mut gone: Vec<u32> = Vec::new();
+    while !waiting.is_empty() {
+        actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+            Ok(Action::Final { agent, report, .. }) if waiting.remove(&agent) => {
+                finals[agent as usize] = Some(*report);
+            }
+            Ok(Action::MapRows {
+                agent,
+                tick: u64::MAX,
+                rows,
+                mean,
+                var,
+                responsible,
+                ..
+            }) if waiting.contains(&agent) && sampled.contains(&agent) => {
+                assemblies.entry(agent).or_default().add(w, h, rows, &mean, &var, &responsible);
+            }
+            _ => {}
+        })?;
+        for d in gone.drain(..) {
+            waiting.remove(&d);
+        }
+        if waiting.is_empty() {
+            break;
+        }
+        tokio::select! {
+            r = actions.readable() => r?,
+            Some(d) = deaths.recv() => gone.push(d),
+            _ = tokio::time::sleep_until(stop_deadline) => {
+                tracing::warn!(agents = ?waiting, "no final report before the deadline");
+                break;
+            }
+        }
+    }
+    for (a, s) in assemblies {
+        if s.rows == h && s.var.len() == w * h && s.responsible.len() == w * h {
+            if let (Some(mean), Some(var), Some(responsible)) = (
+                Grid::from_vec(w, h, s.mean),
+                Grid::from_vec(w, h, s.var),
+                Grid::from_vec(w, h, s.responsible),
+            ) {
+                maps.insert(a, AgentMaps { mean, var, responsible });
+            }
+        }
+    }
+    let final_error = if maps.is_empty() {
+        last_error
+    } else {
+        let errs: Vec<MapError> = maps.values().map(|m| map_error(&world.field, &m.mean)).collect();
+        let k = errs.len() as f64;
+        Some(MapError {
+            kl: errs.iter().map(|e| e.kl).sum::<f64>() / k,
+            rmse: errs.iter().map(|e| e.rmse).sum::<f64>() / k,
+        })
+    };
+    Ok(RunRecord {
+        scenario: scenario.clone(),
+        world,
+        ticks,
+        marked_at,
+        false_marks,
+        trajectories,
+        distance,
+        lost,
+        timeline,
+        finals,
+        maps,
+        final_error,
+        covered,
+        wall_seconds,
+        startup_seconds,
+    })
+}

@@ -1,0 +1,85 @@
+//! Tasks mode: every agent is a tokio task in this process, over the in-process transport.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+
+use super::{drive, Progress, RunError, RunRecord, Supervisor};
+use crate::agent::run_agent;
+use crate::config::Scenario;
+use crate::transport::local::LocalNetwork;
+use crate::transport::{Network, Sizing, Topic};
+use crate::wire;
+
+/// Sizing of a run's topics for a team.
+pub fn sizing(scenario: &Scenario) -> Sizing {
+    Sizing {
+        agents: scenario.team_size(),
+        max_message: wire::MAX_MESSAGE,
+        per_publisher_backlog: 64,
+    }
+}
+
+struct TaskSupervisor {
+    handles: BTreeMap<u32, JoinHandle<()>>,
+}
+
+impl Supervisor for TaskSupervisor {
+    fn kill(&mut self, id: u32) {
+        if let Some(h) = self.handles.get(&id) {
+            tracing::info!(agent = id, "fault: aborting the agent's task");
+            h.abort();
+        }
+    }
+}
+
+/// Run a scenario with agents as tokio tasks. Must be called within a tokio runtime.
+pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
+    let launched = Instant::now();
+    let net = LocalNetwork::new(sizing(&scenario));
+    let n = scenario.team_size();
+    let mut controls = Vec::with_capacity(n);
+    for i in 0..n as u32 {
+        controls.push(net.endpoint(Some(Topic::Control(i)), None)?);
+    }
+    let mut actions = net.endpoint(None, Some(Topic::Actions))?;
+    let (death_tx, mut deaths) = mpsc::unbounded_channel();
+    let mut handles = BTreeMap::new();
+    for i in 0..n as u32 {
+        let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(i)))?;
+        let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+        let sc = scenario.clone();
+        let tx = death_tx.clone();
+        let task = tokio::spawn(async move {
+            // Dropped when the task ends, however it ends (returned, failed, aborted): the world
+            // learns of the death at once instead of waiting for a deadline.
+            let _notice = DeathNotice { id: i, tx };
+            if let Err(e) = run_agent(sc, i, control, peers).await {
+                tracing::warn!(agent = i, error = %e, "agent stopped");
+            }
+        });
+        handles.insert(i, task);
+    }
+    drop(death_tx);
+    let mut supervisor = TaskSupervisor { handles };
+    let record = drive(&scenario, &mut controls, &mut actions, &mut deaths, &mut supervisor, progress, launched).await;
+    for h in supervisor.handles.values() {
+        h.abort();
+    }
+    record
+}
+
+/// Sends the agent's id when dropped.
+struct DeathNotice {
+    id: u32,
+    tx: mpsc::UnboundedSender<u32>,
+}
+
+impl Drop for DeathNotice {
+    fn drop(&mut self) {
+        let _ = self.tx.send(self.id);
+    }
+}
