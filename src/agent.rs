@@ -465,3 +465,116 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Rect;
+    use crate::world::World;
+
+    fn setup() -> (Arc<Scenario>, World, Prior) {
+        let s = Arc::new(Scenario::default_with(&["world.width=24".into(), "world.height=24".into()]).expect("scenario"));
+        let w = World::generate(&s.config.world, s.config.seed);
+        let b = &s.config.belief;
+        let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
+        (s, w, p)
+    }
+
+    fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64) -> PeerMessage {
+        let kind = s.agents[sender as usize].kind;
+        let sensor = Sensor::new(&s.kinds[kind].sensor);
+        let pos = Pos::new(5, 5);
+        let m = sensor.measure(w, pos, &mut rng::stream(1, Purpose::Test, u64::from(sender), seq, 0));
+        PeerMessage {
+            header: Header {
+                version: wire::VERSION,
+                sender,
+                seq,
+                tick,
+                pos,
+            },
+            body: PeerBody::Observation(Observation {
+                agent: sender,
+                kind: kind as u16,
+                number: seq,
+                tick,
+                measurement: m,
+            }),
+        }
+    }
+
+    /// Garbage, truncated, forged, replayed and out-of-range messages are dropped and counted by
+    /// cause, and the belief is exactly what it would be without them.
+    #[test]
+    fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
+        let (s, w, p) = setup();
+        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut control = Agent::new(s.clone(), 0, &p).expect("agent");
+        let good = observation(&s, &w, 1, 0, 0);
+        let good_bytes = wire::encode(&good).expect("encode");
+        for ag in [&mut a, &mut control] {
+            ag.mailbox.receive(7, &good_bytes, 1);
+        }
+        // The hostile ones go to `a` only.
+        a.mailbox.receive(9, b"\x00\xffnot a message", 1);
+        a.mailbox.receive(7, &good_bytes[..good_bytes.len() / 2], 1);
+        let mut forged = observation(&s, &w, 2, 0, 0);
+        a.mailbox.receive(7, &wire::encode(&forged).expect("encode"), 1); // id 2 from id 1's origin? no: first sight of 2
+        forged.header.seq = 1;
+        a.mailbox.receive(99, &wire::encode(&forged).expect("encode"), 1); // id 2 from another origin
+        let mut unknown = observation(&s, &w, 1, 1, 0);
+        unknown.header.sender = 42;
+        a.mailbox.receive(7, &wire::encode(&unknown).expect("encode"), 1);
+        let mut nan = observation(&s, &w, 1, 2, 0);
+        let PeerBody::Observation(o) = &mut nan.body;
+        o.measurement.readings[0] = f32::NAN;
+        a.mailbox.receive(7, &wire::encode(&nan).expect("encode"), 1);
+        let mut outside = observation(&s, &w, 1, 3, 0);
+        let PeerBody::Observation(o) = &mut outside.body;
+        o.measurement.rect = Rect { x0: 20, y0: 20, x1: 40, y1: 40 };
+        a.mailbox.receive(7, &wire::encode(&outside).expect("encode"), 1);
+        a.mailbox.receive(7, &good_bytes, 1); // replay
+        let mut future = observation(&s, &w, 1, 4, 9);
+        future.header.tick = 9;
+        a.mailbox.receive(7, &wire::encode(&future).expect("encode"), 1);
+
+        let c = &a.mailbox.counters;
+        let count = |k| *c.dropped.get(&k).unwrap_or(&0);
+        assert_eq!(count(DropCause::Malformed), 2);
+        assert_eq!(count(DropCause::Forged), 1);
+        assert_eq!(count(DropCause::UnknownSender), 1);
+        assert_eq!(count(DropCause::NonFinite), 1);
+        assert_eq!(count(DropCause::KindMismatch), 1);
+        assert_eq!(count(DropCause::FromFuture), 1);
+
+        let m = Sensor::new(&s.kinds[0].sensor).measure(&w, Pos::new(3, 3), &mut rng::stream(2, Purpose::Test, 0, 0, 0));
+        let inbox_a = a.mailbox.deliver(1, m.pos);
+        let inbox_c = control.mailbox.deliver(1, m.pos);
+        assert_eq!(*a.mailbox.counters.dropped.get(&DropCause::Duplicate).unwrap_or(&0), 1);
+        // `a` also got agent 2's single genuine-looking first message; drop it for the comparison.
+        let inbox_a: Vec<PeerMessage> = inbox_a.into_iter().filter(|m| m.header.sender == 1).collect();
+        assert_eq!(inbox_a, inbox_c);
+        a.step(1, &m, &inbox_a);
+        control.step(1, &m, &inbox_c);
+        assert_eq!(a.belief().hash(), control.belief().hash());
+    }
+
+    /// The step is a pure function of the agent's state and inputs.
+    #[test]
+    fn step_is_deterministic() {
+        let (s, w, p) = setup();
+        let mut a = Agent::new(s.clone(), 2, &p).expect("agent");
+        let mut b = Agent::new(s.clone(), 2, &p).expect("agent");
+        let sensor = Sensor::new(&s.kinds[1].sensor);
+        let mut pos = Pos::new(10, 0);
+        for t in 0..30 {
+            let m = sensor.measure(&w, pos, &mut rng::stream(3, Purpose::Test, t, 0, 0));
+            let inbox = vec![observation(&s, &w, 0, t, t)];
+            let oa = a.step(t, &m, &inbox);
+            let ob = b.step(t, &m, &inbox);
+            assert_eq!(oa, ob);
+            pos = oa.mv.apply(pos, 1, 24, 24);
+        }
+        assert_eq!(a.belief().hash(), b.belief().hash());
+    }
+}

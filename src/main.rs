@@ -1,1 +1,216 @@
-fn main() {}
+//! The `hetsearch` command line: parse arguments, then hand over to the library.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::{Parser, Subcommand};
+
+use hetsearch::config::{RuntimeMode, Scenario};
+use hetsearch::runtime::{self, Progress};
+
+/// Heterogeneous multi-agent search: decentralised agents, lossy links, consensus.
+#[derive(Debug, Parser)]
+#[command(name = "hetsearch", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run one search scenario (the built-in default when no CONFIG is given).
+    Run {
+        /// Scenario file (TOML). Default: the embedded configs/default.toml.
+        config: Option<PathBuf>,
+        /// Output directory. Default: runs/<timestamp>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override any key, e.g. --set comms.loss=0.3 --set team[0].count=4.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Override runtime.mode.
+        #[arg(long, value_parser = ["tasks", "processes"])]
+        mode: Option<String>,
+        /// No progress bar and no summary.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Validate a scenario file and print the team it describes.
+    Check {
+        /// Scenario file (TOML).
+        config: Option<PathBuf>,
+        /// Overrides, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            config,
+            out,
+            seed,
+            mut set,
+            mode,
+            quiet,
+        } => {
+            if let Some(s) = seed {
+                set.push(format!("seed={s}"));
+            }
+            if let Some(m) = mode {
+                set.push(format!("runtime.mode=\"{m}\""));
+            }
+            let scenario = match load(config.as_deref(), &set) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            run(scenario, out, quiet)
+        }
+        Command::Check { config, set } => match load(config.as_deref(), &set) {
+            Ok(s) => {
+                let c = &s.config;
+                println!(
+                    "ok: {}x{} world, {} targets, {} agents ({}), seed {}",
+                    c.world.width,
+                    c.world.height,
+                    c.world.targets,
+                    s.team_size(),
+                    c.team
+                        .iter()
+                        .map(|t| format!("{} {} ({})", t.count, t.kind, t.policy.name()))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    c.seed
+                );
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+    }
+}
+
+fn load(config: Option<&Path>, set: &[String]) -> Result<Scenario, ExitCode> {
+    let result = match config {
+        Some(p) => Scenario::load(p, set),
+        None => Scenario::default_with(set),
+    };
+    result.map_err(|e| {
+        let origin = config.map_or("default scenario".to_string(), |p| p.display().to_string());
+        eprintln!("error: {origin}: {e}");
+        ExitCode::from(2)
+    })
+}
+
+struct Bar(indicatif::ProgressBar, usize);
+
+impl Progress for Bar {
+    fn tick(&mut self, tick: u64, marked: usize) {
+        self.0.set_position(tick + 1);
+        if tick % 16 == 0 {
+            self.0.set_message(format!("{marked}/{} targets", self.1));
+        }
+    }
+}
+
+fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(timestamp()));
+    let threads = match scenario.config.runtime.threads {
+        0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
+        n => n,
+    };
+    let rt = match tokio::runtime::Builder::new_multi_thread().worker_threads(threads).enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let mode = scenario.config.runtime.mode;
+    let targets = scenario.config.world.targets;
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(scenario.config.max_ticks);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} tick {pos}/{len} {wide_bar} {msg} [{elapsed_precise}]")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let mut progress = Bar(bar, targets);
+    let scenario = Arc::new(scenario);
+    let record = rt.block_on(async {
+        match mode {
+            RuntimeMode::Tasks => runtime::tasks::run(scenario.clone(), &mut progress).await,
+            RuntimeMode::Processes => Err(runtime::RunError::Launch("processes mode is not available in this build".into())),
+        }
+    });
+    progress.0.finish_and_clear();
+    let record = match record {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: run failed: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let results = match hetsearch::report::write(&out, &record) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: writing the report: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if !quiet {
+        let all = results.ticks_to_mark_all.map_or("not all".to_string(), |t| format!("in {t} ticks"));
+        println!(
+            "{}/{} targets marked {all}; {} false marks; map KL {:.4}, RMSE {:.4}; {} messages sent, {} delivered, {} dropped; {:.0} ticks/s",
+            results.targets_marked,
+            results.targets_total,
+            results.false_marks,
+            results.map_error.kl_final.unwrap_or(f64::NAN),
+            results.map_error.rmse_final.unwrap_or(f64::NAN),
+            results.messages.sent,
+            results.messages.delivered,
+            results.messages.dropped,
+            results.ticks_per_second
+        );
+        let lost: Vec<String> = results
+            .agents
+            .iter()
+            .filter_map(|a| a.lost_at.map(|t| format!("agent {} at tick {t}", a.id)))
+            .collect();
+        if !lost.is_empty() {
+            println!("lost: {}", lost.join(", "));
+        }
+        println!("report: {}", out.display());
+    }
+    ExitCode::SUCCESS
+}
+
+/// `YYYYmmdd-HHMMSS` in UTC, for default output directories.
+fn timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, (rem % 3600) / 60, rem % 60)
+}

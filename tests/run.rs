@@ -1,0 +1,96 @@
+//! Whole runs in tasks mode: the default scenario, determinism, lossy links, three kinds.
+
+use std::sync::Arc;
+
+use hetsearch::config::Scenario;
+use hetsearch::report::{Results, WALL_CLOCK_KEYS};
+use hetsearch::runtime::{tasks, RunRecord};
+
+fn scenario(base: Option<&str>, set: &[&str]) -> Scenario {
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    match base {
+        None => Scenario::default_with(&set).expect("valid scenario"),
+        Some(p) => Scenario::load(std::path::Path::new(p), &set).expect("valid scenario"),
+    }
+}
+
+fn run(s: Scenario) -> RunRecord {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    rt.block_on(tasks::run(Arc::new(s), &mut ())).expect("run")
+}
+
+/// results.json as a JSON value without its wall-clock fields.
+fn comparable(r: &RunRecord) -> serde_json::Value {
+    let mut v = serde_json::to_value(Results::from_record(r)).expect("json");
+    if let Some(o) = v.as_object_mut() {
+        for k in WALL_CLOCK_KEYS {
+            o.remove(k);
+        }
+    }
+    v
+}
+
+#[test]
+fn default_scenario_marks_every_target() {
+    let r = run(scenario(None, &["report.figures=false"]));
+    assert_eq!(r.ticks_to_mark_all().map(|_| ()), Some(()), "all targets marked: {:?}", r.marked_at);
+    assert_eq!(r.false_marks, 0);
+    assert!(r.lost.iter().all(|l| l.is_none()));
+    let m = r.messages();
+    assert!(m.fused > 0 && m.delivered == m.fused, "observations are shared and fused");
+    let e = r.final_error.expect("map error sampled");
+    assert!(e.kl < 0.2, "the team learns the map: KL {}", e.kl);
+}
+
+#[test]
+fn same_seed_same_results_other_seed_other_run() {
+    let s = scenario(None, &["report.figures=false", "comms.loss=0.2", "comms.delay=2", "max_ticks=120"]);
+    let a = comparable(&run(s.clone()));
+    let b = comparable(&run(s));
+    assert_eq!(a, b, "same seed, same results.json but for wall-clock fields");
+    let c = comparable(&run(scenario(None, &["report.figures=false", "comms.loss=0.2", "comms.delay=2", "max_ticks=120", "seed=8"])));
+    assert_ne!(a["belief_hash"], c["belief_hash"]);
+    assert_ne!(a["targets"], c["targets"]);
+}
+
+/// The lossy scenario completes, and the share of (message, receiver) pairs dropped by Bernoulli
+/// loss matches the configured rate: with n offered pairs, its binomial std is sqrt(0.25 / n);
+/// the tolerance is 5 std.
+#[test]
+fn lossy_links_drop_at_the_configured_rate() {
+    let r = run(scenario(Some("configs/lossy.toml"), &["report.figures=false"]));
+    assert!(r.ticks_to_mark_all().is_some(), "lossy run completes: {:?}", r.marked_at);
+    let m = r.messages();
+    let offered = (m.delivered + m.dropped_total()) as f64;
+    let burst = *m.dropped.get(&hetsearch::wire::DropCause::Burst).unwrap_or(&0) as f64;
+    let loss = *m.dropped.get(&hetsearch::wire::DropCause::Loss).unwrap_or(&0) as f64;
+    // Bernoulli loss applies to what survived the burst model.
+    let rate = loss / (offered - burst);
+    let tol = 5.0 * (0.25 / (offered - burst)).sqrt();
+    assert!((rate - 0.5).abs() < tol, "loss rate {rate:.4} vs 0.5 ± {tol:.4}");
+    assert!(burst > 0.0, "burst loss strikes too");
+}
+
+#[test]
+fn total_loss_means_no_peer_observation_is_fused() {
+    let r = run(scenario(None, &["report.figures=false", "comms.loss=1.0", "max_ticks=60"]));
+    let m = r.messages();
+    assert_eq!(m.fused, 0);
+    assert_eq!(m.delivered, 0);
+    assert!(m.sent > 0 && m.dropped_total() > 0);
+    // Every agent's belief is then its own: the hashes all differ.
+    let hashes: std::collections::BTreeSet<u64> = r.finals.iter().flatten().map(|f| f.belief_hash).collect();
+    assert_eq!(hashes.len(), 4);
+}
+
+#[test]
+fn three_kinds_on_a_non_square_grid() {
+    let r = run(scenario(Some("configs/three-kinds.toml"), &["report.figures=false", "max_ticks=300"]));
+    assert_eq!(r.scenario.kinds.len(), 3);
+    assert!(r.trajectories.iter().all(|t| t.iter().all(|p| p.x < 80 && p.y < 48)));
+    assert!(r.marked_at.iter().any(|m| m.is_some()), "some target found in 300 ticks");
+}
