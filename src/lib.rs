@@ -1,15 +1,45 @@
 //! hetsearch: a runtime for heterogeneous multi-agent search.
+//!
+//! A team of agents of different kinds (fast and broad, slow and accurate, ...) searches a grid
+//! for static targets. One tick, one agent:
+//!
+//! ```text
+//! world ──measurement──▶ belief ──▶ decompose ──▶ policy ──move──▶ world
+//!                          ▲  │ observation
+//!         peers' observations  ▼
+//!                      transport + link model
+//! ```
+//!
+//! # Layout
+//!
+//! Stages import only earlier stages; tokio appears only in `agent`'s loop, `transport` and
+//! `runtime`.
+//!
+//! - [`grid`]: dense grids, cell positions, windows.
+//! - [`rng`]: named, seeded random streams — the only source of randomness.
+//! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].
+//! - [`kernel`]: separable Gaussian kernels and convolution.
+//! - [`world`]: the ground truth — field, uncertainty map, targets, the agents' prior.
+//! - [`sensor`]: footprints, noisy readings, detections; the only reader of the truth.
+//! - [`belief`]: an agent's field belief (information form) and target log-odds; map error.
+//! - [`decompose`]: the responsible map — which kind gains information fastest where.
+//! - [`policy`]: the `Policy` trait and the search strategies.
+//! - [`wire`]: every message, its bounded encoding and its validation.
+//! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
+//! - [`agent`]: the agent's synchronous `step` and the async actor loop around it.
+//! - [`runtime`]: the world's lockstep loop, supervision, tasks mode.
+//! - [`report`]: `results.json`, `timeline.csv` and the figures ([`figures`]).
 
-pub mod grid;
-pub mod rng;
-pub mod transport;
+pub mod agent;
 pub mod belief;
 pub mod config;
-pub mod kernel;
-pub mod sensor;
-pub mod world;
 pub mod decompose;
-pub mod wire;
+pub mod grid;
+pub mod kernel;
 pub mod policy;
-pub mod agent;
+pub mod rng;
 pub mod runtime;
+pub mod sensor;
+pub mod transport;
+pub mod wire;
+pub mod world;

@@ -1,0 +1,187 @@
+//! Processes mode: every agent is its own OS process, over iceoryx2 shared memory.
+//!
+//! The launcher cleans up what dead iceoryx2 nodes of earlier runs left behind, opens the run's
+//! services (named `hetsearch/<run-id>/...`), and spawns one `hetsearch agent` child per agent
+//! (the same binary), handing each the validated scenario on its standard input. A reaper task
+//! per child waits for it, so every child is reaped and its death reported to the world at once.
+//! Children die with the launcher (`PR_SET_PDEATHSIG`), exit when the world says stop, and are
+//! killed and reaped if they do not. Ctrl-C or SIGTERM stops the whole run.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::io::AsyncWriteExt as _;
+use tokio::sync::mpsc;
+
+use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
+use crate::agent::run_agent;
+use crate::config::Scenario;
+use crate::transport::ipc::{self, IpcNetwork};
+use crate::transport::{Network, Topic};
+
+/// How to launch a processes-mode run.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// The `hetsearch` binary to run agents with.
+    pub exe: PathBuf,
+    /// The run id: names the iceoryx2 services, unique per run.
+    pub run_id: String,
+}
+
+impl Launch {
+    /// Agents run with `exe`, under a fresh run id.
+    pub fn new(exe: PathBuf) -> Self {
+        Self {
+            exe,
+            run_id: fresh_run_id(),
+        }
+    }
+}
+
+/// A run id unique on this machine: process id, a counter and the clock.
+pub fn fresh_run_id() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    format!(
+        "r{}x{}x{:x}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed),
+        nanos
+    )
+}
+
+struct ProcessSupervisor {
+    pids: BTreeMap<u32, u32>,
+}
+
+impl ProcessSupervisor {
+    fn signal(&self, id: u32, sig: i32) {
+        if let Some(&pid) = self.pids.get(&id) {
+            // SAFETY: kill(2) with a pid we spawned; it has no memory effects on this process.
+            unsafe {
+                libc::kill(pid as libc::pid_t, sig);
+            }
+        }
+    }
+}
+
+impl Supervisor for ProcessSupervisor {
+    fn kill(&mut self, id: u32) {
+        tracing::info!(agent = id, "fault: SIGKILL to the agent's process");
+        self.signal(id, libc::SIGKILL);
+    }
+}
+
+/// Run a scenario with agents as OS processes. Must be called within a multi-threaded tokio
+/// runtime.
+pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
+    let launched = Instant::now();
+    ipc::cleanup_dead_nodes();
+    let n = scenario.team_size();
+    let _ = ipc::raise_fd_limit();
+    let net = IpcNetwork::new(&launch.run_id, tasks::sizing(&scenario))?;
+    let mut controls = Vec::with_capacity(n);
+    for i in 0..n as u32 {
+        controls.push(net.endpoint(Some(Topic::Control(i)), None)?);
+    }
+    let mut actions = net.endpoint(None, Some(Topic::Actions))?;
+    let json = serde_json::to_vec(&*scenario).map_err(|e| RunError::Launch(e.to_string()))?;
+    let (death_tx, mut deaths) = mpsc::unbounded_channel();
+    let mut pids = BTreeMap::new();
+    let mut reapers = Vec::new();
+    for i in 0..n as u32 {
+        let mut cmd = tokio::process::Command::new(&launch.exe);
+        cmd.arg("agent")
+            .arg("--run-id")
+            .arg(&launch.run_id)
+            .arg("--id")
+            .arg(i.to_string())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .kill_on_drop(true);
+        let mut child = cmd
+            .spawn()
+            .map_err(|e| RunError::Launch(format!("spawning {}: {e}", launch.exe.display())))?;
+        if let Some(pid) = child.id() {
+            pids.insert(i, pid);
+        }
+        if let Some(mut stdin) = child.stdin.take() {
+            stdin
+                .write_all(&json)
+                .await
+                .map_err(|e| RunError::Launch(format!("agent {i}: {e}")))?;
+        }
+        let tx = death_tx.clone();
+        reapers.push(tokio::spawn(async move {
+            let status = child.wait().await;
+            tracing::debug!(agent = i, ?status, "agent process exited");
+            let _ = tx.send(i);
+        }));
+    }
+    drop(death_tx);
+    let mut supervisor = ProcessSupervisor { pids };
+    let result = tokio::select! {
+        r = drive(&scenario, &mut controls, &mut actions, &mut deaths, &mut supervisor, progress, launched) => r,
+        _ = shutdown_signal() => Err(RunError::Interrupted),
+    };
+    // Children exit after their final report; give them a moment, then kill and reap the rest.
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+    for r in reapers.iter_mut() {
+        if tokio::time::timeout_at(deadline, &mut *r).await.is_err() {
+            break;
+        }
+    }
+    for (&id, _) in supervisor.pids.iter() {
+        supervisor.signal(id, libc::SIGKILL);
+    }
+    for r in reapers {
+        let _ = r.await;
+    }
+    drop(controls);
+    drop(actions);
+    drop(net);
+    let _ = ipc::remove_run_services(&launch.run_id);
+    result
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term => {}
+    }
+}
+
+/// The child side: agent `id` of run `run_id`, reading the scenario (JSON) from `input`.
+pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(), RunError> {
+    // Die with the launcher, so that a killed launcher leaves no agents behind.
+    // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag on this process.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+    }
+    let scenario = Arc::new(scenario);
+    if id as usize >= scenario.team_size() {
+        return Err(RunError::Launch(format!("agent id {id} is not in a team of {}", scenario.team_size())));
+    }
+    let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
+    let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;
+    let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+    run_agent(scenario, id, control, peers)
+        .await
+        .map_err(|e| RunError::Launch(format!("agent {id}: {e}")))
+}
