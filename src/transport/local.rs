@@ -273,8 +273,12 @@ mod tests {
     #[test]
     fn own_messages_are_not_delivered() {
         let net = LocalNetwork::new(sizing());
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut a = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
+        let mut b = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
         a.publish(b"from a").unwrap();
         let mut got = Vec::new();
         assert_eq!(a.drain(&mut |o, m| got.push((o, m.to_vec()))).unwrap(), 0);
@@ -308,9 +312,23 @@ mod tests {
         let net = LocalNetwork::new(sizing());
         let mut p = net.endpoint(Some(Topic::Control(1)), None).unwrap();
         let s = net.endpoint(None, Some(Topic::Control(1))).unwrap();
-        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 1);
+        assert_eq!(
+            net.topic(Topic::Control(1))
+                .subscribers
+                .read()
+                .unwrap()
+                .len(),
+            1
+        );
         drop(s);
-        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 0);
+        assert_eq!(
+            net.topic(Topic::Control(1))
+                .subscribers
+                .read()
+                .unwrap()
+                .len(),
+            0
+        );
         p.publish(b"nobody listens").unwrap();
     }
 }
