@@ -43,3 +43,5 @@ pub mod sensor;
 pub mod transport;
 pub mod wire;
 pub mod world;
+pub mod figures;
+pub mod report;

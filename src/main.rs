@@ -39,6 +39,17 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run one agent of a processes-mode run (started by the launcher; reads the scenario as JSON
+    /// on standard input).
+    #[command(hide = true)]
+    Agent {
+        /// The run id naming the iceoryx2 services.
+        #[arg(long)]
+        run_id: String,
+        /// The agent's id.
+        #[arg(long)]
+        id: u32,
+    },
     /// Validate a scenario file and print the team it describes.
     Check {
         /// Scenario file (TOML).
@@ -75,6 +86,7 @@ fn main() -> ExitCode {
             };
             run(scenario, out, quiet)
         }
+        Command::Agent { run_id, id } => agent(&run_id, id),
         Command::Check { config, set } => match load(config.as_deref(), &set) {
             Ok(s) => {
                 let c = &s.config;
@@ -95,6 +107,35 @@ fn main() -> ExitCode {
             }
             Err(code) => code,
         },
+    }
+}
+
+fn agent(run_id: &str, id: u32) -> ExitCode {
+    let mut input = Vec::new();
+    if let Err(e) = std::io::Read::read_to_end(&mut std::io::stdin(), &mut input) {
+        eprintln!("error: agent {id}: reading the scenario: {e}");
+        return ExitCode::FAILURE;
+    }
+    let scenario: Scenario = match serde_json::from_slice(&input) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: agent {id}: the scenario on standard input is not valid: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: agent {id}: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(runtime::processes::agent_main(run_id, id, scenario)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 
@@ -151,7 +192,13 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
     let record = rt.block_on(async {
         match mode {
             RuntimeMode::Tasks => runtime::tasks::run(scenario.clone(), &mut progress).await,
-            RuntimeMode::Processes => Err(runtime::RunError::Launch("processes mode is not available in this build".into())),
+            RuntimeMode::Processes => match std::env::current_exe() {
+                Ok(exe) => {
+                    let launch = runtime::processes::Launch::new(exe);
+                    runtime::processes::run(scenario.clone(), &launch, &mut progress).await
+                }
+                Err(e) => Err(runtime::RunError::Launch(format!("cannot find this executable: {e}"))),
+            },
         }
     });
     progress.0.finish_and_clear();

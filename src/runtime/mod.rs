@@ -8,6 +8,7 @@
 //! is marked or at `max_ticks`. [`tasks::run`] runs agents as tokio tasks over the in-process
 //! transport.
 
+pub mod processes;
 pub mod tasks;
 
 use std::collections::{BTreeMap, BTreeSet};

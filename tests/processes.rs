@@ -1,0 +1,193 @@
+//! Processes mode: real OS processes over real iceoryx2 shared memory.
+//!
+//! Each test uses its own run id, so tests never share services; each checks that nothing of
+//! its run is left in `/dev/shm` or `/tmp/iceoryx2` afterwards.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use hetsearch::config::Scenario;
+use hetsearch::report::{Results, WALL_CLOCK_KEYS};
+use hetsearch::runtime::processes::{self, Launch};
+use hetsearch::runtime::{tasks, RunRecord};
+use hetsearch::transport::ipc::{self, IpcNetwork};
+use hetsearch::transport::{Endpoint, Network, Topic};
+use hetsearch::wire::{self, DropCause, PeerBody, PeerMessage};
+
+fn exe() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_hetsearch"))
+}
+
+fn scenario(set: &[&str]) -> Scenario {
+    let mut all: Vec<String> = vec!["report.figures=false".into()];
+    all.extend(set.iter().map(|s| s.to_string()));
+    Scenario::default_with(&all).expect("valid scenario")
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+fn run_processes(s: Scenario, launch: &Launch) -> RunRecord {
+    let r = runtime().block_on(processes::run(Arc::new(s), launch, &mut ())).expect("processes run");
+    let left = ipc::run_files(&launch.run_id);
+    assert!(left.is_empty(), "run {} left files behind: {left:#?}", launch.run_id);
+    r
+}
+
+fn run_tasks(s: Scenario) -> RunRecord {
+    runtime().block_on(tasks::run(Arc::new(s), &mut ())).expect("tasks run")
+}
+
+fn comparable(r: &RunRecord) -> serde_json::Value {
+    let mut v = serde_json::to_value(Results::from_record(r)).expect("json");
+    if let Some(o) = v.as_object_mut() {
+        for k in WALL_CLOCK_KEYS {
+            o.remove(k);
+        }
+        // The mode itself is the one intended difference.
+        o.remove("mode");
+        if let Some(c) = o.get_mut("config").and_then(|c| c.as_object_mut()) {
+            c.remove("runtime");
+        }
+    }
+    v
+}
+
+fn same_results_in_both_modes(set: &[&str]) {
+    let s = scenario(set);
+    let t = comparable(&run_tasks(s.clone()));
+    let p = comparable(&run_processes(s, &Launch::new(exe())));
+    assert_eq!(t, p, "tasks and processes modes give the same results.json");
+}
+
+#[test]
+fn tasks_and_processes_agree_with_4_agents_under_loss_and_delay() {
+    same_results_in_both_modes(&["comms.loss=0.3", "comms.delay=2", "comms.jitter=1", "max_ticks=150"]);
+}
+
+#[test]
+fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
+    same_results_in_both_modes(&[
+        "team[0].count=8",
+        "team[1].count=8",
+        "comms.loss=0.3",
+        "comms.delay=2",
+        "max_ticks=60",
+    ]);
+}
+
+#[test]
+fn a_run_of_64_agent_processes_completes() {
+    let s = scenario(&["team[0].count=32", "team[1].count=32", "max_ticks=20", "world.width=48", "world.height=48"]);
+    let r = run_processes(s, &Launch::new(exe()));
+    assert_eq!(r.ticks, 20);
+    assert!(r.lost.iter().all(|l| l.is_none()), "no agent lost: {:?}", r.lost);
+    assert_eq!(r.finals.iter().filter(|f| f.is_some()).count(), 64);
+    let m = r.messages();
+    assert_eq!(m.sent, 64 * 20);
+    assert_eq!(m.delivered, 64 * 63 * 19, "every observation of ticks 0..19 reached every peer");
+}
+
+#[test]
+fn killing_one_of_four_agents_mid_run() {
+    let s = scenario(&["faults=[{ kind = \"kill\", agent = 1, tick = 30 }]"]);
+    let r = run_processes(s, &Launch::new(exe()));
+    let lost = r.lost[1].as_ref().expect("agent 1 reported lost");
+    assert!(lost.0 >= 30 && lost.0 <= 31, "lost at tick {}", lost.0);
+    assert!(r.lost.iter().enumerate().all(|(i, l)| i == 1 || l.is_none()));
+    assert!(r.ticks_to_mark_all().is_some(), "the survivors finish the search: {:?}", r.marked_at);
+    assert!(r.finals[1].is_none() && r.finals.iter().filter(|f| f.is_some()).count() == 3);
+}
+
+/// A hostile process publishes on a live run's peer topic: random bytes, truncated and oversized
+/// messages, forged agent ids, replayed sequence numbers, NaN and out-of-range cells. Every one is
+/// rejected and counted by cause, no agent fails, and every final map equals a control run's.
+#[test]
+fn hostile_peer_is_rejected_and_changes_nothing() {
+    let set = ["max_ticks=120"];
+    let control = run_processes(scenario(&set), &Launch::new(exe()));
+    let launch = Launch::new(exe());
+    let s = scenario(&set);
+    let rt = runtime();
+    let record = rt.block_on(async {
+        let run = tokio::spawn({
+            let launch = launch.clone();
+            let s = Arc::new(s.clone());
+            async move { processes::run(s, &launch, &mut ()).await }
+        });
+        // Join the run's services as an outsider, once the agents are talking.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let net = loop {
+            if let Ok(n) = IpcNetwork::new(&launch.run_id, tasks::sizing(&s)) {
+                break n;
+            }
+            assert!(Instant::now() < deadline, "the run's services never appeared");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        };
+        let mut ep = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint");
+        let mut captured: Option<PeerMessage> = None;
+        while captured.as_ref().is_none_or(|m| m.header.tick < 5) {
+            assert!(Instant::now() < deadline, "no peer traffic seen");
+            let _ = tokio::time::timeout(Duration::from_millis(200), ep.readable()).await;
+            ep.drain(&mut |_, b| {
+                if let Ok(m) = wire::decode::<PeerMessage>(b) {
+                    captured = Some(m);
+                }
+            })
+            .expect("drain");
+        }
+        let real = captured.expect("a real message");
+        let bytes = wire::encode(&real).expect("encode");
+        let mut hostile: Vec<Vec<u8>> = vec![
+            b"random bytes, not a message".to_vec(),
+            (0..200u32).map(|i| (i * 37 % 251) as u8).collect(),
+            bytes[..bytes.len() / 2].to_vec(),
+            vec![0u8; wire::MAX_MESSAGE + 1],
+            bytes.clone(), // a replay, from the wrong publisher
+        ];
+        let mut forged = real.clone();
+        forged.header.sender = (real.header.sender + 1) % 4;
+        forged.header.seq = 1_000_000;
+        let PeerBody::Observation(o) = &mut forged.body;
+        o.agent = forged.header.sender;
+        hostile.push(wire::encode(&forged).expect("encode"));
+        let mut unknown = real.clone();
+        unknown.header.sender = 77;
+        hostile.push(wire::encode(&unknown).expect("encode"));
+        let mut nan = real.clone();
+        nan.header.seq = 2_000_000;
+        let PeerBody::Observation(o) = &mut nan.body;
+        o.measurement.readings[0] = f32::NAN;
+        hostile.push(wire::encode(&nan).expect("encode"));
+        let mut outside = real.clone();
+        outside.header.seq = 3_000_000;
+        let PeerBody::Observation(o) = &mut outside.body;
+        o.measurement.pos.x = 10_000;
+        hostile.push(wire::encode(&outside).expect("encode"));
+        for h in &hostile {
+            // The oversized one is refused by the transport itself; the rest go out.
+            let _ = ep.publish(h);
+        }
+        drop(ep);
+        drop(net);
+        run.await.expect("join").expect("hostile run")
+    });
+    assert!(ipc::run_files(&launch.run_id).is_empty());
+    assert!(record.lost.iter().all(|l| l.is_none()), "no agent failed: {:?}", record.lost);
+    let m = record.messages();
+    let count = |k| *m.dropped.get(&k).unwrap_or(&0);
+    // Three agents receive each hostile message (the fourth is the replayed or forged id's
+    // owner, or receives it too); at least the causes below must all have been counted.
+    assert!(count(DropCause::Malformed) >= 3 * 3, "{:?}", m.dropped);
+    assert!(count(DropCause::Forged) >= 3, "{:?}", m.dropped);
+    assert!(count(DropCause::UnknownSender) >= 3, "{:?}", m.dropped);
+    assert!(count(DropCause::NonFinite) + count(DropCause::Forged) >= 3, "{:?}", m.dropped);
+    let hashes = |r: &RunRecord| r.finals.iter().map(|f| f.as_ref().map(|f| f.belief_hash)).collect::<Vec<_>>();
+    assert_eq!(hashes(&record), hashes(&control), "every agent's map equals the control run's");
+}
