@@ -133,15 +133,14 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     };
     // Children exit after their final report; give them a moment, then kill and reap the rest.
     let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
-    for r in reapers.iter_mut() {
-        if tokio::time::timeout_at(deadline, &mut *r).await.is_err() {
-            break;
+    let mut remaining = Vec::new();
+    for (i, mut r) in reapers.into_iter().enumerate() {
+        if tokio::time::timeout_at(deadline, &mut r).await.is_err() {
+            remaining.push((i as u32, r));
         }
     }
-    for (&id, _) in supervisor.pids.iter() {
+    for (id, r) in remaining {
         supervisor.signal(id, libc::SIGKILL);
-    }
-    for r in reapers {
         let _ = r.await;
     }
     drop(controls);
