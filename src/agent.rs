@@ -20,7 +20,9 @@ use crate::rng::{self, Purpose, Rng};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::link::{Bandwidth, LinkModel};
 use crate::transport::{Endpoint, Origin, TransportError};
-use crate::wire::{self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage};
+use crate::wire::{
+    self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage,
+};
 use crate::world::Prior;
 
 /// Errors of an agent.
@@ -210,12 +212,21 @@ impl Agent {
         let predicted = belief.predict(&smoother, &mut scratch);
         let mut decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose);
         let responsible = decomposer.decompose(&predicted, &belief);
-        let same: Vec<u32> = scenario.agents.iter().filter(|a| a.kind == spec.kind).map(|a| a.id).collect();
+        let same: Vec<u32> = scenario
+            .agents
+            .iter()
+            .filter(|a| a.kind == spec.kind)
+            .map(|a| a.id)
+            .collect();
         let rank = (same.iter().position(|&a| a == id).unwrap_or(0), same.len());
         Ok(Agent {
             id,
             kind: spec.kind,
-            sensors: scenario.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect(),
+            sensors: scenario
+                .kinds
+                .iter()
+                .map(|k| FixedSensor::new(&Sensor::new(&k.sensor)))
+                .collect(),
             belief,
             smoother,
             scratch,
@@ -361,8 +372,16 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
             tick,
             rows: [y0 as u32, y1 as u32],
             mean: a.predicted.mean.as_slice()[span.clone()].to_vec(),
-            var: if full { a.predicted.var.as_slice()[span.clone()].to_vec() } else { Vec::new() },
-            responsible: if full { a.responsible.cells.as_slice()[span].to_vec() } else { Vec::new() },
+            var: if full {
+                a.predicted.var.as_slice()[span.clone()].to_vec()
+            } else {
+                Vec::new()
+            },
+            responsible: if full {
+                a.responsible.cells.as_slice()[span].to_vec()
+            } else {
+                Vec::new()
+            },
         };
         control.publish(&wire::encode(&msg)?)?;
         y0 = y1;
@@ -473,7 +492,8 @@ mod tests {
     use crate::world::World;
 
     fn setup() -> (Arc<Scenario>, World, Prior) {
-        let s = Arc::new(Scenario::default_with(&["world.width=24".into(), "world.height=24".into()]).expect("scenario"));
+        let s =
+            Arc::new(Scenario::default_with(&["world.width=24".into(), "world.height=24".into()]).expect("scenario"));
         let w = World::generate(&s.config.world, s.config.seed);
         let b = &s.config.belief;
         let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
@@ -531,7 +551,12 @@ mod tests {
         a.mailbox.receive(7, &wire::encode(&nan).expect("encode"), 1);
         let mut outside = observation(&s, &w, 1, 3, 0);
         let PeerBody::Observation(o) = &mut outside.body;
-        o.measurement.rect = Rect { x0: 20, y0: 20, x1: 40, y1: 40 };
+        o.measurement.rect = Rect {
+            x0: 20,
+            y0: 20,
+            x1: 40,
+            y1: 40,
+        };
         a.mailbox.receive(7, &wire::encode(&outside).expect("encode"), 1);
         a.mailbox.receive(7, &good_bytes, 1); // replay
         let mut future = observation(&s, &w, 1, 4, 9);
@@ -547,7 +572,8 @@ mod tests {
         assert_eq!(count(DropCause::KindMismatch), 1);
         assert_eq!(count(DropCause::FromFuture), 1);
 
-        let m = Sensor::new(&s.kinds[0].sensor).measure(&w, Pos::new(3, 3), &mut rng::stream(2, Purpose::Test, 0, 0, 0));
+        let m =
+            Sensor::new(&s.kinds[0].sensor).measure(&w, Pos::new(3, 3), &mut rng::stream(2, Purpose::Test, 0, 0, 0));
         let inbox_a = a.mailbox.deliver(1, m.pos);
         let inbox_c = control.mailbox.deliver(1, m.pos);
         assert_eq!(*a.mailbox.counters.dropped.get(&DropCause::Duplicate).unwrap_or(&0), 1);

@@ -467,9 +467,8 @@ impl Scenario {
 
     /// Load a scenario file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| {
-            ConfigError::new("<file>", format!("cannot read {}: {e}", path.display()))
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new("<file>", format!("cannot read {}: {e}", path.display())))?;
         let base = path.parent().unwrap_or(Path::new("."));
         Self::from_toml(&text, base, overrides)
     }
@@ -519,7 +518,12 @@ impl Scenario {
                     format!(
                         "policy `{}` is not available in this build; available: {}",
                         entry.policy.name(),
-                        PolicyKind::ALL.iter().filter(|p| p.is_available()).map(|p| p.name()).collect::<Vec<_>>().join(", ")
+                        PolicyKind::ALL
+                            .iter()
+                            .filter(|p| p.is_available())
+                            .map(|p| p.name())
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 ));
             }
@@ -548,11 +552,7 @@ impl Scenario {
             a.start = start_position(a.id as usize, n, w, h);
         }
         validate_faults(&config.faults, n, config.max_ticks)?;
-        Ok(Scenario {
-            config,
-            kinds,
-            agents,
-        })
+        Ok(Scenario { config, kinds, agents })
     }
 
     /// Total number of agents.
@@ -617,7 +617,10 @@ fn check_range(path: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<()
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(ConfigError::new(path, format!("{v} is out of range; allowed {allowed}")))
+        Err(ConfigError::new(
+            path,
+            format!("{v} is out of range; allowed {allowed}"),
+        ))
     }
 }
 
@@ -625,7 +628,10 @@ fn check_open_low(path: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result
     if v.is_finite() && v > lo && v <= hi {
         Ok(())
     } else {
-        Err(ConfigError::new(path, format!("{v} is out of range; allowed {allowed}")))
+        Err(ConfigError::new(
+            path,
+            format!("{v} is out of range; allowed {allowed}"),
+        ))
     }
 }
 
@@ -667,7 +673,13 @@ fn validate_comms(c: &CommsConfig) -> Result<(), ConfigError> {
     check_prob("comms.loss", c.loss)?;
     check_range("comms.delay", f64::from(c.delay), 0.0, 1000.0, "0..=1000")?;
     check_range("comms.jitter", f64::from(c.jitter), 0.0, 1000.0, "0..=1000")?;
-    check_range("comms.range", f64::from(c.range), 0.0, 1e5, "0..=100000 (0 = unlimited)")?;
+    check_range(
+        "comms.range",
+        f64::from(c.range),
+        0.0,
+        1e5,
+        "0..=100000 (0 = unlimited)",
+    )?;
     if let Some(b) = &c.burst {
         check_prob("comms.burst.enter", b.enter)?;
         check_prob("comms.burst.leave", b.leave)?;
@@ -692,7 +704,10 @@ fn validate_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
     if !(b.target_prior.is_finite() && (0.0..0.5).contains(&b.target_prior)) {
         return Err(ConfigError::new(
             "belief.target_prior",
-            format!("{} is out of range; allowed 0..0.5 (0 = targets / cells)", b.target_prior),
+            format!(
+                "{} is out of range; allowed 0..0.5 (0 = targets / cells)",
+                b.target_prior
+            ),
         ));
     }
     check_prob("belief.prior_mean", b.prior_mean)?;
@@ -703,7 +718,13 @@ fn validate_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
 
 fn validate_decompose(d: &DecomposeConfig, w: &WorldConfig) -> Result<(), ConfigError> {
     let max_tile = w.width.max(w.height).min(256) as f64;
-    check_range("decompose.tile", d.tile as f64, 1.0, max_tile, "1..=min(256, grid side)")?;
+    check_range(
+        "decompose.tile",
+        d.tile as f64,
+        1.0,
+        max_tile,
+        "1..=min(256, grid side)",
+    )?;
     check_range("decompose.every", f64::from(d.every), 1.0, 1e4, "1..=10000")?;
     check_range("decompose.focus", d.focus, 0.0, 8.0, "0..=8")?;
     Ok(())
@@ -726,17 +747,38 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
         match f {
             FaultConfig::Kill { agent, tick } => {
                 check_agent(*agent)?;
-                check_range(&format!("{p}.tick"), *tick as f64, 0.0, max_ticks as f64, "0..=max_ticks")?;
+                check_range(
+                    &format!("{p}.tick"),
+                    *tick as f64,
+                    0.0,
+                    max_ticks as f64,
+                    "0..=max_ticks",
+                )?;
             }
             FaultConfig::Pause { agent, tick, ticks } => {
                 check_agent(*agent)?;
-                check_range(&format!("{p}.tick"), *tick as f64, 0.0, max_ticks as f64, "0..=max_ticks")?;
-                check_range(&format!("{p}.ticks"), *ticks as f64, 1.0, max_ticks as f64, "1..=max_ticks")?;
+                check_range(
+                    &format!("{p}.tick"),
+                    *tick as f64,
+                    0.0,
+                    max_ticks as f64,
+                    "0..=max_ticks",
+                )?;
+                check_range(
+                    &format!("{p}.ticks"),
+                    *ticks as f64,
+                    1.0,
+                    max_ticks as f64,
+                    "1..=max_ticks",
+                )?;
             }
             FaultConfig::Partition { groups, from, to } => {
                 for (g, group) in groups.iter().enumerate() {
                     if group.is_empty() {
-                        return Err(ConfigError::new(format!("{p}.groups[{g}]"), "a group needs at least one agent"));
+                        return Err(ConfigError::new(
+                            format!("{p}.groups[{g}]"),
+                            "a group needs at least one agent",
+                        ));
                     }
                     for (j, &a) in group.iter().enumerate() {
                         if a >= n {
@@ -748,10 +790,16 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
                     }
                 }
                 if groups[0].iter().any(|a| groups[1].contains(a)) {
-                    return Err(ConfigError::new(format!("{p}.groups"), "the two groups must be disjoint"));
+                    return Err(ConfigError::new(
+                        format!("{p}.groups"),
+                        "the two groups must be disjoint",
+                    ));
                 }
                 if to <= from {
-                    return Err(ConfigError::new(format!("{p}.to"), format!("{to} must be greater than from = {from}")));
+                    return Err(ConfigError::new(
+                        format!("{p}.to"),
+                        format!("{to} must be greater than from = {from}"),
+                    ));
                 }
             }
         }
@@ -774,9 +822,8 @@ pub fn load_kind(spec: &str, base: &Path) -> Result<KindConfig, ConfigError> {
     }
     for c in &candidates {
         if c.is_file() {
-            let text = std::fs::read_to_string(c).map_err(|e| {
-                ConfigError::new("<kind>", format!("cannot read {}: {e}", c.display()))
-            })?;
+            let text = std::fs::read_to_string(c)
+                .map_err(|e| ConfigError::new("<kind>", format!("cannot read {}: {e}", c.display())))?;
             return parse_kind(&text);
         }
     }
@@ -790,7 +837,11 @@ pub fn load_kind(spec: &str, base: &Path) -> Result<KindConfig, ConfigError> {
         "<kind>",
         format!(
             "no kind file `{spec}` (looked for {}; built-in kinds: {})",
-            candidates.iter().map(|c| c.display().to_string()).collect::<Vec<_>>().join(", "),
+            candidates
+                .iter()
+                .map(|c| c.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             builtins.join(", ")
         ),
     ))
@@ -798,11 +849,18 @@ pub fn load_kind(spec: &str, base: &Path) -> Result<KindConfig, ConfigError> {
 
 /// Parse and validate a kind file's text.
 pub fn parse_kind(text: &str) -> Result<KindConfig, ConfigError> {
-    let value: toml::Value =
-        toml::from_str(text).map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;
+    let value: toml::Value = toml::from_str(text).map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;
     let k: KindConfig = deserialize_with_path(value)?;
-    if k.name.is_empty() || !k.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-        return Err(ConfigError::new("name", format!("`{}` must be non-empty [A-Za-z0-9_-]", k.name)));
+    if k.name.is_empty()
+        || !k
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(ConfigError::new(
+            "name",
+            format!("`{}` must be non-empty [A-Za-z0-9_-]", k.name),
+        ));
     }
     check_range("speed", f64::from(k.speed), 1.0, 64.0, "1..=64")?;
     let s = &k.sensor;
@@ -813,7 +871,10 @@ pub fn parse_kind(text: &str) -> Result<KindConfig, ConfigError> {
     if !(s.false_alarm.is_finite() && s.false_alarm >= 0.0 && s.false_alarm < s.detect) {
         return Err(ConfigError::new(
             "sensor.false_alarm",
-            format!("{} is out of range; allowed 0 <= pfa < detect ({})", s.false_alarm, s.detect),
+            format!(
+                "{} is out of range; allowed 0 <= pfa < detect ({})",
+                s.false_alarm, s.detect
+            ),
         ));
     }
     Ok(k)
@@ -885,7 +946,10 @@ pub fn apply_override(root: &mut toml::Value, o: &str) -> Result<(), ConfigError
                     .ok_or_else(|| ConfigError::new(key, "indexing a value that is not an array"))?;
                 let len = arr.len();
                 if *i >= len {
-                    return Err(ConfigError::new(key, format!("index {i} out of range; the array has {len} entries")));
+                    return Err(ConfigError::new(
+                        key,
+                        format!("index {i} out of range; the array has {len} entries"),
+                    ));
                 }
                 if is_last {
                     arr[*i] = value;
@@ -957,13 +1021,19 @@ count = 1
             (&["team[0].policy=\"psychic\""], "team[0].policy"),
             (&["comms.loss=-0.1"], "comms.loss"),
             (&["comms.loss=\"lots\""], "comms.loss"),
-            (&["comms.burst={ enter = 0.1, leave = 2.0, loss = 0.5 }"], "comms.burst.leave"),
+            (
+                &["comms.burst={ enter = 0.1, leave = 2.0, loss = 0.5 }"],
+                "comms.burst.leave",
+            ),
             (&["runtime.mode=\"threads\""], "runtime.mode"),
             (&["belief.confirm=1.0"], "belief.confirm"),
             (&["decompose.tile=0"], "decompose.tile"),
             (&["max_ticks=0"], "max_ticks"),
             (&["speed=3"], "speed"),
-            (&["faults=[{ kind = \"kill\", agent = 9, tick = 3 }]"], "faults[0].agent"),
+            (
+                &["faults=[{ kind = \"kill\", agent = 9, tick = 3 }]"],
+                "faults[0].agent",
+            ),
         ];
         for (overrides, path) in cases {
             let err = parse(overrides).expect_err(&format!("{overrides:?} should fail"));

@@ -177,7 +177,15 @@ impl Decomposer {
         for k in 0..self.kinds.len() {
             self.gain(k, pred, belief, &mut gain);
             let mut rate = vec![0.0f32; w * h];
-            kernel::convolve(&gain, w, h, &self.kinds[k].footprint, 0..h, &mut self.scratch, &mut rate);
+            kernel::convolve(
+                &gain,
+                w,
+                h,
+                &self.kinds[k].footprint,
+                0..h,
+                &mut self.scratch,
+                &mut rate,
+            );
             let speed = self.kinds[k].speed;
             rate.iter_mut().for_each(|r| *r *= speed);
             rates.push(Grid::from_vec(w, h, rate).unwrap_or_else(|| Grid::filled(w, h, 0.0)));
@@ -227,7 +235,11 @@ mod tests {
     use crate::world::Prior;
 
     fn kind(name: &str) -> KindConfig {
-        let text = BUILTIN_KINDS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).unwrap_or("");
+        let text = BUILTIN_KINDS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .unwrap_or("");
         parse_kind(text).expect("built-in kind")
     }
 
@@ -267,7 +279,10 @@ mod tests {
         let d = Decomposer::new(&kinds, &DecomposeConfig::default());
         let (uav, ugv) = (&d.kinds()[0], &d.kinds()[1]);
         assert!(ugv.target_information(0.0) > uav.target_information(0.0));
-        assert!(uav.target_information(-29.0) < 1e-6, "nothing to learn where a target is ruled out");
+        assert!(
+            uav.target_information(-29.0) < 1e-6,
+            "nothing to learn where a target is ruled out"
+        );
     }
 
     #[test]
@@ -276,6 +291,9 @@ mod tests {
             let mi = mutual_information(q, 0.9, 0.01);
             assert!(mi > 0.0 && mi <= entropy(q) + 1e-12);
         }
-        assert!(mutual_information(0.3, 0.5, 0.5) < 1e-12, "an uninformative sensor gives nothing");
+        assert!(
+            mutual_information(0.3, 0.5, 0.5) < 1e-12,
+            "an uninformative sensor gives nothing"
+        );
     }
 }

@@ -223,16 +223,9 @@ pub fn line_chart(
 /// 1.5 IQR of the box, values beyond are outliers (hollow dots). Each group's name and sample
 /// count are written under it; non-finite values are ignored; a group with no value reads
 /// "no data".
-pub fn box_plot(
-    path: &Path,
-    title: &str,
-    y_label: &str,
-    groups: &[(String, Vec<f64>)],
-) -> Result<(), FigureError> {
+pub fn box_plot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f64>)]) -> Result<(), FigureError> {
     ensure_font()?;
-    render_to_file(path, CHART_SIZE, |root| {
-        draw_box_plot(root, title, y_label, groups)
-    })
+    render_to_file(path, CHART_SIZE, |root| draw_box_plot(root, title, y_label, groups))
 }
 
 /// A log-log scatter plot with a fitted power law, for scaling plots.
@@ -273,9 +266,7 @@ fn embedded_font() -> Option<&'static FontRef<'static>> {
 /// process, and check that it parses.
 fn ensure_font() -> Result<(), FigureError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
-    });
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
     if ok && embedded_font().is_some() {
         Ok(())
     } else {
@@ -310,10 +301,7 @@ fn layout_text(text: &str, size: f64, mut pixel: impl FnMut(i32, i32, f32)) -> (
         caret += scaled.h_advance(id);
         prev = Some(id);
     }
-    (
-        caret.ceil() as i32,
-        (scaled.ascent() - scaled.descent()).ceil() as i32,
-    )
+    (caret.ceil() as i32, (scaled.ascent() - scaled.descent()).ceil() as i32)
 }
 
 /// Plotters' bitmap backend with text drawn by [`layout_text`]; everything else is passed
@@ -337,11 +325,7 @@ impl DrawingBackend for FigBackend<'_> {
         self.inner.present()
     }
 
-    fn draw_pixel(
-        &mut self,
-        point: BackendCoord,
-        color: BackendColor,
-    ) -> Result<(), DrawingErrorKind<BackendError>> {
+    fn draw_pixel(&mut self, point: BackendCoord, color: BackendColor) -> Result<(), DrawingErrorKind<BackendError>> {
         self.inner.draw_pixel(point, color)
     }
 
@@ -510,8 +494,8 @@ fn render_to_file(
         })?;
     }
     let root = BitMapBackend::new(path, size).into_drawing_area();
-    let image = BitMapElement::with_ref((0, 0), size, &pixels)
-        .ok_or(FigureError::Draw(DrawingAreaErrorKind::LayoutError))?;
+    let image =
+        BitMapElement::with_ref((0, 0), size, &pixels).ok_or(FigureError::Draw(DrawingAreaErrorKind::LayoutError))?;
     root.draw(&image)?;
     root.present()?;
     Ok(())
@@ -579,9 +563,7 @@ fn draw_title(root: &Area, title: &str, band_h: i32) -> Result<(), FigureError> 
         size -= 1.0;
     }
     let text = fit_text(title, max_w, size);
-    let style = font(size)
-        .color(&BLACK)
-        .pos(TextPos::new(HPos::Center, VPos::Center));
+    let style = font(size).color(&BLACK).pos(TextPos::new(HPos::Center, VPos::Center));
     root.draw_text(&text, &style, (w as i32 / 2, band_h / 2))?;
     Ok(())
 }
@@ -652,21 +634,10 @@ fn palette_lut(palette: Palette) -> Vec<[u8; 3]> {
             // Knot k sits at table index 16k, the last at 255.
             let idx = i as f32;
             let k = ((idx / 16.0).floor() as usize).min(15);
-            let (i0, i1) = (
-                16.0 * k as f32,
-                if k == 15 {
-                    255.0
-                } else {
-                    16.0 * (k + 1) as f32
-                },
-            );
+            let (i0, i1) = (16.0 * k as f32, if k == 15 { 255.0 } else { 16.0 * (k + 1) as f32 });
             let f = ((idx - i0) / (i1 - i0)).clamp(0.0, 1.0);
             let (a, b) = (knots[k], knots[k + 1]);
-            let ch = |c: usize| {
-                ((a[c] + (b[c] - a[c]) * f) * 255.0)
-                    .round()
-                    .clamp(0.0, 255.0) as u8
-            };
+            let ch = |c: usize| ((a[c] + (b[c] - a[c]) * f) * 255.0).round().clamp(0.0, 255.0) as u8;
             [ch(0), ch(1), ch(2)]
         })
         .collect()
@@ -984,12 +955,7 @@ fn map_layout(w: usize, h: usize, side_w: u32) -> MapLayout {
 
 /// Build the cell-coordinate chart whose plotting area is exactly the layout's plot rectangle
 /// and draw its axes (ticks and labels, no grid lines).
-fn map_chart<'a, 'b>(
-    root: &'a Area<'b>,
-    layout: &MapLayout,
-    w: usize,
-    h: usize,
-) -> Result<Chart<'a, 'b>, FigureError> {
+fn map_chart<'a, 'b>(root: &'a Area<'b>, layout: &MapLayout, w: usize, h: usize) -> Result<Chart<'a, 'b>, FigureError> {
     let (x0, y0) = layout.plot_origin;
     let (pw, ph) = layout.plot_size;
     let (cw, ch) = layout.size;
@@ -1026,12 +992,7 @@ fn ticks_for(px: u32) -> usize {
 }
 
 /// The plot rectangle filled from the grid, nearest-cell sampling, row 0 at the bottom.
-fn map_raster(
-    w: usize,
-    h: usize,
-    (pw, ph): (u32, u32),
-    color: &dyn Fn(usize) -> [u8; 3],
-) -> Vec<u8> {
+fn map_raster(w: usize, h: usize, (pw, ph): (u32, u32), color: &dyn Fn(usize) -> [u8; 3]) -> Vec<u8> {
     let (pw, ph) = (pw as usize, ph as usize);
     let mut buf = Vec::with_capacity(pw * ph * 3);
     if w == 0 || h == 0 {
@@ -1097,9 +1058,7 @@ fn draw_map_body(
 /// A found target: a white disc with a black rim, at `$at` (any coordinate type).
 macro_rules! found_mark {
     ($at:expr) => {
-        EmptyElement::at($at)
-            + Circle::new((0, 0), 7, BLACK.filled())
-            + Circle::new((0, 0), 5, WHITE.filled())
+        EmptyElement::at($at) + Circle::new((0, 0), 7, BLACK.filled()) + Circle::new((0, 0), 5, WHITE.filled())
     };
 }
 
@@ -1130,16 +1089,11 @@ fn draw_overlays<'a, 'b: 'a>(
                 pts.clone(),
                 BLACK.mix(0.7).stroke_width(4),
             )))?;
-            chart.draw_series(std::iter::once(PathElement::new(
-                pts.clone(),
-                c.stroke_width(2),
-            )))?;
+            chart.draw_series(std::iter::once(PathElement::new(pts.clone(), c.stroke_width(2))))?;
         }
         if let (Some(&start), Some(&end)) = (pts.first(), pts.last()) {
             chart.draw_series([(start, 3), (end, 6)].into_iter().map(|(p, r)| {
-                EmptyElement::at(p)
-                    + Circle::new((0, 0), r, c.filled())
-                    + Circle::new((0, 0), r, BLACK.stroke_width(1))
+                EmptyElement::at(p) + Circle::new((0, 0), r, c.filled()) + Circle::new((0, 0), r, BLACK.stroke_width(1))
             }))?;
         }
         if !track.label.is_empty() {
@@ -1157,23 +1111,13 @@ fn draw_overlays<'a, 'b: 'a>(
     }
     let n_found = targets.iter().filter(|t| t.found).count();
     let n_missed = targets.len() - n_found;
-    let anno = chart.draw_series(
-        targets
-            .iter()
-            .filter(|t| !t.found)
-            .map(|t| missed_mark!(cell(&t.pos))),
-    )?;
+    let anno = chart.draw_series(targets.iter().filter(|t| !t.found).map(|t| missed_mark!(cell(&t.pos))))?;
     if n_missed > 0 {
         legend = true;
         anno.label(format!("target missed ({n_missed})"))
             .legend(|(x, y)| missed_mark!((x + 9, y)));
     }
-    let anno = chart.draw_series(
-        targets
-            .iter()
-            .filter(|t| t.found)
-            .map(|t| found_mark!(cell(&t.pos))),
-    )?;
+    let anno = chart.draw_series(targets.iter().filter(|t| t.found).map(|t| found_mark!(cell(&t.pos))))?;
     if n_found > 0 {
         legend = true;
         anno.label(format!("target found ({n_found})"))
@@ -1212,12 +1156,7 @@ struct HeatPlan {
 impl HeatPlan {
     fn new(grid: &Grid<f32>, palette: Palette) -> Self {
         let values = grid.as_slice();
-        let range = extent(
-            values
-                .iter()
-                .filter(|v| v.is_finite())
-                .map(|&v| f64::from(v)),
-        );
+        let range = extent(values.iter().filter(|v| v.is_finite()).map(|&v| f64::from(v)));
         let has_nan = values.iter().any(|v| v.is_nan());
         let ticks = match range {
             Some((lo, hi)) if hi > lo => AxisSpec::linear(lo, hi, 6),
@@ -1241,12 +1180,7 @@ impl HeatPlan {
         let mut labels = match self.range {
             None => vec!["no finite value".to_string()],
             Some((lo, _)) if self.flat() => vec![fmt_num(lo), "(constant)".to_string()],
-            Some(_) => self
-                .ticks
-                .major
-                .iter()
-                .map(|&v| self.ticks.label(v))
-                .collect(),
+            Some(_) => self.ticks.major.iter().map(|&v| self.ticks.label(v)).collect(),
         };
         if self.has_nan {
             labels.push("NaN".to_string());
@@ -1316,16 +1250,11 @@ fn draw_colorbar(root: &Area, layout: &MapLayout, plan: &HeatPlan) -> Result<(),
     let label_style = font(SIDE_FONT)
         .color(&BLACK)
         .pos(TextPos::new(HPos::Left, VPos::Center));
-    let frame = Rectangle::new(
-        [(bx, by), (bx + BAR_W as i32, by + bh as i32)],
-        BLACK.stroke_width(1),
-    );
+    let frame = Rectangle::new([(bx, by), (bx + BAR_W as i32, by + bh as i32)], BLACK.stroke_width(1));
     match plan.range {
         Some((lo, hi)) if hi > lo => {
             let side_w = layout.size.0 as i32 - MAP_RIGHT_PAD as i32 - bx;
-            let area = root
-                .clone()
-                .shrink((bx, by), (side_w.max(BAR_W as i32 + 1) as u32, bh));
+            let area = root.clone().shrink((bx, by), (side_w.max(BAR_W as i32 + 1) as u32, bh));
             let mut chart = ChartBuilder::on(&area)
                 .set_label_area_size(LabelAreaPosition::Right, side_w - BAR_W as i32)
                 .build_cartesian_2d(
@@ -1338,10 +1267,7 @@ fn draw_colorbar(root: &Area, layout: &MapLayout, plan: &HeatPlan) -> Result<(),
                     plan.ticks.coord(),
                 )?;
             let (xr, yr) = chart.plotting_area().get_pixel_range();
-            let (gw, gh) = (
-                (xr.end - xr.start).max(1) as u32,
-                (yr.end - yr.start).max(1) as u32,
-            );
+            let (gw, gh) = ((xr.end - xr.start).max(1) as u32, (yr.end - yr.start).max(1) as u32);
             let mut buf = Vec::with_capacity(gw as usize * gh as usize * 3);
             for r in 0..gh {
                 let t = 1.0 - (f64::from(r) + 0.5) / f64::from(gh);
@@ -1434,19 +1360,11 @@ impl CategoryPlan {
             .iter()
             .enumerate()
             .map(|(i, l)| {
-                let name = if l.is_empty() {
-                    format!("class {i}")
-                } else {
-                    l.clone()
-                };
+                let name = if l.is_empty() { format!("class {i}") } else { l.clone() };
                 (class_fill(i as u32), name)
             })
             .collect();
-        entries.extend(
-            present
-                .into_iter()
-                .map(|v| (class_fill(v), format!("class {v}"))),
-        );
+        entries.extend(present.into_iter().map(|v| (class_fill(v), format!("class {v}"))));
         if has_none {
             entries.push((NONE_GREY, "none".to_string()));
         }
@@ -1498,11 +1416,7 @@ fn draw_category_map(
 }
 
 /// The class legend in the side panel: a swatch and a name per class, as many as fit.
-fn draw_class_legend(
-    root: &Area,
-    layout: &MapLayout,
-    plan: &CategoryPlan,
-) -> Result<(), FigureError> {
+fn draw_class_legend(root: &Area, layout: &MapLayout, plan: &CategoryPlan) -> Result<(), FigureError> {
     const ROW: i32 = 20;
     let x = layout.side_x;
     let y0 = layout.plot_origin.1;
@@ -1566,11 +1480,7 @@ fn chart_frame<'a, 'b>(
         .set_label_area_size(LabelAreaPosition::Bottom, bottom);
     let mut chart = builder.build_cartesian_2d(xs.coord(), ys.coord())?;
     let x_desc = fit_text(x_label, w.saturating_sub(left + 60), DESC_FONT);
-    let y_desc = fit_text(
-        y_label,
-        h.saturating_sub(CHART_TITLE_H + bottom + 20),
-        DESC_FONT,
-    );
+    let y_desc = fit_text(y_label, h.saturating_sub(CHART_TITLE_H + bottom + 20), DESC_FONT);
     let fy = |v: &f64| ys.label(*v);
     chart
         .configure_mesh()
@@ -1618,10 +1528,7 @@ fn legend_corner(points: &[(f64, f64)], xs: &AxisSpec, ys: &AxisSpec) -> SeriesL
     }
 }
 
-fn draw_legend<'a, 'b: 'a>(
-    chart: &mut Chart<'a, 'b>,
-    position: SeriesLabelPosition,
-) -> Result<(), FigureError> {
+fn draw_legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, position: SeriesLabelPosition) -> Result<(), FigureError> {
     chart
         .configure_series_labels()
         .position(position)
@@ -1664,11 +1571,7 @@ fn draw_line_chart(
 ) -> Result<(), FigureError> {
     draw_title(root, title, CHART_TITLE_H as i32)?;
     let usable = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!log_y || y > 0.0);
-    let all = || {
-        series
-            .iter()
-            .flat_map(|s| s.points.iter().filter(|p| usable(p)))
-    };
+    let all = || series.iter().flat_map(|s| s.points.iter().filter(|p| usable(p)));
     let xs = AxisSpec::for_data(extent(all().map(|p| p.0)), 0.02, false, 8);
     let ys = AxisSpec::for_data(extent(all().map(|p| p.1)), 0.05, log_y, 6);
     let fx = |v: &f64| xs.label(*v);
@@ -1694,10 +1597,7 @@ fn draw_line_chart(
         for seg in segments.iter().filter(|seg| !seg.is_empty()) {
             densify(seg, &mut covered);
             if seg.len() >= 2 {
-                chart.draw_series(std::iter::once(PathElement::new(
-                    seg.clone(),
-                    c.stroke_width(2),
-                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(seg.clone(), c.stroke_width(2))))?;
             }
             if markers {
                 chart.draw_series(seg.iter().map(|&p| {
@@ -1757,18 +1657,10 @@ impl BoxStats {
         let (q1, median, q3) = (q(0.25), q(0.5), q(0.75));
         let iqr = q3 - q1;
         let (lo_fence, hi_fence) = (q1 - 1.5 * iqr, q3 + 1.5 * iqr);
-        let inside = || {
-            v.iter()
-                .copied()
-                .filter(|&x| x >= lo_fence && x <= hi_fence)
-        };
+        let inside = || v.iter().copied().filter(|&x| x >= lo_fence && x <= hi_fence);
         let whisker_lo = inside().fold(q1, f64::min);
         let whisker_hi = inside().fold(q3, f64::max);
-        let outliers = v
-            .iter()
-            .copied()
-            .filter(|&x| x < lo_fence || x > hi_fence)
-            .collect();
+        let outliers = v.iter().copied().filter(|&x| x < lo_fence || x > hi_fence).collect();
         Some(BoxStats {
             n: v.len(),
             q1,
@@ -1781,12 +1673,7 @@ impl BoxStats {
     }
 }
 
-fn draw_box_plot(
-    root: &Area,
-    title: &str,
-    y_label: &str,
-    groups: &[(String, Vec<f64>)],
-) -> Result<(), FigureError> {
+fn draw_box_plot(root: &Area, title: &str, y_label: &str, groups: &[(String, Vec<f64>)]) -> Result<(), FigureError> {
     draw_title(root, title, CHART_TITLE_H as i32)?;
     let stats: Vec<Option<BoxStats>> = groups.iter().map(|(_, v)| BoxStats::new(v)).collect();
     let n = groups.len();
@@ -1814,9 +1701,7 @@ fn draw_box_plot(
     let slot_px = f64::from((xr.end - xr.start).max(1)) / n.max(1) as f64;
     // Half box width in data units: 30% of a slot, at most 36 px.
     let hw = 0.3f64.min(36.0 / slot_px);
-    let name_style = font(TICK_FONT)
-        .color(&BLACK)
-        .pos(TextPos::new(HPos::Center, VPos::Top));
+    let name_style = font(TICK_FONT).color(&BLACK).pos(TextPos::new(HPos::Center, VPos::Top));
     let count_style = font(11.0)
         .color(&RGBColor(100, 100, 100))
         .pos(TextPos::new(HPos::Center, VPos::Top));
@@ -1835,20 +1720,11 @@ fn draw_box_plot(
         chart.draw_series([
             PathElement::new(vec![(x, st.q3), (x, st.whisker_hi)], edge),
             PathElement::new(vec![(x, st.q1), (x, st.whisker_lo)], edge),
-            PathElement::new(
-                vec![(x - hw / 2.0, st.whisker_hi), (x + hw / 2.0, st.whisker_hi)],
-                edge,
-            ),
-            PathElement::new(
-                vec![(x - hw / 2.0, st.whisker_lo), (x + hw / 2.0, st.whisker_lo)],
-                edge,
-            ),
+            PathElement::new(vec![(x - hw / 2.0, st.whisker_hi), (x + hw / 2.0, st.whisker_hi)], edge),
+            PathElement::new(vec![(x - hw / 2.0, st.whisker_lo), (x + hw / 2.0, st.whisker_lo)], edge),
         ])?;
         chart.draw_series([
-            Rectangle::new(
-                [(x - hw, st.q3), (x + hw, st.q1)],
-                rgb3(tint(c, 0.5)).filled(),
-            ),
+            Rectangle::new([(x - hw, st.q3), (x + hw, st.q1)], rgb3(tint(c, 0.5)).filled()),
             Rectangle::new([(x - hw, st.q3), (x + hw, st.q1)], edge),
         ])?;
         chart.draw_series(std::iter::once(PathElement::new(
@@ -1886,22 +1762,12 @@ fn draw_loglog(
     let (fx0, fx1) = x_ext.unwrap_or((1.0, 10.0));
     // The fitted line spans the data's x range; include its ends in the y range.
     let fit_line = fit.map(|(b, a)| {
-        let (x0, x1) = if fx1 > fx0 {
-            (fx0, fx1)
-        } else {
-            (fx0 / 2.0, fx1 * 2.0)
-        };
+        let (x0, x1) = if fx1 > fx0 { (fx0, fx1) } else { (fx0 / 2.0, fx1 * 2.0) };
         [(x0, a * x0.powf(b)), (x1, a * x1.powf(b))]
     });
     let fit_line = fit_line.filter(|l| l.iter().all(|p| p.1.is_finite() && p.1 > 0.0));
-    let x_all = pts
-        .iter()
-        .map(|p| p.0)
-        .chain(fit_line.iter().flatten().map(|p| p.0));
-    let y_all = pts
-        .iter()
-        .map(|p| p.1)
-        .chain(fit_line.iter().flatten().map(|p| p.1));
+    let x_all = pts.iter().map(|p| p.0).chain(fit_line.iter().flatten().map(|p| p.0));
+    let y_all = pts.iter().map(|p| p.1).chain(fit_line.iter().flatten().map(|p| p.1));
     let xs = AxisSpec::for_data(extent(x_all), 0.05, true, 6);
     let ys = AxisSpec::for_data(extent(y_all), 0.05, true, 6);
     let fx = |v: &f64| xs.label(*v);
@@ -1917,9 +1783,7 @@ fn draw_loglog(
         chart
             .draw_series(std::iter::once(PathElement::new(seg, line.stroke_width(2))))?
             .label(format!("fit y = {}·x^{:.3}", fmt_num(a), b))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], line.stroke_width(2))
-            });
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], line.stroke_width(2)));
     }
     let anno = chart.draw_series(plotted.iter().map(|&p| {
         EmptyElement::at(p)
@@ -1927,12 +1791,11 @@ fn draw_loglog(
             + Circle::new((0, 0), 4, BLACK.mix(0.8).stroke_width(1))
     }))?;
     if !pts.is_empty() {
-        anno.label(format!("data (n = {})", pts.len()))
-            .legend(move |(x, y)| {
-                EmptyElement::at((x + 10, y))
-                    + Circle::new((0, 0), 4, dot.filled())
-                    + Circle::new((0, 0), 4, BLACK.mix(0.8).stroke_width(1))
-            });
+        anno.label(format!("data (n = {})", pts.len())).legend(move |(x, y)| {
+            EmptyElement::at((x + 10, y))
+                + Circle::new((0, 0), 4, dot.filled())
+                + Circle::new((0, 0), 4, BLACK.mix(0.8).stroke_width(1))
+        });
     } else {
         draw_note(root, plot_center(&chart), "no data")?;
     }
@@ -2006,10 +1869,7 @@ mod tests {
         let layout = map_layout(64, 64, plan.side_width());
         assert_eq!(png_size(&path), layout.size);
         let (w, h) = layout.size;
-        assert!(
-            (600..=760).contains(&w) && (560..=700).contains(&h),
-            "{w}×{h}"
-        );
+        assert!((600..=760).contains(&w) && (560..=700).contains(&h), "{w}×{h}");
     }
 
     #[test]
@@ -2101,10 +1961,7 @@ mod tests {
             ("all-inf", Grid::filled(4, 4, f32::INFINITY)),
             ("nan-inf", nan_inf),
             ("elongated", Grid::from_fn(1000, 3, |x, _| x as f32)),
-            (
-                "tiny-range",
-                Grid::from_fn(6, 6, |x, _| 1.0 + x as f32 * 1e-6),
-            ),
+            ("tiny-range", Grid::from_fn(6, 6, |x, _| 1.0 + x as f32 * 1e-6)),
             ("huge-values", Grid::from_fn(6, 6, |x, _| x as f32 * 1e30)),
         ];
         for (name, grid) in &cases {
@@ -2142,11 +1999,7 @@ mod tests {
             (_, 0) => NO_CLASS,
             (k, _) => k as u32 + if x == 11 { 5 } else { 0 },
         });
-        let labels = vec![
-            "drone".to_string(),
-            "ground robot".to_string(),
-            String::new(),
-        ];
+        let labels = vec!["drone".to_string(), "ground robot".to_string(), String::new()];
         let path = dir.path().join("cat.png");
         category_map(&path, "responsible kind", &grid, &labels, &[], &[]).expect("category map");
         let plan = CategoryPlan::new(grid.as_slice(), &labels);
@@ -2304,15 +2157,7 @@ mod tests {
             .map(|&n: &f64| (n, 5000.0 * n.powf(-0.8)))
             .collect();
         let path = dir.path().join("loglog.png");
-        loglog_fit(
-            &path,
-            "scaling",
-            "agents",
-            "ticks",
-            &pts,
-            Some((-0.8, 5000.0)),
-        )
-        .expect("loglog");
+        loglog_fit(&path, "scaling", "agents", "ticks", &pts, Some((-0.8, 5000.0))).expect("loglog");
         assert_eq!(png_size(&path), CHART_SIZE);
         let cases: [(&str, Vec<(f64, f64)>, Option<(f64, f64)>); 5] = [
             ("fit-only", vec![], Some((1.0, 2.0))),
@@ -2392,14 +2237,7 @@ mod tests {
             &[],
         );
         assert!(matches!(err, Err(FigureError::Io { .. })), "{err:?}");
-        let err = line_chart(
-            &dir.path().join("x.unknown-format"),
-            "t",
-            "x",
-            "y",
-            &[],
-            false,
-        );
+        let err = line_chart(&dir.path().join("x.unknown-format"), "t", "x", "y", &[], false);
         assert!(matches!(err, Err(FigureError::Draw(_))), "{err:?}");
     }
 
@@ -2424,20 +2262,12 @@ mod tests {
         let mut rng = Lcg(7);
         // Belief-like field: a few Gaussian bumps.
         let bumps: Vec<(f64, f64, f64)> = (0..5)
-            .map(|_| {
-                (
-                    rng.next() * 96.0,
-                    rng.next() * 96.0,
-                    4.0 + rng.next() * 10.0,
-                )
-            })
+            .map(|_| (rng.next() * 96.0, rng.next() * 96.0, 4.0 + rng.next() * 10.0))
             .collect();
         let belief = Grid::from_fn(96, 96, |x, y| {
             bumps
                 .iter()
-                .map(|&(cx, cy, s)| {
-                    (-((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)) / (2.0 * s * s)).exp()
-                })
+                .map(|&(cx, cy, s)| (-((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)) / (2.0 * s * s)).exp())
                 .sum::<f64>() as f32
         });
         let lawn: Vec<Pos> = (0..8)
@@ -2543,13 +2373,7 @@ mod tests {
             &[],
         )
         .expect("empty");
-        let sites = [
-            (10.0, 10.0),
-            (50.0, 20.0),
-            (30.0, 70.0),
-            (80.0, 80.0),
-            (85.0, 35.0),
-        ];
+        let sites = [(10.0, 10.0), (50.0, 20.0), (30.0, 70.0), (80.0, 80.0), (85.0, 35.0)];
         let resp = Grid::from_fn(96, 96, |x, y| {
             if x < 3 {
                 return NO_CLASS;
@@ -2612,9 +2436,7 @@ mod tests {
                         let t = f64::from(t);
                         (
                             t,
-                            200.0 * (-(t / (60.0 + 50.0 * f64::from(k)))).exp()
-                                + 0.5
-                                + 0.2 * rng.next(),
+                            200.0 * (-(t / (60.0 + 50.0 * f64::from(k)))).exp() + 0.5 + 0.2 * rng.next(),
                         )
                     })
                     .collect()
@@ -2649,15 +2471,7 @@ mod tests {
             false,
         )
         .expect("line linear");
-        line_chart(
-            &out.join("line-empty.png"),
-            "No data",
-            "tick",
-            "error",
-            &[],
-            false,
-        )
-        .expect("line empty");
+        line_chart(&out.join("line-empty.png"), "No data", "tick", "error", &[], false).expect("line empty");
         let single = [(3.0, 7.0)];
         line_chart(
             &out.join("line-single.png"),
@@ -2687,9 +2501,7 @@ mod tests {
                 vec![]
             } else {
                 (0..40)
-                    .map(|_| {
-                        base * (0.7 + 0.6 * rng.next()) + if rng.next() > 0.93 { base } else { 0.0 }
-                    })
+                    .map(|_| base * (0.7 + 0.6 * rng.next()) + if rng.next() > 0.93 { base } else { 0.0 })
                     .collect()
             };
             (n.to_string(), vals)
@@ -2732,9 +2544,7 @@ mod tests {
     #[ignore]
     fn time_256() {
         let dir = tempfile::tempdir().expect("temp dir");
-        let grid = Grid::from_fn(256, 256, |x, y| {
-            (x as f32 * 0.1).sin() + (y as f32 * 0.07).cos()
-        });
+        let grid = Grid::from_fn(256, 256, |x, y| (x as f32 * 0.1).sin() + (y as f32 * 0.07).cos());
         let path = dir.path().join("t.png");
         heatmap(&path, "warm-up", &grid, Palette::Viridis, &[], &[]).expect("heatmap");
         let n = 10;

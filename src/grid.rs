@@ -137,11 +137,7 @@ impl<T: Clone> Grid<T> {
 impl<T> Grid<T> {
     /// A grid from row-major data; `None` if the length does not match.
     pub fn from_vec(width: usize, height: usize, data: Vec<T>) -> Option<Self> {
-        (data.len() == width * height).then_some(Self {
-            width,
-            height,
-            data,
-        })
+        (data.len() == width * height).then_some(Self { width, height, data })
     }
 
     /// A grid whose cell `(x, y)` is `f(x, y)`.
@@ -152,11 +148,7 @@ impl<T> Grid<T> {
                 data.push(f(x, y));
             }
         }
-        Self {
-            width,
-            height,
-            data,
-        }
+        Self { width, height, data }
     }
 
     /// Number of columns.
@@ -280,7 +272,15 @@ mod tests {
     #[test]
     fn rect_around_clips_at_borders() {
         let r = Rect::around(Pos::new(0, 9), 2, 10, 10);
-        assert_eq!(r, Rect { x0: 0, y0: 7, x1: 3, y1: 10 });
+        assert_eq!(
+            r,
+            Rect {
+                x0: 0,
+                y0: 7,
+                x1: 3,
+                y1: 10
+            }
+        );
         assert_eq!(r.area(), 9);
         assert_eq!(r.cells().count(), 9);
     }

@@ -63,7 +63,10 @@ enum Command {
 fn main() -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
     let cli = Cli::parse();
     match cli.command {
         Command::Run {
@@ -168,7 +171,11 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
         0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
         n => n,
     };
-    let rt = match tokio::runtime::Builder::new_multi_thread().worker_threads(threads).enable_all().build() {
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(threads)
+        .enable_all()
+        .build()
+    {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("error: cannot start the tokio runtime: {e}");
@@ -217,7 +224,9 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
         }
     };
     if !quiet {
-        let all = results.ticks_to_mark_all.map_or("not all".to_string(), |t| format!("in {t} ticks"));
+        let all = results
+            .ticks_to_mark_all
+            .map_or("not all".to_string(), |t| format!("in {t} ticks"));
         println!(
             "{}/{} targets marked {all}; {} false marks; map KL {:.4}, RMSE {:.4}; {} messages sent, {} delivered, {} dropped; {:.0} ticks/s",
             results.targets_marked,
@@ -259,5 +268,10 @@ fn timestamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, (rem % 3600) / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
 }

@@ -158,7 +158,9 @@ impl Results {
                 distance: r.distance[a.id as usize],
                 lost_at: r.lost[a.id as usize].as_ref().map(|l| l.0),
                 lost_reason: r.lost[a.id as usize].as_ref().map(|l| l.1.clone()),
-                belief_hash: r.finals[a.id as usize].as_ref().map(|f| format!("{:016x}", f.belief_hash)),
+                belief_hash: r.finals[a.id as usize]
+                    .as_ref()
+                    .map(|f| format!("{:016x}", f.belief_hash)),
             })
             .collect();
         let mut h = 0u64;
@@ -199,7 +201,11 @@ impl Results {
             agents,
             belief_hash: format!("{h:016x}"),
             wall_seconds: r.wall_seconds,
-            ticks_per_second: if r.wall_seconds > 0.0 { r.ticks as f64 / r.wall_seconds } else { 0.0 },
+            ticks_per_second: if r.wall_seconds > 0.0 {
+                r.ticks as f64 / r.wall_seconds
+            } else {
+                0.0
+            },
             startup_seconds: r.startup_seconds,
             config: sc.config.clone(),
         }
@@ -274,30 +280,69 @@ fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
         .targets
         .iter()
         .zip(&r.marked_at)
-        .map(|(&pos, m)| TargetMark { pos, found: m.is_some() })
+        .map(|(&pos, m)| TargetMark {
+            pos,
+            found: m.is_some(),
+        })
         .collect();
     fig(
         "ground_truth",
-        figures::heatmap(&dir.join("ground_truth.png"), "Ground truth, trajectories and targets", &r.world.field, Palette::Viridis, &tracks, &targets),
+        figures::heatmap(
+            &dir.join("ground_truth.png"),
+            "Ground truth, trajectories and targets",
+            &r.world.field,
+            Palette::Viridis,
+            &tracks,
+            &targets,
+        ),
     )?;
     if let Some((id, maps)) = r.maps.iter().next() {
         fig(
             "predicted_mean",
-            figures::heatmap(&dir.join("predicted_mean.png"), &format!("Predicted mean (agent {id})"), &maps.mean, Palette::Viridis, &[], &targets),
+            figures::heatmap(
+                &dir.join("predicted_mean.png"),
+                &format!("Predicted mean (agent {id})"),
+                &maps.mean,
+                Palette::Viridis,
+                &[],
+                &targets,
+            ),
         )?;
         fig(
             "predicted_var",
-            figures::heatmap(&dir.join("predicted_var.png"), &format!("Predicted variance (agent {id})"), &maps.var, Palette::Magma, &[], &[]),
+            figures::heatmap(
+                &dir.join("predicted_var.png"),
+                &format!("Predicted variance (agent {id})"),
+                &maps.var,
+                Palette::Magma,
+                &[],
+                &[],
+            ),
         )?;
         let labels: Vec<String> = sc.kinds.iter().map(|k| k.name.clone()).collect();
         let resp: Grid<u32> = maps.responsible.map(|&k| u32::from(k));
         fig(
             "responsible",
-            figures::category_map(&dir.join("responsible.png"), &format!("Responsible map (agent {id})"), &resp, &labels, &tracks, &targets),
+            figures::category_map(
+                &dir.join("responsible.png"),
+                &format!("Responsible map (agent {id})"),
+                &resp,
+                &labels,
+                &tracks,
+                &targets,
+            ),
         )?;
     }
-    let kl: Vec<(f64, f64)> = r.timeline.iter().filter_map(|t| t.kl.map(|k| (t.tick as f64, k))).collect();
-    let rmse: Vec<(f64, f64)> = r.timeline.iter().filter_map(|t| t.rmse.map(|k| (t.tick as f64, k))).collect();
+    let kl: Vec<(f64, f64)> = r
+        .timeline
+        .iter()
+        .filter_map(|t| t.kl.map(|k| (t.tick as f64, k)))
+        .collect();
+    let rmse: Vec<(f64, f64)> = r
+        .timeline
+        .iter()
+        .filter_map(|t| t.rmse.map(|k| (t.tick as f64, k)))
+        .collect();
     fig(
         "map_error",
         figures::line_chart(

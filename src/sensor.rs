@@ -86,7 +86,8 @@ impl Sensor {
                 s.precision.push((w / (cfg.noise * cfg.noise)) as f32);
                 s.p_alarm_target.push(pt);
                 s.llr_alarm.push(((pt / pfa).ln() as f32).min(LOGODDS_CLAMP));
-                s.llr_quiet.push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
+                s.llr_quiet
+                    .push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
             }
         }
         s
@@ -176,7 +177,15 @@ mod tests {
         let s = sensor();
         let world = World::from_parts(Grid::filled(10, 6, 0.5), Grid::filled(10, 6, 0.5), vec![]);
         let m = s.measure(&world, Pos::new(0, 5), &mut rng::stream(1, Purpose::Test, 0, 0, 0));
-        assert_eq!(m.rect, Rect { x0: 0, y0: 2, x1: 4, y1: 6 });
+        assert_eq!(
+            m.rect,
+            Rect {
+                x0: 0,
+                y0: 2,
+                x1: 4,
+                y1: 6
+            }
+        );
         assert_eq!(m.readings.len(), 16);
     }
 

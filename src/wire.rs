@@ -61,7 +61,12 @@ impl DropCause {
     pub fn is_rejection(self) -> bool {
         !matches!(
             self,
-            DropCause::Loss | DropCause::Burst | DropCause::Range | DropCause::Bandwidth | DropCause::Partition | DropCause::Duplicate
+            DropCause::Loss
+                | DropCause::Burst
+                | DropCause::Range
+                | DropCause::Bandwidth
+                | DropCause::Partition
+                | DropCause::Duplicate
         )
     }
 }
@@ -420,7 +425,12 @@ mod tests {
                 tick: 2,
                 measurement: Measurement {
                     pos: Pos::new(3, 3),
-                    rect: Rect { x0: 0, y0: 0, x1: 4, y1: 4 },
+                    rect: Rect {
+                        x0: 0,
+                        y0: 0,
+                        x1: 4,
+                        y1: 4,
+                    },
                     readings: vec![0.5; 16],
                     alarms: vec![1, 5],
                 },
@@ -444,7 +454,10 @@ mod tests {
         let mut longer = b.clone();
         longer.push(0);
         assert_eq!(decode::<PeerMessage>(&longer), Err(DropCause::Malformed));
-        assert_eq!(decode::<PeerMessage>(&vec![0u8; MAX_MESSAGE + 1]), Err(DropCause::Oversized));
+        assert_eq!(
+            decode::<PeerMessage>(&vec![0u8; MAX_MESSAGE + 1]),
+            Err(DropCause::Oversized)
+        );
         // A length prefix claiming a huge vector must not allocate or panic.
         let huge = [0u8, 1, 3, 2, 0xfc, 0xff, 0xff, 0xff, 0x7f];
         assert!(decode::<PeerMessage>(&huge).is_err());

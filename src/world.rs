@@ -212,7 +212,11 @@ mod tests {
         assert!(raw.min_value() < c.baseline as f32, "some cells below the baseline");
         let w = World::generate(&c, 11);
         assert!(w.field.as_slice().iter().all(|&v| v >= c.baseline as f32 && v <= 1.0));
-        assert!(w.uncertainty.as_slice().iter().all(|&v| v >= c.baseline as f32 && v <= 1.0));
+        assert!(w
+            .uncertainty
+            .as_slice()
+            .iter()
+            .all(|&v| v >= c.baseline as f32 && v <= 1.0));
         assert_eq!(w, World::generate(&c, 11), "same seed, same world");
         assert_ne!(w.field, World::generate(&c, 12).field, "another seed, another field");
     }

@@ -34,7 +34,9 @@ fn runtime() -> tokio::runtime::Runtime {
 }
 
 fn run_processes(s: Scenario, launch: &Launch) -> RunRecord {
-    let r = runtime().block_on(processes::run(Arc::new(s), launch, &mut ())).expect("processes run");
+    let r = runtime()
+        .block_on(processes::run(Arc::new(s), launch, &mut ()))
+        .expect("processes run");
     let left = ipc::run_files(&launch.run_id);
     assert!(left.is_empty(), "run {} left files behind: {left:#?}", launch.run_id);
     r
@@ -84,14 +86,24 @@ fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
 
 #[test]
 fn a_run_of_64_agent_processes_completes() {
-    let s = scenario(&["team[0].count=32", "team[1].count=32", "max_ticks=20", "world.width=48", "world.height=48"]);
+    let s = scenario(&[
+        "team[0].count=32",
+        "team[1].count=32",
+        "max_ticks=20",
+        "world.width=48",
+        "world.height=48",
+    ]);
     let r = run_processes(s, &Launch::new(exe()));
     assert_eq!(r.ticks, 20);
     assert!(r.lost.iter().all(|l| l.is_none()), "no agent lost: {:?}", r.lost);
     assert_eq!(r.finals.iter().filter(|f| f.is_some()).count(), 64);
     let m = r.messages();
     assert_eq!(m.sent, 64 * 20);
-    assert_eq!(m.delivered, 64 * 63 * 19, "every observation of ticks 0..19 reached every peer");
+    assert_eq!(
+        m.delivered,
+        64 * 63 * 19,
+        "every observation of ticks 0..19 reached every peer"
+    );
 }
 
 #[test]
@@ -101,7 +113,11 @@ fn killing_one_of_four_agents_mid_run() {
     let lost = r.lost[1].as_ref().expect("agent 1 reported lost");
     assert!(lost.0 >= 30 && lost.0 <= 31, "lost at tick {}", lost.0);
     assert!(r.lost.iter().enumerate().all(|(i, l)| i == 1 || l.is_none()));
-    assert!(r.ticks_to_mark_all().is_some(), "the survivors finish the search: {:?}", r.marked_at);
+    assert!(
+        r.ticks_to_mark_all().is_some(),
+        "the survivors finish the search: {:?}",
+        r.marked_at
+    );
     assert!(r.finals[1].is_none() && r.finals.iter().filter(|f| f.is_some()).count() == 3);
 }
 
@@ -179,7 +195,11 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         run.await.expect("join").expect("hostile run")
     });
     assert!(ipc::run_files(&launch.run_id).is_empty());
-    assert!(record.lost.iter().all(|l| l.is_none()), "no agent failed: {:?}", record.lost);
+    assert!(
+        record.lost.iter().all(|l| l.is_none()),
+        "no agent failed: {:?}",
+        record.lost
+    );
     let m = record.messages();
     let count = |k| *m.dropped.get(&k).unwrap_or(&0);
     // Three agents receive each hostile message (the fourth is the replayed or forged id's
@@ -187,7 +207,20 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
     assert!(count(DropCause::Malformed) >= 3 * 3, "{:?}", m.dropped);
     assert!(count(DropCause::Forged) >= 3, "{:?}", m.dropped);
     assert!(count(DropCause::UnknownSender) >= 3, "{:?}", m.dropped);
-    assert!(count(DropCause::NonFinite) + count(DropCause::Forged) >= 3, "{:?}", m.dropped);
-    let hashes = |r: &RunRecord| r.finals.iter().map(|f| f.as_ref().map(|f| f.belief_hash)).collect::<Vec<_>>();
-    assert_eq!(hashes(&record), hashes(&control), "every agent's map equals the control run's");
+    assert!(
+        count(DropCause::NonFinite) + count(DropCause::Forged) >= 3,
+        "{:?}",
+        m.dropped
+    );
+    let hashes = |r: &RunRecord| {
+        r.finals
+            .iter()
+            .map(|f| f.as_ref().map(|f| f.belief_hash))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        hashes(&record),
+        hashes(&control),
+        "every agent's map equals the control run's"
+    );
 }

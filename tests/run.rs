@@ -37,22 +37,47 @@ fn comparable(r: &RunRecord) -> serde_json::Value {
 #[test]
 fn default_scenario_marks_every_target() {
     let r = run(scenario(None, &["report.figures=false"]));
-    assert_eq!(r.ticks_to_mark_all().map(|_| ()), Some(()), "all targets marked: {:?}", r.marked_at);
+    assert_eq!(
+        r.ticks_to_mark_all().map(|_| ()),
+        Some(()),
+        "all targets marked: {:?}",
+        r.marked_at
+    );
     assert_eq!(r.false_marks, 0);
     assert!(r.lost.iter().all(|l| l.is_none()));
     let m = r.messages();
-    assert!(m.fused > 0 && m.delivered == m.fused, "observations are shared and fused");
+    assert!(
+        m.fused > 0 && m.delivered == m.fused,
+        "observations are shared and fused"
+    );
     let e = r.final_error.expect("map error sampled");
     assert!(e.kl < 0.2, "the team learns the map: KL {}", e.kl);
 }
 
 #[test]
 fn same_seed_same_results_other_seed_other_run() {
-    let s = scenario(None, &["report.figures=false", "comms.loss=0.2", "comms.delay=2", "max_ticks=120"]);
+    let s = scenario(
+        None,
+        &[
+            "report.figures=false",
+            "comms.loss=0.2",
+            "comms.delay=2",
+            "max_ticks=120",
+        ],
+    );
     let a = comparable(&run(s.clone()));
     let b = comparable(&run(s));
     assert_eq!(a, b, "same seed, same results.json but for wall-clock fields");
-    let c = comparable(&run(scenario(None, &["report.figures=false", "comms.loss=0.2", "comms.delay=2", "max_ticks=120", "seed=8"])));
+    let c = comparable(&run(scenario(
+        None,
+        &[
+            "report.figures=false",
+            "comms.loss=0.2",
+            "comms.delay=2",
+            "max_ticks=120",
+            "seed=8",
+        ],
+    )));
     assert_ne!(a["belief_hash"], c["belief_hash"]);
     assert_ne!(a["targets"], c["targets"]);
 }
@@ -63,7 +88,11 @@ fn same_seed_same_results_other_seed_other_run() {
 #[test]
 fn lossy_links_drop_at_the_configured_rate() {
     let r = run(scenario(Some("configs/lossy.toml"), &["report.figures=false"]));
-    assert!(r.ticks_to_mark_all().is_some(), "lossy run completes: {:?}", r.marked_at);
+    assert!(
+        r.ticks_to_mark_all().is_some(),
+        "lossy run completes: {:?}",
+        r.marked_at
+    );
     let m = r.messages();
     let offered = (m.delivered + m.dropped_total()) as f64;
     let burst = *m.dropped.get(&hetsearch::wire::DropCause::Burst).unwrap_or(&0) as f64;
@@ -77,7 +106,10 @@ fn lossy_links_drop_at_the_configured_rate() {
 
 #[test]
 fn total_loss_means_no_peer_observation_is_fused() {
-    let r = run(scenario(None, &["report.figures=false", "comms.loss=1.0", "max_ticks=60"]));
+    let r = run(scenario(
+        None,
+        &["report.figures=false", "comms.loss=1.0", "max_ticks=60"],
+    ));
     let m = r.messages();
     assert_eq!(m.fused, 0);
     assert_eq!(m.delivered, 0);
@@ -89,8 +121,14 @@ fn total_loss_means_no_peer_observation_is_fused() {
 
 #[test]
 fn three_kinds_on_a_non_square_grid() {
-    let r = run(scenario(Some("configs/three-kinds.toml"), &["report.figures=false", "max_ticks=300"]));
+    let r = run(scenario(
+        Some("configs/three-kinds.toml"),
+        &["report.figures=false", "max_ticks=300"],
+    ));
     assert_eq!(r.scenario.kinds.len(), 3);
     assert!(r.trajectories.iter().all(|t| t.iter().all(|p| p.x < 80 && p.y < 48)));
-    assert!(r.marked_at.iter().any(|m| m.is_some()), "some target found in 300 ticks");
+    assert!(
+        r.marked_at.iter().any(|m| m.is_some()),
+        "some target found in 300 ticks"
+    );
 }

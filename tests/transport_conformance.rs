@@ -146,11 +146,7 @@ mod checks {
             .map(|_| net.endpoint(Some(Topic::Actions), None).unwrap())
             .collect();
         let mut sub = net.endpoint(None, Some(Topic::Actions)).unwrap();
-        let origins: HashMap<Origin, u32> = pubs
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (p.origin(), i as u32))
-            .collect();
+        let origins: HashMap<Origin, u32> = pubs.iter().enumerate().map(|(i, p)| (p.origin(), i as u32)).collect();
         assert_eq!(origins.len(), PUBS, "origins must be distinct");
         let mut next = [0u32; PUBS];
         let mut received = 0usize;
@@ -202,8 +198,7 @@ mod checks {
         let mut eps: Vec<_> = (0..n)
             .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
             .collect();
-        let index: HashMap<Origin, usize> =
-            eps.iter().enumerate().map(|(i, e)| (e.origin(), i)).collect();
+        let index: HashMap<Origin, usize> = eps.iter().enumerate().map(|(i, e)| (e.origin(), i)).collect();
         assert_eq!(index.len(), n, "origins must be distinct");
         for seq in 0..per_endpoint {
             for (i, e) in eps.iter_mut().enumerate() {
@@ -325,10 +320,7 @@ mod checks {
     pub fn not_opened<N: Network>(net: N) {
         let mut p = net.endpoint(Some(Topic::Actions), None).unwrap();
         let mut s = net.endpoint(None, Some(Topic::Actions)).unwrap();
-        assert!(matches!(
-            p.drain(&mut |_, _| {}),
-            Err(TransportError::NotOpened(_))
-        ));
+        assert!(matches!(p.drain(&mut |_, _| {}), Err(TransportError::NotOpened(_))));
         assert!(matches!(s.publish(b"x"), Err(TransportError::NotOpened(_))));
         let neither = net.endpoint(None, None).unwrap();
         assert_ne!(neither.origin(), p.origin());
@@ -552,9 +544,7 @@ fn ipc_peer_helper() {
 /// Publishes `count` messages on Peers, then waits for "bye" on Control(0).
 async fn peer_send(run: &str, count: u32) {
     let net = IpcNetwork::new(run, PEER_SIZING).unwrap();
-    let mut ep = net
-        .endpoint(Some(Topic::Peers), Some(Topic::Control(0)))
-        .unwrap();
+    let mut ep = net.endpoint(Some(Topic::Peers), Some(Topic::Control(0))).unwrap();
     for seq in 0..count {
         ep.publish(&msg(9, seq, 100)).unwrap();
     }
@@ -565,12 +555,8 @@ async fn peer_send(run: &str, count: u32) {
 /// Opens endpoints, prints the ready line and then waits to be killed.
 async fn peer_hold(run: &str) {
     let net = IpcNetwork::new(run, PEER_SIZING).unwrap();
-    let mut a = net
-        .endpoint(Some(Topic::Peers), Some(Topic::Peers))
-        .unwrap();
-    let mut b = net
-        .endpoint(Some(Topic::Peers), Some(Topic::Peers))
-        .unwrap();
+    let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+    let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
     a.publish(b"hello").unwrap();
     assert_eq!(drain_all(&mut b).len(), 1);
     println!("{READY_LINE}");
@@ -585,9 +571,7 @@ async fn ipc_second_process_publishes() {
     let run = run_id("process");
     {
         let net = IpcNetwork::new(&run, PEER_SIZING).unwrap();
-        let mut ep = net
-            .endpoint(Some(Topic::Control(0)), Some(Topic::Peers))
-            .unwrap();
+        let mut ep = net.endpoint(Some(Topic::Control(0)), Some(Topic::Peers)).unwrap();
         let child = spawn_peer(&format!("send,{run},{COUNT}"));
         let mut got = Vec::new();
         receive_until(&mut ep, &mut got, |g| g.len() >= COUNT as usize).await;
@@ -654,9 +638,7 @@ async fn ipc_run_restarts_after_kill_9() {
 /// endpoint, report "done <n>" on Actions, wait for "bye".
 async fn peer_team(run: &str, first: u32, count: u32, agents: usize, k: u32) {
     let net = IpcNetwork::new(run, team_sizing(agents)).unwrap();
-    let mut ctl = net
-        .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
-        .unwrap();
+    let mut ctl = net.endpoint(Some(Topic::Actions), Some(Topic::Control(0))).unwrap();
     let mut eps: Vec<_> = (0..count)
         .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
         .collect();
@@ -717,17 +699,12 @@ async fn team(agents: usize, procs: usize, k: u32) {
     let run = run_id(&format!("team{agents}"));
     {
         let net = IpcNetwork::new(&run, team_sizing(agents)).unwrap();
-        let mut ctl = net
-            .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
-            .unwrap();
+        let mut ctl = net.endpoint(Some(Topic::Control(0)), Some(Topic::Actions)).unwrap();
         let children: Vec<_> = (0..procs)
             .map(|p| spawn_peer(&format!("team,{run},{},{per},{agents},{k}", p * per)))
             .collect();
-        let ready = |g: &[(Origin, Vec<u8>)], word: &str| {
-            g.iter()
-                .filter(|(_, m)| m.starts_with(word.as_bytes()))
-                .count()
-        };
+        let ready =
+            |g: &[(Origin, Vec<u8>)], word: &str| g.iter().filter(|(_, m)| m.starts_with(word.as_bytes())).count();
         let mut got = Vec::new();
         receive_until(&mut ctl, &mut got, |g| ready(g, "ready") == procs).await;
         let start = Instant::now();
@@ -737,7 +714,13 @@ async fn team(agents: usize, procs: usize, k: u32) {
         ctl.publish(b"bye").unwrap();
         let total: usize = got
             .iter()
-            .filter_map(|(_, m)| std::str::from_utf8(m).ok()?.strip_prefix("done ")?.parse::<usize>().ok())
+            .filter_map(|(_, m)| {
+                std::str::from_utf8(m)
+                    .ok()?
+                    .strip_prefix("done ")?
+                    .parse::<usize>()
+                    .ok()
+            })
             .sum();
         for c in children {
             let status = reap(c).await;

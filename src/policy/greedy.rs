@@ -63,9 +63,7 @@ impl Greedy {
                 let c = Pos::new(x as i32, y as i32);
                 let own = usize::from(view.responsible.cells.as_slice()[i]) == view.kind;
                 let ticks = c.chebyshev(view.pos) as f32 / speed;
-                let s = rate.as_slice()[i]
-                    * self.weights[i]
-                    * if own { OWN_KIND_BOOST } else { 1.0 }
+                let s = rate.as_slice()[i] * self.weights[i] * if own { OWN_KIND_BOOST } else { 1.0 }
                     / (1.0 + ticks / TAU_TICKS);
                 if best.is_none_or(|(b, _)| s > b) {
                     best = Some((s, c));
@@ -87,7 +85,9 @@ impl Policy for Greedy {
                 v[c] = true;
             }
         }
-        let reached = self.goal.is_none_or(|g| g.chebyshev(view.pos) < view.speed.max(1) as i32);
+        let reached = self
+            .goal
+            .is_none_or(|g| g.chebyshev(view.pos) < view.speed.max(1) as i32);
         if view.refreshed || reached {
             self.goal = self.pick_goal(view);
         }

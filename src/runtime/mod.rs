@@ -128,7 +128,10 @@ pub struct RunRecord {
 impl RunRecord {
     /// Tick at which the last target was marked, if all were.
     pub fn ticks_to_mark_all(&self) -> Option<u64> {
-        self.marked_at.iter().copied().try_fold(0u64, |acc, t| t.map(|t| acc.max(t + 1)))
+        self.marked_at
+            .iter()
+            .copied()
+            .try_fold(0u64, |acc, t| t.map(|t| acc.max(t + 1)))
     }
 
     /// Message counters summed over agents that reported.
@@ -244,7 +247,13 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     }
     if cfg.world.prior == PriorKind::Given {
         let b = &cfg.belief;
-        let prior = world.prior(PriorKind::Given, b.prior_mean, b.prior_var, cfg.world.prior_noise, cfg.seed);
+        let prior = world.prior(
+            PriorKind::Given,
+            b.prior_mean,
+            b.prior_var,
+            cfg.world.prior_noise,
+            cfg.seed,
+        );
         let per = wire::rows_per_chunk(w, 8);
         for &a in &live {
             let mut y0 = 0;
@@ -433,7 +442,10 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 responsible,
                 ..
             }) if waiting.contains(&agent) && sampled.contains(&agent) => {
-                assemblies.entry(agent).or_default().add(w, h, rows, &mean, &var, &responsible);
+                assemblies
+                    .entry(agent)
+                    .or_default()
+                    .add(w, h, rows, &mean, &var, &responsible);
             }
             _ => {}
         })?;

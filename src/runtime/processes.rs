@@ -175,7 +175,10 @@ pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(),
     }
     let scenario = Arc::new(scenario);
     if id as usize >= scenario.team_size() {
-        return Err(RunError::Launch(format!("agent id {id} is not in a team of {}", scenario.team_size())));
+        return Err(RunError::Launch(format!(
+            "agent id {id} is not in a team of {}",
+            scenario.team_size()
+        )));
     }
     let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
     let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;

@@ -65,7 +65,16 @@ pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result
     }
     drop(death_tx);
     let mut supervisor = TaskSupervisor { handles };
-    let record = drive(&scenario, &mut controls, &mut actions, &mut deaths, &mut supervisor, progress, launched).await;
+    let record = drive(
+        &scenario,
+        &mut controls,
+        &mut actions,
+        &mut deaths,
+        &mut supervisor,
+        progress,
+        launched,
+    )
+    .await;
     for h in supervisor.handles.values() {
         h.abort();
     }

@@ -83,8 +83,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
-    AllocationStrategy, CallbackProgression, FileDescriptorBased, FileName, SemanticString,
-    ServiceName, SignalHandlingMode,
+    AllocationStrategy, CallbackProgression, FileDescriptorBased, FileName, SemanticString, ServiceName,
+    SignalHandlingMode,
 };
 use iceoryx2::service::ipc_threadsafe;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -246,11 +246,7 @@ impl IpcNetwork {
         self.inner.limits
     }
 
-    fn open_pubsub(
-        &self,
-        node: &Node<Svc>,
-        topic: Topic,
-    ) -> Result<PubSubFactory<Svc, [u8], ()>, TransportError> {
+    fn open_pubsub(&self, node: &Node<Svc>, topic: Topic) -> Result<PubSubFactory<Svc, [u8], ()>, TransportError> {
         let l = &self.inner.limits;
         node.service_builder(&service_name(&topic.service_name(&self.inner.run_id))?)
             .publish_subscribe::<[u8]>()
@@ -286,11 +282,7 @@ impl Drop for IpcInner {
     fn drop(&mut self) {
         // Drop the node first, then remove the run's global management segment if no node of
         // the run is left (iceoryx2 keeps that segment forever otherwise).
-        let node = self
-            .node
-            .get_mut()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take();
+        let node = self.node.get_mut().unwrap_or_else(PoisonError::into_inner).take();
         drop(node);
         if !any_node_alive(&self.config) {
             // SAFETY: no node of this run's prefix is alive, so no process uses the segment.
@@ -317,16 +309,8 @@ fn any_node_alive(config: &Config) -> bool {
 impl Network for IpcNetwork {
     type Endpoint = IpcEndpoint;
 
-    fn endpoint(
-        &self,
-        publish: Option<Topic>,
-        subscribe: Option<Topic>,
-    ) -> Result<IpcEndpoint, TransportError> {
-        let guard = self
-            .inner
-            .node
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner);
+    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<IpcEndpoint, TransportError> {
+        let guard = self.inner.node.lock().unwrap_or_else(PoisonError::into_inner);
         let node = guard.as_ref().ok_or(TransportError::Closed)?;
         let limits = self.inner.limits;
 
@@ -452,11 +436,8 @@ impl SubSide {
                 // SAFETY: the fd is open and stays the same open file for the whole life of the
                 // `AsyncFd`: the listener owning it is declared after `async_fd` in `SubSide`,
                 // so it is dropped (and closes the fd) only after the `AsyncFd` deregistered.
-                let fd =
-                    unsafe { AsyncFd::register_with_interest(ListenerFd(raw), Interest::READABLE) }
-                        .map_err(|e| {
-                            TransportError::backend("register listener fd with tokio", e)
-                        })?;
+                let fd = unsafe { AsyncFd::register_with_interest(ListenerFd(raw), Interest::READABLE) }
+                    .map_err(|e| TransportError::backend("register listener fd with tokio", e))?;
                 Ok(slot.insert(fd))
             }
         }
@@ -492,10 +473,7 @@ impl Endpoint for IpcEndpoint {
                 limit: self.max_message,
             });
         }
-        let p = self
-            .publ
-            .as_ref()
-            .ok_or(TransportError::NotOpened("publisher"))?;
+        let p = self.publ.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
         let sample = p
             .publisher
             .loan_slice_uninit(bytes.len())
@@ -525,10 +503,7 @@ impl Endpoint for IpcEndpoint {
     }
 
     fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
-        let s = self
-            .sub
-            .as_ref()
-            .ok_or(TransportError::NotOpened("subscriber"))?;
+        let s = self.sub.as_ref().ok_or(TransportError::NotOpened("subscriber"))?;
         let mut handed = 0;
         for _ in 0..s.max_per_drain {
             let sample = match s.subscriber.receive() {
@@ -547,10 +522,7 @@ impl Endpoint for IpcEndpoint {
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {
-        let s = self
-            .sub
-            .as_mut()
-            .ok_or(TransportError::NotOpened("subscriber"))?;
+        let s = self.sub.as_mut().ok_or(TransportError::NotOpened("subscriber"))?;
         loop {
             // Consume wake-ups first, then look: a publish after the look notifies a listener
             // whose wake-up state is idle, which makes the fd readable.

@@ -67,13 +67,22 @@ impl LinkModel {
 
     /// Whether the link between `a` and `b` is cut at `tick`.
     pub fn is_cut(&self, a: u32, b: u32, tick: u64) -> bool {
-        self.cuts.iter().any(|c| tick >= c.from && tick < c.to && c.separates(a, b))
+        self.cuts
+            .iter()
+            .any(|c| tick >= c.from && tick < c.to && c.separates(a, b))
     }
 
     /// Decide one message from `sender` (sequence `seq`, sent at `sent_tick` from `sender_pos`)
     /// to this receiver at `my_pos`. Messages from one sender must be admitted in sequence order.
     /// Returns the tick at which it is delivered, or why it is dropped.
-    pub fn admit(&mut self, sender: u32, seq: u64, sent_tick: u64, sender_pos: Pos, my_pos: Pos) -> Result<u64, DropCause> {
+    pub fn admit(
+        &mut self,
+        sender: u32,
+        seq: u64,
+        sent_tick: u64,
+        sender_pos: Pos,
+        my_pos: Pos,
+    ) -> Result<u64, DropCause> {
         if self.is_cut(self.me, sender, sent_tick) {
             return Err(DropCause::Partition);
         }
@@ -116,7 +125,11 @@ pub struct Bandwidth {
 impl Bandwidth {
     /// A budget of `limit` bytes per tick; 0 = unlimited.
     pub fn new(limit: u64) -> Self {
-        Self { limit, tick: 0, used: 0 }
+        Self {
+            limit,
+            tick: 0,
+            used: 0,
+        }
     }
 
     /// Take `bytes` from the budget of `tick`; false if it does not fit.
@@ -151,7 +164,9 @@ mod tests {
         c.loss = 0.3;
         let mut l = LinkModel::new(5, 0, &c, &[]);
         let n = 20_000;
-        let lost = (0..n).filter(|&q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err()).count();
+        let lost = (0..n)
+            .filter(|&q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err())
+            .count();
         let rate = lost as f64 / n as f64;
         // Binomial std at n = 20,000 is ~0.0032; allow 4 sigma.
         assert!((rate - 0.3).abs() < 0.013, "rate {rate}");
@@ -163,7 +178,9 @@ mod tests {
         c.delay = 3;
         c.jitter = 2;
         let mut l = LinkModel::new(5, 0, &c, &[]);
-        let ticks: Vec<u64> = (0..2000).map(|q| l.admit(1, q, 10, Pos::new(0, 0), Pos::new(0, 0)).unwrap_or(0)).collect();
+        let ticks: Vec<u64> = (0..2000)
+            .map(|q| l.admit(1, q, 10, Pos::new(0, 0), Pos::new(0, 0)).unwrap_or(0))
+            .collect();
         assert!(ticks.iter().all(|&t| (14..=16).contains(&t)));
         for t in 14..=16 {
             let share = ticks.iter().filter(|&&x| x == t).count() as f64 / 2000.0;
@@ -183,8 +200,14 @@ mod tests {
         let mut l = LinkModel::new(1, 0, &c, &faults);
         assert_eq!(l.admit(1, 0, 0, Pos::new(20, 0), Pos::new(0, 0)), Err(DropCause::Range));
         assert!(l.admit(1, 1, 0, Pos::new(6, 8), Pos::new(0, 0)).is_ok());
-        assert_eq!(l.admit(2, 0, 6, Pos::new(1, 1), Pos::new(0, 0)), Err(DropCause::Partition));
-        assert!(l.admit(2, 1, 8, Pos::new(1, 1), Pos::new(0, 0)).is_ok(), "healed at tick 8");
+        assert_eq!(
+            l.admit(2, 0, 6, Pos::new(1, 1), Pos::new(0, 0)),
+            Err(DropCause::Partition)
+        );
+        assert!(
+            l.admit(2, 1, 8, Pos::new(1, 1), Pos::new(0, 0)).is_ok(),
+            "healed at tick 8"
+        );
     }
 
     /// Gilbert–Elliott: the long-run loss is enter/(enter+leave) × loss, and losses come in bursts.
@@ -198,7 +221,9 @@ mod tests {
         });
         let mut l = LinkModel::new(9, 0, &c, &[]);
         let n = 50_000;
-        let lost: Vec<bool> = (0..n).map(|q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err()).collect();
+        let lost: Vec<bool> = (0..n)
+            .map(|q| l.admit(1, q, 0, Pos::new(0, 0), Pos::new(0, 0)).is_err())
+            .collect();
         let rate = lost.iter().filter(|&&x| x).count() as f64 / n as f64;
         assert!((rate - 0.2).abs() < 0.02, "stationary rate {rate}");
         let after_loss = lost.windows(2).filter(|w| w[0]).count() as f64;

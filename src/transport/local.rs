@@ -106,11 +106,7 @@ impl LocalNetwork {
 impl Network for LocalNetwork {
     type Endpoint = LocalEndpoint;
 
-    fn endpoint(
-        &self,
-        publish: Option<Topic>,
-        subscribe: Option<Topic>,
-    ) -> Result<LocalEndpoint, TransportError> {
+    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<LocalEndpoint, TransportError> {
         let origin = self.inner.next_origin.fetch_add(1, Ordering::Relaxed);
         let publish = publish.map(|t| self.topic(t));
         let subscription = subscribe.map(|t| {
@@ -172,15 +168,9 @@ impl Endpoint for LocalEndpoint {
                 limit: self.max_message,
             });
         }
-        let topic = self
-            .publish
-            .as_ref()
-            .ok_or(TransportError::NotOpened("publisher"))?;
+        let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
         let message: Arc<[u8]> = Arc::from(bytes);
-        let subscribers = topic
-            .subscribers
-            .read()
-            .unwrap_or_else(PoisonError::into_inner);
+        let subscribers = topic.subscribers.read().unwrap_or_else(PoisonError::into_inner);
         for inbox in subscribers.iter().filter(|i| i.owner != self.origin) {
             {
                 let mut queues = lock(&inbox.queues);
@@ -273,12 +263,8 @@ mod tests {
     #[test]
     fn own_messages_are_not_delivered() {
         let net = LocalNetwork::new(sizing());
-        let mut a = net
-            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
-            .unwrap();
-        let mut b = net
-            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
-            .unwrap();
+        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
         a.publish(b"from a").unwrap();
         let mut got = Vec::new();
         assert_eq!(a.drain(&mut |o, m| got.push((o, m.to_vec()))).unwrap(), 0);
@@ -298,11 +284,7 @@ mod tests {
         q.publish(&[100]).unwrap();
         let mut got = Vec::new();
         s.drain(&mut |o, m| got.push((o, m[0]))).unwrap();
-        let from_p: Vec<u8> = got
-            .iter()
-            .filter(|(o, _)| *o == p.origin())
-            .map(|x| x.1)
-            .collect();
+        let from_p: Vec<u8> = got.iter().filter(|(o, _)| *o == p.origin()).map(|x| x.1).collect();
         assert_eq!(from_p, vec![6, 7, 8, 9]);
         assert!(got.contains(&(q.origin(), 100)));
     }
@@ -312,23 +294,9 @@ mod tests {
         let net = LocalNetwork::new(sizing());
         let mut p = net.endpoint(Some(Topic::Control(1)), None).unwrap();
         let s = net.endpoint(None, Some(Topic::Control(1))).unwrap();
-        assert_eq!(
-            net.topic(Topic::Control(1))
-                .subscribers
-                .read()
-                .unwrap()
-                .len(),
-            1
-        );
+        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 1);
         drop(s);
-        assert_eq!(
-            net.topic(Topic::Control(1))
-                .subscribers
-                .read()
-                .unwrap()
-                .len(),
-            0
-        );
+        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 0);
         p.publish(b"nobody listens").unwrap();
     }
 }

@@ -118,9 +118,5 @@ pub trait Network: Send + Sync + 'static {
     type Endpoint: Endpoint;
 
     /// Open an endpoint publishing on `publish` and subscribed to `subscribe` (either optional).
-    fn endpoint(
-        &self,
-        publish: Option<Topic>,
-        subscribe: Option<Topic>,
-    ) -> Result<Self::Endpoint, TransportError>;
+    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<Self::Endpoint, TransportError>;
 }
