@@ -167,7 +167,7 @@ pub fn heatmap(
         return category_map(path, title, &classes, &[], tracks, targets);
     }
     let plan = HeatPlan::new(grid, palette);
-    let layout = map_layout(grid.width(), grid.height(), plan.side_width());
+    let layout = map_layout(grid.width(), grid.height(), plan.side_width(), MAP_MIN_BAR_H);
     render_to_file(path, layout.size, |root| {
         draw_heatmap(root, &layout, title, grid, &plan, tracks, targets)
     })
@@ -190,7 +190,7 @@ pub fn category_map(
 ) -> Result<(), FigureError> {
     ensure_font()?;
     let plan = CategoryPlan::new(grid.as_slice(), labels);
-    let layout = map_layout(grid.width(), grid.height(), plan.side_width());
+    let layout = map_layout(grid.width(), grid.height(), plan.side_width(), plan.side_height());
     render_to_file(path, layout.size, |root| {
         draw_category_map(root, &layout, title, grid, &plan, tracks, targets)
     })
@@ -688,7 +688,12 @@ struct AxisSpec {
 impl AxisSpec {
     /// A linear axis over `[lo, hi]` (`lo < hi`) with about `target` ticks at 1-2-5 steps.
     fn linear(lo: f64, hi: f64, target: usize) -> Self {
-        let step = nice_step((hi - lo) / target.max(1) as f64);
+        Self::linear_min_step(lo, hi, target, 0.0)
+    }
+
+    /// Like [`AxisSpec::linear`], with ticks at least `min_step` apart (1 for cell axes).
+    fn linear_min_step(lo: f64, hi: f64, target: usize, min_step: f64) -> Self {
+        let step = nice_step((hi - lo) / target.max(1) as f64).max(min_step);
         let mut major = Vec::new();
         let mut k = (lo / step).ceil();
         while k * step <= hi + step * 1e-9 && major.len() < 100 {
@@ -708,6 +713,11 @@ impl AxisSpec {
     /// A logarithmic axis over values `[lo, hi]` (`0 < lo < hi`): decades, or 1-2-5 / 1…9
     /// mantissas when the range spans too few decades.
     fn log(lo: f64, hi: f64) -> Self {
+        let (lo, hi) = if lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo {
+            (lo, hi)
+        } else {
+            (1.0, 10.0)
+        };
         let (llo, lhi) = (lo.log10(), hi.log10());
         let inside = |v: f64| v >= llo - 1e-9 && v <= lhi + 1e-9;
         let (d0, d1) = (llo.floor() as i32, lhi.ceil() as i32);
@@ -717,17 +727,22 @@ impl AxisSpec {
                 .filter(|&v| inside(v))
                 .collect()
         };
-        let mut major = with_mantissas(&[1.0]);
-        if major.len() > 10 {
-            let stride = major.len().div_ceil(8);
-            major = major.into_iter().step_by(stride).collect();
-        }
-        let mut minor = with_mantissas(&[2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
-        if major.len() < 2 {
+        let decades = with_mantissas(&[1.0]);
+        let (mut major, mut minor) = if decades.len() > 10 {
+            // Many decades: label every `stride`-th (a 1-2-5 step), light lines at the others
+            // while they are few enough to stay light.
+            let stride = nice_step(decades.len() as f64 / 8.0).max(1.0).round() as i64;
+            let (major, others): (Vec<f64>, Vec<f64>) =
+                decades.iter().partition(|d| (d.round() as i64).rem_euclid(stride) == 0);
+            (major, if decades.len() <= 60 { others } else { Vec::new() })
+        } else {
+            (decades, with_mantissas(&[2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]))
+        };
+        if major.len() < 3 {
             major = with_mantissas(&[1.0, 2.0, 5.0]);
             minor = with_mantissas(&[3.0, 4.0, 6.0, 7.0, 8.0, 9.0]);
         }
-        if major.len() < 2 {
+        if major.len() < 3 {
             major = with_mantissas(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
             minor.clear();
         }
@@ -760,7 +775,9 @@ impl AxisSpec {
             } else {
                 (lo - pad * (hi - lo), hi + pad * (hi - lo))
             };
-            AxisSpec::log(10f64.powf(lo), 10f64.powf(hi))
+            // Keep 10^lo and 10^hi normal, non-zero floats.
+            let (lo, hi) = (lo.max(-300.0), hi.min(300.0));
+            AxisSpec::log(10f64.powf(lo), 10f64.powf(hi.max(lo + 1e-6)))
         } else {
             let (lo, hi) = extent.unwrap_or((0.0, 1.0));
             let (lo, hi) = if hi - lo <= f64::EPSILON * lo.abs().max(hi.abs()).max(1e-300) {
@@ -842,17 +859,13 @@ fn fmt_tick(v: f64, step: f64) -> String {
     if !(1e-3..1e5).contains(&a) {
         return fmt_sci(v);
     }
+    // Steps are 1, 2 or 5 × 10^k, so this many decimals shows every tick exactly.
     let decimals = if step >= 1.0 {
         0
     } else {
-        ((-step.log10()).ceil() as usize).min(8)
+        ((-step.log10() - 1e-9).ceil() as usize).min(8)
     };
-    let s = format!("{v:.decimals$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    }
+    format!("{v:.decimals$}")
 }
 
 /// A number in at most four significant digits, scientific outside `[1e-3, 1e5)`.
@@ -928,12 +941,13 @@ const MAP_SIDE_GAP: u32 = 18;
 const MAP_BOX: f64 = 512.0;
 /// Smallest side of the plotting area (only very elongated grids hit this and lose aspect).
 const MAP_MIN_SIDE: u32 = 24;
-/// Smallest height of the side panel.
-const MAP_MIN_SIDE_H: u32 = 220;
+/// Smallest height of a colour bar.
+const MAP_MIN_BAR_H: u32 = 120;
 
-/// Lay out a map of a `w × h` grid with a side panel `side_w` px wide: square cells, integer
-/// cell sizes when they fill most of the box, otherwise fractional.
-fn map_layout(w: usize, h: usize, side_w: u32) -> MapLayout {
+/// Lay out a map of a `w × h` grid with a side panel `side_w` px wide that needs at least
+/// `side_min_h` px of height: square cells, integer cell sizes when they fill most of the box,
+/// otherwise fractional.
+fn map_layout(w: usize, h: usize, side_w: u32, side_min_h: u32) -> MapLayout {
     let (w, h) = (w.max(1) as f64, h.max(1) as f64);
     let mut s = (MAP_BOX / w).min(MAP_BOX / h);
     if s.floor() >= 1.0 && s.floor() * w.max(h) >= 0.8 * MAP_BOX {
@@ -941,7 +955,7 @@ fn map_layout(w: usize, h: usize, side_w: u32) -> MapLayout {
     }
     let pw = ((w * s).round() as u32).clamp(MAP_MIN_SIDE, MAP_BOX as u32);
     let ph = ((h * s).round() as u32).clamp(MAP_MIN_SIDE, MAP_BOX as u32);
-    let side_h = ph.max(MAP_MIN_SIDE_H);
+    let side_h = ph.max(side_min_h.min(MAP_BOX as u32));
     let width = MAP_LEFT + pw + MAP_SIDE_GAP + side_w + MAP_RIGHT_PAD;
     let height = MAP_TITLE_H + side_h + MAP_BOTTOM;
     MapLayout {
@@ -959,8 +973,8 @@ fn map_chart<'a, 'b>(root: &'a Area<'b>, layout: &MapLayout, w: usize, h: usize)
     let (x0, y0) = layout.plot_origin;
     let (pw, ph) = layout.plot_size;
     let (cw, ch) = layout.size;
-    let xs = AxisSpec::linear(0.0, w.max(1) as f64, ticks_for(pw));
-    let ys = AxisSpec::linear(0.0, h.max(1) as f64, ticks_for(ph));
+    let xs = AxisSpec::linear_min_step(0.0, w.max(1) as f64, ticks_for(pw), 1.0);
+    let ys = AxisSpec::linear_min_step(0.0, h.max(1) as f64, ticks_for(ph), 1.0);
     let mut builder = ChartBuilder::on(root);
     builder
         .margin_left(x0 - MAP_LEFT as i32)
@@ -975,6 +989,7 @@ fn map_chart<'a, 'b>(root: &'a Area<'b>, layout: &MapLayout, w: usize, h: usize)
     chart
         .configure_mesh()
         .disable_mesh()
+        .set_all_tick_mark_size(5)
         .axis_style(BLACK)
         .x_label_formatter(&fx)
         .y_label_formatter(&fy)
@@ -1284,6 +1299,7 @@ fn draw_colorbar(root: &Area, layout: &MapLayout, plan: &HeatPlan) -> Result<(),
                 .configure_mesh()
                 .disable_mesh()
                 .disable_x_axis()
+                .set_all_tick_mark_size(5)
                 .axis_style(BLACK)
                 .y_label_formatter(&fy)
                 .label_style(font(SIDE_FONT))
@@ -1344,6 +1360,8 @@ struct CategoryPlan {
 }
 
 const NO_CLASS: u32 = u32::MAX;
+/// Height of a class-legend row.
+const LEGEND_ROW: i32 = 20;
 
 impl CategoryPlan {
     fn new(values: &[u32], labels: &[String]) -> Self {
@@ -1369,6 +1387,11 @@ impl CategoryPlan {
             entries.push((NONE_GREY, "none".to_string()));
         }
         CategoryPlan { entries }
+    }
+
+    /// Height the legend wants: a row per entry.
+    fn side_height(&self) -> u32 {
+        LEGEND_ROW as u32 * self.entries.len() as u32
     }
 
     fn side_width(&self) -> u32 {
@@ -1417,11 +1440,11 @@ fn draw_category_map(
 
 /// The class legend in the side panel: a swatch and a name per class, as many as fit.
 fn draw_class_legend(root: &Area, layout: &MapLayout, plan: &CategoryPlan) -> Result<(), FigureError> {
-    const ROW: i32 = 20;
+    const ROW: i32 = LEGEND_ROW;
     let x = layout.side_x;
     let y0 = layout.plot_origin.1;
     let side_w = (layout.size.0 as i32 - MAP_RIGHT_PAD as i32 - x).max(30) as u32;
-    let max_rows = ((layout.side_h as i32 + MAP_BOTTOM as i32 / 2) / ROW).max(1) as usize;
+    let max_rows = (layout.side_h as i32 / ROW).max(1) as usize;
     let n = plan.entries.len();
     let (shown, hidden) = if n > max_rows {
         (max_rows - 1, n - (max_rows - 1))
@@ -1466,6 +1489,7 @@ fn chart_frame<'a, 'b>(
     y_label: &str,
     bottom_extra: u32,
     x_labels: &dyn Fn(&f64) -> String,
+    x_grid: bool,
 ) -> Result<Chart<'a, 'b>, FigureError> {
     let (w, h) = root.dim_in_pixel();
     let left = ys.max_label_width(TICK_FONT) + 12 + if y_label.is_empty() { 0 } else { 26 };
@@ -1482,10 +1506,13 @@ fn chart_frame<'a, 'b>(
     let x_desc = fit_text(x_label, w.saturating_sub(left + 60), DESC_FONT);
     let y_desc = fit_text(y_label, h.saturating_sub(CHART_TITLE_H + bottom + 20), DESC_FONT);
     let fy = |v: &f64| ys.label(*v);
-    chart
-        .configure_mesh()
-        .bold_line_style(BLACK.mix(0.12))
+    let mut mesh = chart.configure_mesh();
+    if !x_grid {
+        mesh.disable_x_mesh();
+    }
+    mesh.bold_line_style(BLACK.mix(0.12))
         .light_line_style(BLACK.mix(0.05))
+        .set_all_tick_mark_size(5)
         .axis_style(BLACK.mix(0.85))
         .x_label_formatter(x_labels)
         .y_label_formatter(&fy)
@@ -1495,8 +1522,9 @@ fn chart_frame<'a, 'b>(
         .y_desc(y_desc)
         .draw()?;
     let (xr, yr) = chart.plotting_area().get_pixel_range();
+    // On top of the axis lines (drawn just left of and below the plotting area).
     root.draw(&Rectangle::new(
-        [(xr.start, yr.start), (xr.end, yr.end)],
+        [(xr.start - 1, yr.start - 1), (xr.end, yr.end)],
         BLACK.mix(0.85).stroke_width(1),
     ))?;
     Ok(chart)
@@ -1575,7 +1603,7 @@ fn draw_line_chart(
     let xs = AxisSpec::for_data(extent(all().map(|p| p.0)), 0.02, false, 8);
     let ys = AxisSpec::for_data(extent(all().map(|p| p.1)), 0.05, log_y, 6);
     let fx = |v: &f64| xs.label(*v);
-    let mut chart = chart_frame(root, &xs, &ys, x_label, y_label, 0, &fx)?;
+    let mut chart = chart_frame(root, &xs, &ys, x_label, y_label, 0, &fx, true)?;
     let mut covered = Vec::new();
     let mut any_label = false;
     for s in series {
@@ -1601,9 +1629,7 @@ fn draw_line_chart(
             }
             if markers {
                 chart.draw_series(seg.iter().map(|&p| {
-                    EmptyElement::at(p)
-                        + Circle::new((0, 0), 3, c.filled())
-                        + Circle::new((0, 0), 3, WHITE.stroke_width(1))
+                    EmptyElement::at(p) + Circle::new((0, 0), 4, WHITE.filled()) + Circle::new((0, 0), 3, c.filled())
                 }))?;
             }
         }
@@ -1613,9 +1639,10 @@ fn draw_line_chart(
                 .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
                 .label(s.label.as_str())
                 .legend(move |(x, y)| {
+                    let r = if markers { 3 } else { 0 };
                     EmptyElement::at((x, y))
                         + PathElement::new(vec![(0, 0), (20, 0)], c.stroke_width(2))
-                        + Circle::new((10, 0), 3, c.filled())
+                        + Circle::new((10, 0), r, c.filled())
                 });
         }
     }
@@ -1696,20 +1723,26 @@ fn draw_box_plot(root: &Area, title: &str, y_label: &str, groups: &[(String, Vec
         step: 1.0,
     };
     let blank = |_: &f64| String::new();
-    let mut chart = chart_frame(root, &xs, &ys, "", y_label, 22, &blank)?;
+    let mut chart = chart_frame(root, &xs, &ys, "", y_label, 22, &blank, false)?;
     let (xr, yr) = chart.plotting_area().get_pixel_range();
     let slot_px = f64::from((xr.end - xr.start).max(1)) / n.max(1) as f64;
     // Half box width in data units: 30% of a slot, at most 36 px.
     let hw = 0.3f64.min(36.0 / slot_px);
-    let name_style = font(TICK_FONT).color(&BLACK).pos(TextPos::new(HPos::Center, VPos::Top));
     let count_style = font(11.0)
         .color(&RGBColor(100, 100, 100))
         .pos(TextPos::new(HPos::Center, VPos::Top));
     for (i, ((name, _), st)) in groups.iter().zip(&stats).enumerate() {
         let x = i as f64;
         let (px, _) = chart.backend_coord(&(x, ys.lo));
-        let label = fit_text(name, (slot_px - 6.0).max(10.0) as u32, TICK_FONT);
-        root.draw_text(&label, &name_style, (px, yr.end + 8))?;
+        let max_w = (slot_px - 6.0).max(10.0) as u32;
+        let size = if text_width(name, TICK_FONT) > max_w {
+            11.0
+        } else {
+            TICK_FONT
+        };
+        let label = fit_text(name, max_w, size);
+        let style = font(size).color(&BLACK).pos(TextPos::new(HPos::Center, VPos::Top));
+        root.draw_text(&label, &style, (px, yr.end + 8))?;
         let Some(st) = st else {
             root.draw_text("no data", &count_style, (px, yr.end + 26))?;
             continue;
@@ -1771,7 +1804,7 @@ fn draw_loglog(
     let xs = AxisSpec::for_data(extent(x_all), 0.05, true, 6);
     let ys = AxisSpec::for_data(extent(y_all), 0.05, true, 6);
     let fx = |v: &f64| xs.label(*v);
-    let mut chart = chart_frame(root, &xs, &ys, x_label, y_label, 0, &fx)?;
+    let mut chart = chart_frame(root, &xs, &ys, x_label, y_label, 0, &fx, true)?;
     let to_plot = |&(x, y): &(f64, f64)| (x.log10(), y.log10());
     let plotted: Vec<(f64, f64)> = pts.iter().map(to_plot).collect();
     let mut covered = plotted.clone();
@@ -1835,7 +1868,7 @@ mod tests {
 
     fn heat_buffer(grid: &Grid<f32>, palette: Palette) -> (Vec<u8>, MapLayout, HeatPlan) {
         let plan = HeatPlan::new(grid, palette);
-        let layout = map_layout(grid.width(), grid.height(), plan.side_width());
+        let layout = map_layout(grid.width(), grid.height(), plan.side_width(), MAP_MIN_BAR_H);
         let buf = render_to_buffer(layout.size, |root| {
             draw_heatmap(root, &layout, "test", grid, &plan, &[], &[])
         })
@@ -1866,7 +1899,7 @@ mod tests {
         ];
         heatmap(&path, "belief", &grid, Palette::Viridis, &tracks, &targets).expect("heatmap");
         let plan = HeatPlan::new(&grid, Palette::Viridis);
-        let layout = map_layout(64, 64, plan.side_width());
+        let layout = map_layout(64, 64, plan.side_width(), MAP_MIN_BAR_H);
         assert_eq!(png_size(&path), layout.size);
         let (w, h) = layout.size;
         assert!((600..=760).contains(&w) && (560..=700).contains(&h), "{w}×{h}");
@@ -1895,7 +1928,7 @@ mod tests {
 
     #[test]
     fn map_plotting_area_is_the_laid_out_rectangle() {
-        let layout = map_layout(30, 30, 80);
+        let layout = map_layout(30, 30, 80, MAP_MIN_BAR_H);
         let buf = render_to_buffer(layout.size, |root| {
             let chart = map_chart(root, &layout, 30, 30)?;
             let (xr, yr) = chart.plotting_area().get_pixel_range();
@@ -1913,13 +1946,13 @@ mod tests {
 
     #[test]
     fn map_cells_are_square_and_non_square_grids_keep_their_aspect() {
-        let sq = map_layout(64, 64, 80);
+        let sq = map_layout(64, 64, 80, MAP_MIN_BAR_H);
         assert_eq!(sq.plot_size.0, sq.plot_size.1);
-        let sq = map_layout(256, 256, 80);
+        let sq = map_layout(256, 256, 80, MAP_MIN_BAR_H);
         assert_eq!(sq.plot_size.0, sq.plot_size.1);
-        let wide = map_layout(40, 10, 80);
+        let wide = map_layout(40, 10, 80, MAP_MIN_BAR_H);
         assert_eq!(wide.plot_size.0, 4 * wide.plot_size.1);
-        let tall = map_layout(10, 30, 80);
+        let tall = map_layout(10, 30, 80, MAP_MIN_BAR_H);
         assert_eq!(3 * tall.plot_size.0, tall.plot_size.1);
         assert_eq!(
             wide.size.0,
@@ -2008,7 +2041,7 @@ mod tests {
         assert_eq!(plan.entries[2].1, "class 2");
         assert_eq!(plan.entries[3].1, "class 7");
         assert_eq!(plan.entries[4].1, "none");
-        let layout = map_layout(12, 8, plan.side_width());
+        let layout = map_layout(12, 8, plan.side_width(), plan.side_height());
         assert_eq!(png_size(&path), layout.size);
         let buf = render_to_buffer(layout.size, |root| {
             draw_category_map(root, &layout, "t", &grid, &plan, &[], &[])
@@ -2159,7 +2192,8 @@ mod tests {
         let path = dir.path().join("loglog.png");
         loglog_fit(&path, "scaling", "agents", "ticks", &pts, Some((-0.8, 5000.0))).expect("loglog");
         assert_eq!(png_size(&path), CHART_SIZE);
-        let cases: [(&str, Vec<(f64, f64)>, Option<(f64, f64)>); 5] = [
+        type Case = (&'static str, Vec<(f64, f64)>, Option<(f64, f64)>);
+        let cases: [Case; 5] = [
             ("fit-only", vec![], Some((1.0, 2.0))),
             ("nothing", vec![], None),
             ("single", vec![(10.0, 10.0)], Some((0.5, 3.0))),
@@ -2191,6 +2225,9 @@ mod tests {
         // Less than a decade, no power of ten inside: still at least two ticks.
         let narrow = AxisSpec::log(20.0, 80.0);
         assert!(narrow.major.len() >= 2, "{:?}", narrow.major);
+        let wide = AxisSpec::log(1e-200, 1e200);
+        assert!(wide.major.len() <= 9 && wide.major.contains(&0.0), "{:?}", wide.major);
+        assert!(wide.minor.is_empty());
         let very_narrow = AxisSpec::log(20.0, 21.0);
         assert!(very_narrow.major.len() >= 2, "{:?}", very_narrow.major);
         assert_eq!(fmt_tick(0.30000000000000004, 0.1), "0.3");
@@ -2527,6 +2564,48 @@ mod tests {
             Some((-0.72, 9000.0)),
         )
         .expect("loglog");
+        heatmap(
+            &out.join("heatmap-all-nan.png"),
+            "All NaN",
+            &Grid::filled(10, 10, f32::NAN),
+            Palette::Magma,
+            &[],
+            &[],
+        )
+        .expect("all nan");
+        let many: Vec<String> = (0..40).map(|i| format!("agent {i}")).collect();
+        category_map(
+            &out.join("category-many.png"),
+            "40 owners, legend cut to fit",
+            &Grid::from_fn(40, 40, |x, y| ((x / 8) + 5 * (y / 5)) as u32),
+            &many,
+            &[],
+            &[],
+        )
+        .expect("many");
+        let many_groups: Vec<(String, Vec<f64>)> = (0..14)
+            .map(|i| {
+                let vals = (0..20).map(|_| f64::from(i) + rng.next() * 3.0).collect();
+                (format!("a long policy name {i}"), vals)
+            })
+            .collect();
+        box_plot(
+            &out.join("box-many.png"),
+            "Fourteen groups with long names",
+            "value",
+            &many_groups,
+        )
+        .expect("box many");
+        let tiny = [(1e-200, 1e-250), (1e200, 1e250)];
+        loglog_fit(
+            &out.join("loglog-extreme.png"),
+            "Extreme magnitudes",
+            "x",
+            "y",
+            &tiny,
+            Some((1.25, 1.0)),
+        )
+        .expect("extreme");
         let narrow = [(20.0, 30.0), (30.0, 41.0), (45.0, 55.0), (70.0, 68.0)];
         loglog_fit(
             &out.join("loglog-narrow.png"),
@@ -2554,7 +2633,7 @@ mod tests {
         }
         let per = t0.elapsed() / n;
         let plan = HeatPlan::new(&grid, Palette::Viridis);
-        let layout = map_layout(256, 256, plan.side_width());
+        let layout = map_layout(256, 256, plan.side_width(), MAP_MIN_BAR_H);
         let t1 = std::time::Instant::now();
         for _ in 0..n {
             render_to_buffer(layout.size, |root| {
