@@ -1,0 +1,93 @@
+//! The command line as a user meets it: the default run writes its report; bad input gets one
+//! clear line naming the key path and a non-zero exit.
+
+use std::process::Command;
+
+fn hetsearch() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_hetsearch"))
+}
+
+#[test]
+fn default_run_writes_results_timeline_and_figures() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("run");
+    let status = hetsearch()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .status()
+        .expect("spawn");
+    assert!(status.success());
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).expect("results")).expect("json");
+    for key in [
+        "seed",
+        "ticks",
+        "targets_total",
+        "targets_marked",
+        "ticks_to_mark_all",
+        "false_marks",
+        "wall_seconds",
+        "ticks_per_second",
+    ] {
+        assert!(r.get(key).is_some(), "results.json has {key}");
+    }
+    assert!(r["ticks_to_mark_all"].is_u64(), "every target found");
+    assert!(r["map_error"]["kl_final"].is_f64() && r["map_error"]["rmse_final"].is_f64());
+    for key in ["sent", "delivered", "dropped"] {
+        assert!(r["messages"][key].is_u64());
+    }
+    assert!(r["agents"][0]["distance"].is_f64() && r["agents"][0]["belief_hash"].is_string());
+    let timeline = std::fs::read_to_string(out.join("timeline.csv")).expect("timeline");
+    assert!(timeline.starts_with("tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,live"));
+    assert_eq!(timeline.lines().count() as u64, r["ticks"].as_u64().unwrap_or(0) + 1);
+    for f in [
+        "ground_truth",
+        "predicted_mean",
+        "predicted_var",
+        "responsible",
+        "map_error",
+    ] {
+        let bytes = std::fs::read(out.join(format!("{f}.png"))).expect("figure");
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}.png is a PNG");
+    }
+}
+
+fn fails_naming(args: &[&str], needles: &[&str]) {
+    let out = hetsearch().args(args).output().expect("spawn");
+    assert_eq!(out.status.code(), Some(2), "{args:?} exits with 2");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{args:?}: `{err}` should name `{n}`");
+    }
+}
+
+#[test]
+fn out_of_range_value_names_key_and_range() {
+    fails_naming(&["run", "--quiet", "--set", "comms.loss=1.5"], &["comms.loss", "0..=1"]);
+    fails_naming(
+        &["run", "--quiet", "--set", "team[1].count=0"],
+        &["team[1].count", "1..=4096"],
+    );
+}
+
+#[test]
+fn unknown_key_malformed_file_and_missing_kind() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let unknown = dir.path().join("unknown.toml");
+    std::fs::write(&unknown, "[world]\nwidht = 32\n[[team]]\nkind = \"uav\"\ncount = 1\n").expect("write");
+    fails_naming(
+        &["check", unknown.to_str().unwrap_or("")],
+        &["world.widht", "unknown key"],
+    );
+    let broken = dir.path().join("broken.toml");
+    std::fs::write(&broken, "[world\nwidth = ").expect("write");
+    fails_naming(&["run", "--quiet", broken.to_str().unwrap_or("")], &["broken.toml"]);
+    let missing = dir.path().join("missing-kind.toml");
+    std::fs::write(&missing, "[[team]]\nkind = \"hovercraft\"\ncount = 2\n").expect("write");
+    fails_naming(
+        &["run", "--quiet", missing.to_str().unwrap_or("")],
+        &["team[0].kind", "hovercraft"],
+    );
+    fails_naming(&["run", "--quiet", "no/such/file.toml"], &["cannot read"]);
+}
