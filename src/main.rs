@@ -38,6 +38,9 @@ enum Command {
         /// No progress bar and no summary.
         #[arg(long, short)]
         quiet: bool,
+        /// Run id naming the iceoryx2 services in processes mode (default: a fresh one).
+        #[arg(long)]
+        run_id: Option<String>,
     },
     /// Run one agent of a processes-mode run (started by the launcher; reads the scenario as JSON
     /// on standard input).
@@ -76,6 +79,7 @@ fn main() -> ExitCode {
             mut set,
             mode,
             quiet,
+            run_id,
         } => {
             if let Some(s) = seed {
                 set.push(format!("seed={s}"));
@@ -87,7 +91,7 @@ fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            run(scenario, out, quiet)
+            run(scenario, out, quiet, run_id)
         }
         Command::Agent { run_id, id } => agent(&run_id, id),
         Command::Check { config, set } => match load(config.as_deref(), &set) {
@@ -165,7 +169,7 @@ impl Progress for Bar {
     }
 }
 
-fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
+fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool, run_id: Option<String>) -> ExitCode {
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(timestamp()));
     let threads = match scenario.config.runtime.threads {
         0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
@@ -201,7 +205,11 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool) -> ExitCode {
             RuntimeMode::Tasks => runtime::tasks::run(scenario.clone(), &mut progress).await,
             RuntimeMode::Processes => match std::env::current_exe() {
                 Ok(exe) => {
-                    let launch = runtime::processes::Launch::new(exe);
+                    let mut launch = runtime::processes::Launch::new(exe);
+                    if let Some(id) = run_id {
+                        launch.run_id = id;
+                    }
+                    tracing::info!(run_id = %launch.run_id, "launching agent processes");
                     runtime::processes::run(scenario.clone(), &launch, &mut progress).await
                 }
                 Err(e) => Err(runtime::RunError::Launch(format!("cannot find this executable: {e}"))),

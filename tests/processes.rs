@@ -224,3 +224,88 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         "every agent's map equals the control run's"
     );
 }
+
+fn agents_of_run(run_id: &str) -> usize {
+    let Ok(dir) = std::fs::read_dir("/proc") else { return 0 };
+    dir.flatten()
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline"))
+                .map(|c| {
+                    let c = String::from_utf8_lossy(&c).replace('\0', " ");
+                    c.contains(" agent ") && c.contains(run_id)
+                })
+                .unwrap_or(false)
+        })
+        .count()
+}
+
+fn wait_until(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    while !f() {
+        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
+        std::thread::sleep(Duration::from_millis(25));
+    }
+}
+
+fn spawn_long_run(run_id: &str, out: &std::path::Path) -> std::process::Child {
+    std::process::Command::new(exe())
+        .args(["run", "--quiet", "--mode", "processes", "--run-id", run_id, "--out"])
+        .arg(out)
+        .args([
+            "--set",
+            "max_ticks=10000000",
+            "--set",
+            "world.width=256",
+            "--set",
+            "world.height=256",
+        ])
+        .args([
+            "--set",
+            "team[0].policy=random",
+            "--set",
+            "team[1].policy=random",
+            "--set",
+            "report.figures=false",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn launcher")
+}
+
+/// SIGTERM stops the whole run cleanly; after a `kill -9` of the launcher its agents die with it,
+/// the next run still starts, and its dead-node cleanup removes what the killed run left.
+#[test]
+fn sigterm_and_kill_9_of_the_launcher() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let term_id = processes::fresh_run_id();
+    let mut child = spawn_long_run(&term_id, &dir.path().join("a"));
+    wait_until("agents running", 60, || agents_of_run(&term_id) == 4);
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+    let status = child.wait().expect("wait");
+    assert!(!status.success(), "an interrupted run reports failure");
+    wait_until("agents gone after SIGTERM", 30, || agents_of_run(&term_id) == 0);
+    assert!(
+        ipc::run_files(&term_id).is_empty(),
+        "SIGTERM leaves nothing: {:?}",
+        ipc::run_files(&term_id)
+    );
+
+    let kill_id = processes::fresh_run_id();
+    let mut child = spawn_long_run(&kill_id, &dir.path().join("b"));
+    wait_until("agents running", 60, || agents_of_run(&kill_id) == 4);
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().expect("kill -9");
+    child.wait().expect("reap");
+    wait_until("agents die with the launcher", 30, || agents_of_run(&kill_id) == 0);
+    // The launcher's dead-node cleanup leaves alone files younger than 2 s (a run starting up).
+    std::thread::sleep(Duration::from_millis(2500));
+    let r = run_processes(scenario(&["max_ticks=20"]), &Launch::new(exe()));
+    assert_eq!(r.ticks, 20, "a run after kill -9 still starts and completes");
+    assert!(
+        ipc::run_files(&kill_id).is_empty(),
+        "stale resources cleaned: {:?}",
+        ipc::run_files(&kill_id)
+    );
+}

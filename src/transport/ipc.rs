@@ -552,13 +552,22 @@ impl Endpoint for IpcEndpoint {
 /// default iceoryx2 prefix), e.g. after a `kill -9`. Meant to be called by a launcher at start.
 /// Returns how many dead nodes were cleaned up.
 pub fn cleanup_dead_nodes() -> usize {
-    let mut prefixes: BTreeSet<String> = run_prefixes_on_disk();
-    prefixes.insert("iox2_".to_owned());
-    prefixes
-        .iter()
-        .filter_map(|p| prefix_config(p).ok())
-        .map(|c| cleanup_dead_nodes_of(&c))
-        .sum()
+    let runs: BTreeSet<String> = run_prefixes_on_disk();
+    let mut cleaned: usize = prefix_config("iox2_").map_or(0, |c| cleanup_dead_nodes_of(&c));
+    for prefix in &runs {
+        let Ok(config) = prefix_config(prefix) else { continue };
+        cleaned += cleanup_dead_nodes_of(&config);
+        // A run none of whose nodes is alive is over: what is left of it (iceoryx2 keeps its
+        // per-prefix management segment) goes too — unless its files are seconds old, which is a
+        // run still starting up in another process, whose node may not be registered yet.
+        let files = run_files_with_prefix(prefix);
+        if !any_node_alive(&config) && !recently_created(&files) {
+            for file in files {
+                let _ = std::fs::remove_file(&file);
+            }
+        }
+    }
+    cleaned
 }
 
 /// Removes the stale resources of the dead iceoryx2 nodes of run `run_id`. Returns how many
@@ -638,6 +647,15 @@ fn collect_files(dir: &StdPath, prefix: &str, recurse: bool, out: &mut Vec<PathB
             out.push(path);
         }
     }
+}
+
+/// Whether the oldest of `files` was modified less than two seconds ago.
+fn recently_created(files: &[PathBuf]) -> bool {
+    let oldest = files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok())
+        .min();
+    oldest.is_some_and(|t| t.elapsed().map_or(true, |age| age < std::time::Duration::from_secs(2)))
 }
 
 /// Distinct hetsearch run prefixes found among the files on disk.
