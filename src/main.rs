@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
 
-use hetsearch::config::{RuntimeMode, Scenario};
+use hetsearch::config::{FaultConfig, RuntimeMode, Scenario};
 use hetsearch::runtime::{self, Progress};
 
 /// Heterogeneous multi-agent search: decentralised agents, lossy links, consensus.
@@ -41,6 +41,15 @@ enum Command {
         /// Run id naming the iceoryx2 services in processes mode (default: a fresh one).
         #[arg(long)]
         run_id: Option<String>,
+        /// Kill agent A at tick T: `A@T` (SIGKILL in processes mode, task abort in tasks mode).
+        #[arg(long, value_name = "A@T")]
+        kill: Vec<String>,
+        /// Silence agent A for N ticks from tick T: `A@T+N`.
+        #[arg(long, value_name = "A@T+N")]
+        pause: Vec<String>,
+        /// Cut the links between two groups from tick T1 to T2: `0,1/2,3@T1..T2`.
+        #[arg(long, value_name = "G1/G2@T1..T2")]
+        partition: Vec<String>,
     },
     /// Run one agent of a processes-mode run (started by the launcher; reads the scenario as JSON
     /// on standard input).
@@ -80,6 +89,9 @@ fn main() -> ExitCode {
             mode,
             quiet,
             run_id,
+            kill,
+            pause,
+            partition,
         } => {
             if let Some(s) = seed {
                 set.push(format!("seed={s}"));
@@ -90,6 +102,13 @@ fn main() -> ExitCode {
             let scenario = match load(config.as_deref(), &set) {
                 Ok(s) => s,
                 Err(code) => return code,
+            };
+            let scenario = match with_faults(scenario, config.as_deref(), &kill, &pause, &partition) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
             };
             run(scenario, out, quiet, run_id)
         }
@@ -144,6 +163,62 @@ fn agent(run_id: &str, id: u32) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Add the command line's faults to the scenario and validate it again.
+fn with_faults(
+    scenario: Scenario,
+    config: Option<&Path>,
+    kill: &[String],
+    pause: &[String],
+    partition: &[String],
+) -> Result<Scenario, String> {
+    if kill.is_empty() && pause.is_empty() && partition.is_empty() {
+        return Ok(scenario);
+    }
+    let num = |s: &str, flag: &str, what: &str| -> Result<u64, String> {
+        s.trim().parse().map_err(|_| format!("{flag}: `{s}` is not a {what}"))
+    };
+    let mut cfg = scenario.config;
+    for k in kill {
+        let (a, t) = k.split_once('@').ok_or(format!("--kill {k}: expected A@T"))?;
+        cfg.faults.push(FaultConfig::Kill {
+            agent: num(a, "--kill", "agent index")? as usize,
+            tick: num(t, "--kill", "tick")?,
+        });
+    }
+    for p in pause {
+        let (a, rest) = p.split_once('@').ok_or(format!("--pause {p}: expected A@T+N"))?;
+        let (t, n) = rest.split_once('+').ok_or(format!("--pause {p}: expected A@T+N"))?;
+        cfg.faults.push(FaultConfig::Pause {
+            agent: num(a, "--pause", "agent index")? as usize,
+            tick: num(t, "--pause", "tick")?,
+            ticks: num(n, "--pause", "number of ticks")?,
+        });
+    }
+    for p in partition {
+        let (groups, span) = p
+            .split_once('@')
+            .ok_or(format!("--partition {p}: expected G1/G2@T1..T2"))?;
+        let (g1, g2) = groups
+            .split_once('/')
+            .ok_or(format!("--partition {p}: expected G1/G2@T1..T2"))?;
+        let (t1, t2) = span
+            .split_once("..")
+            .ok_or(format!("--partition {p}: expected G1/G2@T1..T2"))?;
+        let group = |g: &str| -> Result<Vec<usize>, String> {
+            g.split(',')
+                .map(|a| num(a, "--partition", "agent index").map(|v| v as usize))
+                .collect()
+        };
+        cfg.faults.push(FaultConfig::Partition {
+            groups: [group(g1)?, group(g2)?],
+            from: num(t1, "--partition", "tick")?,
+            to: num(t2, "--partition", "tick")?,
+        });
+    }
+    let base = config.and_then(Path::parent).unwrap_or(Path::new("."));
+    Scenario::validate(cfg, base).map_err(|e| e.to_string())
 }
 
 fn load(config: Option<&Path>, set: &[String]) -> Result<Scenario, ExitCode> {

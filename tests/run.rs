@@ -132,3 +132,35 @@ fn three_kinds_on_a_non_square_grid() {
         "some target found in 300 ticks"
     );
 }
+
+/// Faults on purpose in tasks mode: an aborted task is noticed and reported with its tick; a
+/// paused agent is skipped and comes back; a partition cuts exactly the links between its groups
+/// while it lasts, and the run completes after it heals.
+#[test]
+fn kill_pause_and_partition_in_tasks_mode() {
+    let r = run(scenario(
+        None,
+        &[
+            "report.figures=false",
+            "faults=[{ kind = \"kill\", agent = 3, tick = 15 }, { kind = \"pause\", agent = 2, tick = 5, ticks = 20 }, { kind = \"partition\", groups = [[0], [1, 2]], from = 0, to = 40 }]",
+        ],
+    ));
+    let lost = r.lost[3].as_ref().expect("agent 3 lost");
+    assert!((15..=16).contains(&lost.0), "lost at {}", lost.0);
+    assert!(r.lost[2].is_none(), "a pause is not a loss");
+    assert_eq!(
+        r.trajectories[2].len() as u64,
+        r.ticks + 1 - 20,
+        "paused agent skipped 20 ticks"
+    );
+    assert!(
+        r.ticks_to_mark_all().is_some(),
+        "the survivors finish: {:?}",
+        r.marked_at
+    );
+    let m = r.messages();
+    let cut = *m.dropped.get(&hetsearch::wire::DropCause::Partition).unwrap_or(&0);
+    // Agent 0 loses 2 peers' messages per tick and agents 1, 2 lose agent 0's, for ticks 0..40
+    // (fewer while agent 2 is paused).
+    assert!(cut > 100 && cut <= 4 * 40, "partition drops: {cut}");
+}
