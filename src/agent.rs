@@ -13,6 +13,7 @@ use std::sync::Arc;
 
 use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
 use crate::config::Scenario;
+use crate::consensus::{History, SeqSet};
 use crate::decompose::{Decomposer, ResponsibleMap};
 use crate::grid::{Grid, Pos};
 use crate::policy::{self, PeerState, Policy, View};
@@ -97,8 +98,12 @@ impl Mailbox {
                 self.origins.insert(sender, origin);
             }
         }
-        let PeerBody::Observation(o) = &msg.body;
-        if o.agent != sender {
+        let own = match &msg.body {
+            PeerBody::Observation(o) => o.agent == sender,
+            PeerBody::Repair(obs) => obs.iter().all(|o| o.agent == sender),
+            PeerBody::Digest(_) => true,
+        };
+        if !own {
             return self.counters.drop_one(DropCause::Forged);
         }
         self.pending.push((msg, bytes.len() as u64));
@@ -195,6 +200,9 @@ pub struct Agent {
     rank: (usize, usize),
     seq: u64,
     observations: u64,
+    /// Every observation fused, by (agent, number): the belief is a function of this set.
+    fused: SeqSet,
+    history: History,
     peers: BTreeMap<u32, PeerState>,
     owned_tiles: Vec<Pos>,
     /// The receive side.
@@ -239,6 +247,8 @@ impl Agent {
             rank,
             seq: 0,
             observations: 0,
+            fused: SeqSet::new(),
+            history: History::new(if cfg.consensus.repair { cfg.consensus.history } else { 0 }),
             peers: BTreeMap::new(),
             owned_tiles: Vec::new(),
             mailbox: Mailbox::new(scenario.clone(), id),
@@ -266,23 +276,51 @@ impl Agent {
         &self.responsible
     }
 
-    /// One tick: fuse the own measurement and the delivered peer messages, refresh the maps when
-    /// due, choose a move, and emit the observation for the peers.
+    /// One tick: fuse the own measurement and the delivered peer messages, answer digests,
+    /// refresh the maps when due, choose a move, and emit the observation (and digests and
+    /// repairs) for the peers. An empty measurement (sensing off) is neither fused nor sent.
     pub fn step(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> StepOutput {
         let before = self.belief.updates();
-        let mut marks = self.belief.apply(&self.sensors[self.kind], m);
+        let mut marks = Vec::new();
+        let sensing = !m.rect.is_empty();
+        let own = Observation {
+            agent: self.id,
+            kind: self.kind as u16,
+            number: self.observations,
+            tick,
+            measurement: m.clone(),
+        };
+        if sensing {
+            self.fused.insert(self.id, own.number);
+            marks.extend(self.belief.apply(&self.sensors[self.kind], m));
+        }
+        let scenario = self.scenario.clone();
+        let cs = &scenario.config.consensus;
         for msg in inbox {
-            let PeerBody::Observation(o) = &msg.body;
+            let h = msg.header;
+            let kind = scenario.agents[h.sender as usize].kind;
             self.peers.insert(
-                msg.header.sender,
+                h.sender,
                 PeerState {
-                    pos: msg.header.pos,
-                    tick: msg.header.tick,
-                    kind: usize::from(o.kind),
+                    pos: h.pos,
+                    tick: h.tick,
+                    kind,
                 },
             );
-            marks.extend(self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement));
-            self.mailbox.counters.fused += 1;
+            match &msg.body {
+                PeerBody::Observation(o) => marks.extend(self.fuse(o)),
+                PeerBody::Repair(obs) => {
+                    for o in obs {
+                        marks.extend(self.fuse(o));
+                    }
+                }
+                PeerBody::Digest(v) => {
+                    if cs.repair {
+                        let prefix = v.iter().find(|(a, _)| *a == self.id).map_or(0, |&(_, p)| p);
+                        self.history.request(prefix, cs.budget);
+                    }
+                }
+            }
         }
         let every = u64::from(self.scenario.config.decompose.every);
         let refreshed = self.last_refresh.is_none_or(|t| tick >= t + every);
@@ -311,30 +349,54 @@ impl Agent {
         let reward = (self.belief.updates() - before) as f64;
         self.policy.learn(reward, &view);
         let mv = self.policy.select(&view, &mut self.rng);
-        let obs = PeerMessage {
-            header: Header {
-                version: wire::VERSION,
-                sender: self.id,
-                seq: self.seq,
-                tick,
-                pos: m.pos,
-            },
-            body: PeerBody::Observation(Observation {
-                agent: self.id,
-                kind: self.kind as u16,
-                number: self.observations,
-                tick,
-                measurement: m.clone(),
-            }),
-        };
-        self.seq += 1;
-        self.observations += 1;
-        marks.sort();
-        StepOutput {
-            outbox: vec![obs],
-            mv,
-            marks,
+        let mut outbox = Vec::new();
+        if sensing {
+            self.history.push(own.clone(), tick);
+            self.observations += 1;
+            outbox.push(PeerBody::Observation(own));
         }
+        if cs.repair {
+            let repairs = self
+                .history
+                .plan_repair(tick, cs.budget.min(wire::MAX_REPAIR), cs.resend_after);
+            if !repairs.is_empty() {
+                outbox.push(PeerBody::Repair(repairs));
+            }
+            let d = u64::from(cs.digest_every);
+            if tick % d == u64::from(self.id) % d {
+                outbox.push(PeerBody::Digest(self.fused.version_vector()));
+            }
+        }
+        let outbox = outbox
+            .into_iter()
+            .map(|body| {
+                let header = Header {
+                    version: wire::VERSION,
+                    sender: self.id,
+                    seq: self.seq,
+                    tick,
+                    pos: m.pos,
+                };
+                self.seq += 1;
+                PeerMessage { header, body }
+            })
+            .collect();
+        marks.sort();
+        StepOutput { outbox, mv, marks }
+    }
+
+    /// Fuse a peer's observation unless it already was; returns newly confirmed cells.
+    fn fuse(&mut self, o: &Observation) -> Vec<Pos> {
+        if !self.fused.insert(o.agent, o.number) {
+            return Vec::new();
+        }
+        self.mailbox.counters.fused += 1;
+        self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement)
+    }
+
+    /// The set of observations this agent has fused.
+    pub fn fused(&self) -> &SeqSet {
+        &self.fused
     }
 
     fn refresh_maps(&mut self) {
@@ -347,6 +409,8 @@ impl Agent {
         self.refresh_maps();
         FinalReport {
             belief_hash: self.belief.hash(),
+            field_hash: self.belief.field_hash(),
+            observations_fused: self.fused.len(),
             messages: self.mailbox.counters.clone(),
         }
     }
@@ -361,7 +425,13 @@ impl Agent {
 fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) -> Result<(), AgentError> {
     let w = a.belief.width();
     let h = a.belief.height();
-    let per = wire::rows_per_chunk(w, if full { 9 } else { 4 });
+    let per = wire::rows_per_chunk(w, if full { 13 } else { 4 });
+    let precision = if full {
+        a.belief.reading_precision().into_vec()
+    } else {
+        Vec::new()
+    };
+    let part = |v: &[f32], span: std::ops::Range<usize>| if full { v[span].to_vec() } else { Vec::new() };
     let mut y0 = 0;
     while y0 < h {
         let y1 = (y0 + per).min(h);
@@ -372,16 +442,13 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
             tick,
             rows: [y0 as u32, y1 as u32],
             mean: a.predicted.mean.as_slice()[span.clone()].to_vec(),
-            var: if full {
-                a.predicted.var.as_slice()[span.clone()].to_vec()
-            } else {
-                Vec::new()
-            },
+            var: part(a.predicted.var.as_slice(), span.clone()),
             responsible: if full {
-                a.responsible.cells.as_slice()[span].to_vec()
+                a.responsible.cells.as_slice()[span.clone()].to_vec()
             } else {
                 Vec::new()
             },
+            precision: part(&precision, span),
         };
         control.publish(&wire::encode(&msg)?)?;
         y0 = y1;
@@ -448,6 +515,9 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         let bytes = wire::encode(msg)?;
                         a.mailbox.counters.sent += 1;
                         a.mailbox.counters.sent_bytes += bytes.len() as u64;
+                        if !matches!(msg.body, PeerBody::Observation(_)) {
+                            a.mailbox.counters.repair_bytes += bytes.len() as u64;
+                        }
                         peers.publish(&bytes)?;
                     }
                     if snapshot {
@@ -461,7 +531,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         tick,
                         mv: out.mv,
                         marks: out.marks,
-                        counters: [c.sent, c.delivered, c.dropped_total()],
+                        counters: [c.sent, c.delivered, c.dropped_total(), c.repair_bytes],
+                        field_hash: snapshot.then(|| a.belief.field_hash()),
                     };
                     control.publish(&wire::encode(&act)?)?;
                 }

@@ -331,6 +331,19 @@ impl Belief {
         h
     }
 
+    /// A 64-bit hash of the accumulators only: equal for two beliefs that fused the same
+    /// observations, in whatever order (marks, which record when a threshold was crossed, are
+    /// left out).
+    pub fn field_hash(&self) -> u64 {
+        let mut h = mix64(self.width as u64 ^ ((self.height as u64) << 32));
+        for i in 0..self.prec.len() {
+            h = mix64(h ^ self.prec[i] as u64);
+            h = mix64(h ^ self.info[i] as u64);
+            h = mix64(h ^ self.evidence[i] as u64);
+        }
+        h
+    }
+
     /// The raw accumulators `(precision, information, evidence)` in fixed point, row-major.
     pub fn accumulators(&self) -> (&[i64], &[i64], &[i64]) {
         (&self.prec, &self.info, &self.evidence)

@@ -76,9 +76,40 @@ pub struct ScenarioConfig {
     /// What the report records.
     #[serde(default)]
     pub report: ReportConfig,
+    /// Consensus: common-map repair and region ownership.
+    #[serde(default)]
+    pub consensus: ConsensusConfig,
     /// Faults injected on purpose.
     #[serde(default)]
     pub faults: Vec<FaultConfig>,
+}
+
+/// Consensus parameters: repair of the common map, and region ownership negotiation.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConsensusConfig {
+    /// Repair lost observations: gossip digests and retransmit from a bounded history. Default true.
+    pub repair: bool,
+    /// Ticks between an agent's digests. Default 5; 1..=10,000.
+    pub digest_every: u32,
+    /// Own observations each agent keeps for retransmission. Default 512; 0..=100,000.
+    pub history: usize,
+    /// Observations an agent retransmits per tick, at most. Default 16; 1..=1,000.
+    pub budget: usize,
+    /// Ticks before the same observation may be retransmitted again. Default 8; 1..=10,000.
+    pub resend_after: u64,
+}
+
+impl Default for ConsensusConfig {
+    fn default() -> Self {
+        Self {
+            repair: true,
+            digest_every: 5,
+            history: 512,
+            budget: 16,
+            resend_after: 8,
+        }
+    }
 }
 
 fn d_seed() -> u64 {
@@ -265,6 +296,18 @@ pub struct RuntimeConfig {
     pub deadline_ms: u64,
     /// Worker threads for tasks mode; 0 = one per core. Default 0.
     pub threads: usize,
+    /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
+    pub stop: StopRule,
+}
+
+/// When a run ends.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StopRule {
+    /// When every target is marked, or at `max_ticks`.
+    Found,
+    /// Only at `max_ticks`.
+    MaxTicks,
 }
 
 impl Default for RuntimeConfig {
@@ -273,6 +316,7 @@ impl Default for RuntimeConfig {
             mode: RuntimeMode::Tasks,
             deadline_ms: 5000,
             threads: 0,
+            stop: StopRule::Found,
         }
     }
 }
@@ -376,6 +420,14 @@ pub enum FaultConfig {
         tick: u64,
         /// Number of silent ticks.
         ticks: u64,
+    },
+    /// Every sensor is off from `from` to `to` (exclusive): agents move and talk but measure
+    /// nothing — a quiet phase for consensus.
+    Blind {
+        /// First blind tick.
+        from: u64,
+        /// First tick with sensing back.
+        to: u64,
     },
     /// Cut every link between `groups[0]` and `groups[1]` from `from` to `to` (exclusive).
     Partition {
@@ -482,6 +534,17 @@ impl Scenario {
         validate_belief(&config.belief)?;
         validate_decompose(&config.decompose, &config.world)?;
         check_range("report.every", f64::from(config.report.every), 1.0, 1e5, "1..=100000")?;
+        let cs = &config.consensus;
+        check_range(
+            "consensus.digest_every",
+            f64::from(cs.digest_every),
+            1.0,
+            1e4,
+            "1..=10000",
+        )?;
+        check_range("consensus.history", cs.history as f64, 0.0, 1e5, "0..=100000")?;
+        check_range("consensus.budget", cs.budget as f64, 1.0, 1e3, "1..=1000")?;
+        check_range("consensus.resend_after", cs.resend_after as f64, 1.0, 1e4, "1..=10000")?;
 
         if config.team.is_empty() {
             return Err(ConfigError::new("team", "at least one [[team]] entry is required"));
@@ -771,6 +834,14 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
                     max_ticks as f64,
                     "1..=max_ticks",
                 )?;
+            }
+            FaultConfig::Blind { from, to } => {
+                if to <= from {
+                    return Err(ConfigError::new(
+                        format!("{p}.to"),
+                        format!("{to} must be greater than from = {from}"),
+                    ));
+                }
             }
             FaultConfig::Partition { groups, from, to } => {
                 for (g, group) in groups.iter().enumerate() {

@@ -23,6 +23,7 @@
 //! - [`sensor`]: footprints, noisy readings, detections; the only reader of the truth.
 //! - [`belief`]: an agent's field belief (information form) and target log-odds; map error.
 //! - [`decompose`]: the responsible map — which kind gains information fastest where.
+//! - [`consensus`]: the common map as a CRDT of observations; digests and repair.
 //! - [`policy`]: the `Policy` trait and the search strategies.
 //! - [`wire`]: every message, its bounded encoding and its validation.
 //! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
@@ -33,6 +34,7 @@
 pub mod agent;
 pub mod belief;
 pub mod config;
+pub mod consensus;
 pub mod decompose;
 pub mod figures;
 pub mod grid;

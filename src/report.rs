@@ -71,6 +71,23 @@ pub struct MessageSummary {
     pub offered: u64,
 }
 
+/// The common map and its repair.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConsensusSummary {
+    /// Bytes of repair traffic (digests and retransmissions), all agents.
+    pub repair_bytes: u64,
+    /// Repair bytes per agent per tick.
+    pub repair_bytes_per_agent_tick: f64,
+    /// Largest RMS difference between a sampled agent's final predicted mean and the common map's.
+    pub divergence_final: Option<f64>,
+    /// Largest divergence seen at any sample.
+    pub divergence_max: Option<f64>,
+    /// Agents whose final field belief equals the common map exactly.
+    pub agents_equal_to_common_map: usize,
+    /// Hash of the common map's field accumulators (hex).
+    pub common_field_hash: String,
+}
+
 /// One agent's line in the results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentSummary {
@@ -124,6 +141,8 @@ pub struct Results {
     pub messages: MessageSummary,
     /// Marks on cells without a target.
     pub false_marks: u64,
+    /// The common map and its repair.
+    pub consensus: ConsensusSummary,
     /// Per agent.
     pub agents: Vec<AgentSummary>,
     /// A hash over every agent's final belief hash (hex), for determinism checks.
@@ -198,6 +217,26 @@ impl Results {
                 fused: msgs.fused,
             },
             false_marks: r.false_marks,
+            consensus: {
+                let common = r.common.field_hash();
+                let reference = r.common.predict(
+                    &crate::belief::Smoother::new(sc.config.belief.length_scale),
+                    &mut Default::default(),
+                );
+                ConsensusSummary {
+                    repair_bytes: msgs.repair_bytes,
+                    repair_bytes_per_agent_tick: msgs.repair_bytes as f64
+                        / (r.ticks.max(1) * sc.team_size() as u64) as f64,
+                    divergence_final: r
+                        .maps
+                        .values()
+                        .map(|m| crate::runtime::rms_difference(&m.mean, &reference.mean))
+                        .max_by(f64::total_cmp),
+                    divergence_max: r.timeline.iter().filter_map(|t| t.divergence).max_by(f64::total_cmp),
+                    agents_equal_to_common_map: r.finals.iter().flatten().filter(|f| f.field_hash == common).count(),
+                    common_field_hash: format!("{common:016x}"),
+                }
+            },
             agents,
             belief_hash: format!("{h:016x}"),
             wall_seconds: r.wall_seconds,
@@ -239,10 +278,12 @@ fn opt(v: Option<f64>) -> String {
 fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
     let f = std::fs::File::create(path).map_err(io_err(path))?;
     let mut out = std::io::BufWriter::new(f);
-    let mut body = String::from("tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,live\n");
+    let mut body = String::from(
+        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,live\n",
+    );
     for t in &r.timeline {
         body.push_str(&format!(
-            "{},{},{},{:.6},{},{},{},{},{}\n",
+            "{},{},{},{:.6},{},{},{},{},{},{},{},{}\n",
             t.tick,
             opt(t.kl),
             opt(t.rmse),
@@ -251,6 +292,9 @@ fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
             t.sent,
             t.delivered,
             t.dropped,
+            t.repair_bytes,
+            opt(t.divergence),
+            t.agreeing.map_or(String::new(), |a| a.to_string()),
             t.live
         ));
     }
@@ -362,6 +406,26 @@ fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
                     points: &rmse,
                 },
             ],
+            false,
+        ),
+    )?;
+    let div: Vec<(f64, f64)> = r
+        .timeline
+        .iter()
+        .filter_map(|t| t.divergence.map(|d| (t.tick as f64, d)))
+        .collect();
+    fig(
+        "divergence",
+        figures::line_chart(
+            &dir.join("divergence.png"),
+            "Largest divergence from the common map",
+            "tick",
+            "RMS difference of predicted means",
+            &[Series {
+                label: "max over sampled agents".into(),
+                color: figures::category_color(2),
+                points: &div,
+            }],
             false,
         ),
     )?;

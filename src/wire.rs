@@ -106,7 +106,15 @@ pub struct Observation {
 pub enum PeerBody {
     /// A fresh observation.
     Observation(Observation),
+    /// The sender's version vector: for each origin agent, how many of its observations (all
+    /// numbers from 0) the sender has fused. Sorted by agent, no duplicates.
+    Digest(Vec<(u32, u64)>),
+    /// The sender's own observations, retransmitted because a digest showed them missing.
+    Repair(Vec<Observation>),
 }
+
+/// Most observations one repair message may carry.
+pub const MAX_REPAIR: usize = 64;
 
 /// A message from one agent to the others.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -206,6 +214,8 @@ pub struct MessageCounters {
     pub delivered_bytes: u64,
     /// Peer observations it fused (each at most once).
     pub fused: u64,
+    /// Bytes of repair traffic it sent (digests and retransmissions).
+    pub repair_bytes: u64,
     /// Messages dropped at this receiver, by cause.
     pub dropped: std::collections::BTreeMap<DropCause, u64>,
 }
@@ -228,6 +238,7 @@ impl MessageCounters {
         self.delivered += o.delivered;
         self.delivered_bytes += o.delivered_bytes;
         self.fused += o.fused;
+        self.repair_bytes += o.repair_bytes;
         for (k, v) in &o.dropped {
             *self.dropped.entry(*k).or_insert(0) += v;
         }
@@ -239,6 +250,10 @@ impl MessageCounters {
 pub struct FinalReport {
     /// Hash of the agent's whole final belief.
     pub belief_hash: u64,
+    /// Hash of its field accumulators only ([`crate::belief::Belief::field_hash`]).
+    pub field_hash: u64,
+    /// Observations it has fused.
+    pub observations_fused: u64,
     /// Its message counters.
     pub messages: MessageCounters,
 }
@@ -269,6 +284,8 @@ pub enum Action {
         var: Vec<f32>,
         /// Responsible kind per cell (final maps only; empty otherwise).
         responsible: Vec<u8>,
+        /// Precision added by readings, raw (final maps only; empty otherwise).
+        precision: Vec<f32>,
     },
     /// The agent's decision for `tick`.
     Act {
@@ -282,8 +299,11 @@ pub enum Action {
         mv: Move,
         /// Cells it newly confirmed as targets.
         marks: Vec<Pos>,
-        /// Its cumulative peer messages sent, delivered to it, and dropped at it.
-        counters: [u64; 3],
+        /// Its cumulative peer messages sent, delivered to it, and dropped at it, and the bytes
+        /// of repair traffic (digests and retransmissions) it sent.
+        counters: [u64; 4],
+        /// Hash of its field belief's accumulators, with snapshots.
+        field_hash: Option<u64>,
     },
     /// The agent's report after [`Control::Stop`].
     Final {
@@ -362,6 +382,22 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
     }
     match &msg.body {
         PeerBody::Observation(o) => validate_observation(o, scenario, tick),
+        PeerBody::Digest(v) => {
+            let mut last: Option<u32> = None;
+            for &(a, _) in v {
+                if a >= n || last.is_some_and(|l| a <= l) {
+                    return Err(DropCause::OutOfRange);
+                }
+                last = Some(a);
+            }
+            Ok(())
+        }
+        PeerBody::Repair(obs) => {
+            if obs.is_empty() || obs.len() > MAX_REPAIR {
+                return Err(DropCause::OutOfRange);
+            }
+            obs.iter().try_for_each(|o| validate_observation(o, scenario, tick))
+        }
     }
 }
 

@@ -16,11 +16,11 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::mpsc;
 
-use crate::belief::{map_error, MapError};
-use crate::config::{FaultConfig, PriorKind, Scenario};
-use crate::grid::{Grid, Pos};
+use crate::belief::{map_error, Belief, FixedSensor, MapError, PredictScratch, Smoother};
+use crate::config::{FaultConfig, PriorKind, Scenario, StopRule};
+use crate::grid::{Grid, Pos, Rect};
 use crate::rng::{self, Purpose};
-use crate::sensor::Sensor;
+use crate::sensor::{Measurement, Sensor};
 use crate::transport::{Endpoint, TransportError};
 use crate::wire::{self, Action, Control, FinalReport, MessageCounters, Move};
 use crate::world::World;
@@ -75,6 +75,13 @@ pub struct TimelineRow {
     pub delivered: u64,
     /// Peer messages dropped so far (all receivers, all causes).
     pub dropped: u64,
+    /// Bytes of repair traffic (digests and retransmissions) sent so far (all agents).
+    pub repair_bytes: u64,
+    /// Largest RMS difference between a sampled agent's predicted mean and the common map's
+    /// (latest sample).
+    pub divergence: Option<f64>,
+    /// Sampled agents whose field belief equals the common map exactly (latest sample).
+    pub agreeing: Option<usize>,
     /// Live agents.
     pub live: usize,
 }
@@ -88,6 +95,8 @@ pub struct AgentMaps {
     pub var: Grid<f32>,
     /// Responsible kind per cell.
     pub responsible: Grid<u8>,
+    /// Precision added by readings (no prior).
+    pub precision: Grid<f32>,
 }
 
 /// Everything a run produced, for the report.
@@ -119,6 +128,8 @@ pub struct RunRecord {
     pub final_error: Option<MapError>,
     /// Cells covered by any footprint.
     pub covered: Grid<bool>,
+    /// The common map: the centralised fusion of every observation taken in the run.
+    pub common: Belief,
     /// Wall time of the ticks, seconds.
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.
@@ -144,6 +155,18 @@ impl RunRecord {
     }
 }
 
+/// Root-mean-square difference of two grids of the same shape.
+pub fn rms_difference(a: &Grid<f32>, b: &Grid<f32>) -> f64 {
+    let n = a.len().max(1) as f64;
+    let s: f64 = a
+        .as_slice()
+        .iter()
+        .zip(b.as_slice())
+        .map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2))
+        .sum();
+    (s / n).sqrt()
+}
+
 /// Agents whose maps are sampled for the report: at most 8, evenly spaced, agent 0 first.
 pub fn sampled_agents(n: usize) -> Vec<u32> {
     let step = n.div_ceil(8).max(1);
@@ -157,10 +180,11 @@ struct Assembly {
     mean: Vec<f32>,
     var: Vec<f32>,
     responsible: Vec<u8>,
+    precision: Vec<f32>,
 }
 
 impl Assembly {
-    fn add(&mut self, w: usize, h: usize, rows: [u32; 2], mean: &[f32], var: &[f32], resp: &[u8]) {
+    fn add(&mut self, w: usize, h: usize, rows: [u32; 2], mean: &[f32], var: &[f32], resp: &[u8], prec: &[f32]) {
         let (y0, y1) = (rows[0] as usize, rows[1] as usize);
         if y0 >= y1 || y1 > h || mean.len() != (y1 - y0) * w {
             return;
@@ -176,6 +200,10 @@ impl Assembly {
         if resp.len() == mean.len() {
             self.responsible.resize(w * h, 0);
             self.responsible[y0 * w..y1 * w].copy_from_slice(resp);
+        }
+        if prec.len() == mean.len() {
+            self.precision.resize(w * h, 0.0);
+            self.precision[y0 * w..y1 * w].copy_from_slice(prec);
         }
         self.rows += y1 - y0;
     }
@@ -211,7 +239,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut covered = Grid::filled(w, h, false);
     let mut covered_count = 0usize;
     let mut timeline = Vec::new();
-    let mut counters: Vec<[u64; 3]> = vec![[0; 3]; n];
+    let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
     let mut maps: BTreeMap<u32, AgentMaps> = BTreeMap::new();
@@ -271,6 +299,21 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         }
     }
 
+    let b = &cfg.belief;
+    let central_prior = world.prior(
+        cfg.world.prior,
+        b.prior_mean,
+        b.prior_var,
+        cfg.world.prior_noise,
+        cfg.seed,
+    );
+    let mut common = Belief::new(&central_prior, scenario.target_prior(), b.confirm);
+    let fixed: Vec<FixedSensor> = sensors.iter().map(FixedSensor::new).collect();
+    let smoother = Smoother::new(b.length_scale);
+    let mut scratch = PredictScratch::default();
+    let mut divergence: Option<f64> = None;
+    let mut agreeing: Option<usize> = None;
+
     let start = Instant::now();
     let startup_seconds = start.duration_since(launched).as_secs_f64();
     let every = u64::from(cfg.report.every);
@@ -290,14 +333,36 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             })
         };
         let snapshot = tick % every == 0;
+        let blind = cfg
+            .faults
+            .iter()
+            .any(|f| matches!(f, FaultConfig::Blind { from, to } if tick >= *from && tick < *to));
         let mut waiting: BTreeSet<u32> = BTreeSet::new();
         for &a in &live {
             if paused(a) {
                 continue;
             }
             let spec = &scenario.agents[a as usize];
-            let mut r = rng::stream(cfg.seed, Purpose::Sensor, u64::from(a), tick, 0);
-            let m = sensors[spec.kind].measure(&world, pos[a as usize], &mut r);
+            let p = pos[a as usize];
+            let m = if blind {
+                Measurement {
+                    pos: p,
+                    rect: Rect {
+                        x0: p.x,
+                        y0: p.y,
+                        x1: p.x,
+                        y1: p.y,
+                    },
+                    readings: Vec::new(),
+                    alarms: Vec::new(),
+                }
+            } else {
+                let mut r = rng::stream(cfg.seed, Purpose::Sensor, u64::from(a), tick, 0);
+                sensors[spec.kind].measure(&world, p, &mut r)
+            };
+            if !blind {
+                common.apply(&fixed[spec.kind], &m);
+            }
             for c in m.rect.cells() {
                 if !covered[c] {
                     covered[c] = true;
@@ -316,6 +381,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         let mut moves: BTreeMap<u32, Move> = BTreeMap::new();
         let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
         let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();
+        let mut hashes: BTreeMap<u32, u64> = BTreeMap::new();
         let tick_deadline = tokio::time::Instant::now() + deadline;
         let mut dead: Vec<u32> = Vec::new();
         loop {
@@ -326,11 +392,15 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     mv,
                     marks: mk,
                     counters: c,
+                    field_hash,
                     ..
                 }) if t == tick && waiting.remove(&agent) => {
                     moves.insert(agent, mv);
                     marks.insert(agent, mk);
                     counters[agent as usize] = c;
+                    if let Some(fh) = field_hash {
+                        hashes.insert(agent, fh);
+                    }
                 }
                 Ok(Action::MapRows {
                     agent,
@@ -339,7 +409,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     mean,
                     ..
                 }) if t == tick && waiting.contains(&agent) => {
-                    snaps.entry(agent).or_default().add(w, h, rows, &mean, &[], &[]);
+                    snaps.entry(agent).or_default().add(w, h, rows, &mean, &[], &[], &[]);
                 }
                 _ => {}
             })?;
@@ -388,12 +458,21 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 }
             }
         }
-        let errors: Vec<MapError> = snaps
+        let complete: Vec<Grid<f32>> = snaps
             .values()
             .filter(|s| s.rows == h)
             .filter_map(|s| Grid::from_vec(w, h, s.mean.clone()))
-            .map(|g| map_error(&world.field, &g))
             .collect();
+        let errors: Vec<MapError> = complete.iter().map(|g| map_error(&world.field, g)).collect();
+        if !complete.is_empty() {
+            let reference = common.predict(&smoother, &mut scratch).mean;
+            divergence = complete
+                .iter()
+                .map(|g| rms_difference(g, &reference))
+                .max_by(f64::total_cmp);
+            let ch = common.field_hash();
+            agreeing = Some(hashes.values().filter(|&&x| x == ch).count());
+        }
         if !errors.is_empty() {
             let k = errors.len() as f64;
             last_error = Some(MapError {
@@ -411,10 +490,14 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             sent: counters.iter().map(|c| c[0]).sum(),
             delivered: counters.iter().map(|c| c[1]).sum(),
             dropped: counters.iter().map(|c| c[2]).sum(),
+            repair_bytes: counters.iter().map(|c| c[3]).sum(),
+            divergence,
+            agreeing,
             live: live.len(),
         });
         progress.tick(tick, marked);
-        if marked == marked_at.len() || live.is_empty() {
+        let found = marked == marked_at.len() && cfg.runtime.stop == StopRule::Found;
+        if found || live.is_empty() {
             break;
         }
     }
@@ -440,12 +523,13 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 mean,
                 var,
                 responsible,
+                precision,
                 ..
             }) if waiting.contains(&agent) && sampled.contains(&agent) => {
                 assemblies
                     .entry(agent)
                     .or_default()
-                    .add(w, h, rows, &mean, &var, &responsible);
+                    .add(w, h, rows, &mean, &var, &responsible, &precision);
             }
             _ => {}
         })?;
@@ -465,14 +549,22 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         }
     }
     for (a, s) in assemblies {
-        if s.rows == h && s.var.len() == w * h && s.responsible.len() == w * h {
-            if let (Some(mean), Some(var), Some(responsible)) = (
-                Grid::from_vec(w, h, s.mean),
-                Grid::from_vec(w, h, s.var),
-                Grid::from_vec(w, h, s.responsible),
-            ) {
-                maps.insert(a, AgentMaps { mean, var, responsible });
-            }
+        if let (true, Some(mean), Some(var), Some(responsible), Some(precision)) = (
+            s.rows == h,
+            Grid::from_vec(w, h, s.mean),
+            Grid::from_vec(w, h, s.var),
+            Grid::from_vec(w, h, s.responsible),
+            Grid::from_vec(w, h, s.precision),
+        ) {
+            maps.insert(
+                a,
+                AgentMaps {
+                    mean,
+                    var,
+                    responsible,
+                    precision,
+                },
+            );
         }
     }
     let final_error = if maps.is_empty() {
@@ -499,6 +591,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         maps,
         final_error,
         covered,
+        common,
         wall_seconds,
         startup_seconds,
     })

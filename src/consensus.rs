@@ -1,0 +1,228 @@
+//! Consensus on the common map: every observation counted exactly once, lost ones repaired.
+//!
+//! The common map is the fusion of every agent's observations. Each observation is named by
+//! (agent, number); an agent's belief is a function of the *set* of observations it has fused,
+//! and fusion adds fixed-point information exactly, so merging is a grow-only set union —
+//! idempotent, commutative and associative (a CRDT). [`SeqSet`] is that set, stored as a
+//! contiguous prefix per agent plus the numbers seen above it; its prefixes form the version
+//! vector that agents gossip in digests. [`History`] keeps an agent's own last observations (a
+//! bounded window) and [`History::plan_repair`] answers a peer's digest by retransmitting what
+//! the peer lacks, within a per-tick budget and without resending an observation that is still
+//! in flight.
+//!
+//! Memory per agent is bounded: the history holds at most `history` observations (each at most
+//! one footprint of readings), and a [`SeqSet`] holds, per peer, one prefix plus the numbers
+//! received out of order above it.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use crate::wire::Observation;
+
+/// A set of (agent, number) pairs: per agent, every number below `prefix`, and a sparse set
+/// above it.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SeqSet {
+    per: BTreeMap<u32, (u64, BTreeSet<u64>)>,
+}
+
+impl SeqSet {
+    /// An empty set.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Insert; `true` if it was not there before.
+    pub fn insert(&mut self, agent: u32, number: u64) -> bool {
+        let (prefix, above) = self.per.entry(agent).or_default();
+        if number < *prefix || !above.insert(number) {
+            return false;
+        }
+        while above.remove(prefix) {
+            *prefix += 1;
+        }
+        true
+    }
+
+    /// Whether (agent, number) is in the set.
+    pub fn contains(&self, agent: u32, number: u64) -> bool {
+        self.per
+            .get(&agent)
+            .is_some_and(|(p, above)| number < *p || above.contains(&number))
+    }
+
+    /// How many of `agent`'s numbers, from 0, are all in the set.
+    pub fn prefix(&self, agent: u32) -> u64 {
+        self.per.get(&agent).map_or(0, |(p, _)| *p)
+    }
+
+    /// The version vector: each agent's contiguous prefix (agents with a zero prefix left out).
+    pub fn version_vector(&self) -> Vec<(u32, u64)> {
+        self.per
+            .iter()
+            .filter(|(_, (p, _))| *p > 0)
+            .map(|(&a, (p, _))| (a, *p))
+            .collect()
+    }
+
+    /// Number of (agent, number) pairs.
+    pub fn len(&self) -> u64 {
+        self.per.values().map(|(p, above)| p + above.len() as u64).sum()
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Union with another set.
+    pub fn merge(&mut self, other: &SeqSet) {
+        for (&a, (p, above)) in &other.per {
+            for n in 0..*p {
+                self.insert(a, n);
+            }
+            for &n in above {
+                self.insert(a, n);
+            }
+        }
+    }
+}
+
+/// An agent's own recent observations, for retransmission.
+#[derive(Debug, Clone, Default)]
+pub struct History {
+    capacity: usize,
+    /// Observations numbered `first..first + len`, with the tick each was last sent.
+    entries: VecDeque<(Observation, u64)>,
+    first: u64,
+    /// Numbers peers asked for, not yet retransmitted.
+    wanted: BTreeSet<u64>,
+}
+
+impl History {
+    /// A history of at most `capacity` observations.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            capacity,
+            ..Default::default()
+        }
+    }
+
+    /// Record an own observation (numbers must be consecutive from 0), sent at `tick`.
+    pub fn push(&mut self, obs: Observation, tick: u64) {
+        if self.capacity == 0 {
+            self.first = obs.number + 1;
+            return;
+        }
+        debug_assert_eq!(obs.number, self.first + self.entries.len() as u64);
+        self.entries.push_back((obs, tick));
+        while self.entries.len() > self.capacity {
+            self.entries.pop_front();
+            self.first += 1;
+        }
+    }
+
+    /// Number of the oldest observation still held.
+    pub fn first(&self) -> u64 {
+        self.first
+    }
+
+    /// One past the newest observation.
+    pub fn end(&self) -> u64 {
+        self.first + self.entries.len() as u64
+    }
+
+    /// A peer holds our observations `0..prefix` (and maybe some above): want the next `budget`
+    /// it lacks. Returns how many requested numbers fell out of the history (lost for good).
+    pub fn request(&mut self, prefix: u64, budget: usize) -> u64 {
+        let end = self.end();
+        let from = prefix.max(self.first);
+        let lost = self.first.saturating_sub(prefix);
+        for n in from..end.min(from + budget as u64) {
+            self.wanted.insert(n);
+        }
+        lost
+    }
+
+    /// The observations to retransmit at `tick`: wanted ones not sent within `resend_after`
+    /// ticks, at most `budget`, oldest first.
+    pub fn plan_repair(&mut self, tick: u64, budget: usize, resend_after: u64) -> Vec<Observation> {
+        let mut out = Vec::new();
+        let wanted = std::mem::take(&mut self.wanted);
+        for n in wanted {
+            if n < self.first || n >= self.end() {
+                continue;
+            }
+            if out.len() >= budget {
+                self.wanted.insert(n);
+                continue;
+            }
+            let (obs, sent) = &mut self.entries[(n - self.first) as usize];
+            if tick >= *sent + resend_after {
+                *sent = tick;
+                out.push(obs.clone());
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn set_of(pairs: &[(u32, u64)]) -> SeqSet {
+        let mut s = SeqSet::new();
+        for &(a, n) in pairs {
+            s.insert(a, n);
+        }
+        s
+    }
+
+    proptest! {
+        /// Merge laws: idempotent, commutative, associative; and any order of insertion, with
+        /// duplicates, gives the same set.
+        #[test]
+        fn seqset_is_a_crdt(
+            a in proptest::collection::vec((0u32..4, 0u64..40), 0..60),
+            b in proptest::collection::vec((0u32..4, 0u64..40), 0..60),
+            c in proptest::collection::vec((0u32..4, 0u64..40), 0..60),
+        ) {
+            let (sa, sb, sc) = (set_of(&a), set_of(&b), set_of(&c));
+            let mut aa = sa.clone();
+            aa.merge(&sa);
+            prop_assert_eq!(&aa, &sa);
+            let mut ab = sa.clone();
+            ab.merge(&sb);
+            let mut ba = sb.clone();
+            ba.merge(&sa);
+            prop_assert_eq!(&ab, &ba);
+            let mut ab_c = ab.clone();
+            ab_c.merge(&sc);
+            let mut bc = sb.clone();
+            bc.merge(&sc);
+            let mut a_bc = sa.clone();
+            a_bc.merge(&bc);
+            prop_assert_eq!(&ab_c, &a_bc);
+            let mut rev: Vec<(u32, u64)> = a.iter().rev().cloned().collect();
+            rev.extend(a.iter().cloned());
+            prop_assert_eq!(set_of(&rev), sa.clone());
+            for &(x, n) in &a {
+                prop_assert!(sa.contains(x, n));
+            }
+        }
+    }
+
+    #[test]
+    fn prefix_advances_over_contiguous_numbers() {
+        let mut s = SeqSet::new();
+        assert!(s.insert(1, 2));
+        assert_eq!(s.prefix(1), 0);
+        assert!(s.insert(1, 0));
+        assert!(s.insert(1, 1));
+        assert_eq!(s.prefix(1), 3);
+        assert!(!s.insert(1, 1), "a duplicate is refused");
+        assert_eq!(s.version_vector(), vec![(1, 3)]);
+        assert_eq!(s.len(), 3);
+    }
+}
