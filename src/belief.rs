@@ -39,27 +39,13 @@ impl FixedSensor {
         Self {
             side: s.side(),
             radius: s.radius,
-            precision: s
-                .precisions()
-                .iter()
-                .map(|&p| (f64::from(p) * FIELD_SCALE).round() as i64)
-                .collect(),
-            precision_f: s
-                .precisions()
-                .iter()
-                .map(|&p| (f64::from(p) * FIELD_SCALE).round())
-                .collect(),
-            llr_quiet: quiet
-                .iter()
-                .map(|&q| (f64::from(q) * LLR_SCALE).round() as i64)
-                .collect(),
+            precision: s.precisions().iter().map(|&p| (f64::from(p) * FIELD_SCALE).round() as i64).collect(),
+            precision_f: s.precisions().iter().map(|&p| (f64::from(p) * FIELD_SCALE).round()).collect(),
+            llr_quiet: quiet.iter().map(|&q| (f64::from(q) * LLR_SCALE).round() as i64).collect(),
             llr_alarm_minus_quiet: alarm
                 .iter()
                 .zip(quiet)
-                .map(|(&a, &q)| {
-                    (f64::from(a) * LLR_SCALE).round() as i64
-                        - (f64::from(q) * LLR_SCALE).round() as i64
-                })
+                .map(|(&a, &q)| (f64::from(a) * LLR_SCALE).round() as i64 - (f64::from(q) * LLR_SCALE).round() as i64)
                 .collect(),
         }
     }
@@ -111,11 +97,7 @@ impl Belief {
     pub fn new(prior: &Prior, target_prior: f64, confirm: f64) -> Belief {
         let n = prior.mean.len();
         let prior_prec: Vec<f32> = prior.var.as_slice().iter().map(|&v| 1.0 / v).collect();
-        let prior_info = prior_prec
-            .iter()
-            .zip(prior.mean.as_slice())
-            .map(|(p, m)| p * m)
-            .collect();
+        let prior_info = prior_prec.iter().zip(prior.mean.as_slice()).map(|(p, m)| p * m).collect();
         Belief {
             width: prior.mean.width(),
             height: prior.mean.height(),
@@ -127,12 +109,7 @@ impl Belief {
             prior_logodds: logit(target_prior),
             confirm_logodds: logit(confirm),
             marked: BTreeSet::new(),
-            dirty: Rect {
-                x0: 0,
-                y0: 0,
-                x1: 0,
-                y1: 0,
-            },
+            dirty: Rect { x0: 0, y0: 0, x1: 0, y1: 0 },
             updates: 0,
         }
     }
@@ -177,8 +154,7 @@ impl Belief {
         for &j in &m.alarms {
             let j = j as usize;
             let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
-            let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side
-                + (c.x - m.pos.x + sensor.radius) as usize;
+            let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
             let i = c.y as usize * self.width + c.x as usize;
             self.evidence[i] += sensor.llr_alarm_minus_quiet[o];
             if self.logodds_at(i) >= self.confirm_logodds && self.marked.insert(c) {
@@ -203,9 +179,7 @@ impl Belief {
 
     /// Target log-odds of every cell.
     pub fn logodds_grid(&self) -> Grid<f32> {
-        Grid::from_fn(self.width, self.height, |x, y| {
-            self.logodds_at(y * self.width + x) as f32
-        })
+        Grid::from_fn(self.width, self.height, |x, y| self.logodds_at(y * self.width + x) as f32)
     }
 
     /// Cells this belief has confirmed (marked), in order.
@@ -223,10 +197,7 @@ impl Belief {
         let i = self.idx(c);
         let p = f64::from(self.prior_prec[i]) + self.prec[i] as f64 / FIELD_SCALE;
         let e = f64::from(self.prior_info[i]) + self.info[i] as f64 / FIELD_SCALE;
-        CellPosterior {
-            mean: e / p,
-            var: 1.0 / p,
-        }
+        CellPosterior { mean: e / p, var: 1.0 / p }
     }
 
     /// Posterior precision of every cell (prior plus readings).
@@ -239,23 +210,17 @@ impl Belief {
 
     /// Raw posterior mean of every cell (no smoothing: unvisited cells keep the prior mean).
     pub fn mean_grid(&self) -> Grid<f32> {
-        Grid::from_fn(self.width, self.height, |x, y| {
-            self.posterior(Pos::new(x as i32, y as i32)).mean as f32
-        })
+        Grid::from_fn(self.width, self.height, |x, y| self.posterior(Pos::new(x as i32, y as i32)).mean as f32)
     }
 
     /// Precision added by readings only, per cell (no prior).
     pub fn reading_precision(&self) -> Grid<f32> {
-        Grid::from_fn(self.width, self.height, |x, y| {
-            (self.prec[y * self.width + x] as f64 / FIELD_SCALE) as f32
-        })
+        Grid::from_fn(self.width, self.height, |x, y| (self.prec[y * self.width + x] as f64 / FIELD_SCALE) as f32)
     }
 
     /// Information added by readings only, per cell (no prior).
     pub fn reading_information(&self) -> Grid<f32> {
-        Grid::from_fn(self.width, self.height, |x, y| {
-            (self.info[y * self.width + x] as f64 / FIELD_SCALE) as f32
-        })
+        Grid::from_fn(self.width, self.height, |x, y| (self.info[y * self.width + x] as f64 / FIELD_SCALE) as f32)
     }
 
     /// The predicted map: readings' information and precision smoothed with a Gaussian of std
@@ -271,24 +236,8 @@ impl Belief {
             scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
         }
         let (w, h) = (self.width, self.height);
-        kernel::convolve(
-            &scratch.prec,
-            w,
-            h,
-            &smoother.kernel,
-            0..h,
-            &mut scratch.k,
-            &mut scratch.sprec,
-        );
-        kernel::convolve(
-            &scratch.info,
-            w,
-            h,
-            &smoother.kernel,
-            0..h,
-            &mut scratch.k,
-            &mut scratch.sinfo,
-        );
+        kernel::convolve(&scratch.prec, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sprec);
+        kernel::convolve(&scratch.info, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sinfo);
         let mut mean = Vec::with_capacity(n);
         let mut var = Vec::with_capacity(n);
         for i in 0..n {
@@ -305,15 +254,7 @@ impl Belief {
 
     /// The region changed since the last [`Belief::take_dirty`].
     pub fn take_dirty(&mut self) -> Rect {
-        std::mem::replace(
-            &mut self.dirty,
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: 0,
-                y1: 0,
-            },
-        )
+        std::mem::replace(&mut self.dirty, Rect { x0: 0, y0: 0, x1: 0, y1: 0 })
     }
 
     /// Number of measurements fused so far.
@@ -342,9 +283,7 @@ impl Belief {
 
     #[inline]
     fn idx(&self, c: Pos) -> usize {
-        debug_assert!(
-            c.x >= 0 && c.y >= 0 && (c.x as usize) < self.width && (c.y as usize) < self.height
-        );
+        debug_assert!(c.x >= 0 && c.y >= 0 && (c.x as usize) < self.width && (c.y as usize) < self.height);
         c.y as usize * self.width + c.x as usize
     }
 }
@@ -399,16 +338,8 @@ pub struct MapError {
 pub fn map_error(truth: &Grid<f32>, predicted: &Grid<f32>) -> MapError {
     debug_assert_eq!(truth.len(), predicted.len());
     let eps = 1e-6f64;
-    let st: f64 = truth
-        .as_slice()
-        .iter()
-        .map(|&v| f64::from(v).max(0.0))
-        .sum();
-    let sp: f64 = predicted
-        .as_slice()
-        .iter()
-        .map(|&v| f64::from(v).max(eps))
-        .sum();
+    let st: f64 = truth.as_slice().iter().map(|&v| f64::from(v).max(0.0)).sum();
+    let sp: f64 = predicted.as_slice().iter().map(|&v| f64::from(v).max(eps)).sum();
     let mut kl = 0.0;
     let mut se = 0.0;
     for (&t, &p) in truth.as_slice().iter().zip(predicted.as_slice()) {
@@ -477,18 +408,8 @@ mod tests {
         let l0 = 1.0 / var0;
         let expect_var = 1.0 / (l0 + sum_l);
         let expect_mean = (l0 * mu0 + sum_lz) / (l0 + sum_l);
-        assert!(
-            (post.var - expect_var).abs() / expect_var < 1e-5,
-            "{} vs {}",
-            post.var,
-            expect_var
-        );
-        assert!(
-            (post.mean - expect_mean).abs() < 1e-5,
-            "{} vs {}",
-            post.mean,
-            expect_mean
-        );
+        assert!((post.var - expect_var).abs() / expect_var < 1e-5, "{} vs {}", post.var, expect_var);
+        assert!((post.mean - expect_mean).abs() < 1e-5, "{} vs {}", post.mean, expect_mean);
     }
 
     /// Fusing the same measurements in any order gives the identical belief.
@@ -496,15 +417,9 @@ mod tests {
     fn fusion_order_does_not_matter() {
         let s = sensor(0.3);
         let fs = FixedSensor::new(&s);
-        let world = World::from_parts(
-            Grid::filled(12, 12, 0.4),
-            Grid::filled(12, 12, 0.5),
-            vec![Pos::new(6, 6)],
-        );
+        let world = World::from_parts(Grid::filled(12, 12, 0.4), Grid::filled(12, 12, 0.5), vec![Pos::new(6, 6)]);
         let mut r = rng::stream(2, Purpose::Test, 0, 0, 0);
-        let ms: Vec<_> = (0..40)
-            .map(|k| s.measure(&world, Pos::new(k % 12, (k * 7) % 12), &mut r))
-            .collect();
+        let ms: Vec<_> = (0..40).map(|k| s.measure(&world, Pos::new(k % 12, (k * 7) % 12), &mut r)).collect();
         let mut a = Belief::new(&prior(12, 12, 0.5, 0.1), 0.01, 0.99);
         let mut b = a.clone();
         for m in &ms {
@@ -571,10 +486,7 @@ mod tests {
             }
             b.apply(&fs, &m);
         }
-        assert!(
-            errors.windows(2).all(|w| w[1] < w[0]),
-            "KL should fall: {errors:?}"
-        );
+        assert!(errors.windows(2).all(|w| w[1] < w[0]), "KL should fall: {errors:?}");
         let pred = b.predict(&smoother, &mut scratch).mean;
         let raw = b.mean_grid();
         let (mut ep, mut er, mut n) = (0.0f64, 0.0f64, 0);
@@ -587,12 +499,7 @@ mod tests {
             }
         }
         assert!(n > 100, "enough unvisited cells: {n}");
-        assert!(
-            ep < 0.8 * er,
-            "prediction {:.4} vs raw {:.4} (sum of squares)",
-            ep,
-            er
-        );
+        assert!(ep < 0.8 * er, "prediction {:.4} vs raw {:.4} (sum of squares)", ep, er);
     }
 
     #[test]

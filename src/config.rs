@@ -446,8 +446,8 @@ impl Scenario {
     /// paths resolve against; `overrides` are `key=value` strings (`comms.loss=0.3`,
     /// `team[0].count=4`) applied before validation.
     pub fn from_toml(text: &str, base: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
-        let mut value: toml::Value = toml::from_str(text)
-            .map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;
+        let mut value: toml::Value =
+            toml::from_str(text).map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;
         for o in overrides {
             apply_override(&mut value, o)?;
         }
@@ -471,43 +471,22 @@ impl Scenario {
 
     /// Validate a parsed configuration.
     pub fn validate(config: ScenarioConfig, base: &Path) -> Result<Self, ConfigError> {
-        check_range(
-            "max_ticks",
-            config.max_ticks as f64,
-            1.0,
-            1e7,
-            "1..=10000000",
-        )?;
+        check_range("max_ticks", config.max_ticks as f64, 1.0, 1e7, "1..=10000000")?;
         validate_world(&config.world)?;
         validate_comms(&config.comms)?;
         validate_runtime(&config.runtime)?;
         validate_belief(&config.belief)?;
         validate_decompose(&config.decompose, &config.world)?;
-        check_range(
-            "report.every",
-            f64::from(config.report.every),
-            1.0,
-            1e5,
-            "1..=100000",
-        )?;
+        check_range("report.every", f64::from(config.report.every), 1.0, 1e5, "1..=100000")?;
 
         if config.team.is_empty() {
-            return Err(ConfigError::new(
-                "team",
-                "at least one [[team]] entry is required",
-            ));
+            return Err(ConfigError::new("team", "at least one [[team]] entry is required"));
         }
         let mut kinds: Vec<KindConfig> = Vec::new();
         let mut agents = Vec::new();
         for (t, entry) in config.team.iter().enumerate() {
             let path = format!("team[{t}]");
-            check_range(
-                &format!("{path}.count"),
-                entry.count as f64,
-                1.0,
-                4096.0,
-                "1..=4096",
-            )?;
+            check_range(&format!("{path}.count"), entry.count as f64, 1.0, 4096.0, "1..=4096")?;
             let kind = load_kind(&entry.kind, base).map_err(|e| ConfigError {
                 path: if e.path == "<kind>" {
                     format!("{path}.kind")
@@ -520,10 +499,7 @@ impl Scenario {
                 Some(i) if kinds[i] != kind => {
                     return Err(ConfigError::new(
                         format!("{path}.kind"),
-                        format!(
-                            "a different kind named `{}` is already in the team",
-                            kind.name
-                        ),
+                        format!("a different kind named `{}` is already in the team", kind.name),
                     ))
                 }
                 Some(i) => i,
@@ -550,10 +526,7 @@ impl Scenario {
         }
         let n = agents.len();
         if n > 4096 {
-            return Err(ConfigError::new(
-                "team",
-                format!("{n} agents; at most 4096 allowed"),
-            ));
+            return Err(ConfigError::new("team", format!("{n} agents; at most 4096 allowed")));
         }
         let (w, h) = (config.world.width, config.world.height);
         for a in agents.iter_mut() {
@@ -629,10 +602,7 @@ fn check_range(path: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result<()
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(ConfigError::new(
-            path,
-            format!("{v} is out of range; allowed {allowed}"),
-        ))
+        Err(ConfigError::new(path, format!("{v} is out of range; allowed {allowed}")))
     }
 }
 
@@ -640,10 +610,7 @@ fn check_open_low(path: &str, v: f64, lo: f64, hi: f64, allowed: &str) -> Result
     if v.is_finite() && v > lo && v <= hi {
         Ok(())
     } else {
-        Err(ConfigError::new(
-            path,
-            format!("{v} is out of range; allowed {allowed}"),
-        ))
+        Err(ConfigError::new(path, format!("{v} is out of range; allowed {allowed}")))
     }
 }
 
@@ -676,13 +643,7 @@ fn validate_world(w: &WorldConfig) -> Result<(), ConfigError> {
         ));
     }
     let cells = (w.width * w.height) as f64;
-    check_range(
-        "world.targets",
-        w.targets as f64,
-        1.0,
-        cells,
-        "1..=width*height",
-    )?;
+    check_range("world.targets", w.targets as f64, 1.0, cells, "1..=width*height")?;
     check_range("world.prior_noise", w.prior_noise, 0.0, 1.0, "0..=1")?;
     Ok(())
 }
@@ -691,13 +652,7 @@ fn validate_comms(c: &CommsConfig) -> Result<(), ConfigError> {
     check_prob("comms.loss", c.loss)?;
     check_range("comms.delay", f64::from(c.delay), 0.0, 1000.0, "0..=1000")?;
     check_range("comms.jitter", f64::from(c.jitter), 0.0, 1000.0, "0..=1000")?;
-    check_range(
-        "comms.range",
-        f64::from(c.range),
-        0.0,
-        1e5,
-        "0..=100000 (0 = unlimited)",
-    )?;
+    check_range("comms.range", f64::from(c.range), 0.0, 1e5, "0..=100000 (0 = unlimited)")?;
     if let Some(b) = &c.burst {
         check_prob("comms.burst.enter", b.enter)?;
         check_prob("comms.burst.leave", b.leave)?;
@@ -707,13 +662,7 @@ fn validate_comms(c: &CommsConfig) -> Result<(), ConfigError> {
 }
 
 fn validate_runtime(r: &RuntimeConfig) -> Result<(), ConfigError> {
-    check_range(
-        "runtime.deadline_ms",
-        r.deadline_ms as f64,
-        1.0,
-        6e5,
-        "1..=600000",
-    )?;
+    check_range("runtime.deadline_ms", r.deadline_ms as f64, 1.0, 6e5, "1..=600000")?;
     check_range("runtime.threads", r.threads as f64, 0.0, 1024.0, "0..=1024")?;
     Ok(())
 }
@@ -728,10 +677,7 @@ fn validate_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
     if !(b.target_prior.is_finite() && (0.0..0.5).contains(&b.target_prior)) {
         return Err(ConfigError::new(
             "belief.target_prior",
-            format!(
-                "{} is out of range; allowed 0..0.5 (0 = targets / cells)",
-                b.target_prior
-            ),
+            format!("{} is out of range; allowed 0..0.5 (0 = targets / cells)", b.target_prior),
         ));
     }
     check_prob("belief.prior_mean", b.prior_mean)?;
@@ -742,13 +688,7 @@ fn validate_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
 
 fn validate_decompose(d: &DecomposeConfig, w: &WorldConfig) -> Result<(), ConfigError> {
     let max_tile = w.width.max(w.height).min(256) as f64;
-    check_range(
-        "decompose.tile",
-        d.tile as f64,
-        1.0,
-        max_tile,
-        "1..=min(256, grid side)",
-    )?;
+    check_range("decompose.tile", d.tile as f64, 1.0, max_tile, "1..=min(256, grid side)")?;
     check_range("decompose.every", f64::from(d.every), 1.0, 1e4, "1..=10000")?;
     check_range("decompose.focus", d.focus, 0.0, 8.0, "0..=8")?;
     Ok(())
@@ -771,38 +711,17 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
         match f {
             FaultConfig::Kill { agent, tick } => {
                 check_agent(*agent)?;
-                check_range(
-                    &format!("{p}.tick"),
-                    *tick as f64,
-                    0.0,
-                    max_ticks as f64,
-                    "0..=max_ticks",
-                )?;
+                check_range(&format!("{p}.tick"), *tick as f64, 0.0, max_ticks as f64, "0..=max_ticks")?;
             }
             FaultConfig::Pause { agent, tick, ticks } => {
                 check_agent(*agent)?;
-                check_range(
-                    &format!("{p}.tick"),
-                    *tick as f64,
-                    0.0,
-                    max_ticks as f64,
-                    "0..=max_ticks",
-                )?;
-                check_range(
-                    &format!("{p}.ticks"),
-                    *ticks as f64,
-                    1.0,
-                    max_ticks as f64,
-                    "1..=max_ticks",
-                )?;
+                check_range(&format!("{p}.tick"), *tick as f64, 0.0, max_ticks as f64, "0..=max_ticks")?;
+                check_range(&format!("{p}.ticks"), *ticks as f64, 1.0, max_ticks as f64, "1..=max_ticks")?;
             }
             FaultConfig::Partition { groups, from, to } => {
                 for (g, group) in groups.iter().enumerate() {
                     if group.is_empty() {
-                        return Err(ConfigError::new(
-                            format!("{p}.groups[{g}]"),
-                            "a group needs at least one agent",
-                        ));
+                        return Err(ConfigError::new(format!("{p}.groups[{g}]"), "a group needs at least one agent"));
                     }
                     for (j, &a) in group.iter().enumerate() {
                         if a >= n {
@@ -814,16 +733,10 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
                     }
                 }
                 if groups[0].iter().any(|a| groups[1].contains(a)) {
-                    return Err(ConfigError::new(
-                        format!("{p}.groups"),
-                        "the two groups must be disjoint",
-                    ));
+                    return Err(ConfigError::new(format!("{p}.groups"), "the two groups must be disjoint"));
                 }
                 if to <= from {
-                    return Err(ConfigError::new(
-                        format!("{p}.to"),
-                        format!("{to} must be greater than from = {from}"),
-                    ));
+                    return Err(ConfigError::new(format!("{p}.to"), format!("{to} must be greater than from = {from}")));
                 }
             }
         }
@@ -862,11 +775,7 @@ pub fn load_kind(spec: &str, base: &Path) -> Result<KindConfig, ConfigError> {
         "<kind>",
         format!(
             "no kind file `{spec}` (looked for {}; built-in kinds: {})",
-            candidates
-                .iter()
-                .map(|c| c.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
+            candidates.iter().map(|c| c.display().to_string()).collect::<Vec<_>>().join(", "),
             builtins.join(", ")
         ),
     ))
@@ -877,16 +786,8 @@ pub fn parse_kind(text: &str) -> Result<KindConfig, ConfigError> {
     let value: toml::Value =
         toml::from_str(text).map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;
     let k: KindConfig = deserialize_with_path(value)?;
-    if k.name.is_empty()
-        || !k
-            .name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-    {
-        return Err(ConfigError::new(
-            "name",
-            format!("`{}` must be non-empty [A-Za-z0-9_-]", k.name),
-        ));
+    if k.name.is_empty() || !k.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return Err(ConfigError::new("name", format!("`{}` must be non-empty [A-Za-z0-9_-]", k.name)));
     }
     check_range("speed", f64::from(k.speed), 1.0, 64.0, "1..=64")?;
     let s = &k.sensor;
@@ -897,10 +798,7 @@ pub fn parse_kind(text: &str) -> Result<KindConfig, ConfigError> {
     if !(s.false_alarm.is_finite() && s.false_alarm >= 0.0 && s.false_alarm < s.detect) {
         return Err(ConfigError::new(
             "sensor.false_alarm",
-            format!(
-                "{} is out of range; allowed 0 <= pfa < detect ({})",
-                s.false_alarm, s.detect
-            ),
+            format!("{} is out of range; allowed 0 <= pfa < detect ({})", s.false_alarm, s.detect),
         ));
     }
     Ok(k)
@@ -915,13 +813,10 @@ pub fn apply_override(root: &mut toml::Value, o: &str) -> Result<(), ConfigError
         .ok_or_else(|| ConfigError::new(o, "an override is key=value, e.g. comms.loss=0.3"))?;
     let key = key.trim();
     let raw = raw.trim();
-    let value: toml::Value =
-        match toml::from_str::<BTreeMap<String, toml::Value>>(&format!("v = {raw}")) {
-            Ok(mut t) => t
-                .remove("v")
-                .unwrap_or(toml::Value::String(raw.to_string())),
-            Err(_) => toml::Value::String(raw.to_string()),
-        };
+    let value: toml::Value = match toml::from_str::<BTreeMap<String, toml::Value>>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    };
     let mut segments: Vec<Segment> = Vec::new();
     for part in key.split('.') {
         let (name, rest) = match part.find('[') {
@@ -953,9 +848,9 @@ pub fn apply_override(root: &mut toml::Value, o: &str) -> Result<(), ConfigError
         let is_last = n == last;
         cur = match seg {
             Segment::Key(k) => {
-                let table = cur.as_table_mut().ok_or_else(|| {
-                    ConfigError::new(key, format!("`{k}` is inside a non-table value"))
-                })?;
+                let table = cur
+                    .as_table_mut()
+                    .ok_or_else(|| ConfigError::new(key, format!("`{k}` is inside a non-table value")))?;
                 if is_last {
                     table.insert(k.clone(), value);
                     return Ok(());
@@ -970,15 +865,12 @@ pub fn apply_override(root: &mut toml::Value, o: &str) -> Result<(), ConfigError
                 })
             }
             Segment::Index(i) => {
-                let arr = cur.as_array_mut().ok_or_else(|| {
-                    ConfigError::new(key, "indexing a value that is not an array")
-                })?;
+                let arr = cur
+                    .as_array_mut()
+                    .ok_or_else(|| ConfigError::new(key, "indexing a value that is not an array"))?;
                 let len = arr.len();
                 if *i >= len {
-                    return Err(ConfigError::new(
-                        key,
-                        format!("index {i} out of range; the array has {len} entries"),
-                    ));
+                    return Err(ConfigError::new(key, format!("index {i} out of range; the array has {len} entries")));
                 }
                 if is_last {
                     arr[*i] = value;
@@ -1050,19 +942,13 @@ count = 1
             (&["team[0].policy=\"psychic\""], "team[0].policy"),
             (&["comms.loss=-0.1"], "comms.loss"),
             (&["comms.loss=\"lots\""], "comms.loss"),
-            (
-                &["comms.burst={ enter = 0.1, leave = 2.0, loss = 0.5 }"],
-                "comms.burst.leave",
-            ),
+            (&["comms.burst={ enter = 0.1, leave = 2.0, loss = 0.5 }"], "comms.burst.leave"),
             (&["runtime.mode=\"threads\""], "runtime.mode"),
             (&["belief.confirm=1.0"], "belief.confirm"),
             (&["decompose.tile=0"], "decompose.tile"),
             (&["max_ticks=0"], "max_ticks"),
             (&["speed=3"], "speed"),
-            (
-                &["faults=[{ kind = \"kill\", agent = 9, tick = 3 }]"],
-                "faults[0].agent",
-            ),
+            (&["faults=[{ kind = \"kill\", agent = 9, tick = 3 }]"], "faults[0].agent"),
         ];
         for (overrides, path) in cases {
             let err = parse(overrides).expect_err(&format!("{overrides:?} should fail"));
@@ -1097,12 +983,7 @@ count = 1
 
     #[test]
     fn overrides_apply_to_nested_keys() {
-        let s = parse(&[
-            "comms.loss=0.25",
-            "team[0].count=5",
-            "runtime.mode=processes",
-        ])
-        .expect("ok");
+        let s = parse(&["comms.loss=0.25", "team[0].count=5", "runtime.mode=processes"]).expect("ok");
         assert_eq!(s.config.comms.loss, 0.25);
         assert_eq!(s.team_size(), 6);
         assert_eq!(s.config.runtime.mode, RuntimeMode::Processes);

@@ -37,8 +37,7 @@ impl KindGain {
         let pt = s.detect + (1.0 - s.detect) * s.false_alarm;
         let mi = (0..MI_LUT)
             .map(|i| {
-                let l = -f64::from(LOGODDS_CLAMP)
-                    + 2.0 * f64::from(LOGODDS_CLAMP) * i as f64 / (MI_LUT - 1) as f64;
+                let l = -f64::from(LOGODDS_CLAMP) + 2.0 * f64::from(LOGODDS_CLAMP) * i as f64 / (MI_LUT - 1) as f64;
                 let q = crate::belief::sigmoid(l);
                 mutual_information(q, pt, s.false_alarm) as f32
             })
@@ -178,31 +177,20 @@ impl Decomposer {
         for k in 0..self.kinds.len() {
             self.gain(k, pred, belief, &mut gain);
             let mut rate = vec![0.0f32; w * h];
-            kernel::convolve(
-                &gain,
-                w,
-                h,
-                &self.kinds[k].footprint,
-                0..h,
-                &mut self.scratch,
-                &mut rate,
-            );
+            kernel::convolve(&gain, w, h, &self.kinds[k].footprint, 0..h, &mut self.scratch, &mut rate);
             let speed = self.kinds[k].speed;
             rate.iter_mut().for_each(|r| *r *= speed);
             rates.push(Grid::from_vec(w, h, rate).unwrap_or_else(|| Grid::filled(w, h, 0.0)));
         }
         self.gain = gain;
-        let cells = Grid::from_fn(w, h, |x, y| {
-            argmax(rates.iter().map(|r| r.as_slice()[y * w + x])) as u8
-        });
+        let cells = Grid::from_fn(w, h, |x, y| argmax(rates.iter().map(|r| r.as_slice()[y * w + x])) as u8);
         let t = self.tile;
         let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
         let mut sums = vec![0.0f64; tw * th * rates.len()];
         for (k, r) in rates.iter().enumerate() {
             for y in 0..h {
                 for x in 0..w {
-                    sums[((y / t) * tw + x / t) * rates.len() + k] +=
-                        f64::from(r.as_slice()[y * w + x]);
+                    sums[((y / t) * tw + x / t) * rates.len() + k] += f64::from(r.as_slice()[y * w + x]);
                 }
             }
         }
@@ -239,11 +227,7 @@ mod tests {
     use crate::world::Prior;
 
     fn kind(name: &str) -> KindConfig {
-        let text = BUILTIN_KINDS
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|(_, t)| *t)
-            .unwrap_or("");
+        let text = BUILTIN_KINDS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).unwrap_or("");
         parse_kind(text).expect("built-in kind")
     }
 
@@ -269,18 +253,10 @@ mod tests {
         let map = d.decompose(&pred, &belief);
         assert_eq!(map.kind_at(centre), 1, "the blob goes to the accurate ugv");
         for far in [Pos::new(5, 5), Pos::new(10, 50), Pos::new(60, 60)] {
-            assert_eq!(
-                map.kind_at(far),
-                0,
-                "the plateau at {far:?} goes to the broad uav"
-            );
+            assert_eq!(map.kind_at(far), 0, "the plateau at {far:?} goes to the broad uav");
         }
-        let share_ugv =
-            map.cells.as_slice().iter().filter(|&&k| k == 1).count() as f64 / (w * h) as f64;
-        assert!(
-            share_ugv < 0.05,
-            "the accurate kind holds only the blob: {share_ugv}"
-        );
+        let share_ugv = map.cells.as_slice().iter().filter(|&&k| k == 1).count() as f64 / (w * h) as f64;
+        assert!(share_ugv < 0.05, "the accurate kind holds only the blob: {share_ugv}");
         assert_eq!(map.tile_kind(map.tile_of(Pos::new(5, 5))), 0);
     }
 
@@ -291,10 +267,7 @@ mod tests {
         let d = Decomposer::new(&kinds, &DecomposeConfig::default());
         let (uav, ugv) = (&d.kinds()[0], &d.kinds()[1]);
         assert!(ugv.target_information(0.0) > uav.target_information(0.0));
-        assert!(
-            uav.target_information(-29.0) < 1e-6,
-            "nothing to learn where a target is ruled out"
-        );
+        assert!(uav.target_information(-29.0) < 1e-6, "nothing to learn where a target is ruled out");
     }
 
     #[test]
@@ -303,9 +276,6 @@ mod tests {
             let mi = mutual_information(q, 0.9, 0.01);
             assert!(mi > 0.0 && mi <= entropy(q) + 1e-12);
         }
-        assert!(
-            mutual_information(0.3, 0.5, 0.5) < 1e-12,
-            "an uninformative sensor gives nothing"
-        );
+        assert!(mutual_information(0.3, 0.5, 0.5) < 1e-12, "an uninformative sensor gives nothing");
     }
 }

@@ -35,8 +35,7 @@ pub struct FieldMap {
 impl FieldMap {
     /// A map from its grids; `None` if the shapes differ.
     pub fn new(mean: Grid<f32>, var: Grid<f32>) -> Option<FieldMap> {
-        (mean.width() == var.width() && mean.height() == var.height())
-            .then_some(FieldMap { mean, var })
+        (mean.width() == var.width() && mean.height() == var.height()).then_some(FieldMap { mean, var })
     }
 
     /// The same mean and variance on every cell.
@@ -121,10 +120,8 @@ impl FieldMap {
             var.push(v as f32);
         }
         FieldMap {
-            mean: Grid::from_vec(width, height, mean)
-                .unwrap_or_else(|| Grid::filled(width, height, 0.0)),
-            var: Grid::from_vec(width, height, var)
-                .unwrap_or_else(|| Grid::filled(width, height, 0.0)),
+            mean: Grid::from_vec(width, height, mean).unwrap_or_else(|| Grid::filled(width, height, 0.0)),
+            var: Grid::from_vec(width, height, var).unwrap_or_else(|| Grid::filled(width, height, 0.0)),
         }
     }
 }
@@ -290,9 +287,7 @@ impl FusionRule for Information {
                 let m = maps
                     .iter()
                     .find(|m| m.precision_at(i).is_infinite())
-                    .map_or(f64::from(prior.mean.as_slice()[i]), |m| {
-                        f64::from(m.mean.as_slice()[i])
-                    });
+                    .map_or(f64::from(prior.mean.as_slice()[i]), |m| f64::from(m.mean.as_slice()[i]));
                 (m, 0.0)
             } else {
                 (f64::from(prior.mean.as_slice()[i]), f64::INFINITY)
@@ -316,11 +311,7 @@ pub enum FusionKind {
 
 impl FusionKind {
     /// Every kind, in order.
-    pub const ALL: [FusionKind; 3] = [
-        FusionKind::Mean,
-        FusionKind::Weighted,
-        FusionKind::Information,
-    ];
+    pub const ALL: [FusionKind; 3] = [FusionKind::Mean, FusionKind::Weighted, FusionKind::Information];
 
     /// The rule this kind names.
     pub fn rule(self) -> Box<dyn FusionRule + Send + Sync> {
@@ -353,9 +344,7 @@ impl std::str::FromStr for FusionKind {
         FusionKind::ALL
             .into_iter()
             .find(|k| k.as_str() == s)
-            .ok_or_else(|| {
-                format!("unknown fusion rule `{s}` (allowed: mean, weighted, information)")
-            })
+            .ok_or_else(|| format!("unknown fusion rule `{s}` (allowed: mean, weighted, information)"))
     }
 }
 
@@ -387,17 +376,14 @@ mod tests {
     }
 
     fn all_close(m: &FieldMap, mean: f64, var: f64) -> bool {
-        m.mean.as_slice().iter().all(|&v| close(v, mean, 1e-6))
-            && m.var.as_slice().iter().all(|&v| close(v, var, 1e-6))
+        m.mean.as_slice().iter().all(|&v| close(v, mean, 1e-6)) && m.var.as_slice().iter().all(|&v| close(v, var, 1e-6))
     }
 
     /// Two independent Gaussian estimates fuse into the product of Gaussians.
     #[test]
     fn information_of_two_independent_estimates_is_the_product_of_gaussians() {
         let (a, b) = (c(0.2, 0.04), c(0.6, 0.01));
-        let f = Information
-            .fuse(&[&a, &b], &FieldMap::uninformative(3, 2))
-            .unwrap();
+        let f = Information.fuse(&[&a, &b], &FieldMap::uninformative(3, 2)).unwrap();
         let (la, lb) = (1.0 / 0.04f64, 1.0 / 0.01f64);
         let var = 1.0 / (la + lb);
         let mean = (la * 0.2 + lb * 0.6) * var;
@@ -427,9 +413,7 @@ mod tests {
         let p = Information.fuse(&[&prior, &prior, &prior], &prior).unwrap();
         assert!(all_close(&p, m0, v0));
         // Without the correction the prior would count twice: the precision would be higher.
-        let naive = Information
-            .fuse(&[&a, &b], &FieldMap::uninformative(3, 2))
-            .unwrap();
+        let naive = Information.fuse(&[&a, &b], &FieldMap::uninformative(3, 2)).unwrap();
         assert!(naive.var.as_slice()[0] < f.var.as_slice()[0]);
     }
 
@@ -475,10 +459,7 @@ mod tests {
         struct T {
             fusion: FusionKind,
         }
-        for (k, s) in FusionKind::ALL
-            .into_iter()
-            .zip(["mean", "weighted", "information"])
-        {
+        for (k, s) in FusionKind::ALL.into_iter().zip(["mean", "weighted", "information"]) {
             assert_eq!(serde_json::to_string(&k).unwrap(), format!("\"{s}\""));
             let t: T = toml::from_str(&format!("fusion = \"{s}\"")).unwrap();
             assert_eq!(t.fusion, k);
@@ -520,19 +501,10 @@ mod tests {
 
     fn assert_maps_close(a: &FieldMap, b: &FieldMap) -> Result<(), TestCaseError> {
         for i in 0..a.len() {
-            let (ma, mb) = (
-                f64::from(a.mean.as_slice()[i]),
-                f64::from(b.mean.as_slice()[i]),
-            );
+            let (ma, mb) = (f64::from(a.mean.as_slice()[i]), f64::from(b.mean.as_slice()[i]));
             let (la, lb) = (a.precision_at(i), b.precision_at(i));
-            prop_assert!(
-                (ma - mb).abs() <= 1e-4 * ma.abs().max(1.0),
-                "mean {ma} vs {mb}"
-            );
-            prop_assert!(
-                (la - lb).abs() <= 1e-4 * la.abs().max(1.0),
-                "precision {la} vs {lb}"
-            );
+            prop_assert!((ma - mb).abs() <= 1e-4 * ma.abs().max(1.0), "mean {ma} vs {mb}");
+            prop_assert!((la - lb).abs() <= 1e-4 * la.abs().max(1.0), "precision {la} vs {lb}");
         }
         Ok(())
     }

@@ -110,10 +110,7 @@ impl AxisKernel {
 
     #[inline]
     fn at(&self, d: i32) -> f64 {
-        self.lut
-            .get(d.unsigned_abs() as usize)
-            .copied()
-            .unwrap_or(0.0)
+        self.lut.get(d.unsigned_abs() as usize).copied().unwrap_or(0.0)
     }
 }
 
@@ -333,20 +330,13 @@ impl ExactGp {
 
 fn grids(width: usize, height: usize, mean: Vec<f32>, var: Vec<f32>) -> Predicted {
     Predicted {
-        mean: Grid::from_vec(width, height, mean)
-            .unwrap_or_else(|| Grid::filled(width, height, 0.0)),
+        mean: Grid::from_vec(width, height, mean).unwrap_or_else(|| Grid::filled(width, height, 0.0)),
         var: Grid::from_vec(width, height, var).unwrap_or_else(|| Grid::filled(width, height, 0.0)),
     }
 }
 
 fn check_params(p: &GpParams) -> Result<(), GpError> {
-    let bad = |name, value, allowed| {
-        Err(GpError::InvalidParams {
-            name,
-            value,
-            allowed,
-        })
-    };
+    let bad = |name, value, allowed| Err(GpError::InvalidParams { name, value, allowed });
     if !(p.length_scale.is_finite() && p.length_scale > 0.0) {
         return bad("length_scale", p.length_scale, "finite and > 0");
     }
@@ -399,27 +389,18 @@ mod tests {
         let g = Predicted::clone(&gp.predict_grid(5, 6));
         for c in [a, b, Pos::new(0, 0), Pos::new(4, 5), Pos::new(1, 2)] {
             let ks = [k(c, a), k(c, b)];
-            let alpha = [
-                inv[0][0] * r[0] + inv[0][1] * r[1],
-                inv[1][0] * r[0] + inv[1][1] * r[1],
-            ];
+            let alpha = [inv[0][0] * r[0] + inv[0][1] * r[1], inv[1][0] * r[0] + inv[1][1] * r[1]];
             let mean = 0.5 + ks[0] * alpha[0] + ks[1] * alpha[1];
-            let quad = ks[0] * (inv[0][0] * ks[0] + inv[0][1] * ks[1])
-                + ks[1] * (inv[1][0] * ks[0] + inv[1][1] * ks[1]);
+            let quad =
+                ks[0] * (inv[0][0] * ks[0] + inv[0][1] * ks[1]) + ks[1] * (inv[1][0] * ks[0] + inv[1][1] * ks[1]);
             let var = 0.3 - quad;
             let (m1, v1) = gp.predict(c);
             assert!(
                 (m1 - mean).abs() < 1e-12 && (v1 - var).abs() < 1e-12,
                 "{c:?}: ({m1}, {v1}) vs ({mean}, {var})"
             );
-            assert!(
-                (f64::from(g.mean[c]) - mean).abs() < 1e-6,
-                "grid mean at {c:?}"
-            );
-            assert!(
-                (f64::from(g.var[c]) - var).abs() < 1e-6,
-                "grid var at {c:?}"
-            );
+            assert!((f64::from(g.mean[c]) - mean).abs() < 1e-6, "grid mean at {c:?}");
+            assert!((f64::from(g.var[c]) - var).abs() < 1e-6, "grid var at {c:?}");
         }
         assert_eq!(gp.jitter(), 0.0);
     }
@@ -429,9 +410,8 @@ mod tests {
     fn dense_accurate_samples_reproduce_a_smooth_field() {
         let (w, h) = (30, 30);
         let field = Grid::from_fn(w, h, |x, y| {
-            let g = |cx: f64, cy: f64, s: f64| {
-                (-((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)) / (2.0 * s * s)).exp()
-            };
+            let g =
+                |cx: f64, cy: f64, s: f64| (-((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)) / (2.0 * s * s)).exp();
             (0.1 + 0.8 * g(10.0, 12.0, 5.0) + 0.5 * g(22.0, 20.0, 4.0)) as f32
         });
         // Every other cell, on a lattice, plus every cell of one row; noise std 0.01.
@@ -473,11 +453,7 @@ mod tests {
         let gp = ExactGp::fit(&samples, p).unwrap();
         let g = gp.predict_grid(40, 40);
         for &(c, _, v) in &samples {
-            assert!(
-                f64::from(g.var[c]) <= v * (1.0 + 1e-5),
-                "{c:?}: {} > {v}",
-                g.var[c]
-            );
+            assert!(f64::from(g.var[c]) <= v * (1.0 + 1e-5), "{c:?}: {} > {v}", g.var[c]);
         }
         let far = Pos::new(39, 39);
         assert!((f64::from(g.var[far]) - 0.08).abs() < 1e-6);

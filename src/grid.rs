@@ -7,9 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A cell coordinate: `x` is the column in `0..width`, `y` the row in `0..height`.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, Default)]
 pub struct Pos {
     /// Column, in cells.
     pub x: i32,
@@ -282,15 +280,7 @@ mod tests {
     #[test]
     fn rect_around_clips_at_borders() {
         let r = Rect::around(Pos::new(0, 9), 2, 10, 10);
-        assert_eq!(
-            r,
-            Rect {
-                x0: 0,
-                y0: 7,
-                x1: 3,
-                y1: 10
-            }
-        );
+        assert_eq!(r, Rect { x0: 0, y0: 7, x1: 3, y1: 10 });
         assert_eq!(r.area(), 9);
         assert_eq!(r.cells().count(), 9);
     }

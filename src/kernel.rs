@@ -15,10 +15,7 @@ pub struct Kernel1d {
 impl Kernel1d {
     /// A kernel of half-width `radius` and std `spread` (cells). `spread` must be positive.
     pub fn gaussian(radius: usize, spread: f64) -> Self {
-        assert!(
-            spread > 0.0 && spread.is_finite(),
-            "kernel spread must be positive"
-        );
+        assert!(spread > 0.0 && spread.is_finite(), "kernel spread must be positive");
         let taps = (0..=2 * radius)
             .map(|i| {
                 let d = i as f64 - radius as f64;
@@ -146,8 +143,7 @@ mod tests {
                     for dx in -3..=3 {
                         let (xx, yy) = (x + dx, y + dy);
                         if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
-                            acc +=
-                                f64::from(src[yy as usize * w + xx as usize] * k.at(dx) * k.at(dy));
+                            acc += f64::from(src[yy as usize * w + xx as usize] * k.at(dx) * k.at(dy));
                         }
                     }
                 }

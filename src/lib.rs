@@ -1,13 +1,13 @@
 //! hetsearch: a runtime for heterogeneous multi-agent search.
 
+pub mod grid;
+pub mod rng;
+pub mod transport;
 pub mod belief;
-pub mod config;
-pub mod decompose;
 pub mod fusion;
 pub mod gp;
-pub mod grid;
+pub mod config;
 pub mod kernel;
-pub mod rng;
 pub mod sensor;
-pub mod transport;
 pub mod world;
+pub mod decompose;

@@ -95,9 +95,7 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<u64> = (0..4)
-            .map(|_| stream(7, Purpose::Field, 0, 0, 0).random())
-            .collect();
+        let a: Vec<u64> = (0..4).map(|_| stream(7, Purpose::Field, 0, 0, 0).random()).collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
         let b: u64 = stream(7, Purpose::Field, 1, 0, 0).random();
         let c: u64 = stream(8, Purpose::Field, 0, 0, 0).random();

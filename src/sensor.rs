@@ -85,10 +85,8 @@ impl Sensor {
                 s.weight.push(w as f32);
                 s.precision.push((w / (cfg.noise * cfg.noise)) as f32);
                 s.p_alarm_target.push(pt);
-                s.llr_alarm
-                    .push(((pt / pfa).ln() as f32).min(LOGODDS_CLAMP));
-                s.llr_quiet
-                    .push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
+                s.llr_alarm.push(((pt / pfa).ln() as f32).min(LOGODDS_CLAMP));
+                s.llr_quiet.push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
             }
         }
         s
@@ -177,20 +175,8 @@ mod tests {
     fn footprint_is_clipped_at_borders() {
         let s = sensor();
         let world = World::from_parts(Grid::filled(10, 6, 0.5), Grid::filled(10, 6, 0.5), vec![]);
-        let m = s.measure(
-            &world,
-            Pos::new(0, 5),
-            &mut rng::stream(1, Purpose::Test, 0, 0, 0),
-        );
-        assert_eq!(
-            m.rect,
-            Rect {
-                x0: 0,
-                y0: 2,
-                x1: 4,
-                y1: 6
-            }
-        );
+        let m = s.measure(&world, Pos::new(0, 5), &mut rng::stream(1, Purpose::Test, 0, 0, 0));
+        assert_eq!(m.rect, Rect { x0: 0, y0: 2, x1: 4, y1: 6 });
         assert_eq!(m.readings.len(), 16);
     }
 
@@ -210,21 +196,13 @@ mod tests {
         let var = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64;
         let w_edge = (-9.0f64 / (2.0 * 1.5 * 1.5)).exp();
         assert!((var(&c) / 0.01 - 1.0).abs() < 0.1, "centre var {}", var(&c));
-        assert!(
-            (var(&e) / (0.01 / w_edge) - 1.0).abs() < 0.1,
-            "edge var {}",
-            var(&e)
-        );
+        assert!((var(&e) / (0.01 / w_edge) - 1.0).abs() < 0.1, "edge var {}", var(&e));
     }
 
     #[test]
     fn detections_follow_pd_w_and_false_alarms_pfa() {
         let s = sensor();
-        let world = World::from_parts(
-            Grid::filled(7, 7, 0.5),
-            Grid::filled(7, 7, 0.5),
-            vec![Pos::new(3, 3)],
-        );
+        let world = World::from_parts(Grid::filled(7, 7, 0.5), Grid::filled(7, 7, 0.5), vec![Pos::new(3, 3)]);
         let mut r = rng::stream(3, Purpose::Test, 0, 0, 0);
         let n = 20_000;
         let (mut hit, mut fa) = (0usize, 0usize);

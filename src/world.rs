@@ -136,11 +136,7 @@ impl World {
         let u = draw_gaussians(cfg, &mut rng::stream(seed, Purpose::Uncertainty, 0, 0, 0));
         let mut uncertainty = normalised_sum(w, h, &u);
         apply_baseline(&mut uncertainty, cfg.baseline);
-        let targets = draw_targets(
-            &field,
-            cfg.targets,
-            &mut rng::stream(seed, Purpose::Targets, 0, 0, 0),
-        );
+        let targets = draw_targets(&field, cfg.targets, &mut rng::stream(seed, Purpose::Targets, 0, 0, 0));
         World::from_parts(field, uncertainty, targets)
     }
 
@@ -172,14 +168,7 @@ impl World {
 
     /// The belief every agent starts from. With `empty`, a flat `prior_mean` and `prior_var`;
     /// with `given`, the field plus noise of std `prior_noise · u(x, y)`, with that variance.
-    pub fn prior(
-        &self,
-        kind: PriorKind,
-        prior_mean: f64,
-        prior_var: f64,
-        prior_noise: f64,
-        seed: u64,
-    ) -> Prior {
+    pub fn prior(&self, kind: PriorKind, prior_mean: f64, prior_var: f64, prior_noise: f64, seed: u64) -> Prior {
         let (w, h) = (self.width(), self.height());
         match kind {
             PriorKind::Empty => Prior {
@@ -219,31 +208,13 @@ mod tests {
         let c = cfg();
         let g = draw_gaussians(&c, &mut rng::stream(11, Purpose::Field, 0, 0, 0));
         let raw = normalised_sum(c.width, c.height, &g);
-        assert!(
-            (raw.max_value() - 1.0).abs() < 1e-6,
-            "max before baseline is 1"
-        );
-        assert!(
-            raw.min_value() < c.baseline as f32,
-            "some cells below the baseline"
-        );
+        assert!((raw.max_value() - 1.0).abs() < 1e-6, "max before baseline is 1");
+        assert!(raw.min_value() < c.baseline as f32, "some cells below the baseline");
         let w = World::generate(&c, 11);
-        assert!(w
-            .field
-            .as_slice()
-            .iter()
-            .all(|&v| v >= c.baseline as f32 && v <= 1.0));
-        assert!(w
-            .uncertainty
-            .as_slice()
-            .iter()
-            .all(|&v| v >= c.baseline as f32 && v <= 1.0));
+        assert!(w.field.as_slice().iter().all(|&v| v >= c.baseline as f32 && v <= 1.0));
+        assert!(w.uncertainty.as_slice().iter().all(|&v| v >= c.baseline as f32 && v <= 1.0));
         assert_eq!(w, World::generate(&c, 11), "same seed, same world");
-        assert_ne!(
-            w.field,
-            World::generate(&c, 12).field,
-            "another seed, another field"
-        );
+        assert_ne!(w.field, World::generate(&c, 12).field, "another seed, another field");
     }
 
     #[test]
@@ -281,10 +252,7 @@ mod tests {
         let share = high as f64 / n as f64;
         let expect = 4.0 / 7.0;
         // Binomial std at n = 4000 is ~0.0078; allow 4 sigma.
-        assert!(
-            (share - expect).abs() < 0.032,
-            "share {share:.3} vs {expect:.3}"
-        );
+        assert!((share - expect).abs() < 0.032, "share {share:.3} vs {expect:.3}");
     }
 
     #[test]
