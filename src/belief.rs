@@ -226,18 +226,10 @@ impl Belief {
     /// The predicted map: readings' information and precision smoothed with a Gaussian of std
     /// `length_scale`, added to the prior — a kernel-regression stand-in for a Gaussian process.
     pub fn predict(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Predicted {
-        let n = self.width * self.height;
-        scratch.prec.resize(n, 0.0);
-        scratch.info.resize(n, 0.0);
-        scratch.sprec.resize(n, 0.0);
-        scratch.sinfo.resize(n, 0.0);
-        for i in 0..n {
-            scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
-            scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
-        }
+        self.load_readings(scratch);
+        self.smooth(smoother, scratch);
         let (w, h) = (self.width, self.height);
-        kernel::convolve(&scratch.prec, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sprec);
-        kernel::convolve(&scratch.info, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sinfo);
+        let n = w * h;
         let mut mean = Vec::with_capacity(n);
         let mut var = Vec::with_capacity(n);
         for i in 0..n {
@@ -250,6 +242,79 @@ impl Belief {
             mean: Grid::from_vec(w, h, mean).unwrap_or_else(|| Grid::filled(w, h, 0.0)),
             var: Grid::from_vec(w, h, var).unwrap_or_else(|| Grid::filled(w, h, 0.0)),
         }
+    }
+
+    /// Leave-one-cell-out cross-validation error of [`Belief::predict`] with `smoother`, from the
+    /// belief's own readings (never the truth): at every cell `i` with readings, the prediction
+    /// from all other cells' readings, `(Λ0μ0 + S_η − η_i) / (Λ0 + S_Λ − Λ_i)`, is compared with
+    /// the cell's own reading mean `η_i/Λ_i`; squared errors are weighted by
+    /// `1 / (1/Λ_i + 1/Λ0)`, the inverse of the error's expected variance, and averaged. Lower is
+    /// better. Cost: one [`Belief::predict`]. `None` when no cell has readings.
+    pub fn loo_error(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Option<f64> {
+        self.load_readings(scratch);
+        self.loo_loaded(smoother, scratch)
+    }
+
+    /// The smoother, among std `candidates` (cells), with the lowest [`Belief::loo_error`]: the
+    /// predicted map's length scale chosen by the agent from its own data. Ties and a belief
+    /// without readings give the first candidate; an empty list gives [`Smoother::default`].
+    pub fn select_smoother(&self, candidates: &[f64], scratch: &mut PredictScratch) -> Smoother {
+        self.load_readings(scratch);
+        let mut best: Option<(f64, f64)> = None;
+        for &l in candidates {
+            let err = self.loo_loaded(&Smoother::new(l), scratch);
+            if let Some(e) = err {
+                if best.is_none_or(|b| e < b.1) {
+                    best = Some((l, e));
+                }
+            }
+        }
+        match (best, candidates.first()) {
+            (Some((l, _)), _) => Smoother::new(l),
+            (None, Some(&l)) => Smoother::new(l),
+            (None, None) => Smoother::default(),
+        }
+    }
+
+    /// Readings' precision and information per cell, in `f32`, into `scratch.prec` and
+    /// `scratch.info`.
+    fn load_readings(&self, scratch: &mut PredictScratch) {
+        let n = self.width * self.height;
+        scratch.prec.resize(n, 0.0);
+        scratch.info.resize(n, 0.0);
+        for i in 0..n {
+            scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
+            scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
+        }
+    }
+
+    /// Smooth the loaded readings into `scratch.sprec` and `scratch.sinfo`.
+    fn smooth(&self, smoother: &Smoother, scratch: &mut PredictScratch) {
+        let (w, h) = (self.width, self.height);
+        scratch.sprec.resize(w * h, 0.0);
+        scratch.sinfo.resize(w * h, 0.0);
+        kernel::convolve(&scratch.prec, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sprec);
+        kernel::convolve(&scratch.info, w, h, &smoother.kernel, 0..h, &mut scratch.k, &mut scratch.sinfo);
+    }
+
+    fn loo_loaded(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Option<f64> {
+        self.smooth(smoother, scratch);
+        // The kernel's centre tap is 1: cell i's own readings add exactly (Λ_i, η_i) at i.
+        let (mut se, mut sw) = (0.0f64, 0.0f64);
+        for i in 0..self.width * self.height {
+            let li = f64::from(scratch.prec[i]);
+            if li <= 0.0 {
+                continue;
+            }
+            let l0 = f64::from(self.prior_prec[i]);
+            let p = l0 + (f64::from(scratch.sprec[i]) - li).max(0.0);
+            let e = f64::from(self.prior_info[i]) + f64::from(scratch.sinfo[i]) - f64::from(scratch.info[i]);
+            let d = f64::from(scratch.info[i]) / li - e / p;
+            let wgt = 1.0 / (1.0 / li + 1.0 / l0);
+            se += wgt * d * d;
+            sw += wgt;
+        }
+        (sw > 0.0).then(|| se / sw)
     }
 
     /// The region changed since the last [`Belief::take_dirty`].
@@ -292,7 +357,12 @@ impl Belief {
 #[derive(Debug, Clone)]
 pub struct Smoother {
     kernel: Kernel1d,
+    length_scale: f64,
 }
+
+/// Length scales (cells) that [`Belief::select_smoother`] is meant to choose from: √2 steps from
+/// 0.5 to 4 cells.
+pub const LENGTH_SCALES: [f64; 7] = [0.5, 0.707, 1.0, 1.414, 2.0, 2.828, 4.0];
 
 impl Smoother {
     /// A smoother of std `length_scale` cells, truncated at 3 std.
@@ -300,7 +370,20 @@ impl Smoother {
         let r = (3.0 * length_scale).ceil() as usize;
         Self {
             kernel: Kernel1d::gaussian(r, length_scale),
+            length_scale,
         }
+    }
+
+    /// The kernel's std, cells.
+    pub fn length_scale(&self) -> f64 {
+        self.length_scale
+    }
+}
+
+impl Default for Smoother {
+    /// The default length scale of the belief config, 2 cells.
+    fn default() -> Self {
+        Smoother::new(2.0)
     }
 }
 
@@ -500,6 +583,47 @@ mod tests {
         }
         assert!(n > 100, "enough unvisited cells: {n}");
         assert!(ep < 0.8 * er, "prediction {:.4} vs raw {:.4} (sum of squares)", ep, er);
+    }
+
+    /// Leave-one-cell-out selection from the agent's own readings: denser data choose a shorter
+    /// length scale, and the chosen smoother is close to the best candidate in hindsight.
+    #[test]
+    fn selected_length_scale_follows_data_density() {
+        let cfg = crate::config::WorldConfig {
+            width: 48,
+            height: 48,
+            ..Default::default()
+        };
+        let world = World::generate(&cfg, 5);
+        let s = Sensor::new(&SensorConfig {
+            radius: 0,
+            spread: 1.0,
+            noise: 0.05,
+            detect: 0.9,
+            false_alarm: 0.001,
+        });
+        let fs = FixedSensor::new(&s);
+        let empty = Belief::new(&prior(48, 48, 0.5, 1.0 / 12.0), 0.003, 0.99);
+        let mut scratch = PredictScratch::default();
+        assert_eq!(empty.loo_error(&Smoother::new(1.0), &mut scratch), None);
+        assert_eq!(empty.select_smoother(&LENGTH_SCALES, &mut scratch).length_scale(), LENGTH_SCALES[0]);
+        use rand::Rng as _;
+        let mut r = rng::stream(6, Purpose::Test, 0, 0, 0);
+        let mut chosen = Vec::new();
+        let mut b = empty.clone();
+        for n in [150, 2500] {
+            while b.updates() < n {
+                let at = Pos::new(r.random_range(0..48), r.random_range(0..48));
+                b.apply(&fs, &s.measure(&world, at, &mut r));
+            }
+            let sel = b.select_smoother(&LENGTH_SCALES, &mut scratch);
+            let kl = |sm: &Smoother, sc: &mut PredictScratch| map_error(&world.field, &b.predict(sm, sc).mean).kl;
+            let best = LENGTH_SCALES.iter().map(|&l| kl(&Smoother::new(l), &mut scratch)).fold(f64::MAX, f64::min);
+            let got = kl(&sel, &mut scratch);
+            assert!(got <= 1.5 * best, "n = {n}: selected ℓ = {} has KL {got:.4}, best {best:.4}", sel.length_scale());
+            chosen.push(sel.length_scale());
+        }
+        assert!(chosen[1] < chosen[0], "denser data, shorter length scale: {chosen:?}");
     }
 
     #[test]

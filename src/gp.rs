@@ -120,7 +120,8 @@ pub struct ExactGp {
     params: GpParams,
     pos: Vec<Pos>,
     alpha: DVector<f64>,
-    chol: Option<nalgebra::linalg::Cholesky<f64, Dyn>>,
+    /// The Cholesky factor `L` of `K + diag(v)` (lower triangle; the upper one is zero).
+    l: Option<DMatrix<f64>>,
     jitter: f64,
     axis: AxisKernel,
 }
@@ -152,7 +153,7 @@ impl ExactGp {
                 params,
                 pos,
                 alpha: resid,
-                chol: None,
+                l: None,
                 jitter: 0.0,
                 axis,
             });
@@ -174,21 +175,22 @@ impl ExactGp {
             k
         };
         let mut jitter = 0.0;
-        let mut chol = nalgebra::linalg::Cholesky::new(build(0.0));
+        let mut l = cholesky(build(0.0));
         for &j in &JITTERS {
-            if chol.is_some() {
+            if l.is_some() {
                 break;
             }
             jitter = j * sf2;
-            chol = nalgebra::linalg::Cholesky::new(build(jitter));
+            l = cholesky(build(jitter));
         }
-        let chol = chol.ok_or(GpError::NotPositiveDefinite { jitter })?;
-        let alpha = chol.solve(&resid);
+        let l = l.ok_or(GpError::NotPositiveDefinite { jitter })?;
+        let y = l.solve_lower_triangular(&resid).unwrap_or(resid);
+        let alpha = l.tr_solve_lower_triangular(&y).unwrap_or(y);
         Ok(ExactGp {
             params,
             pos,
             alpha,
-            chol: Some(chol),
+            l: Some(l),
             jitter,
             axis,
         })
@@ -223,12 +225,12 @@ impl ExactGp {
     /// Predictive mean and variance at one cell.
     pub fn predict(&self, c: Pos) -> (f64, f64) {
         let sf2 = self.params.signal_var;
-        let Some(chol) = &self.chol else {
+        let Some(l) = &self.l else {
             return (self.params.prior_mean, sf2);
         };
         let ks = DVector::from_iterator(self.len(), self.pos.iter().map(|&p| self.k(c, p)));
         let mean = self.params.prior_mean + ks.dot(&self.alpha);
-        let v = chol.l_dirty().solve_lower_triangular(&ks).unwrap_or(ks);
+        let v = l.solve_lower_triangular(&ks).unwrap_or(ks);
         (mean, (sf2 - v.norm_squared()).max(0.0))
     }
 
@@ -249,12 +251,12 @@ impl ExactGp {
         let sf2 = self.params.signal_var;
         let mut mean = vec![self.params.prior_mean as f32; m];
         let mut var = vec![sf2 as f32; m];
-        let Some(chol) = &self.chol else {
+        let Some(l) = &self.l else {
             return grids(width, height, mean, var);
         };
         // U = Lᵀ, so that the blocked solve below reads whole columns.
         let u = if with_var {
-            chol.l_dirty().transpose()
+            l.transpose()
         } else {
             DMatrix::zeros(0, 0)
         };
@@ -326,6 +328,61 @@ impl ExactGp {
         }
         grids(width, height, mean, var)
     }
+}
+
+/// Block size of [`cholesky`].
+const CHOL_BLOCK: usize = 192;
+
+/// Cholesky factorisation `A = L Lᵀ` of a symmetric positive-definite matrix of which only the
+/// lower triangle is read; `None` if it is not positive definite. Right-looking and blocked:
+/// each diagonal block is factored by [`nalgebra::linalg::Cholesky`], the panel below it solved
+/// against that factor, and the trailing matrix updated with matrix products (`gemm`), which is
+/// where the `n³/3` flops go. (nalgebra's own factorisation, unblocked, is several times slower
+/// on thousands of samples.) The returned factor's upper triangle is zero.
+pub fn cholesky(mut a: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    assert_eq!(n, a.ncols(), "cholesky: the matrix must be square");
+    let mut panel_t = Vec::new();
+    for k0 in (0..n).step_by(CHOL_BLOCK) {
+        let k1 = (k0 + CHOL_BLOCK).min(n);
+        let b = k1 - k0;
+        let lkk = nalgebra::linalg::Cholesky::new(a.view((k0, k0), (b, b)).into_owned())?.unpack();
+        a.view_mut((k0, k0), (b, b)).copy_from(&lkk);
+        let rest = n - k1;
+        if rest == 0 {
+            break;
+        }
+        // Panel: P = A[k1.., k0..k1] Lkk⁻ᵀ, computed as Pᵀ = Lkk⁻¹ A[k1.., k0..k1]ᵀ (b × rest).
+        panel_t.clear();
+        panel_t.resize(b * rest, 0.0);
+        let mut pt = DMatrixViewMut::from_slice(&mut panel_t, b, rest);
+        pt.copy_from(&a.view((k1, k0), (rest, b)).transpose());
+        if !lkk.solve_lower_triangular_mut(&mut pt) {
+            return None;
+        }
+        a.view_mut((k1, k0), (rest, b)).copy_from(&pt.transpose());
+        // Trailing update of the lower triangle, block column by block column:
+        // A[j0.., j0..j1] −= P[j0.., :] P[j0..j1, :]ᵀ.
+        for j0 in (k1..n).step_by(CHOL_BLOCK) {
+            let j1 = (j0 + CHOL_BLOCK).min(n);
+            let (o0, w) = (j0 - k1, n - j0);
+            // P[j0.., :] as a (w × b) view of Pᵀ's columns o0.. (row stride b, column stride 1).
+            let p_rows = nalgebra::MatrixView::<f64, Dyn, Dyn, Dyn, Dyn>::from_slice_with_strides_generic(
+                &panel_t[o0 * b..],
+                Dyn(w),
+                Dyn(b),
+                Dyn(b),
+                Dyn(1),
+            );
+            let p_cols = DMatrixView::from_slice(&panel_t[o0 * b..(o0 + j1 - j0) * b], b, j1 - j0);
+            a.view_mut((j0, j0), (w, j1 - j0)).gemm(-1.0, &p_rows, &p_cols, 1.0);
+        }
+    }
+    // Clear what is left of the input above the diagonal.
+    for j in 1..n {
+        a.view_mut((0, j), (j, 1)).fill(0.0);
+    }
+    Some(a)
 }
 
 fn grids(width: usize, height: usize, mean: Vec<f32>, var: Vec<f32>) -> Predicted {
@@ -544,5 +601,28 @@ mod tests {
                 g.var[c]
             );
         }
+    }
+
+    /// The blocked factorisation equals nalgebra's on a matrix spanning several blocks.
+    #[test]
+    fn blocked_cholesky_matches_nalgebra() {
+        let n = 2 * CHOL_BLOCK + 37;
+        let pos: Vec<Pos> = (0..n as i32).map(|i| Pos::new((i * 13) % 41, (i * 7) % 29)).collect();
+        let axis = AxisKernel::new(3.0);
+        let a = DMatrix::from_fn(n, n, |i, j| {
+            let k = axis.at(pos[i].x - pos[j].x) * axis.at(pos[i].y - pos[j].y);
+            if i == j {
+                k + 0.01
+            } else {
+                k
+            }
+        });
+        let l = cholesky(a.clone()).unwrap();
+        let reference = nalgebra::linalg::Cholesky::new(a.clone()).unwrap().unpack();
+        assert!((&l - &reference).amax() < 1e-9, "{}", (&l - &reference).amax());
+        assert!((&l * l.transpose() - &a).amax() < 1e-9);
+        let mut bad = a;
+        bad[(n - 1, n - 1)] = -1.0;
+        assert!(cholesky(bad).is_none());
     }
 }
