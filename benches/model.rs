@@ -15,7 +15,9 @@ use criterion::{BenchmarkId, Criterion, Throughput};
 use rand::Rng as _;
 
 use hetsearch::belief::{map_error, Belief, FixedSensor, PredictScratch, Smoother, LENGTH_SCALES};
-use hetsearch::config::{parse_kind, BeliefConfig, DecomposeConfig, KindConfig, SensorConfig, WorldConfig, BUILTIN_KINDS};
+use hetsearch::config::{
+    parse_kind, BeliefConfig, DecomposeConfig, KindConfig, SensorConfig, WorldConfig, BUILTIN_KINDS,
+};
 use hetsearch::decompose::Decomposer;
 use hetsearch::gp::{samples_from_measurement, ExactGp, GpParams, Sample};
 use hetsearch::grid::{Grid, Pos};
@@ -24,7 +26,11 @@ use hetsearch::sensor::{Measurement, Sensor};
 use hetsearch::world::{Prior, World};
 
 fn kind(name: &str) -> KindConfig {
-    let text = BUILTIN_KINDS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t).expect("built-in kind");
+    let text = BUILTIN_KINDS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, t)| *t)
+        .expect("built-in kind");
     parse_kind(text).expect("valid built-in kind")
 }
 
@@ -124,10 +130,14 @@ fn maps(c: &mut Criterion) {
 
 /// Median of criterion's estimate for `group/id`, in ns, from `target/criterion`.
 fn criterion_median(group: &str, id: &str) -> Option<f64> {
-    let root = std::env::var_os("CRITERION_HOME").map(PathBuf::from).unwrap_or_else(|| {
-        let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| "target".into());
-        target.join("criterion")
-    });
+    let root = std::env::var_os("CRITERION_HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            let target = std::env::var_os("CARGO_TARGET_DIR")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| "target".into());
+            target.join("criterion")
+        });
     let text = std::fs::read_to_string(root.join(group).join(id).join("new").join("estimates.json")).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     v["median"]["point_estimate"].as_f64()
@@ -210,7 +220,10 @@ fn readings(w: &World, sensor: &Sensor, n: usize, seed: u64) -> Readings {
     let mut belief_input = Vec::with_capacity(n);
     let mut samples = Vec::with_capacity(n);
     for _ in 0..n {
-        let at = Pos::new(rng.random_range(0..w.width() as i32), rng.random_range(0..w.height() as i32));
+        let at = Pos::new(
+            rng.random_range(0..w.width() as i32),
+            rng.random_range(0..w.height() as i32),
+        );
         seen[at] = true;
         let m = sensor.measure(w, at, &mut rng);
         samples.extend(samples_from_measurement(sensor, &m));
@@ -304,7 +317,9 @@ fn gp_vs_fast() {
     println!("\n== Exact GP vs fast predicted map: 64x64, world seed {seed}, single-cell sensor σ0 = 0.05 ==");
     println!("GP: RBF ℓ = {ELL} cells, σf² = 1/12, prior mean 0.5, per-sample noise σ0² = 0.0025; fit + mean + variance on every cell.");
     println!("fast: Belief::apply of the readings into a fresh belief + Belief::predict (flat prior 0.5, 1/12);");
-    println!("      ℓ fixed = {ELL}, or chosen by Belief::select_smoother (leave-one-cell-out) from {LENGTH_SCALES:?}.");
+    println!(
+        "      ℓ fixed = {ELL}, or chosen by Belief::select_smoother (leave-one-cell-out) from {LENGTH_SCALES:?}."
+    );
     println!(
         "{:>7} {:>8}  {:<26} {:>10} {:>9} {:>8} {:>10} {:>10}",
         "samples", "distinct", "method", "time", "KL", "RMSE", "KL/GP", "GP time /"
@@ -312,9 +327,17 @@ fn gp_vs_fast() {
     for (n, runs_gp) in [(250usize, 5usize), (1000, 5), (4000, 3)] {
         let (distinct, rows) = compare(&w, &sensor, n, seed, runs_gp, 51);
         let gp = (rows[0].kl, rows[0].time);
-        let names = ["exact GP".to_string(), format!("fast, ℓ = {ELL} fixed"), "fast, ℓ by LOO".to_string()];
+        let names = [
+            "exact GP".to_string(),
+            format!("fast, ℓ = {ELL} fixed"),
+            "fast, ℓ by LOO".to_string(),
+        ];
         for (i, (r, name)) in rows.iter().zip(names).enumerate() {
-            let name = if i == 2 { format!("{name} (chose {})", r.ell) } else { name };
+            let name = if i == 2 {
+                format!("{name} (chose {})", r.ell)
+            } else {
+                name
+            };
             let (ratio, speed) = if i == 0 {
                 ("-".to_string(), "-".to_string())
             } else {
@@ -370,7 +393,10 @@ fn main() {
     maps(&mut c);
     c.final_summary();
     summary();
-    if filter.as_deref().is_none_or(|f| "gp_vs_fast".contains(f) || f.contains("gp")) {
+    if filter
+        .as_deref()
+        .is_none_or(|f| "gp_vs_fast".contains(f) || f.contains("gp"))
+    {
         gp_vs_fast();
     }
 }

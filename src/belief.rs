@@ -146,7 +146,7 @@ impl Belief {
             let z = &m.readings[row * rw..(row + 1) * rw];
             for i in 0..rw {
                 prec[i] += sp[i];
-                info[i] += (f64::from(z[i]) * spf[i]).round() as i64;
+                info[i] += round_to_i64(f64::from(z[i]) * spf[i]);
                 ev[i] += sq[i];
             }
         }
@@ -397,6 +397,16 @@ pub struct PredictScratch {
     k: Scratch,
 }
 
+/// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit, without the libm
+/// call that `f64::round` becomes on baseline x86-64: truncate, then step away from zero if the
+/// (exactly computed) fractional part is at least one half.
+#[inline]
+fn round_to_i64(x: f64) -> i64 {
+    let t = x as i64;
+    let d = x - t as f64;
+    t.saturating_add(i64::from(d >= 0.5) - i64::from(d <= -0.5))
+}
+
 /// `ln(p / (1 − p))`.
 pub fn logit(p: f64) -> f64 {
     (p / (1.0 - p)).ln()
@@ -620,10 +630,32 @@ mod tests {
             let kl = |sm: &Smoother, sc: &mut PredictScratch| map_error(&world.field, &b.predict(sm, sc).mean).kl;
             let best = LENGTH_SCALES.iter().map(|&l| kl(&Smoother::new(l), &mut scratch)).fold(f64::MAX, f64::min);
             let got = kl(&sel, &mut scratch);
-            assert!(got <= 1.5 * best, "n = {n}: selected ℓ = {} has KL {got:.4}, best {best:.4}", sel.length_scale());
+            let l = sel.length_scale();
+            assert!(got <= 1.5 * best, "n = {n}: selected ℓ = {l} has KL {got:.4}, best {best:.4}");
             chosen.push(sel.length_scale());
         }
         assert!(chosen[1] < chosen[0], "denser data, shorter length scale: {chosen:?}");
+    }
+
+    /// The fixed-point rounding equals `f64::round` exactly, halves, huge values and NaN
+    /// included.
+    #[test]
+    fn rounding_matches_f64_round() {
+        let mut special = vec![0.0, -0.0, 0.5, -0.5, 1.5, -1.5, 2.5, -2.5, 0.49999999999999994, -0.49999999999999994];
+        special.extend([4503599627370495.5, 4503599627370497.0, -4503599627370495.5, 9.3e18, -9.3e18]);
+        special.push(9.223_372_036_854_776e18);
+        special.extend([f64::INFINITY, f64::NEG_INFINITY, f64::NAN, f64::MAX, f64::MIN, 1e-300]);
+        let mut r = rng::stream(9, Purpose::Test, 0, 0, 0);
+        use rand::Rng as _;
+        for _ in 0..200_000 {
+            let e = r.random_range(-4..64);
+            let x = (r.random::<f64>() - 0.5) * 2f64.powi(e);
+            special.push(x);
+            special.push((x * 2.0).round() / 2.0); // exact halves
+        }
+        for x in special {
+            assert_eq!(round_to_i64(x), x.round() as i64, "{x:e}");
+        }
     }
 
     #[test]

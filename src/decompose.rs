@@ -161,9 +161,17 @@ impl Decomposer {
         let mean = pred.mean.as_slice();
         let var = pred.var.as_slice();
         let focus = self.focus;
+        // An integer focus (the default is 2) needs no `powf`.
+        let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
         for i in 0..n {
             let v = mean[i].clamp(0.0, 1.0);
-            let value = if focus == 0.0 { 1.0 } else { v.powf(focus) };
+            let value = match int_focus {
+                Some(0) => 1.0,
+                Some(1) => v,
+                Some(2) => v * v,
+                Some(k) => v.powi(k),
+                None => v.powf(focus),
+            };
             let field = value * kind.field_information(1.0 / var[i].max(1e-9));
             out[i] = field + kind.target_information(belief.logodds_at(i));
         }

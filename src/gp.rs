@@ -255,11 +255,7 @@ impl ExactGp {
             return grids(width, height, mean, var);
         };
         // U = Lᵀ, so that the blocked solve below reads whole columns.
-        let u = if with_var {
-            l.transpose()
-        } else {
-            DMatrix::zeros(0, 0)
-        };
+        let u = if with_var { l.transpose() } else { DMatrix::zeros(0, 0) };
         let mut w = vec![0.0f64; CELL_BLOCK * n];
         let mut mu = DVector::<f64>::zeros(CELL_BLOCK);
         let mut sq = vec![0.0f64; CELL_BLOCK];
@@ -546,7 +542,7 @@ mod tests {
         let gp = ExactGp::fit(&exact, p).unwrap();
         assert!(gp.jitter() > 0.0);
         let (m, v) = gp.predict(c);
-        assert!((m - 0.5).abs() < 1e-3 && v < 1e-3 && v >= 0.0, "({m}, {v})");
+        assert!((m - 0.5).abs() < 1e-3 && (0.0..1e-3).contains(&v), "({m}, {v})");
     }
 
     #[test]

@@ -75,18 +75,24 @@ pub fn convolve(
     let need1 = (rows.end + r).min(height);
     scratch.tmp.resize(width * height, 0.0);
     let tmp = &mut scratch.tmp;
+    // Tap by tap over the whole row (`trow[x] += k[t]·row[x + t − r]` on the valid range), so the
+    // inner loop runs along contiguous memory and vectorises. Every output still sums its taps in
+    // increasing order from zero, exactly as a per-cell dot product would.
     for y in need0..need1 {
         let row = &src[y * width..(y + 1) * width];
         let trow = &mut tmp[y * width..(y + 1) * width];
-        for (x, t) in trow.iter_mut().enumerate() {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r + 1).min(width);
-            let kt = &taps[lo + r - x..hi + r - x];
-            let mut acc = 0.0f32;
-            for (a, b) in row[lo..hi].iter().zip(kt) {
-                acc += a * b;
+        trow.iter_mut().for_each(|v| *v = 0.0);
+        for (t, &kt) in taps.iter().enumerate() {
+            // Outputs x with 0 <= x + t - r < width.
+            let x0 = r.saturating_sub(t);
+            let x1 = (width + r).saturating_sub(t).min(width);
+            if x0 >= x1 {
+                continue;
             }
-            *t = acc;
+            let s0 = x0 + t - r;
+            for (o, &a) in trow[x0..x1].iter_mut().zip(&row[s0..s0 + (x1 - x0)]) {
+                *o += a * kt;
+            }
         }
     }
     // Vertical pass, accumulated row by row so the inner loop runs along contiguous memory.
@@ -148,6 +154,43 @@ mod tests {
                     }
                 }
                 assert!((acc - f64::from(out[y as usize * w + x as usize])).abs() < 1e-4);
+            }
+        }
+    }
+
+    /// The tap-by-tap passes give bit-identical results to a per-cell dot product in tap order
+    /// (the original formulation), borders included.
+    #[test]
+    fn tap_by_tap_pass_is_bit_identical_to_the_dot_product() {
+        let (w, h) = (37, 23);
+        let src: Vec<f32> = (0..w * h).map(|i| ((i * 7919) % 1013) as f32 / 97.0 - 3.0).collect();
+        for (r, s) in [(0usize, 1.0f64), (2, 0.7), (6, 2.0), (20, 6.5)] {
+            let k = Kernel1d::gaussian(r, s);
+            let mut out = vec![0.0f32; w * h];
+            convolve(&src, w, h, &k, 0..h, &mut Scratch::default(), &mut out);
+            let mut tmp = vec![0.0f32; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let lo = x.saturating_sub(r);
+                    let hi = (x + r + 1).min(w);
+                    let mut acc = 0.0f32;
+                    let taps = &k.taps()[lo + r - x..hi + r - x];
+                    for (a, b) in src[y * w + lo..y * w + hi].iter().zip(taps) {
+                        acc += a * b;
+                    }
+                    tmp[y * w + x] = acc;
+                }
+            }
+            for y in 0..h {
+                for x in 0..w {
+                    let lo = y.saturating_sub(r);
+                    let hi = (y + r + 1).min(h);
+                    let mut acc = 0.0f32;
+                    for yy in lo..hi {
+                        acc += k.taps()[yy + r - y] * tmp[yy * w + x];
+                    }
+                    assert_eq!(acc.to_bits(), out[y * w + x].to_bits(), "r = {r} at ({x}, {y})");
+                }
             }
         }
     }
