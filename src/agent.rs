@@ -617,11 +617,15 @@ mod tests {
         unknown.header.sender = 42;
         a.mailbox.receive(7, &wire::encode(&unknown).expect("encode"), 1);
         let mut nan = observation(&s, &w, 1, 2, 0);
-        let PeerBody::Observation(o) = &mut nan.body;
+        let PeerBody::Observation(o) = &mut nan.body else {
+            panic!("an observation")
+        };
         o.measurement.readings[0] = f32::NAN;
         a.mailbox.receive(7, &wire::encode(&nan).expect("encode"), 1);
         let mut outside = observation(&s, &w, 1, 3, 0);
-        let PeerBody::Observation(o) = &mut outside.body;
+        let PeerBody::Observation(o) = &mut outside.body else {
+            panic!("an observation")
+        };
         o.measurement.rect = Rect {
             x0: 20,
             y0: 20,

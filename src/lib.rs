@@ -37,6 +37,8 @@ pub mod config;
 pub mod consensus;
 pub mod decompose;
 pub mod figures;
+pub mod fusion;
+pub mod gp;
 pub mod grid;
 pub mod kernel;
 pub mod policy;

@@ -92,6 +92,7 @@ fn a_run_of_64_agent_processes_completes() {
         "max_ticks=20",
         "world.width=48",
         "world.height=48",
+        "consensus.repair=false",
     ]);
     let r = run_processes(s, &Launch::new(exe()));
     assert_eq!(r.ticks, 20);
@@ -153,7 +154,9 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
             let _ = tokio::time::timeout(Duration::from_millis(200), ep.readable()).await;
             ep.drain(&mut |_, b| {
                 if let Ok(m) = wire::decode::<PeerMessage>(b) {
-                    captured = Some(m);
+                    if matches!(m.body, PeerBody::Observation(_)) {
+                        captured = Some(m);
+                    }
                 }
             })
             .expect("drain");
@@ -170,7 +173,9 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         let mut forged = real.clone();
         forged.header.sender = (real.header.sender + 1) % 4;
         forged.header.seq = 1_000_000;
-        let PeerBody::Observation(o) = &mut forged.body;
+        let PeerBody::Observation(o) = &mut forged.body else {
+            panic!("an observation")
+        };
         o.agent = forged.header.sender;
         hostile.push(wire::encode(&forged).expect("encode"));
         let mut unknown = real.clone();
@@ -178,12 +183,16 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         hostile.push(wire::encode(&unknown).expect("encode"));
         let mut nan = real.clone();
         nan.header.seq = 2_000_000;
-        let PeerBody::Observation(o) = &mut nan.body;
+        let PeerBody::Observation(o) = &mut nan.body else {
+            panic!("an observation")
+        };
         o.measurement.readings[0] = f32::NAN;
         hostile.push(wire::encode(&nan).expect("encode"));
         let mut outside = real.clone();
         outside.header.seq = 3_000_000;
-        let PeerBody::Observation(o) = &mut outside.body;
+        let PeerBody::Observation(o) = &mut outside.body else {
+            panic!("an observation")
+        };
         o.measurement.pos.x = 10_000;
         hostile.push(wire::encode(&outside).expect("encode"));
         for h in &hostile {

@@ -173,6 +173,15 @@ pub fn sampled_agents(n: usize) -> Vec<u32> {
     (0..n).step_by(step).map(|i| i as u32).collect()
 }
 
+/// One [`Action::MapRows`] message's rows.
+struct Part<'a> {
+    rows: [u32; 2],
+    mean: &'a [f32],
+    var: &'a [f32],
+    responsible: &'a [u8],
+    precision: &'a [f32],
+}
+
 /// Per-agent snapshot rows being assembled.
 #[derive(Debug, Default)]
 struct Assembly {
@@ -184,7 +193,14 @@ struct Assembly {
 }
 
 impl Assembly {
-    fn add(&mut self, w: usize, h: usize, rows: [u32; 2], mean: &[f32], var: &[f32], resp: &[u8], prec: &[f32]) {
+    fn add(&mut self, w: usize, h: usize, part: Part<'_>) {
+        let Part {
+            rows,
+            mean,
+            var,
+            responsible: resp,
+            precision: prec,
+        } = part;
         let (y0, y1) = (rows[0] as usize, rows[1] as usize);
         if y0 >= y1 || y1 > h || mean.len() != (y1 - y0) * w {
             return;
@@ -409,7 +425,17 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     mean,
                     ..
                 }) if t == tick && waiting.contains(&agent) => {
-                    snaps.entry(agent).or_default().add(w, h, rows, &mean, &[], &[], &[]);
+                    snaps.entry(agent).or_default().add(
+                        w,
+                        h,
+                        Part {
+                            rows,
+                            mean: &mean,
+                            var: &[],
+                            responsible: &[],
+                            precision: &[],
+                        },
+                    );
                 }
                 _ => {}
             })?;
@@ -526,10 +552,17 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 precision,
                 ..
             }) if waiting.contains(&agent) && sampled.contains(&agent) => {
-                assemblies
-                    .entry(agent)
-                    .or_default()
-                    .add(w, h, rows, &mean, &var, &responsible, &precision);
+                assemblies.entry(agent).or_default().add(
+                    w,
+                    h,
+                    Part {
+                        rows,
+                        mean: &mean,
+                        var: &var,
+                        responsible: &responsible,
+                        precision: &precision,
+                    },
+                );
             }
             _ => {}
         })?;
