@@ -559,6 +559,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::belief::Belief;
     use crate::grid::Rect;
     use crate::world::World;
 
@@ -677,5 +678,35 @@ mod tests {
             pos = oa.mv.apply(pos, 1, 24, 24);
         }
         assert_eq!(a.belief().hash(), b.belief().hash());
+    }
+
+    proptest::proptest! {
+        /// Observations from three origins delivered to an agent in any order, with duplicates,
+        /// fresh or as repairs, leave its field belief identical to the centralised fusion of
+        /// the distinct observations it received.
+        #[test]
+        fn any_delivery_order_with_duplicates_equals_the_centralised_fusion(
+            picks in proptest::collection::vec((1u32..4, 0u64..12, proptest::bool::ANY), 1..60),
+        ) {
+            let (s, w, p) = setup();
+            let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+            let blind = Measurement { pos: Pos::new(0, 0), rect: Rect { x0: 0, y0: 0, x1: 0, y1: 0 }, readings: vec![], alarms: vec![] };
+            let mut central = Belief::new(&p, s.target_prior(), s.config.belief.confirm);
+            let sensors: Vec<FixedSensor> = s.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect();
+            let mut seen = std::collections::BTreeSet::new();
+            for (t, &(sender, number, as_repair)) in picks.iter().enumerate() {
+                let mut msg = observation(&s, &w, sender, number, 0);
+                let PeerBody::Observation(o) = msg.body.clone() else { panic!("an observation") };
+                if seen.insert((sender, number)) {
+                    central.apply(&sensors[usize::from(o.kind)], &o.measurement);
+                }
+                if as_repair {
+                    msg.body = PeerBody::Repair(vec![o]);
+                }
+                a.step(t as u64 + 1, &blind, &[msg]);
+            }
+            proptest::prop_assert_eq!(a.belief().field_hash(), central.field_hash());
+            proptest::prop_assert_eq!(a.fused().len(), seen.len() as u64);
+        }
     }
 }
