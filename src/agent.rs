@@ -14,6 +14,7 @@ use std::sync::Arc;
 use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
 use crate::config::Scenario;
 use crate::consensus::{History, SeqSet};
+use crate::ownership::{Ownership, OwnershipParams};
 use crate::decompose::{Decomposer, ResponsibleMap};
 use crate::grid::{Grid, Pos};
 use crate::policy::{self, PeerState, Policy, View};
@@ -101,6 +102,7 @@ impl Mailbox {
         let own = match &msg.body {
             PeerBody::Observation(o) => o.agent == sender,
             PeerBody::Repair(obs) => obs.iter().all(|o| o.agent == sender),
+            PeerBody::Bids(b) => b.agent == sender,
             PeerBody::Digest(_) => true,
         };
         if !own {
@@ -205,6 +207,7 @@ pub struct Agent {
     history: History,
     peers: BTreeMap<u32, PeerState>,
     owned_tiles: Vec<Pos>,
+    ownership: Option<Ownership>,
     /// The receive side.
     pub mailbox: Mailbox,
 }
@@ -251,6 +254,10 @@ impl Agent {
             history: History::new(if cfg.consensus.repair { cfg.consensus.history } else { 0 }),
             peers: BTreeMap::new(),
             owned_tiles: Vec::new(),
+            ownership: cfg
+                .ownership
+                .enabled
+                .then(|| Ownership::new(id, spec.kind, OwnershipParams::from(&cfg.ownership))),
             mailbox: Mailbox::new(scenario.clone(), id),
             scenario,
         })
@@ -314,6 +321,11 @@ impl Agent {
                         marks.extend(self.fuse(o));
                     }
                 }
+                PeerBody::Bids(b) => {
+                    if let Some(o) = self.ownership.as_mut() {
+                        o.observe(b, tick);
+                    }
+                }
                 PeerBody::Digest(v) => {
                     if cs.repair {
                         let prefix = v.iter().find(|(a, _)| *a == self.id).map_or(0, |&(_, p)| p);
@@ -328,7 +340,20 @@ impl Agent {
             self.refresh_maps();
             self.last_refresh = Some(tick);
         }
-        let spec = &self.scenario.kinds[self.kind];
+        let spec = &scenario.kinds[self.kind];
+        let mut bids_out = None;
+        if let Some(o) = self.ownership.as_mut() {
+            let oc = &scenario.config.ownership;
+            let expired = o.expire(tick);
+            let bid_now = tick % u64::from(oc.bid_every) == u64::from(self.id) % u64::from(oc.bid_every);
+            if bid_now {
+                bids_out = Some(o.bid(m.pos, spec.speed, &self.responsible, tick).clone());
+            }
+            if bid_now || !expired.is_empty() || refreshed {
+                o.assign();
+                self.owned_tiles = o.owned();
+            }
+        }
         let view = View {
             id: self.id,
             tick,
@@ -354,6 +379,9 @@ impl Agent {
             self.history.push(own.clone(), tick);
             self.observations += 1;
             outbox.push(PeerBody::Observation(own));
+        }
+        if let Some(b) = bids_out {
+            outbox.push(PeerBody::Bids(b));
         }
         if cs.repair {
             let repairs = self
@@ -392,6 +420,11 @@ impl Agent {
         }
         self.mailbox.counters.fused += 1;
         self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement)
+    }
+
+    /// Tiles it owns, as row-major tile indices.
+    pub fn owned_tile_indices(&self) -> Vec<u32> {
+        self.ownership.as_ref().map(|o| o.owned_tiles()).unwrap_or_default()
     }
 
     /// The set of observations this agent has fused.
@@ -533,6 +566,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         marks: out.marks,
                         counters: [c.sent, c.delivered, c.dropped_total(), c.repair_bytes],
                         field_hash: snapshot.then(|| a.belief.field_hash()),
+                        owned: a.owned_tile_indices(),
                     };
                     control.publish(&wire::encode(&act)?)?;
                 }

@@ -48,4 +48,5 @@ pub mod runtime;
 pub mod sensor;
 pub mod transport;
 pub mod wire;
+pub mod ownership;
 pub mod world;

@@ -111,6 +111,8 @@ pub enum PeerBody {
     Digest(Vec<(u32, u64)>),
     /// The sender's own observations, retransmitted because a digest showed them missing.
     Repair(Vec<Observation>),
+    /// The sender's bids for region ownership.
+    Bids(crate::ownership::BidVector),
 }
 
 /// Most observations one repair message may carry.
@@ -304,6 +306,8 @@ pub enum Action {
         counters: [u64; 4],
         /// Hash of its field belief's accumulators, with snapshots.
         field_hash: Option<u64>,
+        /// Tiles it owns (row-major tile indices), with ownership negotiation on.
+        owned: Vec<u32>,
     },
     /// The agent's report after [`Control::Stop`].
     Final {
@@ -397,6 +401,30 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
                 return Err(DropCause::OutOfRange);
             }
             obs.iter().try_for_each(|o| validate_observation(o, scenario, tick))
+        }
+        PeerBody::Bids(b) => {
+            if b.agent != h.sender {
+                return Err(DropCause::Forged);
+            }
+            if usize::from(b.kind) != scenario.agents[h.sender as usize].kind {
+                return Err(DropCause::KindMismatch);
+            }
+            if b.tick > tick {
+                return Err(DropCause::FromFuture);
+            }
+            let t = scenario.config.decompose.tile;
+            let tiles = (w.div_ceil(t) * hgt.div_ceil(t)) as u32;
+            let mut last: Option<u32> = None;
+            for &(i, v) in &b.bids {
+                if i >= tiles || last.is_some_and(|l| i <= l) || b.bids.len() > 4096 {
+                    return Err(DropCause::OutOfRange);
+                }
+                if !v.is_finite() || v < 0.0 {
+                    return Err(DropCause::NonFinite);
+                }
+                last = Some(i);
+            }
+            Ok(())
         }
     }
 }
