@@ -104,7 +104,8 @@ fn parse(m: &[u8]) -> (u32, u32) {
 
 fn drain_all<E: Endpoint>(e: &mut E) -> Vec<(Origin, Vec<u8>)> {
     let mut out = Vec::new();
-    e.drain(&mut |o, m| out.push((o, m.to_vec()))).expect("drain");
+    e.drain(&mut |o, m| out.push((o, m.to_vec())))
+        .expect("drain");
     out
 }
 
@@ -200,10 +201,16 @@ mod checks {
     /// message of every other endpoint, in order, and none of its own.
     pub fn full_mesh<N: Network>(net: N, n: usize, per_endpoint: u32) {
         let mut eps: Vec<_> = (0..n)
-            .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
+            .map(|_| {
+                net.endpoint(Some(Topic::Peers), Some(Topic::Peers))
+                    .unwrap()
+            })
             .collect();
-        let index: HashMap<Origin, usize> =
-            eps.iter().enumerate().map(|(i, e)| (e.origin(), i)).collect();
+        let index: HashMap<Origin, usize> = eps
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (e.origin(), i))
+            .collect();
         assert_eq!(index.len(), n, "origins must be distinct");
         for seq in 0..per_endpoint {
             for (i, e) in eps.iter_mut().enumerate() {
@@ -243,8 +250,12 @@ mod checks {
     /// A publisher that closes leaves the others working, and what it sent before closing can
     /// still be drained.
     pub fn closed_peer<N: Network>(net: N) {
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut a = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
+        let mut b = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
         let mut s = net.endpoint(None, Some(Topic::Peers)).unwrap();
         let a_origin = a.origin();
         for seq in 0..3 {
@@ -284,8 +295,12 @@ mod checks {
 
     /// An endpoint publishing and subscribing on the same topic never gets its own messages.
     pub fn no_own_messages<N: Network>(net: N) {
-        let mut e = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut f = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut e = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
+        let mut f = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
         for seq in 0..5 {
             e.publish(&msg(0, seq, 8)).unwrap();
         }
@@ -338,15 +353,23 @@ mod checks {
     /// `readable()` completes after another endpoint publishes (from another task), returns at
     /// once when messages are queued, and does not complete without a publish.
     pub async fn readable<N: Network>(net: N) {
-        let mut sub = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut other = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut sub = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
+        let mut other = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
 
         // Nothing published: readable stays pending (a short deadline, nothing is slept).
-        assert!(timeout(Duration::from_millis(50), sub.readable()).await.is_err());
+        assert!(timeout(Duration::from_millis(50), sub.readable())
+            .await
+            .is_err());
         // Own messages do not make it readable... (they are never delivered)
         sub.publish(b"own").unwrap();
         assert!(drain_all(&mut sub).is_empty());
-        assert!(timeout(Duration::from_millis(50), sub.readable()).await.is_err());
+        assert!(timeout(Duration::from_millis(50), sub.readable())
+            .await
+            .is_err());
 
         // ...but a publish from another endpoint wakes a waiting task.
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -359,7 +382,8 @@ mod checks {
         tokio::task::yield_now().await;
         other.publish(b"wake up").unwrap();
         let (mut sub, r) = waiter.await.unwrap();
-        r.expect("readable() did not complete after a publish").unwrap();
+        r.expect("readable() did not complete after a publish")
+            .unwrap();
         let got = drain_all(&mut sub);
         assert_eq!(got, vec![(other.origin(), b"wake up".to_vec())]);
 
@@ -389,6 +413,73 @@ mod checks {
         }
         assert_eq!(waiter.await.unwrap(), 8);
     }
+    /// Ping-pong between two threads (each with its own current-thread runtime) that only ever
+    /// wait with `readable()`: a lost wake-up would stall a round past the deadline.
+    pub fn ping_pong_readable<N: Network>(net: N, rounds: u32) {
+        let mut a = net
+            .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
+            .unwrap();
+        let mut b = net
+            .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
+            .unwrap();
+        fn wait_one<E: Endpoint>(e: &mut E, rt: &tokio::runtime::Runtime) -> u32 {
+            let mut seq = None;
+            while seq.is_none() {
+                rt.block_on(async {
+                    timeout(Duration::from_secs(10), e.readable())
+                        .await
+                        .expect("lost wake-up: readable() stalled")
+                        .unwrap()
+                });
+                e.drain(&mut |_, m| seq = Some(parse(m).1)).unwrap();
+            }
+            seq.unwrap()
+        }
+        let rt = || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+        };
+        let echo = std::thread::spawn(move || {
+            let rt = rt();
+            for round in 0..rounds {
+                assert_eq!(wait_one(&mut b, &rt), round);
+                b.publish(&msg(1, round, 16)).unwrap();
+            }
+        });
+        let rt = rt();
+        for round in 0..rounds {
+            a.publish(&msg(0, round, 16)).unwrap();
+            assert_eq!(wait_one(&mut a, &rt), round);
+        }
+        echo.join().unwrap();
+    }
+
+    /// An endpoint first awaited under one runtime and later under another still wakes up
+    /// (the first runtime stays alive but is no longer driven).
+    pub fn readable_in_two_runtimes<N: Network>(net: N) {
+        let mut sub = net.endpoint(None, Some(Topic::Peers)).unwrap();
+        let mut other = net.endpoint(Some(Topic::Peers), None).unwrap();
+        let rt = || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+        };
+        let (first, second) = (rt(), rt());
+        for rt in [&first, &second] {
+            rt.block_on(async {
+                let (woke, ()) = tokio::join!(timeout(DEADLINE, sub.readable()), async {
+                    tokio::task::yield_now().await;
+                    other.publish(b"ping").unwrap();
+                });
+                woke.expect("readable() stalled").unwrap();
+            });
+            assert_eq!(drain_all(&mut sub).len(), 1);
+        }
+        drop(first);
+    }
 }
 
 macro_rules! suite {
@@ -417,7 +508,9 @@ macro_rules! suite {
 
             #[test]
             fn full_mesh_of_32() {
-                run::<$backend>("mesh32", sizing(32, 256, 4), |n| checks::full_mesh(n, 32, 4));
+                run::<$backend>("mesh32", sizing(32, 256, 4), |n| {
+                    checks::full_mesh(n, 32, 4)
+                });
             }
 
             #[test]
@@ -447,6 +540,22 @@ macro_rules! suite {
                 run::<$backend>("notopened", sizing(2, 64, 4), checks::not_opened);
             }
 
+            #[test]
+            fn readable_in_two_runtimes() {
+                run::<$backend>(
+                    "tworuntimes",
+                    sizing(2, 64, 4),
+                    checks::readable_in_two_runtimes,
+                );
+            }
+
+            #[test]
+            fn ping_pong_with_readable() {
+                run::<$backend>("pingpong", sizing(2, 64, 4), |n| {
+                    checks::ping_pong_readable(n, 5000)
+                });
+            }
+
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
             async fn readable() {
                 run_async::<$backend, _>("readable", sizing(8, 64, 8), checks::readable).await;
@@ -474,11 +583,16 @@ const READY_LINE: &str = "HETSEARCH_PEER_READY";
 fn peer_command(spec: &str) -> tokio::process::Command {
     let exe = std::env::current_exe().expect("current exe");
     let mut cmd = tokio::process::Command::new(exe);
-    cmd.args(["--exact", "ipc_peer_helper", "--test-threads=1", "--nocapture"])
-        .env(PEER_ENV, spec)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .kill_on_drop(true);
+    cmd.args([
+        "--exact",
+        "ipc_peer_helper",
+        "--test-threads=1",
+        "--nocapture",
+    ])
+    .env(PEER_ENV, spec)
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .kill_on_drop(true);
     cmd
 }
 
@@ -640,8 +754,12 @@ async fn ipc_run_restarts_after_kill_9() {
     // And the same run id works again.
     {
         let net = IpcNetwork::new(&run, PEER_SIZING).unwrap();
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut a = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
+        let mut b = net
+            .endpoint(Some(Topic::Peers), Some(Topic::Peers))
+            .unwrap();
         a.publish(b"again").unwrap();
         assert_eq!(drain_all(&mut b), vec![(a.origin(), b"again".to_vec())]);
     }
@@ -658,7 +776,10 @@ async fn peer_team(run: &str, first: u32, count: u32, agents: usize, k: u32) {
         .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
         .unwrap();
     let mut eps: Vec<_> = (0..count)
-        .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
+        .map(|_| {
+            net.endpoint(Some(Topic::Peers), Some(Topic::Peers))
+                .unwrap()
+        })
         .collect();
     ctl.publish(format!("ready {count}").as_bytes()).unwrap();
     let mut got = Vec::new();
@@ -737,7 +858,13 @@ async fn team(agents: usize, procs: usize, k: u32) {
         ctl.publish(b"bye").unwrap();
         let total: usize = got
             .iter()
-            .filter_map(|(_, m)| std::str::from_utf8(m).ok()?.strip_prefix("done ")?.parse::<usize>().ok())
+            .filter_map(|(_, m)| {
+                std::str::from_utf8(m)
+                    .ok()?
+                    .strip_prefix("done ")?
+                    .parse::<usize>()
+                    .ok()
+            })
             .sum();
         for c in children {
             let status = reap(c).await;

@@ -413,7 +413,7 @@ struct PubSide {
 
 struct SubSide {
     /// Declared before `listener`: the fd must leave tokio's reactor before iceoryx2 closes it.
-    async_fd: Option<AsyncFd<ListenerFd>>,
+    async_fd: Option<(tokio::runtime::Id, AsyncFd<ListenerFd>)>,
     listener: Listener<Svc>,
     subscriber: Subscriber<Svc, [u8], ()>,
     /// Raw id of this endpoint's own publisher on the same topic; its samples are skipped.
@@ -440,13 +440,20 @@ impl SubSide {
             .map_err(|e| TransportError::backend("consume iceoryx2 events", format!("{e:?}")))
     }
 
+    /// The listener fd registered with the current tokio runtime's reactor. The registration
+    /// is redone when the endpoint is awaited under another runtime than before: a registration
+    /// belongs to one reactor, and a reactor that is no longer driven never wakes anybody.
     fn async_fd(&mut self) -> Result<&AsyncFd<ListenerFd>, TransportError> {
+        // `register_with_interest` panics outside a tokio runtime; report it instead.
+        let runtime = tokio::runtime::Handle::try_current()
+            .map_err(|e| TransportError::backend("readable() needs a tokio runtime", e))?
+            .id();
+        if matches!(&self.async_fd, Some((id, _)) if *id != runtime) {
+            self.async_fd = None;
+        }
         match &mut self.async_fd {
-            Some(fd) => Ok(fd),
+            Some((_, fd)) => Ok(fd),
             slot @ None => {
-                // `register_with_interest` panics outside a tokio runtime; report it instead.
-                tokio::runtime::Handle::try_current()
-                    .map_err(|e| TransportError::backend("readable() needs a tokio runtime", e))?;
                 // SAFETY: only the number is read; the listener owns the fd.
                 let raw = unsafe { self.listener.file_descriptor().native_handle() };
                 // SAFETY: the fd is open and stays the same open file for the whole life of the
@@ -457,7 +464,7 @@ impl SubSide {
                         .map_err(|e| {
                             TransportError::backend("register listener fd with tokio", e)
                         })?;
-                Ok(slot.insert(fd))
+                Ok(&slot.insert((runtime, fd)).1)
             }
         }
     }
