@@ -18,6 +18,16 @@ const PEER_ENV: &str = "HETSEARCH_BENCH_PEER";
 const WARMUP: usize = 2_000;
 const ROUNDS: usize = 20_000;
 const STREAM_MESSAGES: usize = 50_000;
+/// `HETSEARCH_BENCH_QUICK=1` divides every count by this (a smoke run).
+const QUICK_DIVISOR: usize = 50;
+
+fn scaled(n: usize) -> usize {
+    if std::env::var_os("HETSEARCH_BENCH_QUICK").is_some() {
+        (n / QUICK_DIVISOR).max(WINDOW)
+    } else {
+        n
+    }
+}
 const WINDOW: usize = 32;
 /// First byte of a message: what it asks of the peer.
 const PING: u8 = 1;
@@ -135,8 +145,9 @@ fn latency<E: Endpoint>(
 ) -> Stats {
     let mut ping = vec![0u8; size];
     ping[0] = PING;
-    let mut samples = Vec::with_capacity(ROUNDS);
-    for round in 0..WARMUP + ROUNDS {
+    let (warmup, rounds) = (scaled(WARMUP), scaled(ROUNDS));
+    let mut samples = Vec::with_capacity(rounds);
+    for round in 0..warmup + rounds {
         let start = Instant::now();
         ep.publish(&ping).expect("publish ping");
         let mut got = 0;
@@ -148,7 +159,7 @@ fn latency<E: Endpoint>(
             });
         }
         let one_way = start.elapsed() / 2;
-        if round >= WARMUP {
+        if round >= warmup {
             samples.push(one_way);
         }
     }
@@ -172,7 +183,8 @@ fn throughput<E: Endpoint>(
     let mut m = vec![0u8; size];
     m[0] = STREAM;
     let start = Instant::now();
-    for _ in 0..STREAM_MESSAGES / WINDOW {
+    let windows = scaled(STREAM_MESSAGES) / WINDOW;
+    for _ in 0..windows {
         for _ in 0..WINDOW {
             ep.publish(&m).expect("publish stream");
         }
@@ -181,7 +193,7 @@ fn throughput<E: Endpoint>(
             receive(ep, wait, rt, &mut |m| acked |= m.first() == Some(&ACK));
         }
     }
-    (STREAM_MESSAGES / WINDOW * WINDOW) as f64 / start.elapsed().as_secs_f64()
+    (windows * WINDOW) as f64 / start.elapsed().as_secs_f64()
 }
 
 struct Row {
@@ -274,7 +286,9 @@ fn main() {
         println!("transport bench: run with `cargo bench --bench transport`");
         return;
     }
+    // Start clean: remove what earlier, killed runs left in /dev/shm and /tmp/iceoryx2.
     hetsearch::transport::ipc::cleanup_dead_nodes();
+    hetsearch::transport::ipc::remove_dead_runs();
     pin_to_cpu(0);
     let mut rows = Vec::new();
     for wait in [Wait::Poll, Wait::Block] {

@@ -636,14 +636,31 @@ pub fn remove_run_services(run_id: &str) -> Result<usize, TransportError> {
             format!("a node of run {run_id:?} is still alive"),
         ));
     }
-    let prefix = run_prefix(run_id);
+    Ok(run_files_with_prefix(&run_prefix(run_id))
+        .into_iter()
+        .filter(|f| std::fs::remove_file(f).is_ok())
+        .count())
+}
+
+/// Removes every file of every hetsearch run none of whose nodes is alive (runs whose processes
+/// were all killed), after cleaning up their dead nodes. For launchers and CI hygiene; runs with
+/// a live node are left alone. Returns how many files were removed.
+pub fn remove_dead_runs() -> usize {
     let mut removed = 0;
-    for file in run_files_with_prefix(&prefix) {
-        if std::fs::remove_file(&file).is_ok() {
-            removed += 1;
+    for prefix in run_prefixes_on_disk() {
+        let Ok(config) = prefix_config(&prefix) else {
+            continue;
+        };
+        cleanup_dead_nodes_of(&config);
+        if any_node_alive(&config) {
+            continue;
         }
+        removed += run_files_with_prefix(&prefix)
+            .into_iter()
+            .filter(|f| std::fs::remove_file(f).is_ok())
+            .count();
     }
-    Ok(removed)
+    removed
 }
 
 /// Every file of run `run_id` in `/dev/shm` and under `/tmp/iceoryx2` (for tests and launchers).
