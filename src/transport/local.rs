@@ -22,7 +22,7 @@
 //! the queue lock is released, so a blocking lock is cheaper and cannot stall the runtime.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
 
 use tokio::sync::Notify;
@@ -64,6 +64,10 @@ struct Inbox {
     /// Capacity of each per-publisher queue.
     backlog: usize,
     queues: Mutex<Queues>,
+    /// `Queues::len`, readable without the lock: lets `drain` and `readable` look for messages
+    /// without touching the mutex a publisher may be holding (a spinning subscriber would
+    /// otherwise contend with every publish).
+    queued: AtomicUsize,
     notify: Notify,
 }
 
@@ -119,6 +123,7 @@ impl Network for LocalNetwork {
                 owner: origin,
                 backlog: self.inner.sizing.per_publisher_backlog.max(1),
                 queues: Mutex::new(Queues::default()),
+                queued: AtomicUsize::new(0),
                 notify: Notify::new(),
             });
             topic
@@ -193,6 +198,7 @@ impl Endpoint for LocalEndpoint {
                     queues.len += 1;
                 }
                 queue.push_back(message.clone());
+                inbox.queued.store(queues.len, Ordering::Release);
             }
             inbox.notify.notify_one();
         }
@@ -204,16 +210,17 @@ impl Endpoint for LocalEndpoint {
             .subscription
             .as_ref()
             .ok_or(TransportError::NotOpened("subscriber"))?;
+        if sub.inbox.queued.load(Ordering::Acquire) == 0 {
+            return Ok(0);
+        }
         {
             let mut queues = lock(&sub.inbox.queues);
-            if queues.len == 0 {
-                return Ok(0);
-            }
             let queues = &mut *queues;
             for (&origin, queue) in queues.per_publisher.iter_mut() {
                 self.scratch.extend(queue.drain(..).map(|m| (origin, m)));
             }
             queues.len = 0;
+            sub.inbox.queued.store(0, Ordering::Release);
             // Forget queues of publishers that went away long ago (bounded bookkeeping).
             if queues.per_publisher.len() > 64 {
                 queues.per_publisher.clear();
@@ -232,7 +239,7 @@ impl Endpoint for LocalEndpoint {
             .as_ref()
             .ok_or(TransportError::NotOpened("subscriber"))?;
         loop {
-            if lock(&sub.inbox.queues).len > 0 {
+            if sub.inbox.queued.load(Ordering::Acquire) > 0 {
                 return Ok(());
             }
             // `notify_one` stores a permit when nobody waits, so a publish between the check
