@@ -72,6 +72,18 @@ fn pin_to_cpu(cpu: usize) {
     }
 }
 
+fn unpin() {
+    // SAFETY: as in `pin_to_cpu`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let cpus = libc::sysconf(libc::_SC_NPROCESSORS_ONLN).max(1) as usize;
+        for cpu in 0..cpus {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        let _ = libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
 fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -163,6 +175,10 @@ fn latency<E: Endpoint>(
             samples.push(one_way);
         }
     }
+    stats(samples)
+}
+
+fn stats(mut samples: Vec<Duration>) -> Stats {
     samples.sort_unstable();
     let pct = |p: f64| samples[((samples.len() - 1) as f64 * p) as usize];
     Stats {
@@ -257,6 +273,122 @@ fn bench_local(wait: Wait, rows: &mut Vec<Row>) {
     handle.join().expect("echo thread");
 }
 
+/// Tasks mode: both sides are tokio tasks of one multi-threaded runtime (2 workers, unpinned),
+/// waiting with `readable()` only.
+fn bench_tasks<N: Network>(net: N, transport: &'static str, rows: &mut Vec<Row>) {
+    unpin();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("tokio runtime");
+    let mut ep = net
+        .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
+        .expect("endpoint");
+    let peer = net
+        .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
+        .expect("endpoint");
+    let measured = rt.block_on(async move {
+        let echo = tokio::spawn(echo_task(peer));
+        let measured = tokio::spawn(async move {
+            let mut out = Vec::new();
+            for size in [1024, 16 * 1024] {
+                eprintln!("{transport} tasks {size} B");
+                let stats = latency_task(&mut ep, size).await;
+                let msgs_per_s = throughput_task(&mut ep, size).await;
+                out.push((size, stats, msgs_per_s));
+            }
+            ep.publish(&[STOP]).expect("publish stop");
+            out
+        })
+        .await
+        .expect("measuring task");
+        echo.await.expect("echo task");
+        measured
+    });
+    for (size, stats, msgs_per_s) in measured {
+        rows.push(Row {
+            transport,
+            wait: Wait::Block,
+            size,
+            stats,
+            msgs_per_s,
+        });
+    }
+    pin_to_cpu(0);
+}
+
+async fn echo_task<E: Endpoint>(mut ep: E) {
+    let mut reply = vec![0u8; SIZING.max_message];
+    let mut streamed = 0usize;
+    let mut pings = Vec::new();
+    loop {
+        ep.readable().await.expect("readable");
+        let mut stop = false;
+        ep.drain(&mut |_, m| match m.first() {
+            Some(&PING) => pings.push(m.len()),
+            Some(&STREAM) => streamed += 1,
+            Some(&STOP) => stop = true,
+            _ => {}
+        })
+        .expect("drain");
+        for len in pings.drain(..) {
+            reply[0] = PING;
+            ep.publish(&reply[..len]).expect("publish reply");
+        }
+        while streamed >= WINDOW {
+            streamed -= WINDOW;
+            ep.publish(&[ACK]).expect("publish ack");
+        }
+        if stop {
+            return;
+        }
+    }
+}
+
+/// Waits with `readable()` until a message whose first byte is `kind` was drained.
+async fn await_kind<E: Endpoint>(ep: &mut E, kind: u8) {
+    loop {
+        ep.readable().await.expect("readable");
+        let mut found = false;
+        ep.drain(&mut |_, m| found |= m.first() == Some(&kind))
+            .expect("drain");
+        if found {
+            return;
+        }
+    }
+}
+
+async fn latency_task<E: Endpoint>(ep: &mut E, size: usize) -> Stats {
+    let mut ping = vec![0u8; size];
+    ping[0] = PING;
+    let (warmup, rounds) = (scaled(WARMUP), scaled(ROUNDS));
+    let mut samples = Vec::with_capacity(rounds);
+    for round in 0..warmup + rounds {
+        let start = Instant::now();
+        ep.publish(&ping).expect("publish ping");
+        await_kind(ep, PING).await;
+        if round >= warmup {
+            samples.push(start.elapsed() / 2);
+        }
+    }
+    stats(samples)
+}
+
+async fn throughput_task<E: Endpoint>(ep: &mut E, size: usize) -> f64 {
+    let mut m = vec![0u8; size];
+    m[0] = STREAM;
+    let windows = scaled(STREAM_MESSAGES) / WINDOW;
+    let start = Instant::now();
+    for _ in 0..windows {
+        for _ in 0..WINDOW {
+            ep.publish(&m).expect("publish stream");
+        }
+        await_kind(ep, ACK).await;
+    }
+    (windows * WINDOW) as f64 / start.elapsed().as_secs_f64()
+}
+
 fn peer_main(spec: &str) {
     pin_to_cpu(1);
     let parts: Vec<&str> = spec.split(',').collect();
@@ -295,6 +427,10 @@ fn main() {
         bench_ipc(wait, &mut rows);
         bench_local(wait, &mut rows);
     }
+    let run = format!("bench-{}-tasks", std::process::id());
+    let ipc = IpcNetwork::new(&run, SIZING).expect("ipc network");
+    bench_tasks(ipc, "iceoryx2 ipc (tokio tasks, 1 process)", &mut rows);
+    bench_tasks(LocalNetwork::new(SIZING), "local (tokio tasks)", &mut rows);
     println!();
     println!("| transport | wait | size | p50 µs | p99 µs | min µs | mean µs | msgs/s | MiB/s |");
     println!("|---|---|---|---|---|---|---|---|---|");

@@ -59,8 +59,10 @@
 //!
 //! The remaining shared memory is per connection: iceoryx2 creates one small segment for every
 //! (publisher, subscriber) pair (one page each), so a 256-agent full mesh on [`Topic::Peers`]
-//! adds 65,536 pages = 256 MiB, and every process keeps a file descriptor per connection it is
-//! part of (about 3 × agents per endpoint, see [`raise_fd_limit`]).
+//! adds 65,536 pages = 256 MiB. Every process keeps file descriptors for the connections it is
+//! part of: about 5 per (endpoint, peer) pair in a full mesh (measured: 312 per endpoint for 64
+//! endpoints), so one process can hold at most about 60 endpoints of a full mesh under a 20,000
+//! fd limit; a 256-agent team needs several processes (see [`raise_fd_limit`]).
 //!
 //! # Origins
 //!
