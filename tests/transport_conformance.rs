@@ -771,6 +771,8 @@ async fn ipc_run_restarts_after_kill_9() {
 /// "go" on Control(0), publish `k` messages per endpoint, receive `(agents - 1) * k` per
 /// endpoint, report "done <n>" on Actions, wait for "bye".
 async fn peer_team(run: &str, first: u32, count: u32, agents: usize, k: u32) {
+    // About 5 fds per (endpoint, peer) pair: 8 endpoints of a 256 team need ~11,000.
+    ipc::raise_fd_limit().unwrap();
     let net = IpcNetwork::new(run, team_sizing(agents)).unwrap();
     let mut ctl = net
         .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
