@@ -23,7 +23,9 @@ fn run(exe: &PathBuf, config: Option<&str>, set: &[String]) -> Option<serde_json
     if let Some(c) = config {
         cmd.arg(c);
     }
-    cmd.args(["--quiet", "--out"]).arg(&out).args(["--set", "report.figures=false"]);
+    cmd.args(["--quiet", "--out"])
+        .arg(&out)
+        .args(["--set", "report.figures=false"]);
     for s in set {
         cmd.arg("--set").arg(s);
     }
@@ -55,7 +57,10 @@ fn main() {
     println!("## Ownership negotiation on vs off (greedy, seeds 1..={seeds})\n");
     println!("| scenario | ownership | median ticks to mark all | p90 | all marked | median final KL |");
     println!("|---|---|---:|---:|---:|---:|");
-    for (name, config) in [("2 uav + 2 ugv, 64×64", None), ("4 uav + 8 ugv, 128×128", Some("configs/seed-4x8-128.toml"))] {
+    for (name, config) in [
+        ("2 uav + 2 ugv, 64×64", None),
+        ("4 uav + 8 ugv, 128×128", Some("configs/seed-4x8-128.toml")),
+    ] {
         for on in [false, true] {
             let mut ticks = Vec::new();
             let mut kl = Vec::new();
@@ -71,7 +76,10 @@ fn main() {
             }
             let mut sorted = ticks.clone();
             sorted.sort_by(f64::total_cmp);
-            let p90 = sorted.get(((sorted.len() as f64 * 0.9).ceil() as usize).saturating_sub(1)).copied().unwrap_or(f64::NAN);
+            let p90 = sorted
+                .get(((sorted.len() as f64 * 0.9).ceil() as usize).saturating_sub(1))
+                .copied()
+                .unwrap_or(f64::NAN);
             println!(
                 "| {name} | {} | {:.0} | {:.0} | {all}/{} | {:.4} |",
                 if on { "on" } else { "off" },
@@ -94,7 +102,9 @@ fn main() {
         ];
         if let Some(v) = run(&exe, None, &set) {
             let ticks = v["ticks"].as_f64().unwrap_or(1.0);
-            let repair = v["consensus"]["repair_bytes_per_agent_tick"].as_f64().unwrap_or(f64::NAN);
+            let repair = v["consensus"]["repair_bytes_per_agent_tick"]
+                .as_f64()
+                .unwrap_or(f64::NAN);
             let all = v["messages"]["sent_bytes"].as_f64().unwrap_or(f64::NAN) / (4.0 * ticks);
             println!(
                 "| {loss} | {repair:.0} | {:.0} | {} |",

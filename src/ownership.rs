@@ -1293,18 +1293,69 @@ mod tmp_timing {
     #[test]
     #[ignore]
     fn pieces() {
-        let vs: Vec<BidVector> = (0..16u32).map(|a| BidVector { agent: a, kind: 0, tick: 1,
-            bids: (0..1024u32).map(|t| (t, ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32)).collect() }).collect();
+        let vs: Vec<BidVector> = (0..16u32)
+            .map(|a| BidVector {
+                agent: a,
+                kind: 0,
+                tick: 1,
+                bids: (0..1024u32)
+                    .map(|t| {
+                        (
+                            t,
+                            ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32,
+                        )
+                    })
+                    .collect(),
+            })
+            .collect();
         let mut sc = Scratch::default();
         greedy(vs.iter(), 0, &mut sc, false);
-        let m = |f: &mut dyn FnMut()| (0..100).map(|_| { let t0 = std::time::Instant::now(); f(); t0.elapsed() }).min().unwrap();
-        eprintln!("ranks {:?}", m(&mut || { std::hint::black_box(Ranks::new(vs.iter())); }));
-        eprintln!("greedy {:?}", m(&mut || { std::hint::black_box(greedy(vs.iter(), 0, &mut sc, false)); }));
-        let mut keys: Vec<u64> = sc.narrow.clone(); keys.reverse();
+        let m = |f: &mut dyn FnMut()| {
+            (0..100)
+                .map(|_| {
+                    let t0 = std::time::Instant::now();
+                    f();
+                    t0.elapsed()
+                })
+                .min()
+                .unwrap()
+        };
+        eprintln!(
+            "ranks {:?}",
+            m(&mut || {
+                std::hint::black_box(Ranks::new(vs.iter()));
+            })
+        );
+        eprintln!(
+            "greedy {:?}",
+            m(&mut || {
+                std::hint::black_box(greedy(vs.iter(), 0, &mut sc, false));
+            })
+        );
+        let mut keys: Vec<u64> = sc.narrow.clone();
+        keys.reverse();
         let mut tmp = Vec::new();
-        eprintln!("radix {:?}", m(&mut || { let mut k = keys.clone(); radix_sort(&mut k, &mut tmp, 46); std::hint::black_box(k); }));
-        eprintln!("clone {:?}", m(&mut || { let k = keys.clone(); std::hint::black_box(k); }));
+        eprintln!(
+            "radix {:?}",
+            m(&mut || {
+                let mut k = keys.clone();
+                radix_sort(&mut k, &mut tmp, 46);
+                std::hint::black_box(k);
+            })
+        );
+        eprintln!(
+            "clone {:?}",
+            m(&mut || {
+                let k = keys.clone();
+                std::hint::black_box(k);
+            })
+        );
         let v: Vec<u32> = (0..16384).collect();
-        eprintln!("sum {:?}", m(&mut || { std::hint::black_box(v.iter().map(|&x| u64::from(x)).sum::<u64>()); }));
+        eprintln!(
+            "sum {:?}",
+            m(&mut || {
+                std::hint::black_box(v.iter().map(|&x| u64::from(x)).sum::<u64>());
+            })
+        );
     }
 }

@@ -381,6 +381,69 @@ mod checks {
         }
         assert_eq!(waiter.await.unwrap(), 8);
     }
+    /// Ping-pong between two threads (each with its own current-thread runtime) that only ever
+    /// wait with `readable()`: a lost wake-up would stall a round past the deadline.
+    pub fn ping_pong_readable<N: Network>(net: N, rounds: u32) {
+        let mut a = net.endpoint(Some(Topic::Control(0)), Some(Topic::Actions)).unwrap();
+        let mut b = net.endpoint(Some(Topic::Actions), Some(Topic::Control(0))).unwrap();
+        fn wait_one<E: Endpoint>(e: &mut E, rt: &tokio::runtime::Runtime) -> u32 {
+            let mut seq = None;
+            while seq.is_none() {
+                rt.block_on(async {
+                    timeout(Duration::from_secs(10), e.readable())
+                        .await
+                        .expect("lost wake-up: readable() stalled")
+                        .unwrap()
+                });
+                e.drain(&mut |_, m| seq = Some(parse(m).1)).unwrap();
+            }
+            seq.unwrap()
+        }
+        let rt = || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+        };
+        let echo = std::thread::spawn(move || {
+            let rt = rt();
+            for round in 0..rounds {
+                assert_eq!(wait_one(&mut b, &rt), round);
+                b.publish(&msg(1, round, 16)).unwrap();
+            }
+        });
+        let rt = rt();
+        for round in 0..rounds {
+            a.publish(&msg(0, round, 16)).unwrap();
+            assert_eq!(wait_one(&mut a, &rt), round);
+        }
+        echo.join().unwrap();
+    }
+
+    /// An endpoint first awaited under one runtime and later under another still wakes up
+    /// (the first runtime stays alive but is no longer driven).
+    pub fn readable_in_two_runtimes<N: Network>(net: N) {
+        let mut sub = net.endpoint(None, Some(Topic::Peers)).unwrap();
+        let mut other = net.endpoint(Some(Topic::Peers), None).unwrap();
+        let rt = || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+        };
+        let (first, second) = (rt(), rt());
+        for rt in [&first, &second] {
+            rt.block_on(async {
+                let (woke, ()) = tokio::join!(timeout(DEADLINE, sub.readable()), async {
+                    tokio::task::yield_now().await;
+                    other.publish(b"ping").unwrap();
+                });
+                woke.expect("readable() stalled").unwrap();
+            });
+            assert_eq!(drain_all(&mut sub).len(), 1);
+        }
+        drop(first);
+    }
 }
 
 macro_rules! suite {
@@ -437,6 +500,18 @@ macro_rules! suite {
             #[test]
             fn not_opened() {
                 run::<$backend>("notopened", sizing(2, 64, 4), checks::not_opened);
+            }
+
+            #[test]
+            fn readable_in_two_runtimes() {
+                run::<$backend>("tworuntimes", sizing(2, 64, 4), checks::readable_in_two_runtimes);
+            }
+
+            #[test]
+            fn ping_pong_with_readable() {
+                run::<$backend>("pingpong", sizing(2, 64, 4), |n| {
+                    checks::ping_pong_readable(n, 5000)
+                });
             }
 
             #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -637,6 +712,8 @@ async fn ipc_run_restarts_after_kill_9() {
 /// "go" on Control(0), publish `k` messages per endpoint, receive `(agents - 1) * k` per
 /// endpoint, report "done <n>" on Actions, wait for "bye".
 async fn peer_team(run: &str, first: u32, count: u32, agents: usize, k: u32) {
+    // About 5 fds per (endpoint, peer) pair: 8 endpoints of a 256 team need ~11,000.
+    ipc::raise_fd_limit().unwrap();
     let net = IpcNetwork::new(run, team_sizing(agents)).unwrap();
     let mut ctl = net.endpoint(Some(Topic::Actions), Some(Topic::Control(0))).unwrap();
     let mut eps: Vec<_> = (0..count)

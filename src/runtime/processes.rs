@@ -83,6 +83,7 @@ impl Supervisor for ProcessSupervisor {
 pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
     let launched = Instant::now();
     ipc::cleanup_dead_nodes();
+    ipc::remove_dead_runs();
     let n = scenario.team_size();
     let _ = ipc::raise_fd_limit();
     let net = IpcNetwork::new(&launch.run_id, tasks::sizing(&scenario))?;

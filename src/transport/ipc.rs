@@ -59,8 +59,10 @@
 //!
 //! The remaining shared memory is per connection: iceoryx2 creates one small segment for every
 //! (publisher, subscriber) pair (one page each), so a 256-agent full mesh on [`Topic::Peers`]
-//! adds 65,536 pages = 256 MiB, and every process keeps a file descriptor per connection it is
-//! part of (about 3 × agents per endpoint, see [`raise_fd_limit`]).
+//! adds 65,536 pages = 256 MiB. Every process keeps file descriptors for the connections it is
+//! part of: about 5 per (endpoint, peer) pair in a full mesh (measured: 312 per endpoint for 64
+//! endpoints), so one process can hold at most about 60 endpoints of a full mesh under a 20,000
+//! fd limit; a 256-agent team needs several processes (see [`raise_fd_limit`]).
 //!
 //! # Origins
 //!
@@ -397,7 +399,7 @@ struct PubSide {
 
 struct SubSide {
     /// Declared before `listener`: the fd must leave tokio's reactor before iceoryx2 closes it.
-    async_fd: Option<AsyncFd<ListenerFd>>,
+    async_fd: Option<(tokio::runtime::Id, AsyncFd<ListenerFd>)>,
     listener: Listener<Svc>,
     subscriber: Subscriber<Svc, [u8], ()>,
     /// Raw id of this endpoint's own publisher on the same topic; its samples are skipped.
@@ -424,13 +426,20 @@ impl SubSide {
             .map_err(|e| TransportError::backend("consume iceoryx2 events", format!("{e:?}")))
     }
 
+    /// The listener fd registered with the current tokio runtime's reactor. The registration
+    /// is redone when the endpoint is awaited under another runtime than before: a registration
+    /// belongs to one reactor, and a reactor that is no longer driven never wakes anybody.
     fn async_fd(&mut self) -> Result<&AsyncFd<ListenerFd>, TransportError> {
+        // `register_with_interest` panics outside a tokio runtime; report it instead.
+        let runtime = tokio::runtime::Handle::try_current()
+            .map_err(|e| TransportError::backend("readable() needs a tokio runtime", e))?
+            .id();
+        if matches!(&self.async_fd, Some((id, _)) if *id != runtime) {
+            self.async_fd = None;
+        }
         match &mut self.async_fd {
-            Some(fd) => Ok(fd),
+            Some((_, fd)) => Ok(fd),
             slot @ None => {
-                // `register_with_interest` panics outside a tokio runtime; report it instead.
-                tokio::runtime::Handle::try_current()
-                    .map_err(|e| TransportError::backend("readable() needs a tokio runtime", e))?;
                 // SAFETY: only the number is read; the listener owns the fd.
                 let raw = unsafe { self.listener.file_descriptor().native_handle() };
                 // SAFETY: the fd is open and stays the same open file for the whole life of the
@@ -438,7 +447,7 @@ impl SubSide {
                 // so it is dropped (and closes the fd) only after the `AsyncFd` deregistered.
                 let fd = unsafe { AsyncFd::register_with_interest(ListenerFd(raw), Interest::READABLE) }
                     .map_err(|e| TransportError::backend("register listener fd with tokio", e))?;
-                Ok(slot.insert(fd))
+                Ok(&slot.insert((runtime, fd)).1)
             }
         }
     }
@@ -552,22 +561,13 @@ impl Endpoint for IpcEndpoint {
 /// default iceoryx2 prefix), e.g. after a `kill -9`. Meant to be called by a launcher at start.
 /// Returns how many dead nodes were cleaned up.
 pub fn cleanup_dead_nodes() -> usize {
-    let runs: BTreeSet<String> = run_prefixes_on_disk();
-    let mut cleaned: usize = prefix_config("iox2_").map_or(0, |c| cleanup_dead_nodes_of(&c));
-    for prefix in &runs {
-        let Ok(config) = prefix_config(prefix) else { continue };
-        cleaned += cleanup_dead_nodes_of(&config);
-        // A run none of whose nodes is alive is over: what is left of it (iceoryx2 keeps its
-        // per-prefix management segment) goes too — unless its files are seconds old, which is a
-        // run still starting up in another process, whose node may not be registered yet.
-        let files = run_files_with_prefix(prefix);
-        if !any_node_alive(&config) && !recently_created(&files) {
-            for file in files {
-                let _ = std::fs::remove_file(&file);
-            }
-        }
-    }
-    cleaned
+    let mut prefixes: BTreeSet<String> = run_prefixes_on_disk();
+    prefixes.insert("iox2_".to_owned());
+    prefixes
+        .iter()
+        .filter_map(|p| prefix_config(p).ok())
+        .map(|c| cleanup_dead_nodes_of(&c))
+        .sum()
 }
 
 /// Removes the stale resources of the dead iceoryx2 nodes of run `run_id`. Returns how many
@@ -610,14 +610,40 @@ pub fn remove_run_services(run_id: &str) -> Result<usize, TransportError> {
             format!("a node of run {run_id:?} is still alive"),
         ));
     }
-    let prefix = run_prefix(run_id);
+    Ok(run_files_with_prefix(&run_prefix(run_id))
+        .into_iter()
+        .filter(|f| std::fs::remove_file(f).is_ok())
+        .count())
+}
+
+/// Removes every file of every hetsearch run none of whose nodes is alive (runs whose processes
+/// were all killed), after cleaning up their dead nodes. For launchers and CI hygiene; runs with
+/// a live node are left alone. Returns how many files were removed.
+pub fn remove_dead_runs() -> usize {
     let mut removed = 0;
-    for file in run_files_with_prefix(&prefix) {
-        if std::fs::remove_file(&file).is_ok() {
-            removed += 1;
+    for prefix in run_prefixes_on_disk() {
+        let Ok(config) = prefix_config(&prefix) else {
+            continue;
+        };
+        cleanup_dead_nodes_of(&config);
+        let files = run_files_with_prefix(&prefix);
+        // Files only seconds old belong to a run still starting up in another process, whose
+        // node may not be registered yet: leave them.
+        if any_node_alive(&config) || recently_created(&files) {
+            continue;
         }
+        removed += files.into_iter().filter(|f| std::fs::remove_file(f).is_ok()).count();
     }
-    Ok(removed)
+    removed
+}
+
+/// Whether the oldest of `files` was modified less than two seconds ago.
+fn recently_created(files: &[PathBuf]) -> bool {
+    let oldest = files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok())
+        .min();
+    oldest.is_some_and(|t| t.elapsed().map_or(true, |age| age < std::time::Duration::from_secs(2)))
 }
 
 /// Every file of run `run_id` in `/dev/shm` and under `/tmp/iceoryx2` (for tests and launchers).
@@ -647,15 +673,6 @@ fn collect_files(dir: &StdPath, prefix: &str, recurse: bool, out: &mut Vec<PathB
             out.push(path);
         }
     }
-}
-
-/// Whether the oldest of `files` was modified less than two seconds ago.
-fn recently_created(files: &[PathBuf]) -> bool {
-    let oldest = files
-        .iter()
-        .filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok())
-        .min();
-    oldest.is_some_and(|t| t.elapsed().map_or(true, |age| age < std::time::Duration::from_secs(2)))
 }
 
 /// Distinct hetsearch run prefixes found among the files on disk.
