@@ -208,6 +208,7 @@ pub struct Agent {
     peers: BTreeMap<u32, PeerState>,
     owned_tiles: Vec<Pos>,
     ownership: Option<Ownership>,
+    pending_bids: Option<crate::ownership::BidVector>,
     /// The receive side.
     pub mailbox: Mailbox,
 }
@@ -258,6 +259,7 @@ impl Agent {
                 .ownership
                 .enabled
                 .then(|| Ownership::new(id, spec.kind, OwnershipParams::from(&cfg.ownership))),
+            pending_bids: None,
             mailbox: Mailbox::new(scenario.clone(), id),
             scenario,
         })
@@ -303,6 +305,7 @@ impl Agent {
         }
         let scenario = self.scenario.clone();
         let cs = &scenario.config.consensus;
+        let mut bids_changed = false;
         for msg in inbox {
             let h = msg.header;
             let kind = scenario.agents[h.sender as usize].kind;
@@ -323,7 +326,7 @@ impl Agent {
                 }
                 PeerBody::Bids(b) => {
                     if let Some(o) = self.ownership.as_mut() {
-                        o.observe(b, tick);
+                        bids_changed |= o.observe(b, tick);
                     }
                 }
                 PeerBody::Digest(v) => {
@@ -344,12 +347,28 @@ impl Agent {
         let mut bids_out = None;
         if let Some(o) = self.ownership.as_mut() {
             let oc = &scenario.config.ownership;
-            let expired = o.expire(tick);
-            let bid_now = tick % u64::from(oc.bid_every) == u64::from(self.id) % u64::from(oc.bid_every);
-            if bid_now {
-                bids_out = Some(o.bid(m.pos, spec.speed, &self.responsible, tick).clone());
+            // Bids computed last tick take effect now, when the peers hear of them too, so that
+            // with lossless links every agent auctions over the same bids at the same tick.
+            if let Some(b) = self.pending_bids.take() {
+                o.set_own(b);
+                bids_changed = true;
             }
-            if bid_now || !expired.is_empty() || refreshed {
+            let expired = o.expire(tick);
+            if tick % u64::from(oc.bid_every) == u64::from(self.id) % u64::from(oc.bid_every) {
+                let b = crate::ownership::compute_bids(
+                    self.id,
+                    self.kind,
+                    m.pos,
+                    spec.speed,
+                    &self.responsible,
+                    &o.params().clone(),
+                    tick,
+                );
+                o.set_tiles_width(self.responsible.tiles.width());
+                self.pending_bids = Some(b.clone());
+                bids_out = Some(b);
+            }
+            if bids_changed || !expired.is_empty() {
                 o.assign();
                 self.owned_tiles = o.owned();
             }

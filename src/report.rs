@@ -88,6 +88,27 @@ pub struct ConsensusSummary {
     pub common_field_hash: String,
 }
 
+/// Region ownership.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OwnershipSummary {
+    /// Whether negotiation was on.
+    pub enabled: bool,
+    /// Conflicts (tiles with two live owners) at the last tick.
+    pub conflicts_final: usize,
+    /// Most conflicts at any tick.
+    pub conflicts_max: usize,
+    /// Ticks with at least one conflict.
+    pub ticks_with_conflicts: usize,
+    /// Orphaned tiles at the last tick.
+    pub orphans_final: usize,
+    /// Per lost agent: its tiles and how many ticks until all had live owners.
+    pub reassignments: Vec<crate::runtime::Reassignment>,
+    /// Largest re-assignment latency, ticks (lost to all tiles re-owned).
+    pub reassignment_latency_max: Option<u64>,
+    /// Tiles claimed at the end, by agent.
+    pub tiles_claimed: BTreeMap<u32, usize>,
+}
+
 /// One agent's line in the results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentSummary {
@@ -143,6 +164,8 @@ pub struct Results {
     pub false_marks: u64,
     /// The common map and its repair.
     pub consensus: ConsensusSummary,
+    /// Region ownership.
+    pub ownership: OwnershipSummary,
     /// Per agent.
     pub agents: Vec<AgentSummary>,
     /// A hash over every agent's final belief hash (hex), for determinism checks.
@@ -237,6 +260,20 @@ impl Results {
                     common_field_hash: format!("{common:016x}"),
                 }
             },
+            ownership: OwnershipSummary {
+                enabled: sc.config.ownership.enabled,
+                conflicts_final: r.timeline.last().map_or(0, |t| t.conflicts),
+                conflicts_max: r.timeline.iter().map(|t| t.conflicts).max().unwrap_or(0),
+                ticks_with_conflicts: r.timeline.iter().filter(|t| t.conflicts > 0).count(),
+                orphans_final: r.timeline.last().map_or(0, |t| t.orphans),
+                reassignments: r.reassignments.clone(),
+                reassignment_latency_max: r
+                    .reassignments
+                    .iter()
+                    .filter_map(|x| x.reassigned_at.map(|t| t.saturating_sub(x.lost_at)))
+                    .max(),
+                tiles_claimed: r.claims.iter().map(|(&a, t)| (a, t.len())).collect(),
+            },
             agents,
             belief_hash: format!("{h:016x}"),
             wall_seconds: r.wall_seconds,
@@ -279,11 +316,11 @@ fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
     let f = std::fs::File::create(path).map_err(io_err(path))?;
     let mut out = std::io::BufWriter::new(f);
     let mut body = String::from(
-        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,live\n",
+        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,conflicts,orphans,live\n",
     );
     for t in &r.timeline {
         body.push_str(&format!(
-            "{},{},{},{:.6},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{:.6},{},{},{},{},{},{},{},{},{},{}\n",
             t.tick,
             opt(t.kl),
             opt(t.rmse),
@@ -295,6 +332,8 @@ fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
             t.repair_bytes,
             opt(t.divergence),
             t.agreeing.map_or(String::new(), |a| a.to_string()),
+            t.conflicts,
+            t.orphans,
             t.live
         ));
     }
@@ -409,6 +448,41 @@ fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
             false,
         ),
     )?;
+    if sc.config.ownership.enabled && !r.claims.is_empty() {
+        let t = sc.config.decompose.tile;
+        let (w, h) = (r.world.width(), r.world.height());
+        let tw = w.div_ceil(t);
+        let mut owner = Grid::filled(w, h, u32::MAX);
+        for (&a, tiles) in &r.claims {
+            if r.lost[a as usize].is_some() {
+                continue;
+            }
+            for &ti in tiles {
+                let (tx, ty) = ((ti as usize % tw) * t, (ti as usize / tw) * t);
+                for y in ty..(ty + t).min(h) {
+                    for x in tx..(tx + t).min(w) {
+                        owner[Pos::new(x as i32, y as i32)] = a;
+                    }
+                }
+            }
+        }
+        let labels: Vec<String> = sc
+            .agents
+            .iter()
+            .map(|a| format!("{} {}", sc.kinds[a.kind].name, a.id))
+            .collect();
+        fig(
+            "ownership",
+            figures::category_map(
+                &dir.join("ownership.png"),
+                "Region ownership (final claims)",
+                &owner,
+                &labels,
+                &tracks,
+                &targets,
+            ),
+        )?;
+    }
     let div: Vec<(f64, f64)> = r
         .timeline
         .iter()

@@ -90,3 +90,84 @@ fn never_more_confident_than_the_centralised_filter_and_gossip_changes_nothing()
         .fold(0.0f64, f64::max);
     assert!(div < 1e-6, "no divergence during the last 1,000 quiet ticks: {div}");
 }
+
+/// Kill 2 of 8 agents mid-run: every tile they held has a live owner again within the TTL plus
+/// a bounded number of ticks (one bid round and one delivery), conflicts are zero throughout
+/// with lossless links, and the search completes.
+#[test]
+fn killed_agents_tiles_are_renegotiated_within_ttl() {
+    let ttl = 30;
+    let r = run(&[
+        "ownership.enabled=true",
+        "team[0].count=4",
+        "team[1].count=4",
+        "max_ticks=400",
+        "faults=[{ kind = \"kill\", agent = 5, tick = 40 }, { kind = \"kill\", agent = 6, tick = 40 }]",
+    ]);
+    assert!(
+        r.ticks_to_mark_all().is_some(),
+        "the search completes: {:?}",
+        r.marked_at
+    );
+    assert_eq!(
+        r.reassignments.len(),
+        2,
+        "both lost agents held tiles: {:?}",
+        r.reassignments
+    );
+    let bound = ttl + 5 /* bid_every */ + 2;
+    for x in &r.reassignments {
+        let at = x.reassigned_at.expect("re-owned");
+        assert!(
+            at - x.lost_at <= bound,
+            "agent {} tiles re-owned after {} ticks (bound {bound})",
+            x.agent,
+            at - x.lost_at
+        );
+    }
+    assert!(
+        r.timeline.iter().all(|t| t.conflicts == 0),
+        "lossless links: no conflicts"
+    );
+    assert_eq!(r.timeline.last().map(|t| t.orphans), Some(0));
+    let survivors_tiles: usize = r
+        .claims
+        .iter()
+        .filter(|(a, _)| r.lost[**a as usize].is_none())
+        .map(|(_, t)| t.len())
+        .sum();
+    assert!(survivors_tiles > 0);
+}
+
+/// With lossy links, conflicts appear while views are stale and return to zero once the bids
+/// get through again (a quiet, lossless tail after a lossy phase is modelled by a partition
+/// that heals).
+#[test]
+fn conflicts_return_to_zero_after_a_partition_heals() {
+    let r = run(&[
+        "ownership.enabled=true",
+        "team[0].count=4",
+        "team[1].count=4",
+        "max_ticks=200",
+        "faults=[{ kind = \"partition\", groups = [[0, 1, 4, 5], [2, 3, 6, 7]], from = 10, to = 100 }]",
+    ]);
+    let during = r
+        .timeline
+        .iter()
+        .filter(|t| (20..100).contains(&t.tick))
+        .map(|t| t.conflicts)
+        .max()
+        .unwrap_or(0);
+    assert!(
+        during > 0,
+        "a partition splits the auction: both halves claim the same tiles"
+    );
+    let end = r
+        .timeline
+        .iter()
+        .filter(|t| t.tick >= 150)
+        .map(|t| t.conflicts)
+        .max()
+        .unwrap_or(1);
+    assert_eq!(end, 0, "after healing, the views agree again");
+}

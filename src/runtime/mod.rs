@@ -82,8 +82,25 @@ pub struct TimelineRow {
     pub divergence: Option<f64>,
     /// Sampled agents whose field belief equals the common map exactly (latest sample).
     pub agreeing: Option<usize>,
+    /// Tiles claimed by two or more live agents.
+    pub conflicts: usize,
+    /// Tiles last claimed by a lost agent that no live agent claims yet.
+    pub orphans: usize,
     /// Live agents.
     pub live: usize,
+}
+
+/// The re-negotiation of a lost agent's tiles.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Reassignment {
+    /// The lost agent.
+    pub agent: u32,
+    /// Tick it was declared lost.
+    pub lost_at: u64,
+    /// Tiles it claimed when lost.
+    pub tiles: usize,
+    /// Tick by which every one of them had a live owner again.
+    pub reassigned_at: Option<u64>,
 }
 
 /// An agent's final maps, as it reported them.
@@ -130,6 +147,11 @@ pub struct RunRecord {
     pub covered: Grid<bool>,
     /// The common map: the centralised fusion of every observation taken in the run.
     pub common: Belief,
+    /// Per agent, the tiles it claimed last (row-major tile indices).
+    pub claims: BTreeMap<u32, Vec<u32>>,
+    /// Per lost agent that held tiles: when it was lost, how many tiles it held, and the tick by
+    /// which every one of them had a live owner again.
+    pub reassignments: Vec<Reassignment>,
     /// Wall time of the ticks, seconds.
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.
@@ -256,6 +278,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut covered_count = 0usize;
     let mut timeline = Vec::new();
     let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
+    let mut claims: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut reassignments: Vec<Reassignment> = Vec::new();
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
     let mut maps: BTreeMap<u32, AgentMaps> = BTreeMap::new();
@@ -409,8 +433,10 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     marks: mk,
                     counters: c,
                     field_hash,
+                    owned,
                     ..
                 }) if t == tick && waiting.remove(&agent) => {
+                    claims.insert(agent, owned);
                     moves.insert(agent, mv);
                     marks.insert(agent, mk);
                     counters[agent as usize] = c;
@@ -506,8 +532,49 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 rmse: errors.iter().map(|e| e.rmse).sum::<f64>() / k,
             });
         }
+        // Ownership: conflicts among live claims; lost agents' tiles still without a live owner.
+        for (a, l) in lost.iter().enumerate() {
+            if let (Some((t, _)), Some(tiles)) = (l, claims.get(&(a as u32))) {
+                if !tiles.is_empty() && !reassignments.iter().any(|r| r.agent == a as u32) {
+                    reassignments.push(Reassignment {
+                        agent: a as u32,
+                        lost_at: *t,
+                        tiles: tiles.len(),
+                        reassigned_at: None,
+                    });
+                }
+            }
+        }
+        let live_claims: Vec<(u32, Vec<u32>)> = claims
+            .iter()
+            .filter(|(a, _)| live.contains(a))
+            .map(|(&a, t)| (a, t.clone()))
+            .collect();
+        // Tiles are negotiated within a kind: a conflict is two live agents of one kind claiming
+        // the same tile.
+        let conflicts: usize = (0..scenario.kinds.len())
+            .map(|k| {
+                let of_kind: Vec<(u32, Vec<u32>)> = live_claims
+                    .iter()
+                    .filter(|(a, _)| scenario.agents[*a as usize].kind == k)
+                    .cloned()
+                    .collect();
+                crate::ownership::conflicts(&of_kind)
+            })
+            .sum();
+        let mut orphans = 0;
+        for r in reassignments.iter_mut() {
+            let tiles = claims.get(&r.agent).cloned().unwrap_or_default();
+            let left = crate::ownership::orphans(&tiles, &live_claims, &live);
+            orphans += left;
+            if left == 0 && r.reassigned_at.is_none() {
+                r.reassigned_at = Some(tick);
+            }
+        }
         let marked = marked_at.iter().filter(|m| m.is_some()).count();
         timeline.push(TimelineRow {
+            conflicts,
+            orphans,
             tick,
             kl: last_error.map(|e| e.kl),
             rmse: last_error.map(|e| e.rmse),
@@ -625,6 +692,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         final_error,
         covered,
         common,
+        claims,
+        reassignments,
         wall_seconds,
         startup_seconds,
     })
