@@ -91,7 +91,7 @@ fn main() {
         }
     }
 
-    println!("\n## Repair traffic against loss (default team, 400 ticks)\n");
+    println!("\n## Repair traffic against loss (default team: 300 ticks of search, then 100 quiet ticks)\n");
     println!("| loss | repair bytes / agent / tick | observation bytes / agent / tick | agents equal to the common map at the end |");
     println!("|---:|---:|---:|---:|");
     for loss in [0.0, 0.3, 0.6, 0.9] {
@@ -99,6 +99,7 @@ fn main() {
             format!("comms.loss={loss}"),
             "max_ticks=400".to_string(),
             "runtime.stop=\"max_ticks\"".to_string(),
+            "faults=[{ kind = \"blind\", from = 300, to = 400 }]".to_string(),
         ];
         if let Some(v) = run(&exe, None, &set) {
             let ticks = v["ticks"].as_f64().unwrap_or(1.0);

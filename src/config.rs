@@ -399,7 +399,9 @@ impl Default for BeliefConfig {
 pub struct DecomposeConfig {
     /// Tile edge, cells. Default 8; 1..=256.
     pub tile: usize,
-    /// Ticks between recomputations of an agent's responsible map. Default 5; 1..=10,000.
+    /// Ticks between recomputations of an agent's predicted and responsible maps. Default 10;
+    /// 1..=10,000. (Over 20 seeds of the default scenario, 10 finds the targets as fast as 5 at
+    /// about 1.3× the ticks per second; see benches/README.md.)
     pub every: u32,
     /// γ: information is weighted by the predicted field raised to this power, so that
     /// likely areas are worth more. Default 2; 0..=8.
@@ -410,7 +412,7 @@ impl Default for DecomposeConfig {
     fn default() -> Self {
         Self {
             tile: 8,
-            every: 5,
+            every: 10,
             focus: 2.0,
         }
     }
@@ -420,7 +422,8 @@ impl Default for DecomposeConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReportConfig {
-    /// Ticks between map-error samples (each agent sends a snapshot of its map). Default 10; 1..=100,000.
+    /// Ticks between map-error samples (sampled agents send a snapshot of their map). Default 20;
+    /// 1..=100,000.
     pub every: u32,
     /// Write PNG figures. Default true.
     pub figures: bool,
@@ -429,7 +432,7 @@ pub struct ReportConfig {
 impl Default for ReportConfig {
     fn default() -> Self {
         Self {
-            every: 10,
+            every: 20,
             figures: true,
         }
     }

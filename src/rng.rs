@@ -80,12 +80,11 @@ pub fn unit(seed: u64, purpose: Purpose, a: u64, b: u64, c: u64) -> f64 {
     (key(seed, purpose, a, b, c) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// A standard normal draw from `rng` (Box–Muller on two uniforms; portable).
+/// A standard normal draw from `rng` (rand_distr's ziggurat: portable, and a few times cheaper
+/// than Box–Muller, which matters since every reading draws one).
 pub fn normal(rng: &mut Rng) -> f64 {
     use rand::Rng as _;
-    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    rng.sample(rand_distr::StandardNormal)
 }
 
 #[cfg(test)]
