@@ -20,15 +20,17 @@
 //!    repeatedly award the highest remaining bid whose tile is free and whose bidder's bundle is
 //!    not full. This is the bundle-building phase of CBBA with the bids themselves as the shared
 //!    state instead of winning bids: agents that hold the same bid vectors compute the same
-//!    assignment, so with lossless sharing there are no conflicts and no orphans at all, and with
-//!    lossy links the disagreement is bounded by how stale the views are.
+//!    assignment, so with lossless sharing there are no conflicts at all. With lossy or delayed
+//!    links the views differ for a while and so may the assignments; [`conflicts`] and
+//!    [`orphans`] measure that, and the views re-converge as bid vectors get through.
 //!
 //! # Why it is deterministic
 //!
 //! The auction is a function of the *set* of bid vectors only. Bids are totally ordered: higher
 //! bid first (by [`f32::total_cmp`]; non-finite and negative bids are invalid and ignored), then
 //! lower agent id, then lower tile index, so there are no ties left to chance. All state is in
-//! `BTreeMap`s and sorted vectors; nothing depends on hash order, arrival order or wall time.
+//! `BTreeMap`s, sorted vectors and plain tables (no `HashMap`); nothing depends on hash order,
+//! arrival order or wall time.
 //! [`Ownership::observe`] keeps, per peer, the vector with the greatest `(tick, content)`, a
 //! join that does not depend on the order or multiplicity of deliveries.
 //!
@@ -62,7 +64,9 @@ use crate::grid::Pos;
 #[serde(deny_unknown_fields, default)]
 pub struct OwnershipParams {
     /// Most tiles an agent bids on per bid vector (its best ones), bounding the message size at
-    /// about 8 bytes per bid. Default 64; 1..=4096.
+    /// 9 bytes per bid or fewer (bincode, varint tile index). A tile that nobody bids on stays
+    /// unowned, so this should be at least the tiles of a kind over the agents of the kind.
+    /// Default 64; 1..=4096.
     pub max_bids: usize,
     /// Bundle capacity: most tiles one agent may own. 0 = automatic, ceil(tiles bid on / agents
     /// bidding), which spreads the tiles evenly. Default 0; 0..=4096.
@@ -170,7 +174,7 @@ pub fn tiles_of_kind(map: &ResponsibleMap, kind: usize) -> Vec<u32> {
 /// The hyperbolic discount is chosen over `v − λ·t` because it is never negative (no clamping,
 /// which would create artificial ties at 0), is scale-free (the ratio of two bids depends only on
 /// values and travel times, not on the units of the gain rate, so one `horizon` suits every
-/// kind) and keeps nearer tiles strictly ahead of farther tiles of equal value.
+/// kind) and keeps nearer tiles strictly ahead of farther tiles of equal, positive value.
 ///
 /// Only the best [`OwnershipParams::max_bids`] tiles are kept (ties by lower tile index); the
 /// result is sorted by tile index. An unknown `kind` gives an empty vector.
@@ -287,7 +291,12 @@ pub fn bundle_capacity(bids: &[BidVector], bundle: usize) -> usize {
     if bundle > 0 {
         return bundle;
     }
-    let (agents, tiles) = Ranks::new(bids.iter());
+    let valid = |v: &&BidVector| v.bids.iter().any(|b| valid_bid(b.1));
+    let agents: BTreeSet<u32> = bids.iter().filter(valid).map(|v| v.agent).collect();
+    let tiles: BTreeSet<u32> = bids
+        .iter()
+        .flat_map(|v| v.bids.iter().filter(|b| valid_bid(b.1)).map(|b| b.0))
+        .collect();
     auto_capacity(agents.len(), tiles.len())
 }
 
@@ -299,69 +308,43 @@ fn auto_capacity(agents: usize, tiles: usize) -> usize {
     }
 }
 
-/// Order-preserving dense ranks of the agents and tiles that have at least one valid bid.
-struct Ranks {
-    ids: Vec<u32>,
-    /// `dense[id]` = rank, when the ids are small enough for a table.
-    dense: Option<Vec<u32>>,
+/// The distinct tiles of an auction, each with a slot in the sweep's `taken` table.
+enum Slots {
+    /// `slot[tile]`, for tile indices small enough for a table; `u32::MAX` = no bid.
+    Dense(Vec<u32>),
+    /// The sorted distinct tiles; a tile's slot is its position.
+    Sparse(Vec<u32>),
 }
 
-impl Ranks {
-    /// Ranks of (agents, tiles) over `vectors`.
-    fn new<'a>(vectors: impl Iterator<Item = &'a BidVector> + Clone) -> (Ranks, Ranks) {
-        let mut agents: Vec<u32> = vectors
-            .clone()
-            .filter(|v| v.bids.iter().any(|b| valid_bid(b.1)))
-            .map(|v| v.agent)
-            .collect();
-        let tiles = vectors.flat_map(|v| v.bids.iter().filter(|b| valid_bid(b.1)).map(|b| b.0));
-        agents.sort_unstable();
-        agents.dedup();
-        (
-            Ranks {
-                ids: agents,
-                dense: None,
-            },
-            Ranks::of_ids(tiles),
-        )
-    }
-
-    fn of_ids(ids: impl Iterator<Item = u32> + Clone) -> Ranks {
-        let (count, max) = ids.clone().fold((0usize, 0u32), |(n, m), t| (n + 1, m.max(t)));
-        if count > 0 && (max as usize) < 4 * count + 4096 {
-            // Mark, then number the marked ids in order: O(count + max), no sort.
-            let mut dense = vec![u32::MAX; max as usize + 1];
-            for t in ids {
-                dense[t as usize] = 0;
-            }
-            let mut out = Vec::new();
-            for (t, d) in dense.iter_mut().enumerate() {
-                if *d == 0 {
-                    *d = out.len() as u32;
-                    out.push(t as u32);
+impl Slots {
+    /// Slots for the tiles in the low halves of `keys`, whose largest tile index is `max`;
+    /// returns them and the number of distinct tiles.
+    fn new(keys: &[u64], max: u32) -> (Slots, usize) {
+        if (max as usize) < 4 * keys.len() + 4096 {
+            let mut slot = vec![u32::MAX; max as usize + 1];
+            let mut n = 0;
+            for &k in keys {
+                let s = &mut slot[k as u32 as usize];
+                if *s == u32::MAX {
+                    *s = n;
+                    n += 1;
                 }
             }
-            Ranks {
-                ids: out,
-                dense: Some(dense),
-            }
+            (Slots::Dense(slot), n as usize)
         } else {
-            let mut out: Vec<u32> = ids.collect();
-            out.sort_unstable();
-            out.dedup();
-            Ranks { ids: out, dense: None }
+            let mut ids: Vec<u32> = keys.iter().map(|&k| k as u32).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            let n = ids.len();
+            (Slots::Sparse(ids), n)
         }
     }
 
-    fn len(&self) -> usize {
-        self.ids.len()
-    }
-
-    /// The rank of `id`, which must be one of the ranked ids.
-    fn rank(&self, id: u32) -> u32 {
-        match &self.dense {
-            Some(d) => d[id as usize],
-            None => self.ids.binary_search(&id).unwrap_or(0) as u32,
+    /// The slot of `tile`, which has a bid.
+    fn of(&self, tile: u32) -> usize {
+        match self {
+            Slots::Dense(slot) => slot[tile as usize] as usize,
+            Slots::Sparse(ids) => ids.binary_search(&tile).unwrap_or(0),
         }
     }
 }
@@ -377,177 +360,159 @@ impl Ranks {
 ///
 /// # Cost
 ///
-/// No O(agents·tiles²) rescans. Agents and tiles are ranked densely (order-preserving), every
-/// `(bid, agent, tile)` triple is packed into one integer key whose ascending order is the
-/// tie-break order, the keys are sorted once, and a single sweep awards each key whose tile is
-/// free and whose agent has room, stopping when every tile is taken or every agent full. This
-/// equals the repeated-maximum definition because a key skipped by the sweep (tile taken or agent
-/// full) can never become eligible again. When the ranks fit, keys are `u64` sorted by an LSD
-/// radix sort (11-bit digits, O(B) for B bids); otherwise `u128` keys and a comparison sort,
-/// O(B log B). 16 agents × 1024 tiles (16k bids) is a few hundred microseconds at most.
+/// No O(agents·tiles²) rescans, and no full sort either. Each vector's valid bids become `u64`
+/// keys `(!bid bits, tile index)`, whose ascending order is (higher bid, lower tile), sorted
+/// lazily per vector: the best chunk (about twice the capacity) is selected in O(len) and sorted,
+/// and further chunks, doubling, only if the agent runs through it. A small heap over the
+/// vectors' current best keys, ordered by (bid, agent, tile), yields the bids in exactly the
+/// global tie-break order; an award is made when the tile is free, a full agent leaves the heap
+/// with its remaining bids never sorted, and the auction stops once every tile is taken. This
+/// equals the repeated-maximum definition because a bid passed over (tile taken, agent full) can
+/// never become eligible again. Cost O(B + P·log B) for B bids of which P are examined, P
+/// typically a small fraction of B (about 2k of 16k for 16 agents × 1024 tiles with the
+/// automatic capacity, which takes well under a millisecond).
 pub fn sequential_greedy(bids: &[BidVector], capacity: usize) -> Assignment {
     if capacity == 0 {
         return Assignment::default();
     }
-    greedy(bids.iter(), capacity, &mut Scratch::default(), false)
+    greedy(bids.iter(), capacity, &mut Scratch::default())
 }
 
 /// Reusable buffers of the auction.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
-    narrow: Vec<u64>,
-    tmp: Vec<u64>,
-    wide: Vec<u128>,
+    /// Every vector's keys, one range per vector.
+    keys: Vec<u64>,
+    /// Each vector's range of `keys`.
+    streams: Vec<Stream>,
 }
 
-/// The IEEE bits of a valid bid (finite, ≥ 0, with −0 folded into +0): for such values the bit
-/// pattern is monotonic in the value, so ordering bits is ordering by [`f32::total_cmp`].
-fn bid_bits(bid: f32) -> u32 {
-    if bid == 0.0 {
-        0
-    } else {
-        bid.to_bits()
-    }
+/// Sort key of a valid bid within one vector: ascending order = descending bid (by
+/// [`f32::total_cmp`]), then ascending tile index. For finite bids ≥ 0, with −0 folded into +0, the
+/// IEEE bit pattern is monotonic in the value, so ordering the bits is ordering by `total_cmp`.
+fn key(bid: f32, tile: u32) -> u64 {
+    let bits = if bid == 0.0 { 0 } else { bid.to_bits() };
+    (u64::from(!bits) << 32) | u64::from(tile)
 }
 
-/// Wide sort key of a valid bid: ascending key order = descending bid, then ascending agent rank,
-/// then ascending tile rank.
-fn key(bid: f32, agent_rank: u32, tile_rank: u32) -> u128 {
-    (u128::from(!bid_bits(bid)) << 64) | (u128::from(agent_rank) << 32) | u128::from(tile_rank)
+/// One vector's keys in the scratch buffer, consumed in ascending order by sorting them lazily,
+/// a chunk at a time: `keys[start..pos]` are consumed, `keys[pos..sorted]` are sorted and
+/// `keys[sorted..end]`, all greater, are not sorted yet.
+#[derive(Debug, Clone, Copy)]
+struct Stream {
+    pos: usize,
+    sorted: usize,
+    end: usize,
+    /// Size of the next chunk; doubles with each refill, so selection costs O(len) in all.
+    chunk: usize,
+    agent: u32,
 }
 
-/// Narrow sort key, same order as [`key`]: `!bits | agent rank (a_bits) | tile rank (t_bits)`.
-fn key64(bid: f32, agent_rank: u32, tile_rank: u32, a_bits: u32, t_bits: u32) -> u64 {
-    (u64::from(!bid_bits(bid)) << (a_bits + t_bits)) | (u64::from(agent_rank) << t_bits) | u64::from(tile_rank)
-}
-
-/// Bits needed to hold ranks `0..n`.
-fn rank_bits(n: usize) -> u32 {
-    usize::BITS - n.saturating_sub(1).leading_zeros()
-}
-
-/// LSD radix sort of `keys` on their low `bits` bits, 11 bits a pass; `tmp` is scratch.
-fn radix_sort(keys: &mut Vec<u64>, tmp: &mut Vec<u64>, bits: u32) {
-    const DIGIT: u32 = 11;
-    const MASK: u64 = (1 << DIGIT) - 1;
-    tmp.clear();
-    tmp.resize(keys.len(), 0);
-    let mut start = vec![0usize; 1 << DIGIT];
-    for pass in 0..bits.div_ceil(DIGIT) {
-        let shift = pass * DIGIT;
-        start.fill(0);
-        for &k in keys.iter() {
-            start[((k >> shift) & MASK) as usize] += 1;
+impl Stream {
+    /// The smallest unconsumed key, sorting the next chunk if needed.
+    fn peek(&mut self, keys: &mut [u64]) -> Option<u64> {
+        if self.pos == self.sorted {
+            if self.sorted == self.end {
+                return None;
+            }
+            let rest = &mut keys[self.sorted..self.end];
+            let c = self.chunk.min(rest.len());
+            if c < rest.len() {
+                rest.select_nth_unstable(c);
+            }
+            rest[..c].sort_unstable();
+            self.sorted += c;
+            self.chunk *= 2;
         }
-        if start.contains(&keys.len()) {
-            continue; // one digit value throughout: the pass would not move anything
-        }
-        let mut sum = 0;
-        for c in start.iter_mut() {
-            let n = *c;
-            *c = sum;
-            sum += n;
-        }
-        for &k in keys.iter() {
-            let d = ((k >> shift) & MASK) as usize;
-            tmp[start[d]] = k;
-            start[d] += 1;
-        }
-        std::mem::swap(keys, tmp);
+        Some(keys[self.pos])
     }
 }
 
 /// The auction over `vectors` with bundle capacity `bundle`, or the automatic capacity
-/// ([`bundle_capacity`]) if `bundle` is 0. `wide` forces the `u128` path (for tests).
-fn greedy<'a>(
-    vectors: impl Iterator<Item = &'a BidVector> + Clone,
-    bundle: usize,
-    scratch: &mut Scratch,
-    wide: bool,
-) -> Assignment {
-    let (agents, tiles) = Ranks::new(vectors.clone());
+/// ([`bundle_capacity`]) if `bundle` is 0.
+fn greedy<'a>(vectors: impl Iterator<Item = &'a BidVector>, bundle: usize, scratch: &mut Scratch) -> Assignment {
+    use std::cmp::Reverse;
+    let Scratch { keys, streams } = scratch;
+    keys.clear();
+    streams.clear();
+    let mut max_tile = 0;
+    for v in vectors {
+        let start = keys.len();
+        for &(t, b) in &v.bids {
+            if valid_bid(b) {
+                keys.push(key(b, t));
+                max_tile = max_tile.max(t);
+            }
+        }
+        if keys.len() > start {
+            streams.push(Stream {
+                pos: start,
+                sorted: start,
+                end: keys.len(),
+                chunk: 0,
+                agent: v.agent,
+            });
+        }
+    }
+    let mut agents: Vec<u32> = streams.iter().map(|s| s.agent).collect();
+    agents.sort_unstable();
+    agents.dedup();
+    let (slots, n_tiles) = Slots::new(keys, max_tile);
     let capacity = if bundle > 0 {
         bundle
     } else {
-        auto_capacity(agents.len(), tiles.len())
+        auto_capacity(agents.len(), n_tiles)
     };
-    if capacity == 0 || tiles.len() == 0 {
+    if capacity == 0 || n_tiles == 0 {
         return Assignment::default();
     }
-    // Each vector's valid bids with its agent rank; vectors without one are not ranked.
-    let ranked = vectors.filter_map(|v| {
-        let mut valid = v.bids.iter().filter(|b| valid_bid(b.1)).peekable();
-        valid.peek()?;
-        Some((agents.rank(v.agent), valid))
-    });
-    let mut sweep = Sweep::new(agents.len(), tiles.len(), capacity);
-    let (a_bits, t_bits) = (rank_bits(agents.len()), rank_bits(tiles.len()));
-    if !wide && a_bits + t_bits <= 32 {
-        let keys = &mut scratch.narrow;
-        keys.clear();
-        for (a, bids) in ranked {
-            keys.extend(bids.map(|&(t, b)| key64(b, a, tiles.rank(t), a_bits, t_bits)));
+    // An agent usually examines a little more than its capacity: the first chunk.
+    let first = 2 * capacity.min(n_tiles) + 8;
+    streams.iter_mut().for_each(|s| s.chunk = first);
+    // A vector's best key with its agent's rank, packed so that ascending order is the global
+    // tie-break order: bid part (32 bits) | agent rank | tile | vector.
+    let rank: Vec<u128> = streams
+        .iter()
+        .map(|s| agents.binary_search(&s.agent).unwrap_or(0) as u128)
+        .collect();
+    let head = |s: usize, k: u64| {
+        Reverse((u128::from(k >> 32) << 96) | (rank[s] << 64) | (u128::from(k as u32) << 32) | s as u128)
+    };
+    let mut heap = std::collections::BinaryHeap::with_capacity(streams.len());
+    for (s, st) in streams.iter_mut().enumerate() {
+        if let Some(k) = st.peek(keys) {
+            heap.push(head(s, k));
         }
-        radix_sort(keys, &mut scratch.tmp, 32 + a_bits + t_bits);
-        let t_mask = (1u64 << t_bits) - 1;
-        let a_mask = (1u64 << a_bits) - 1;
-        for &k in keys.iter() {
-            if !sweep.offer(((k >> t_bits) & a_mask) as usize, (k & t_mask) as usize) {
+    }
+    let mut taken = vec![false; n_tiles];
+    let mut load = vec![0usize; agents.len()];
+    let mut won: Vec<(u32, u32)> = Vec::with_capacity(n_tiles);
+    while let Some(Reverse(h)) = heap.pop() {
+        let (s, tile) = (h as u32 as usize, (h >> 32) as u32);
+        let a = rank[s] as usize;
+        if load[a] >= capacity {
+            continue; // the agent filled up through another of its vectors
+        }
+        let slot = slots.of(tile);
+        if !taken[slot] {
+            taken[slot] = true;
+            load[a] += 1;
+            won.push((tile, streams[s].agent));
+            if won.len() == n_tiles {
                 break;
             }
         }
-    } else {
-        let keys = &mut scratch.wide;
-        keys.clear();
-        for (a, bids) in ranked {
-            keys.extend(bids.map(|&(t, b)| key(b, a, tiles.rank(t))));
-        }
-        keys.sort_unstable();
-        for &k in keys.iter() {
-            if !sweep.offer((k >> 32) as u32 as usize, k as u32 as usize) {
-                break;
+        let st = &mut streams[s];
+        st.pos += 1;
+        if load[a] < capacity {
+            if let Some(k) = st.peek(keys) {
+                heap.push(head(s, k));
             }
         }
     }
-    let mut won: Vec<(u32, u32)> = sweep.won.iter().map(|&(r, a)| (tiles.ids[r], agents.ids[a])).collect();
     won.sort_unstable();
     Assignment {
         owner: won.into_iter().collect(),
-    }
-}
-
-/// The sweep of the greedy auction over keys in tie-break order.
-struct Sweep {
-    taken: Vec<bool>,
-    load: Vec<usize>,
-    capacity: usize,
-    full: usize,
-    /// `(tile rank, agent rank)` awards.
-    won: Vec<(usize, usize)>,
-}
-
-impl Sweep {
-    fn new(agents: usize, tiles: usize, capacity: usize) -> Self {
-        Self {
-            taken: vec![false; tiles],
-            load: vec![0; agents],
-            capacity,
-            full: 0,
-            won: Vec::with_capacity(tiles),
-        }
-    }
-
-    /// Offer tile rank `r` to agent rank `a`; returns false once nothing more can be awarded.
-    fn offer(&mut self, a: usize, r: usize) -> bool {
-        if !self.taken[r] && self.load[a] < self.capacity {
-            self.taken[r] = true;
-            self.load[a] += 1;
-            if self.load[a] == self.capacity {
-                self.full += 1;
-            }
-            self.won.push((r, a));
-        }
-        self.won.len() < self.taken.len() && self.full < self.load.len()
     }
 }
 
@@ -665,11 +630,11 @@ impl Ownership {
 
     /// Recompute the assignment by [`sequential_greedy`] over the own bids and the live peers'
     /// latest bids, with capacity [`OwnershipParams::bundle`] or, if 0, the automatic
-    /// [`bundle_capacity`]. Linear in the number of bids in the usual case (see
+    /// [`bundle_capacity`]. O(B + P·log B) for B bids of which P are examined (see
     /// [`sequential_greedy`]); reuses its buffers.
     pub fn assign(&mut self) -> &Assignment {
         let vectors = self.own.iter().chain(self.peers.values());
-        self.assignment = greedy(vectors, self.params.bundle, &mut self.scratch, false);
+        self.assignment = greedy(vectors, self.params.bundle, &mut self.scratch);
         &self.assignment
     }
 
@@ -920,28 +885,45 @@ mod tests {
         for &x in &vals {
             for &y in &vals {
                 // Ascending key order is descending bid order.
-                assert_eq!(
-                    key(x, 0, 0).cmp(&key(y, 0, 0)),
-                    norm(y).total_cmp(&norm(x)),
-                    "{x} vs {y}"
-                );
+                assert_eq!(key(x, 0).cmp(&key(y, 0)), norm(y).total_cmp(&norm(x)), "{x} vs {y}");
             }
         }
-        for &x in &vals {
-            for &y in &vals {
-                let o = key64(x, 0, 0, 3, 5).cmp(&key64(y, 0, 0, 3, 5));
-                assert_eq!(o, norm(y).total_cmp(&norm(x)), "{x} vs {y}");
-            }
+        assert!(key(1.0, 3) < key(1.0, 4), "then lower tile");
+        assert!(key(2.0, u32::MAX) < key(1.0, 0), "bid first");
+    }
+
+    #[test]
+    fn stream_yields_keys_in_ascending_order() {
+        let mut keys: Vec<u64> = (0..257u64)
+            .map(|i| i.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 50)
+            .collect();
+        let mut want = keys.clone();
+        want.sort_unstable();
+        let mut st = Stream {
+            pos: 0,
+            sorted: 0,
+            end: keys.len(),
+            chunk: 3,
+            agent: 0,
+        };
+        let mut got = Vec::new();
+        while let Some(k) = st.peek(&mut keys) {
+            got.push(k);
+            st.pos += 1;
         }
-        assert!(key(1.0, 0, 5) < key(1.0, 1, 0), "then lower agent");
-        assert!(key(1.0, 2, 3) < key(1.0, 2, 4), "then lower tile");
-        assert!(key64(1.0, 0, 31, 3, 5) < key64(1.0, 1, 0, 3, 5), "then lower agent");
-        assert!(key64(1.0, 7, 3, 3, 5) < key64(1.0, 7, 4, 3, 5), "then lower tile");
-        assert!(key64(2.0, 7, 31, 3, 5) < key64(1.0, 0, 0, 3, 5), "bid first");
-        assert_eq!(
-            (rank_bits(0), rank_bits(1), rank_bits(2), rank_bits(16), rank_bits(17)),
-            (0, 0, 1, 4, 5)
-        );
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn an_agent_split_over_two_vectors_shares_one_bundle() {
+        let bids = vec![
+            bv(1, 0, 1, &[(0, 5.0)]),
+            bv(2, 0, 1, &[(0, 1.0), (1, 1.0)]),
+            bv(1, 0, 1, &[(1, 4.0)]),
+        ];
+        let a = sequential_greedy(&bids, 1);
+        assert_eq!(a, naive_greedy(&bids, 1));
+        assert_eq!((a.owner_of(0), a.owner_of(1)), (Some(1), Some(2)));
     }
 
     proptest! {
@@ -949,18 +931,20 @@ mod tests {
         fn greedy_matches_naive_reference(bids in bid_sets(), cap in 1usize..6) {
             let naive = naive_greedy(&bids, cap);
             prop_assert_eq!(&sequential_greedy(&bids, cap), &naive);
-            // The u128 / comparison-sort path agrees with the u64 / radix path.
-            prop_assert_eq!(&greedy(bids.iter(), cap, &mut Scratch::default(), true), &naive);
-        }
-
-        #[test]
-        fn radix_sort_sorts(mut keys in prop::collection::vec(any::<u64>(), 0..3000), bits in 1u32..=64) {
-            let mask = if bits == 64 { u64::MAX } else { (1u64 << bits) - 1 };
-            keys.iter_mut().for_each(|k| *k &= mask);
-            let mut want = keys.clone();
-            want.sort_unstable();
-            radix_sort(&mut keys, &mut Vec::new(), bits);
-            prop_assert_eq!(keys, want);
+            // Also with the automatic capacity, and with the buffers reused.
+            let mut scratch = Scratch::default();
+            let auto = bundle_capacity(&bids, 0);
+            prop_assert_eq!(&greedy(bids.iter(), 0, &mut scratch), &naive_greedy(&bids, auto));
+            prop_assert_eq!(&greedy(bids.iter(), cap, &mut scratch), &naive);
+            // Tile indices too large for the dense slot table take the sparse path.
+            let mut sparse = bids.clone();
+            for v in &mut sparse {
+                v.bids.iter_mut().for_each(|b| b.0 = b.0 * 100_003 + 7);
+            }
+            let spread = |a: &Assignment| Assignment {
+                owner: a.owner.iter().map(|(&t, &o)| (t * 100_003 + 7, o)).collect(),
+            };
+            prop_assert_eq!(sequential_greedy(&sparse, cap), spread(&naive));
         }
 
         #[test]
@@ -1252,110 +1236,60 @@ mod tests {
     #[test]
     #[ignore]
     fn assign_16_agents_1024_tiles_is_cheap() {
-        let mut o = Ownership::new(0, 0, OwnershipParams::default());
-        let vec_of = |a: u32| BidVector {
-            agent: a,
-            kind: 0,
-            tick: 1,
-            bids: (0..1024u32)
-                .map(|t| {
-                    (
-                        t,
-                        ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32,
-                    )
-                })
-                .collect(),
+        let hash = |a: u32, t: u32| ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32;
+        let m = map(32, 32, 4, 1, |_, _| 0, |x, y| 1.0 + ((x * 7 + y * 13) % 5) as f32);
+        let p = OwnershipParams {
+            max_bids: 1024,
+            ..OwnershipParams::default()
         };
-        o.set_own(vec_of(0));
-        for a in 1..16 {
-            o.observe(&vec_of(a), 1);
-        }
-        o.assign();
-        // The fastest of many runs, to see through other load on the machine.
-        let per = (0..200)
-            .map(|_| {
-                let t0 = std::time::Instant::now();
-                std::hint::black_box(o.assign());
-                t0.elapsed()
-            })
-            .min()
-            .unwrap();
-        eprintln!("assign, 16 agents x 1024 tiles: {per:?} (fastest of 200)");
-        assert_eq!(o.assignment().len(), 1024);
-        if !cfg!(debug_assertions) {
-            assert!(per < std::time::Duration::from_millis(1), "{per:?}");
-        }
-    }
-}
-#[cfg(test)]
-mod tmp_timing {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn pieces() {
-        let vs: Vec<BidVector> = (0..16u32)
-            .map(|a| BidVector {
-                agent: a,
-                kind: 0,
-                tick: 1,
-                bids: (0..1024u32)
-                    .map(|t| {
-                        (
-                            t,
-                            ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32,
-                        )
-                    })
-                    .collect(),
-            })
-            .collect();
-        let mut sc = Scratch::default();
-        greedy(vs.iter(), 0, &mut sc, false);
-        let m = |f: &mut dyn FnMut()| {
-            (0..100)
+        type Case<'a> = (&'a str, Box<dyn Fn(u32) -> BidVector + 'a>);
+        let cases: [Case; 3] = [
+            (
+                "independent random bids",
+                Box::new(|a| BidVector {
+                    agent: a,
+                    kind: 0,
+                    tick: 1,
+                    bids: (0..1024u32).map(|t| (t, hash(a, t))).collect(),
+                }),
+            ),
+            (
+                "identical bids (everyone wants the same tiles)",
+                Box::new(|a| BidVector {
+                    agent: a,
+                    kind: 0,
+                    tick: 1,
+                    bids: (0..1024u32).map(|t| (t, hash(0, t))).collect(),
+                }),
+            ),
+            (
+                "compute_bids, agents on a 4 x 4 lattice",
+                Box::new(|a| {
+                    let pos = Pos::new((a % 4 * 32 + 16) as i32, (a / 4 * 32 + 16) as i32);
+                    compute_bids(a, 0, pos, 1, &m, &p, 1)
+                }),
+            ),
+        ];
+        for (name, vec_of) in &cases {
+            let mut o = Ownership::new(0, 0, p.clone());
+            o.set_own(vec_of(0));
+            for a in 1..16 {
+                o.observe(&vec_of(a), 1);
+            }
+            assert_eq!(o.assign().len(), 1024);
+            // The fastest of many runs, to see through other load on the machine.
+            let per = (0..200)
                 .map(|_| {
                     let t0 = std::time::Instant::now();
-                    f();
+                    std::hint::black_box(o.assign());
                     t0.elapsed()
                 })
                 .min()
-                .unwrap()
-        };
-        eprintln!(
-            "ranks {:?}",
-            m(&mut || {
-                std::hint::black_box(Ranks::new(vs.iter()));
-            })
-        );
-        eprintln!(
-            "greedy {:?}",
-            m(&mut || {
-                std::hint::black_box(greedy(vs.iter(), 0, &mut sc, false));
-            })
-        );
-        let mut keys: Vec<u64> = sc.narrow.clone();
-        keys.reverse();
-        let mut tmp = Vec::new();
-        eprintln!(
-            "radix {:?}",
-            m(&mut || {
-                let mut k = keys.clone();
-                radix_sort(&mut k, &mut tmp, 46);
-                std::hint::black_box(k);
-            })
-        );
-        eprintln!(
-            "clone {:?}",
-            m(&mut || {
-                let k = keys.clone();
-                std::hint::black_box(k);
-            })
-        );
-        let v: Vec<u32> = (0..16384).collect();
-        eprintln!(
-            "sum {:?}",
-            m(&mut || {
-                std::hint::black_box(v.iter().map(|&x| u64::from(x)).sum::<u64>());
-            })
-        );
+                .unwrap();
+            eprintln!("assign, 16 agents x 1024 tiles, {name}: {per:?} (fastest of 200)");
+            if !cfg!(debug_assertions) {
+                assert!(per < std::time::Duration::from_millis(1), "{per:?}");
+            }
+        }
     }
 }

@@ -46,8 +46,9 @@ fn default_scenario_marks_every_target() {
     assert_eq!(r.false_marks, 0);
     assert!(r.lost.iter().all(|l| l.is_none()));
     let m = r.messages();
+    // Deliveries are observations plus digests; every delivered observation is fused once.
     assert!(
-        m.fused > 0 && m.delivered == m.fused,
+        m.fused > 0 && m.fused <= m.delivered,
         "observations are shared and fused"
     );
     let e = r.final_error.expect("map error sampled");
@@ -160,7 +161,7 @@ fn kill_pause_and_partition_in_tasks_mode() {
     );
     let m = r.messages();
     let cut = *m.dropped.get(&hetsearch::wire::DropCause::Partition).unwrap_or(&0);
-    // Agent 0 loses 2 peers' messages per tick and agents 1, 2 lose agent 0's, for ticks 0..40
-    // (fewer while agent 2 is paused).
-    assert!(cut > 100 && cut <= 4 * 40, "partition drops: {cut}");
+    // Four directed links are cut for 40 ticks, each carrying one observation per tick and a
+    // digest every 5th tick (fewer while agent 2 is paused).
+    assert!(cut > 100 && cut <= 4 * 48, "partition drops: {cut}");
 }
