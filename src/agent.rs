@@ -103,7 +103,7 @@ impl Mailbox {
             PeerBody::Observation(o) => o.agent == sender,
             PeerBody::Repair(obs) => obs.iter().all(|o| o.agent == sender),
             PeerBody::Bids(b) => b.agent == sender,
-            PeerBody::Digest(_) => true,
+            PeerBody::Digest(_) | PeerBody::Summary { .. } => true,
         };
         if !own {
             return self.counters.drop_one(DropCause::Forged);
@@ -208,6 +208,10 @@ pub struct Agent {
     peers: BTreeMap<u32, PeerState>,
     owned_tiles: Vec<Pos>,
     ownership: Option<Ownership>,
+    /// Fixed-point sum of own observations that fell out of the history, for summaries.
+    evicted: Option<Belief>,
+    summary_wanted: bool,
+    summary_sent: Option<u64>,
     pending_bids: Option<crate::ownership::BidVector>,
     /// The receive side.
     pub mailbox: Mailbox,
@@ -260,6 +264,9 @@ impl Agent {
                 .enabled
                 .then(|| Ownership::new(id, spec.kind, OwnershipParams::from(&cfg.ownership))),
             pending_bids: None,
+            evicted: None,
+            summary_wanted: false,
+            summary_sent: None,
             mailbox: Mailbox::new(scenario.clone(), id),
             scenario,
         })
@@ -332,7 +339,22 @@ impl Agent {
                 PeerBody::Digest(v) => {
                     if cs.repair {
                         let prefix = v.iter().find(|(a, _)| *a == self.id).map_or(0, |&(_, p)| p);
-                        self.history.request(prefix, cs.budget);
+                        let lost = self.history.request(prefix, cs.budget);
+                        self.summary_wanted |= lost > 0 && cs.summary;
+                    }
+                }
+                PeerBody::Summary {
+                    covers,
+                    rows,
+                    prec,
+                    info,
+                    evidence,
+                } => {
+                    if cs.summary {
+                        self.belief.absorb_summary(rows[0] as usize, prec, info, evidence);
+                        if rows[1] as usize == self.belief.height() {
+                            self.fused.insert_prefix(h.sender, *covers);
+                        }
                     }
                 }
             }
@@ -395,9 +417,30 @@ impl Agent {
         let mv = self.policy.select(&view, &mut self.rng);
         let mut outbox = Vec::new();
         if sensing {
-            self.history.push(own.clone(), tick);
+            if let Some(old) = self.history.push(own.clone(), tick) {
+                if cs.summary {
+                    let sensor = &self.sensors[self.kind];
+                    let (w, h) = (self.belief.width(), self.belief.height());
+                    self.evicted
+                        .get_or_insert_with(|| {
+                            let flat = Prior {
+                                mean: Grid::filled(w, h, 0.5),
+                                var: Grid::filled(w, h, 1.0),
+                            };
+                            Belief::new(&flat, 0.5, 0.99)
+                        })
+                        .apply(sensor, &old.measurement);
+                }
+            }
             self.observations += 1;
             outbox.push(PeerBody::Observation(own));
+        }
+        if self.summary_wanted && self.summary_sent.is_none_or(|t| tick >= t + cs.resend_after) {
+            if let Some(ev) = &self.evicted {
+                outbox.extend(summary_chunks(ev, self.history.first()));
+                self.summary_sent = Some(tick);
+            }
+            self.summary_wanted = false;
         }
         if let Some(b) = bids_out {
             outbox.push(PeerBody::Bids(b));
@@ -471,6 +514,28 @@ impl Agent {
     pub fn refresh_predicted(&mut self) {
         self.predicted = self.belief.predict(&self.smoother, &mut self.scratch);
     }
+}
+
+/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks.
+fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
+    let (w, h) = (ev.width(), ev.height());
+    let (prec, info, evidence) = ev.accumulators();
+    let per = wire::rows_per_chunk(w, 32);
+    let mut out = Vec::new();
+    let mut y0 = 0;
+    while y0 < h {
+        let y1 = (y0 + per).min(h);
+        let span = y0 * w..y1 * w;
+        out.push(PeerBody::Summary {
+            covers,
+            rows: [y0 as u32, y1 as u32],
+            prec: prec[span.clone()].to_vec(),
+            info: info[span.clone()].to_vec(),
+            evidence: evidence[span].to_vec(),
+        });
+        y0 = y1;
+    }
+    out
 }
 
 /// Send the agent's predicted map (and with `full`, variance and responsible map) in row chunks.

@@ -396,6 +396,38 @@ impl Belief {
         h
     }
 
+    /// Conservative merge of a peer's summary of rows `y0..y1` (fixed-point accumulators of a
+    /// set of observations that may overlap this belief's in unknown ways): in every cell where
+    /// the summary is more precise than this belief, the cell takes the summary's values; elsewhere
+    /// it is kept. This is covariance intersection with the weight chosen per cell at 0 or 1: the
+    /// result is never more precise than the larger of the two, so never more precise than the
+    /// centralised fusion of everything. Idempotent. Returns how many cells changed.
+    pub fn absorb_summary(&mut self, y0: usize, prec: &[i64], info: &[i64], evidence: &[i64]) -> usize {
+        let start = y0 * self.width;
+        let end = (start + prec.len()).min(self.prec.len());
+        if prec.len() != info.len() || prec.len() != evidence.len() || start >= end {
+            return 0;
+        }
+        let mut changed = 0;
+        for (j, i) in (start..end).enumerate() {
+            if prec[j] > self.prec[i] {
+                self.prec[i] = prec[j];
+                self.info[i] = info[j];
+                self.evidence[i] = evidence[j];
+                changed += 1;
+            }
+        }
+        if changed > 0 {
+            self.dirty = self.dirty.union(&Rect {
+                x0: 0,
+                y0: y0 as i32,
+                x1: self.width as i32,
+                y1: (end.div_ceil(self.width)) as i32,
+            });
+        }
+        changed
+    }
+
     /// A 64-bit hash of the accumulators only: equal for two beliefs that fused the same
     /// observations, in whatever order (marks, which record when a threshold was crossed, are
     /// left out).

@@ -101,6 +101,9 @@ pub struct ConsensusConfig {
     pub budget: usize,
     /// Ticks before the same observation may be retransmitted again. Default 8; 1..=10,000.
     pub resend_after: u64,
+    /// Where a peer lacks observations that fell out of the history, send a conservative
+    /// summary (covariance intersection) of them instead. Default true.
+    pub summary: bool,
 }
 
 /// Region ownership: tiles of the responsible map negotiated among agents of the right kind.
@@ -142,6 +145,7 @@ impl Default for ConsensusConfig {
             history: 512,
             budget: 16,
             resend_after: 8,
+            summary: true,
         }
     }
 }

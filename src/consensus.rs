@@ -74,6 +74,18 @@ impl SeqSet {
         self.len() == 0
     }
 
+    /// Add every number of `agent` below `prefix` (a summary covered them).
+    pub fn insert_prefix(&mut self, agent: u32, prefix: u64) {
+        let (p, above) = self.per.entry(agent).or_default();
+        if prefix > *p {
+            *p = prefix;
+            above.retain(|&n| n >= prefix);
+            while above.remove(p) {
+                *p += 1;
+            }
+        }
+    }
+
     /// Union with another set.
     pub fn merge(&mut self, other: &SeqSet) {
         for (&a, (p, above)) in &other.per {
@@ -107,18 +119,20 @@ impl History {
         }
     }
 
-    /// Record an own observation (numbers must be consecutive from 0), sent at `tick`.
-    pub fn push(&mut self, obs: Observation, tick: u64) {
+    /// Record an own observation (numbers must be consecutive from 0), sent at `tick`. Returns
+    /// the observation that fell out of the window, if one did.
+    pub fn push(&mut self, obs: Observation, tick: u64) -> Option<Observation> {
         if self.capacity == 0 {
             self.first = obs.number + 1;
-            return;
+            return Some(obs);
         }
         debug_assert_eq!(obs.number, self.first + self.entries.len() as u64);
         self.entries.push_back((obs, tick));
-        while self.entries.len() > self.capacity {
-            self.entries.pop_front();
+        if self.entries.len() > self.capacity {
             self.first += 1;
+            return self.entries.pop_front().map(|(o, _)| o);
         }
+        None
     }
 
     /// Number of the oldest observation still held.

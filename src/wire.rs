@@ -113,6 +113,20 @@ pub enum PeerBody {
     Repair(Vec<Observation>),
     /// The sender's bids for region ownership.
     Bids(crate::ownership::BidVector),
+    /// A conservative summary of the sender's own observations `0..covers` (those that fell out
+    /// of its history), rows `rows[0]..rows[1]` of its fixed-point accumulators.
+    Summary {
+        /// One past the last observation number covered.
+        covers: u64,
+        /// First row and one past the last.
+        rows: [u32; 2],
+        /// Precision, fixed point, row-major over the rows.
+        prec: Vec<i64>,
+        /// Information, fixed point.
+        info: Vec<i64>,
+        /// Target log-likelihood evidence, fixed point.
+        evidence: Vec<i64>,
+    },
 }
 
 /// Most observations one repair message may carry.
@@ -401,6 +415,26 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
                 return Err(DropCause::OutOfRange);
             }
             obs.iter().try_for_each(|o| validate_observation(o, scenario, tick))
+        }
+        PeerBody::Summary {
+            covers,
+            rows,
+            prec,
+            info,
+            evidence,
+        } => {
+            let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+            let cells = y1.saturating_sub(y0) * w;
+            if y0 >= y1 || y1 > hgt || prec.len() != cells || info.len() != cells || evidence.len() != cells {
+                return Err(DropCause::OutOfRange);
+            }
+            // No cell can hold more precision than `covers` readings at the most precise centre.
+            let kind = &scenario.kinds[scenario.agents[h.sender as usize].kind].sensor;
+            let max = (*covers as f64 + 1.0) * crate::belief::FIELD_SCALE / (kind.noise * kind.noise);
+            if prec.iter().any(|&p| p < 0 || p as f64 > max) {
+                return Err(DropCause::NonFinite);
+            }
+            Ok(())
         }
         PeerBody::Bids(b) => {
             if b.agent != h.sender {

@@ -171,3 +171,44 @@ fn conflicts_return_to_zero_after_a_partition_heals() {
         .unwrap_or(1);
     assert_eq!(end, 0, "after healing, the views agree again");
 }
+
+/// Where the history is exhausted, a conservative summary (covariance intersection) brings an
+/// agent closer to the common map without ever making any cell more precise than the
+/// centralised filter.
+#[test]
+fn summaries_cover_exhausted_history_conservatively() {
+    let base = [
+        "comms.loss=0.6",
+        "comms.delay=5",
+        "consensus.history=4",
+        "max_ticks=300",
+        "faults=[{ kind = \"blind\", from = 150, to = 300 }]",
+    ];
+    let with = run(&base);
+    let mut off = base.to_vec();
+    off.push("consensus.summary=false");
+    let without = run(&off);
+    // The runs diverge (beliefs steer the agents), so each is compared with its own common map.
+    let closeness = |r: &RunRecord| -> f64 {
+        let central = r.common.reading_precision();
+        let mut total = 0.0;
+        for (a, maps) in &r.maps {
+            for (i, (&p, &c)) in maps.precision.as_slice().iter().zip(central.as_slice()).enumerate() {
+                assert!(
+                    p <= c * (1.0 + 1e-6),
+                    "agent {a} cell {i}: precision {p} above the centralised {c}"
+                );
+                if c > 0.0 {
+                    total += f64::from(p / c);
+                }
+            }
+        }
+        total / (r.maps.len() * central.len()) as f64
+    };
+    let (cw, co) = (closeness(&with), closeness(&without));
+    assert!(
+        cw > co + 0.01,
+        "summaries bring maps closer to the common map: {cw:.3} vs {co:.3}"
+    );
+    assert!(with.messages().repair_bytes > without.messages().repair_bytes);
+}
