@@ -537,15 +537,16 @@ mod tests {
     }
 
     #[test]
-    fn round_trip() {
+    fn round_trip() -> Result<(), Box<dyn std::error::Error>> {
         let m = msg();
-        let b = encode(&m).expect("encode");
+        let b = encode(&m)?;
         assert_eq!(decode::<PeerMessage>(&b), Ok(m));
+        Ok(())
     }
 
     #[test]
-    fn truncated_trailing_and_garbage_bytes_are_malformed() {
-        let b = encode(&msg()).expect("encode");
+    fn truncated_trailing_and_garbage_bytes_are_malformed() -> Result<(), Box<dyn std::error::Error>> {
+        let b = encode(&msg())?;
         for cut in [0, 1, b.len() / 2, b.len() - 1] {
             assert!(decode::<PeerMessage>(&b[..cut]).is_err(), "cut at {cut}");
         }
@@ -559,6 +560,7 @@ mod tests {
         // A length prefix claiming a huge vector must not allocate or panic.
         let huge = [0u8, 1, 3, 2, 0xfc, 0xff, 0xff, 0xff, 0x7f];
         assert!(decode::<PeerMessage>(&huge).is_err());
+        Ok(())
     }
 
     proptest::proptest! {

@@ -741,7 +741,7 @@ mod tests {
     }
 
     #[test]
-    fn origin_contains_pid() {
+    fn origin_contains_pid() -> Result<(), TransportError> {
         let net = IpcNetwork::new(
             &format!("unit-origin-{}", std::process::id()),
             Sizing {
@@ -749,9 +749,9 @@ mod tests {
                 max_message: 16,
                 per_publisher_backlog: 2,
             },
-        )
-        .unwrap();
-        let ep = net.endpoint(Some(Topic::Peers), None).unwrap();
+        )?;
+        let ep = net.endpoint(Some(Topic::Peers), None)?;
         assert_eq!(ep.origin() & 0xffff_ffff, u64::from(std::process::id()));
+        Ok(())
     }
 }

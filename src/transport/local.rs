@@ -268,42 +268,59 @@ mod tests {
     }
 
     #[test]
-    fn own_messages_are_not_delivered() {
+    fn own_messages_are_not_delivered() -> Result<(), Box<dyn std::error::Error>> {
         let net = LocalNetwork::new(sizing());
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        a.publish(b"from a").unwrap();
+        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+        a.publish(b"from a")?;
         let mut got = Vec::new();
-        assert_eq!(a.drain(&mut |o, m| got.push((o, m.to_vec()))).unwrap(), 0);
-        assert_eq!(b.drain(&mut |o, m| got.push((o, m.to_vec()))).unwrap(), 1);
+        assert_eq!(a.drain(&mut |o, m| got.push((o, m.to_vec())))?, 0);
+        assert_eq!(b.drain(&mut |o, m| got.push((o, m.to_vec())))?, 1);
         assert_eq!(got, vec![(a.origin(), b"from a".to_vec())]);
+        Ok(())
     }
 
     #[test]
-    fn overflow_drops_oldest_per_publisher() {
+    fn overflow_drops_oldest_per_publisher() -> Result<(), Box<dyn std::error::Error>> {
         let net = LocalNetwork::new(sizing());
-        let mut p = net.endpoint(Some(Topic::Actions), None).unwrap();
-        let mut q = net.endpoint(Some(Topic::Actions), None).unwrap();
-        let mut s = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut p = net.endpoint(Some(Topic::Actions), None)?;
+        let mut q = net.endpoint(Some(Topic::Actions), None)?;
+        let mut s = net.endpoint(None, Some(Topic::Actions))?;
         for i in 0..10u8 {
-            p.publish(&[i]).unwrap();
+            p.publish(&[i])?;
         }
-        q.publish(&[100]).unwrap();
+        q.publish(&[100])?;
         let mut got = Vec::new();
-        s.drain(&mut |o, m| got.push((o, m[0]))).unwrap();
+        s.drain(&mut |o, m| got.push((o, m[0])))?;
         let from_p: Vec<u8> = got.iter().filter(|(o, _)| *o == p.origin()).map(|x| x.1).collect();
         assert_eq!(from_p, vec![6, 7, 8, 9]);
         assert!(got.contains(&(q.origin(), 100)));
+        Ok(())
     }
 
     #[test]
-    fn dropped_subscriber_is_removed() {
+    fn dropped_subscriber_is_removed() -> Result<(), Box<dyn std::error::Error>> {
         let net = LocalNetwork::new(sizing());
-        let mut p = net.endpoint(Some(Topic::Control(1)), None).unwrap();
-        let s = net.endpoint(None, Some(Topic::Control(1))).unwrap();
-        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 1);
+        let mut p = net.endpoint(Some(Topic::Control(1)), None)?;
+        let s = net.endpoint(None, Some(Topic::Control(1)))?;
+        assert_eq!(
+            net.topic(Topic::Control(1))
+                .subscribers
+                .read()
+                .map_err(|_| "poisoned")?
+                .len(),
+            1
+        );
         drop(s);
-        assert_eq!(net.topic(Topic::Control(1)).subscribers.read().unwrap().len(), 0);
-        p.publish(b"nobody listens").unwrap();
+        assert_eq!(
+            net.topic(Topic::Control(1))
+                .subscribers
+                .read()
+                .map_err(|_| "poisoned")?
+                .len(),
+            0
+        );
+        p.publish(b"nobody listens")?;
+        Ok(())
     }
 }
