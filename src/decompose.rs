@@ -64,8 +64,32 @@ impl KindGain {
     /// Field information of one centre-weight reading at a cell of precision `lambda`.
     #[inline]
     pub fn field_information(&self, lambda: f32) -> f32 {
-        0.5 * (self.inv_noise2 / lambda).ln_1p()
+        0.5 * ln_1p(self.inv_noise2 / lambda)
     }
+}
+
+/// `ln(1 + x)` for `x ≥ 0`, in plain `f32` arithmetic (no libm call: this runs for every cell
+/// and kind at every map refresh, and was the largest single cost of a refresh). Relative error
+/// below 1e-6; tiny arguments use the series directly.
+#[inline]
+pub fn ln_1p(x: f32) -> f32 {
+    if !(x > 1e-4) {
+        return x - 0.5 * x * x;
+    }
+    if !x.is_finite() {
+        return x;
+    }
+    let y = 1.0 + x;
+    let bits = y.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
+                                                                // ln m = 2·atanh(t), t = (m − 1)/(m + 1) ∈ [0, 1/3): a short odd series suffices.
+    let t = (m - 1.0) / (m + 1.0);
+    let t2 = t * t;
+    let ln_m = 2.0 * t * (1.0 + t2 * (1.0 / 3.0 + t2 * (0.2 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0 + t2 / 11.0)))));
+    let ln_y = e as f32 * std::f32::consts::LN_2 + ln_m;
+    // Goldberg's correction: the rounding of 1 + x cancels out of ln(y) · x / (y − 1).
+    ln_y * (x / (y - 1.0))
 }
 
 /// Binary entropy in nats.
@@ -291,6 +315,20 @@ mod tests {
             uav.target_information(-29.0) < 1e-6,
             "nothing to learn where a target is ruled out"
         );
+    }
+
+    #[test]
+    fn ln_1p_matches_the_library() {
+        let mut x = 1e-7f32;
+        while x < 1e7 {
+            let (a, b) = (ln_1p(x), x.ln_1p());
+            assert!(
+                (a - b).abs() <= 2e-6 * b.abs().max(1e-30),
+                "ln_1p({x}) = {a}, library {b}"
+            );
+            x *= 1.37;
+        }
+        assert_eq!(ln_1p(0.0), 0.0);
     }
 
     #[test]
