@@ -73,7 +73,7 @@ impl KindGain {
 /// below 1e-6; tiny arguments use the series directly.
 #[inline]
 pub fn ln_1p(x: f32) -> f32 {
-    if !(x > 1e-4) {
+    if x.is_nan() || x <= 1e-4 {
         return x - 0.5 * x * x;
     }
     if !x.is_finite() {
