@@ -22,13 +22,16 @@
 //! - [`world`]: the ground truth — field, uncertainty map, targets, the agents' prior.
 //! - [`sensor`]: footprints, noisy readings, detections; the only reader of the truth.
 //! - [`belief`]: an agent's field belief (information form) and target log-odds; map error.
+//! - [`fusion`]: the map-fusion rules the report compared (mean, weighted, information).
+//! - [`gp`]: exact Gaussian-process regression, the reference for the fast predicted map.
 //! - [`decompose`]: the responsible map — which kind gains information fastest where.
-//! - [`consensus`]: the common map as a CRDT of observations; digests and repair.
+//! - [`consensus`]: the common map as a CRDT of observations; digests, repair, summaries.
+//! - [`ownership`]: tiles of the responsible map negotiated among agents of a kind.
 //! - [`policy`]: the `Policy` trait and the search strategies.
 //! - [`wire`]: every message, its bounded encoding and its validation.
 //! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
 //! - [`agent`]: the agent's synchronous `step` and the async actor loop around it.
-//! - [`runtime`]: the world's lockstep loop, supervision, tasks mode.
+//! - [`runtime`]: the world's lockstep loop, supervision, tasks and processes modes.
 //! - [`report`]: `results.json`, `timeline.csv` and the figures ([`figures`]).
 
 pub mod agent;
