@@ -384,12 +384,7 @@ impl Belief {
 
     /// A 64-bit hash of the whole belief state (accumulators and marks), for determinism checks.
     pub fn hash(&self) -> u64 {
-        let mut h = mix64(self.width as u64 ^ ((self.height as u64) << 32));
-        for i in 0..self.prec.len() {
-            h = mix64(h ^ self.prec[i] as u64);
-            h = mix64(h ^ self.info[i] as u64);
-            h = mix64(h ^ self.evidence[i] as u64);
-        }
+        let mut h = self.field_hash();
         for m in &self.marked {
             h = mix64(h ^ ((m.x as u64) << 32 | m.y as u32 as u64));
         }

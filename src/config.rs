@@ -854,26 +854,15 @@ fn validate_faults(faults: &[FaultConfig], n: usize, max_ticks: u64) -> Result<(
                 ))
             }
         };
+        let check_tick = |t: u64| check_range(&format!("{p}.tick"), t as f64, 0.0, max_ticks as f64, "0..=max_ticks");
         match f {
             FaultConfig::Kill { agent, tick } => {
                 check_agent(*agent)?;
-                check_range(
-                    &format!("{p}.tick"),
-                    *tick as f64,
-                    0.0,
-                    max_ticks as f64,
-                    "0..=max_ticks",
-                )?;
+                check_tick(*tick)?;
             }
             FaultConfig::Pause { agent, tick, ticks } => {
                 check_agent(*agent)?;
-                check_range(
-                    &format!("{p}.tick"),
-                    *tick as f64,
-                    0.0,
-                    max_ticks as f64,
-                    "0..=max_ticks",
-                )?;
+                check_tick(*tick)?;
                 check_range(
                     &format!("{p}.ticks"),
                     *ticks as f64,

@@ -177,6 +177,15 @@ impl RunRecord {
     }
 }
 
+/// The mean of several agents' map errors; `None` for none.
+fn mean_error(errors: &[MapError]) -> Option<MapError> {
+    let k = errors.len() as f64;
+    (!errors.is_empty()).then(|| MapError {
+        kl: errors.iter().map(|e| e.kl).sum::<f64>() / k,
+        rmse: errors.iter().map(|e| e.rmse).sum::<f64>() / k,
+    })
+}
+
 /// Root-mean-square difference of two grids of the same shape.
 pub fn rms_difference(a: &Grid<f32>, b: &Grid<f32>) -> f64 {
     let n = a.len().max(1) as f64;
@@ -525,12 +534,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             let ch = common.field_hash();
             agreeing = Some(hashes.values().filter(|&&x| x == ch).count());
         }
-        if !errors.is_empty() {
-            let k = errors.len() as f64;
-            last_error = Some(MapError {
-                kl: errors.iter().map(|e| e.kl).sum::<f64>() / k,
-                rmse: errors.iter().map(|e| e.rmse).sum::<f64>() / k,
-            });
+        if let Some(e) = mean_error(&errors) {
+            last_error = Some(e);
         }
         // Ownership: conflicts among live claims; lost agents' tiles still without a live owner.
         for (a, l) in lost.iter().enumerate() {
@@ -671,11 +676,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         last_error
     } else {
         let errs: Vec<MapError> = maps.values().map(|m| map_error(&world.field, &m.mean)).collect();
-        let k = errs.len() as f64;
-        Some(MapError {
-            kl: errs.iter().map(|e| e.kl).sum::<f64>() / k,
-            rmse: errs.iter().map(|e| e.rmse).sum::<f64>() / k,
-        })
+        mean_error(&errs)
     };
     Ok(RunRecord {
         scenario: scenario.clone(),
