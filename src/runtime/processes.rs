@@ -82,6 +82,9 @@ impl Supervisor for ProcessSupervisor {
 /// runtime.
 pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
     let launched = Instant::now();
+    // Install the handlers before anything is created, so that a signal arriving at any point
+    // of the launch still leads to a clean stop rather than the default abrupt exit.
+    let mut shutdown = Shutdown::install()?;
     ipc::cleanup_dead_nodes();
     ipc::remove_dead_runs();
     let n = scenario.team_size();
@@ -130,40 +133,63 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     let mut supervisor = ProcessSupervisor { pids };
     let result = tokio::select! {
         r = drive(&scenario, &mut controls, &mut actions, &mut deaths, &mut supervisor, progress, launched) => r,
-        _ = shutdown_signal() => Err(RunError::Interrupted),
+        _ = shutdown.recv() => Err(RunError::Interrupted),
     };
-    // Children exit after their final report; give them a moment, then kill and reap the rest.
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+    // Children exit after their final report; give them a moment (none after an interrupt, when
+    // no stop was sent), then kill and reap the rest.
+    let grace = if result.is_ok() {
+        Duration::from_secs(5)
+    } else {
+        Duration::ZERO
+    };
+    let deadline = tokio::time::Instant::now() + grace;
     let mut remaining = Vec::new();
     for (i, mut r) in reapers.into_iter().enumerate() {
         if tokio::time::timeout_at(deadline, &mut r).await.is_err() {
             remaining.push((i as u32, r));
         }
     }
-    for (id, r) in remaining {
-        supervisor.signal(id, libc::SIGKILL);
+    for (id, _) in &remaining {
+        supervisor.signal(*id, libc::SIGKILL);
+    }
+    for (_, r) in remaining {
         let _ = r.await;
     }
     drop(controls);
     drop(actions);
     drop(net);
-    let _ = ipc::remove_run_services(&launch.run_id);
+    // iceoryx2 may still count a just-reaped node as alive for a moment; retry briefly.
+    for _ in 0..40 {
+        if ipc::remove_run_services(&launch.run_id).is_ok() && ipc::run_files(&launch.run_id).is_empty() {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     result
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
+/// SIGINT and SIGTERM, registered when created.
+struct Shutdown {
+    int: tokio::signal::unix::Signal,
+    term: tokio::signal::unix::Signal,
+}
+
+impl Shutdown {
+    fn install() -> Result<Self, RunError> {
+        use tokio::signal::unix::{signal, SignalKind};
+        let err = |e: std::io::Error| RunError::Launch(format!("installing signal handlers: {e}"));
+        Ok(Self {
+            int: signal(SignalKind::interrupt()).map_err(err)?,
+            term: signal(SignalKind::terminate()).map_err(err)?,
+        })
+    }
+
+    /// Resolves on Ctrl-C or SIGTERM.
+    async fn recv(&mut self) {
+        tokio::select! {
+            _ = self.int.recv() => {}
+            _ = self.term.recv() => {}
         }
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = term => {}
     }
 }
 
