@@ -66,6 +66,10 @@ pub struct Mailbox {
     here: Option<Pos>,
     /// How far the receiver can move before a message received now is admitted.
     slack: f64,
+    /// Messages dropped on receipt that were sent at the receiving tick or later, with that
+    /// tick: counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
+    /// tick do not depend on whether a peer published before or after this agent drained.
+    early: Vec<(u64, DropCause)>,
 }
 
 impl Mailbox {
@@ -86,6 +90,7 @@ impl Mailbox {
             counters: MessageCounters::default(),
             here: None,
             slack,
+            early: Vec::new(),
         }
     }
 
@@ -106,6 +111,9 @@ impl Mailbox {
                 Err(cause) => return self.counters.drop_one(cause),
             };
             if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos, self.slack) {
+                if h.tick >= now {
+                    return self.early.push((h.tick, cause));
+                }
                 return self.counters.drop_one(cause);
             }
         }
@@ -136,6 +144,17 @@ impl Mailbox {
         self.pending.push((msg, bytes.len() as u64));
     }
 
+    /// Count the drops on receipt of messages sent before tick `before`.
+    pub fn count_early(&mut self, before: u64) {
+        let counters = &mut self.counters;
+        self.early.retain(|&(t, cause)| {
+            if t < before {
+                counters.drop_one(cause);
+            }
+            t >= before
+        });
+    }
+
     fn is_duplicate(&mut self, sender: u32, seq: u64) -> bool {
         let below = self.seen_below.entry(sender).or_insert(0);
         if seq < *below {
@@ -156,6 +175,7 @@ impl Mailbox {
     /// Only messages sent before `now` are admitted, each exactly at the tick after it was sent,
     /// so the outcome does not depend on how early a fast peer's next message arrived.
     pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
+        self.count_early(now);
         let mut ready: Vec<(PeerMessage, u64)> = Vec::new();
         let mut keep = Vec::new();
         for (m, len) in self.pending.drain(..) {
@@ -570,10 +590,20 @@ impl Agent {
         &self.fused
     }
 
+    /// Bring the predicted and responsible maps up to date with the belief. Only the region the
+    /// belief changed in since the last refresh can differ, so only that region, grown by the
+    /// smoother's and the footprints' reach, is recomputed; the result is bit-identical to
+    /// recomputing both maps whole (the maps are whole-map exact from `Agent::new` on).
     fn refresh_maps(&mut self) {
-        self.refresh_predicted();
+        let changed = self.belief.take_dirty();
+        if changed.is_empty() {
+            return;
+        }
+        let (w, h) = (self.belief.width(), self.belief.height());
+        let win = changed.grow(self.smoother.radius() as i32, w, h);
+        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
         self.decomposer
-            .decompose_into(&self.predicted, &self.belief, &mut self.responsible);
+            .decompose_window(&self.predicted, &self.belief, &mut self.responsible, win);
     }
 
     /// The final report (belief hash and counters), with the maps refreshed for the last time.
@@ -706,6 +736,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
         agent: id,
     })?)?;
     let mut queue: Vec<Control> = Vec::new();
+    let mut last_tick = 0u64;
     loop {
         control.readable().await?;
         control.drain(&mut |_, bytes| {
@@ -733,6 +764,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         agent = Some(Agent::new(scenario.clone(), id, &prior)?);
                     }
                     let Some(a) = agent.as_mut() else { continue };
+                    last_tick = tick;
                     a.mailbox.at(measurement.pos);
                     peers.drain(&mut |origin, bytes| a.mailbox.receive(origin, bytes, tick))?;
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
@@ -768,6 +800,11 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         agent = Some(Agent::new(scenario.clone(), id, &prior)?);
                     }
                     if let Some(a) = agent.as_mut() {
+                        // What peers sent at the last tick is in by now (they publish before they
+                        // act, and the world stops after their acts): take it in and count its
+                        // drops, so the final counts do not depend on who drained first.
+                        peers.drain(&mut |origin, bytes| a.mailbox.receive(origin, bytes, last_tick))?;
+                        a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
                         publish_maps(&mut control, a, u64::MAX, true)?;
                         control.publish(&wire::encode(&Action::Final {

@@ -307,8 +307,14 @@ impl Belief {
     /// [`Belief::predict`] into an existing map, reusing its buffers (a refresh then allocates
     /// nothing: on large grids fresh buffers cost more in page faults than the arithmetic).
     pub fn predict_into(&self, smoother: &Smoother, scratch: &mut PredictScratch, out: &mut Predicted) {
-        self.load_readings(scratch);
-        self.smooth(smoother, scratch);
+        self.predict_window(smoother, scratch, out, Rect::full(self.width, self.height));
+    }
+
+    /// [`Belief::predict_into`] of the cells in `win` only: each is bit-identical to what the
+    /// whole-map prediction gives there, and cells outside `win` are left as they are. The
+    /// readings within the smoother's radius of `win` are read, nothing else. A refresh after a
+    /// change confined to a window `d` recomputes `d` grown by [`Smoother::radius`].
+    pub fn predict_window(&self, smoother: &Smoother, scratch: &mut PredictScratch, out: &mut Predicted, win: Rect) {
         let (w, h) = (self.width, self.height);
         if out.mean.width() != w || out.mean.height() != h {
             out.mean = Grid::filled(w, h, 0.0);
@@ -316,26 +322,64 @@ impl Belief {
         if out.var.width() != w || out.var.height() != h {
             out.var = Grid::filled(w, h, 0.0);
         }
+        let win = Rect {
+            x0: win.x0.max(0),
+            y0: win.y0.max(0),
+            x1: win.x1.min(w as i32),
+            y1: win.y1.min(h as i32),
+        };
+        if win.is_empty() {
+            return;
+        }
+        let r = smoother.kernel.radius() as i32;
+        self.load_window(scratch, win.grow(r, w, h));
         let n = w * h;
-        let (sp, si) = (&scratch.sprec[..n], &scratch.sinfo[..n]);
-        let mean = &mut out.mean.as_mut_slice()[..n];
-        let var = &mut out.var.as_mut_slice()[..n];
-        match &self.prior {
-            PriorField::Flat { prec, info } => {
-                for i in 0..n {
-                    let p = prec + sp[i].max(0.0);
-                    let e = info + si[i];
-                    mean[i] = e / p;
-                    var[i] = 1.0 / p;
+        scratch.sprec.resize(n, 0.0);
+        scratch.sinfo.resize(n, 0.0);
+        let k = &smoother.kernel;
+        kernel::convolve_window(
+            &scratch.prec,
+            w,
+            h,
+            k,
+            win.cols(),
+            win.rows(),
+            &mut scratch.k,
+            &mut scratch.sprec,
+        );
+        kernel::convolve_window(
+            &scratch.info,
+            w,
+            h,
+            k,
+            win.cols(),
+            win.rows(),
+            &mut scratch.k,
+            &mut scratch.sinfo,
+        );
+        let mean = out.mean.as_mut_slice();
+        let var = out.var.as_mut_slice();
+        for y in win.rows() {
+            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+            let (sp, si) = (&scratch.sprec[span.clone()], &scratch.sinfo[span.clone()]);
+            let (mean, var) = (&mut mean[span.clone()], &mut var[span.clone()]);
+            match &self.prior {
+                PriorField::Flat { prec, info } => {
+                    for i in 0..sp.len() {
+                        let p = prec + sp[i].max(0.0);
+                        let e = info + si[i];
+                        mean[i] = e / p;
+                        var[i] = 1.0 / p;
+                    }
                 }
-            }
-            PriorField::Cells { prec, info } => {
-                let (pp, pi) = (&prec[..n], &info[..n]);
-                for i in 0..n {
-                    let p = pp[i] + sp[i].max(0.0);
-                    let e = pi[i] + si[i];
-                    mean[i] = e / p;
-                    var[i] = 1.0 / p;
+                PriorField::Cells { prec, info } => {
+                    let (pp, pi) = (&prec[span.clone()], &info[span]);
+                    for i in 0..sp.len() {
+                        let p = pp[i] + sp[i].max(0.0);
+                        let e = pi[i] + si[i];
+                        mean[i] = e / p;
+                        var[i] = 1.0 / p;
+                    }
                 }
             }
         }
@@ -382,6 +426,21 @@ impl Belief {
         for i in 0..n {
             scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
             scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
+        }
+    }
+
+    /// [`Belief::load_readings`] of the cells in `win` only (the rest of the scratch is left as
+    /// it is).
+    fn load_window(&self, scratch: &mut PredictScratch, win: Rect) {
+        let n = self.width * self.height;
+        scratch.prec.resize(n, 0.0);
+        scratch.info.resize(n, 0.0);
+        for y in win.rows() {
+            let span = y * self.width + win.x0 as usize..y * self.width + win.x1 as usize;
+            for i in span {
+                scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
+                scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
+            }
         }
     }
 
@@ -545,6 +604,11 @@ impl Smoother {
             kernel: Kernel1d::gaussian(r, length_scale),
             length_scale,
         }
+    }
+
+    /// The kernel's half-width, cells: how far one cell's readings reach in the prediction.
+    pub fn radius(&self) -> usize {
+        self.kernel.radius()
     }
 
     /// The kernel's std, cells.

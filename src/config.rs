@@ -370,11 +370,20 @@ pub struct RuntimeConfig {
     /// How long the world waits for an agent's move before declaring it lost, milliseconds.
     /// Default 5000; 1..=600,000.
     pub deadline_ms: u64,
-    /// Worker threads for tasks mode; 0 = one per core. Default 0.
+    /// Threads for tasks mode. `1` runs the world and every agent on the calling thread (a
+    /// current-thread tokio runtime); `n ≥ 2` a pool of `n` worker threads; `0` (the default)
+    /// picks: the current thread for teams of up to [`SINGLE_THREAD_TEAM`] agents, where the
+    /// lockstep hand-offs between threads cost more than a second core gains, else one worker
+    /// per core. 0..=1024.
     pub threads: usize,
     /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
     pub stop: StopRule,
 }
+
+/// Largest team `runtime.threads = 0` runs on one thread. Measured on 2 cores (64×64, greedy):
+/// at 4 agents one thread gives ~1.35× the ticks per second of a 2-worker pool, at 8 ~1.25×,
+/// at 16 they are even, at 32 the pool gives ~1.3× (benches/README.md, "Whole runs").
+pub const SINGLE_THREAD_TEAM: usize = 12;
 
 /// When a run ends.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]

@@ -195,35 +195,45 @@ impl Decomposer {
     /// Expected information of one measurement of kind `k` per cell, into `out`.
     pub fn gain(&self, k: usize, pred: &Predicted, belief: &Belief, out: &mut Vec<f32>) {
         let mut lut = LutCoords::default();
-        lut.load(belief);
+        lut.load(belief, Rect::full(belief.width(), belief.height()));
         self.gain_with(k, pred, &lut, out);
     }
 
     /// [`Decomposer::gain`] with the target log-odds already placed on the lookup table (they
     /// are the same for every kind).
     fn gain_with(&self, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>) {
+        let (w, h) = (pred.mean.width(), pred.mean.height());
+        self.gain_window(k, pred, lut, out, Rect::full(w, h));
+    }
+
+    /// The gain of the cells in `win` only, into `out` (grid-sized; cells outside `win` are left
+    /// as they are). `lut` must hold the cells of `win`.
+    fn gain_window(&self, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>, win: Rect) {
         let kind = &self.kinds[k];
-        let n = pred.mean.len();
-        out.resize(n, 0.0);
-        let out = &mut out[..n];
-        let mean = &pred.mean.as_slice()[..n];
-        let var = &pred.var.as_slice()[..n];
+        let w = pred.mean.width();
+        out.resize(pred.mean.len(), 0.0);
         let focus = self.focus;
-        // The field term first, in a loop of plain arithmetic that vectorises; an integer focus
-        // (the default is 2) needs no `powf`.
+        // An integer focus (the default is 2) needs no `powf`.
         let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
-        match int_focus {
-            Some(0) => field_term(kind, mean, var, out, |_| 1.0),
-            Some(1) => field_term(kind, mean, var, out, |v| v),
-            Some(2) => field_term(kind, mean, var, out, |v| v * v),
-            Some(p) => field_term(kind, mean, var, out, |v| v.powi(p)),
-            None => field_term(kind, mean, var, out, |v| v.powf(focus)),
-        }
-        // Then the target term, a table lookup per cell.
         let mi = &kind.mi;
-        for ((o, &i), &f) in out.iter_mut().zip(&lut.index[..n]).zip(&lut.frac[..n]) {
-            let i = i as usize;
-            *o += mi[i] * (1.0 - f) + mi[i + 1] * f;
+        for y in win.rows() {
+            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+            let out = &mut out[span.clone()];
+            let mean = &pred.mean.as_slice()[span.clone()];
+            let var = &pred.var.as_slice()[span.clone()];
+            // The field term first, in a loop of plain arithmetic that vectorises.
+            match int_focus {
+                Some(0) => field_term(kind, mean, var, out, |_| 1.0),
+                Some(1) => field_term(kind, mean, var, out, |v| v),
+                Some(2) => field_term(kind, mean, var, out, |v| v * v),
+                Some(p) => field_term(kind, mean, var, out, |v| v.powi(p)),
+                None => field_term(kind, mean, var, out, |v| v.powf(focus)),
+            }
+            // Then the target term, a table lookup per cell.
+            for ((o, &i), &f) in out.iter_mut().zip(&lut.index[span.clone()]).zip(&lut.frac[span]) {
+                let i = i as usize;
+                *o += mi[i] * (1.0 - f) + mi[i + 1] * f;
+            }
         }
     }
 
@@ -242,12 +252,59 @@ impl Decomposer {
 
     /// [`Decomposer::decompose`] into an existing map, reusing its buffers.
     pub fn decompose_into(&self, pred: &Predicted, belief: &Belief, out: &mut ResponsibleMap) {
-        BUFFERS.with_borrow_mut(|b| self.decompose_with(pred, belief, out, b));
+        let (w, h) = (pred.mean.width(), pred.mean.height());
+        self.decompose_window(pred, belief, out, Rect::full(w, h));
     }
 
-    fn decompose_with(&self, pred: &Predicted, belief: &Belief, out: &mut ResponsibleMap, b: &mut Buffers) {
+    /// How far a change of the predicted map or the target belief at one cell reaches in the
+    /// responsible map: the widest kind footprint.
+    pub fn reach(&self) -> usize {
+        self.kinds.iter().map(|k| k.footprint.radius()).max().unwrap_or(0)
+    }
+
+    /// [`Decomposer::decompose_into`] of the region a change confined to `changed` can reach:
+    /// `changed` grown by [`Decomposer::reach`] and widened to whole tiles. Every cell, rate and
+    /// tile there is bit-identical to a whole-map decomposition of the same inputs; the rest of
+    /// `out` is left as it is, which is correct when `out` was computed from inputs that differ
+    /// from these only inside `changed`. Returns the region recomputed.
+    pub fn decompose_window(&self, pred: &Predicted, belief: &Belief, out: &mut ResponsibleMap, changed: Rect) -> Rect {
+        BUFFERS.with_borrow_mut(|b| self.decompose_with(pred, belief, out, b, changed))
+    }
+
+    fn decompose_with(
+        &self,
+        pred: &Predicted,
+        belief: &Belief,
+        out: &mut ResponsibleMap,
+        b: &mut Buffers,
+        changed: Rect,
+    ) -> Rect {
         let (w, h) = (pred.mean.width(), pred.mean.height());
         let nk = self.kinds.len();
+        let t = self.tile;
+        let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
+        // A map of another shape or tiling is recomputed whole.
+        let fresh = out.rates.len() != nk
+            || out.rates.iter().any(|r| r.width() != w || r.height() != h)
+            || out.cells.width() != w
+            || out.cells.height() != h
+            || out.tiles.width() != tw
+            || out.tiles.height() != th
+            || out.tile != t;
+        let win = if fresh {
+            Rect::full(w, h)
+        } else {
+            Rect {
+                x0: changed.x0.max(0),
+                y0: changed.y0.max(0),
+                x1: changed.x1.min(w as i32),
+                y1: changed.y1.min(h as i32),
+            }
+        };
+        if win.is_empty() {
+            return win;
+        }
+        let win = win.grow(self.reach() as i32, w, h).align(t, w, h);
         let Buffers {
             gain,
             lut,
@@ -255,21 +312,27 @@ impl Decomposer {
             best,
             scratch,
         } = b;
-        lut.load(belief);
+        let reach = win.grow(self.reach() as i32, w, h);
+        lut.load(belief, reach);
         out.rates.truncate(nk);
         while out.rates.len() < nk {
             out.rates.push(Grid::filled(w, h, 0.0));
         }
         for k in 0..nk {
-            self.gain_with(k, pred, lut, gain);
             let rate = &mut out.rates[k];
             if rate.width() != w || rate.height() != h {
                 *rate = Grid::filled(w, h, 0.0);
             }
+            let fp = &self.kinds[k].footprint;
+            self.gain_window(k, pred, lut, gain, win.grow(fp.radius() as i32, w, h));
             let rate = rate.as_mut_slice();
-            kernel::convolve(gain, w, h, &self.kinds[k].footprint, 0..h, scratch, rate);
+            kernel::convolve_window(gain, w, h, fp, win.cols(), win.rows(), scratch, rate);
             let speed = self.kinds[k].speed;
-            rate.iter_mut().for_each(|r| *r *= speed);
+            for y in win.rows() {
+                rate[y * w + win.x0 as usize..y * w + win.x1 as usize]
+                    .iter_mut()
+                    .for_each(|r| *r *= speed);
+            }
         }
         let rates = &out.rates;
         if out.cells.width() != w || out.cells.height() != h {
@@ -277,25 +340,33 @@ impl Decomposer {
         }
         // Ties go to the lowest kind index, as in `argmax`.
         let cells = out.cells.as_mut_slice();
-        cells.fill(0);
-        best.clear();
-        best.extend_from_slice(rates[0].as_slice());
-        for (k, r) in rates.iter().enumerate().skip(1) {
-            for ((c, b), &v) in cells.iter_mut().zip(best.iter_mut()).zip(r.as_slice()) {
-                if v > *b {
-                    *b = v;
-                    *c = k as u8;
+        for y in win.rows() {
+            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+            let cells = &mut cells[span.clone()];
+            cells.fill(0);
+            best.clear();
+            best.extend_from_slice(&rates[0].as_slice()[span.clone()]);
+            for (k, r) in rates.iter().enumerate().skip(1) {
+                for ((c, b), &v) in cells.iter_mut().zip(best.iter_mut()).zip(&r.as_slice()[span.clone()]) {
+                    if v > *b {
+                        *b = v;
+                        *c = k as u8;
+                    }
                 }
             }
         }
-        let t = self.tile;
-        let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
-        sums.clear();
+        // Tile sums over the window's whole tiles, each summed row by row as a whole-map pass does.
+        let (tx0, tx1) = (win.x0 as usize / t, (win.x1 as usize).div_ceil(t));
+        let (ty0, ty1) = (win.y0 as usize / t, (win.y1 as usize).div_ceil(t));
         sums.resize(tw * th * nk, 0.0);
+        for ty in ty0..ty1 {
+            sums[(ty * tw + tx0) * nk..(ty * tw + tx1) * nk].fill(0.0);
+        }
         for (k, r) in rates.iter().enumerate() {
-            for (y, row) in r.as_slice().chunks_exact(w).enumerate() {
+            for y in win.rows() {
+                let row = &r.as_slice()[y * w..(y + 1) * w];
                 let tile_row = &mut sums[(y / t) * tw * nk..];
-                for (x, &v) in row.iter().enumerate() {
+                for (x, &v) in row.iter().enumerate().take(win.x1 as usize).skip(win.x0 as usize) {
                     tile_row[(x / t) * nk + k] += f64::from(v);
                 }
             }
@@ -303,11 +374,16 @@ impl Decomposer {
         if out.tiles.width() != tw || out.tiles.height() != th {
             out.tiles = Grid::filled(tw, th, 0);
         }
-        for (j, c) in out.tiles.as_mut_slice().iter_mut().enumerate() {
-            let i = j * nk;
-            *c = argmax(sums[i..i + nk].iter().map(|&s| s as f32)) as u8;
+        let tiles = out.tiles.as_mut_slice();
+        for ty in ty0..ty1 {
+            for tx in tx0..tx1 {
+                let j = ty * tw + tx;
+                let i = j * nk;
+                tiles[j] = argmax(sums[i..i + nk].iter().map(|&s| s as f32)) as u8;
+            }
         }
         out.tile = t;
+        win
     }
 }
 
@@ -328,19 +404,28 @@ struct LutCoords {
 }
 
 impl LutCoords {
-    fn load(&mut self, belief: &Belief) {
-        let n = belief.width() * belief.height();
+    /// The cells of `win` (the rest is left as it is).
+    fn load(&mut self, belief: &Belief, win: Rect) {
+        let w = belief.width();
+        let n = w * belief.height();
         self.index.resize(n, 0);
         self.frac.resize(n, 0.0);
         let c = f64::from(LOGODDS_CLAMP);
         let scale = (MI_LUT - 1) as f64 / (2.0 * c);
         let (prior, evidence) = belief.logodds_parts();
-        for ((idx, fr), &e) in self.index.iter_mut().zip(self.frac.iter_mut()).zip(&evidence[..n]) {
-            let l = prior + e as f64 * (1.0 / crate::belief::LLR_SCALE);
-            let t = (l.clamp(-c, c) + c) * scale;
-            let j = (t as usize).min(MI_LUT - 2);
-            *idx = j as u32;
-            *fr = (t - j as f64) as f32;
+        for y in win.rows() {
+            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+            for ((idx, fr), &e) in self.index[span.clone()]
+                .iter_mut()
+                .zip(self.frac[span.clone()].iter_mut())
+                .zip(&evidence[span])
+            {
+                let l = prior + e as f64 * (1.0 / crate::belief::LLR_SCALE);
+                let t = (l.clamp(-c, c) + c) * scale;
+                let j = (t as usize).min(MI_LUT - 2);
+                *idx = j as u32;
+                *fr = (t - j as f64) as f32;
+            }
         }
     }
 }
@@ -468,5 +553,60 @@ mod tests {
             mutual_information(0.3, 0.5, 0.5) < 1e-12,
             "an uninformative sensor gives nothing"
         );
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
+        /// Refreshing only the region a belief changed in (grown by the smoother's radius), as an
+        /// agent does, gives predicted and responsible maps bit-identical to recomputing both
+        /// whole, over several rounds of measurements anywhere on grids of any shape and tiling.
+        #[test]
+        fn windowed_refresh_is_bit_identical_to_a_whole_recompute(
+            seed in 0u64..10_000,
+            w in 9usize..70,
+            h in 9usize..50,
+            tile in 1usize..12,
+            length in 0.5f64..3.0,
+            rounds in proptest::collection::vec(proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0, 0usize..2), 0..5), 1..5),
+        ) {
+            use crate::grid::Pos;
+            use crate::sensor::Sensor;
+            let kinds = [kind("uav"), kind("ugv")];
+            let d = Decomposer::new(&kinds, &DecomposeConfig { tile, ..Default::default() });
+            let cfg = crate::config::WorldConfig { width: w, height: h, ..Default::default() };
+            let world = crate::world::World::generate(&cfg, seed);
+            let sensors: Vec<Sensor> = kinds.iter().map(|k| Sensor::new(&k.sensor)).collect();
+            let fixed: Vec<crate::belief::FixedSensor> = sensors.iter().map(crate::belief::FixedSensor::new).collect();
+            let prior = Prior { mean: Grid::filled(w, h, 0.5), var: Grid::filled(w, h, 1.0 / 12.0) };
+            let smoother = Smoother::new(length);
+            let mut scratch = PredictScratch::default();
+            let mut belief = Belief::new(&prior, 6.0 / (w * h) as f64, 0.99);
+            let mut pred = belief.predict(&smoother, &mut scratch);
+            let mut resp = d.decompose(&pred, &belief);
+            for (r, round) in rounds.iter().enumerate() {
+                for (i, &(fx, fy, k)) in round.iter().enumerate() {
+                    let at = Pos::new((fx * w as f64) as i32, (fy * h as f64) as i32);
+                    let mut rng = crate::rng::stream(seed, crate::rng::Purpose::Test, r as u64, i as u64, 0);
+                    let m = sensors[k].measure(&world, at, &mut rng);
+                    belief.apply(&fixed[k], &m);
+                }
+                let changed = belief.take_dirty();
+                if !changed.is_empty() {
+                    let win = changed.grow(smoother.radius() as i32, w, h);
+                    belief.predict_window(&smoother, &mut scratch, &mut pred, win);
+                    d.decompose_window(&pred, &belief, &mut resp, win);
+                }
+                let whole_pred = belief.predict(&smoother, &mut PredictScratch::default());
+                let whole = d.decompose(&whole_pred, &belief);
+                let bits = |g: &Grid<f32>| g.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                proptest::prop_assert_eq!(bits(&pred.mean), bits(&whole_pred.mean));
+                proptest::prop_assert_eq!(bits(&pred.var), bits(&whole_pred.var));
+                for (a, b) in resp.rates.iter().zip(&whole.rates) {
+                    proptest::prop_assert_eq!(bits(a), bits(b));
+                }
+                proptest::prop_assert_eq!(&resp.cells, &whole.cells);
+                proptest::prop_assert_eq!(&resp.tiles, &whole.tiles);
+            }
+        }
     }
 }

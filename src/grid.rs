@@ -104,6 +104,37 @@ impl Rect {
         }
     }
 
+    /// The whole `width × height` grid.
+    pub fn full(width: usize, height: usize) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: width as i32,
+            y1: height as i32,
+        }
+    }
+
+    /// The smallest window of whole `tile × tile` tiles holding this one, clipped to the grid.
+    pub fn align(&self, tile: usize, width: usize, height: usize) -> Rect {
+        let t = tile.max(1) as i32;
+        Rect {
+            x0: self.x0.div_euclid(t) * t,
+            y0: self.y0.div_euclid(t) * t,
+            x1: ((self.x1 + t - 1).div_euclid(t) * t).min(width as i32),
+            y1: ((self.y1 + t - 1).div_euclid(t) * t).min(height as i32),
+        }
+    }
+
+    /// Columns as a range of indices (empty when the window is).
+    pub fn cols(&self) -> std::ops::Range<usize> {
+        self.x0.max(0) as usize..self.x1.max(self.x0).max(0) as usize
+    }
+
+    /// Rows as a range of indices (empty when the window is).
+    pub fn rows(&self) -> std::ops::Range<usize> {
+        self.y0.max(0) as usize..self.y1.max(self.y0).max(0) as usize
+    }
+
     /// Whether `p` lies inside.
     pub fn contains(&self, p: Pos) -> bool {
         p.x >= self.x0 && p.x < self.x1 && p.y >= self.y0 && p.y < self.y1

@@ -66,8 +66,30 @@ pub fn convolve(
     scratch: &mut Scratch,
     out: &mut [f32],
 ) {
+    convolve_window(src, width, height, k, 0..width, rows, scratch, out);
+}
+
+/// [`convolve`] restricted to the output window `cols × rows`: only those cells of `out` are
+/// written, each bit-identical to what the whole-grid pass writes there (every output sums the
+/// same taps in the same order). This is what lets a map refresh recompute only the region a
+/// belief change can reach.
+#[allow(clippy::too_many_arguments)]
+pub fn convolve_window(
+    src: &[f32],
+    width: usize,
+    height: usize,
+    k: &Kernel1d,
+    cols: std::ops::Range<usize>,
+    rows: std::ops::Range<usize>,
+    scratch: &mut Scratch,
+    out: &mut [f32],
+) {
     debug_assert_eq!(src.len(), width * height);
     debug_assert_eq!(out.len(), width * height);
+    let (c0, c1) = (cols.start, cols.end.min(width));
+    if c0 >= c1 {
+        return;
+    }
     let r = k.radius;
     let taps = &k.taps;
     // Horizontal pass over the rows the vertical pass needs.
@@ -75,17 +97,17 @@ pub fn convolve(
     let need1 = (rows.end + r).min(height);
     scratch.tmp.resize(width * height, 0.0);
     let tmp = &mut scratch.tmp;
-    // Tap by tap over the whole row (`trow[x] += k[t]·row[x + t − r]` on the valid range), so the
-    // inner loop runs along contiguous memory and vectorises. Every output still sums its taps in
-    // increasing order from zero, exactly as a per-cell dot product would.
+    // Tap by tap over the window's row (`trow[x] += k[t]·row[x + t − r]` on the valid range), so
+    // the inner loop runs along contiguous memory and vectorises. Every output still sums its taps
+    // in increasing order from zero, exactly as a per-cell dot product would.
     for y in need0..need1 {
         let row = &src[y * width..(y + 1) * width];
         let trow = &mut tmp[y * width..(y + 1) * width];
-        trow.iter_mut().for_each(|v| *v = 0.0);
+        trow[c0..c1].iter_mut().for_each(|v| *v = 0.0);
         for (t, &kt) in taps.iter().enumerate() {
-            // Outputs x with 0 <= x + t - r < width.
-            let x0 = r.saturating_sub(t);
-            let x1 = (width + r).saturating_sub(t).min(width);
+            // Outputs x in the window with 0 <= x + t - r < width.
+            let x0 = r.saturating_sub(t).max(c0);
+            let x1 = (width + r).saturating_sub(t).min(c1);
             if x0 >= x1 {
                 continue;
             }
@@ -99,11 +121,11 @@ pub fn convolve(
     for y in rows {
         let lo = y.saturating_sub(r);
         let hi = (y + r + 1).min(height);
-        let orow = &mut out[y * width..(y + 1) * width];
+        let orow = &mut out[y * width + c0..y * width + c1];
         orow.iter_mut().for_each(|v| *v = 0.0);
         for yy in lo..hi {
             let wgt = taps[yy + r - y];
-            let trow = &tmp[yy * width..(yy + 1) * width];
+            let trow = &tmp[yy * width + c0..yy * width + c1];
             for (o, t) in orow.iter_mut().zip(trow) {
                 *o += wgt * t;
             }
@@ -190,6 +212,46 @@ mod tests {
                         acc += k.taps()[yy + r - y] * tmp[yy * w + x];
                     }
                     assert_eq!(acc.to_bits(), out[y * w + x].to_bits(), "r = {r} at ({x}, {y})");
+                }
+            }
+        }
+    }
+
+    /// A window of the pass is bit-identical to the whole-grid pass inside it and leaves every
+    /// cell outside it untouched.
+    #[test]
+    fn window_equals_the_whole_pass_inside_and_touches_nothing_outside() {
+        let (w, h) = (41, 29);
+        let src: Vec<f32> = (0..w * h).map(|i| ((i * 7919) % 1013) as f32 / 97.0 - 3.0).collect();
+        let k = Kernel1d::gaussian(5, 1.9);
+        let mut whole = vec![0.0f32; w * h];
+        convolve(&src, w, h, &k, 0..h, &mut Scratch::default(), &mut whole);
+        for (cols, rows) in [
+            (0..w, 0..h),
+            (3..17, 2..9),
+            (0..4, 20..29),
+            (30..41, 0..1),
+            (10..11, 14..15),
+        ] {
+            let mut out = vec![-7.0f32; w * h];
+            convolve_window(
+                &src,
+                w,
+                h,
+                &k,
+                cols.clone(),
+                rows.clone(),
+                &mut Scratch::default(),
+                &mut out,
+            );
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    if cols.contains(&x) && rows.contains(&y) {
+                        assert_eq!(out[i].to_bits(), whole[i].to_bits(), "({x}, {y})");
+                    } else {
+                        assert_eq!(out[i], -7.0, "({x}, {y}) outside the window was written");
+                    }
                 }
             }
         }

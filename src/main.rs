@@ -468,15 +468,19 @@ fn timestamp() -> String {
 /// workers, 0 meaning one per core. A runtime that cannot start is a clear error.
 fn runtime_for(scenario: &Scenario) -> Result<tokio::runtime::Runtime, ExitCode> {
     let threads = match scenario.config.runtime.threads {
+        0 if scenario.team_size() <= hetsearch::config::SINGLE_THREAD_TEAM => 1,
         0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
         n => n,
     };
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(threads)
-        .enable_all()
-        .build()
-        .map_err(|e| {
-            eprintln!("error: cannot start the tokio runtime: {e}");
-            ExitCode::FAILURE
-        })
+    let mut builder = if threads == 1 {
+        tokio::runtime::Builder::new_current_thread()
+    } else {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.worker_threads(threads);
+        b
+    };
+    builder.enable_all().build().map_err(|e| {
+        eprintln!("error: cannot start the tokio runtime: {e}");
+        ExitCode::FAILURE
+    })
 }

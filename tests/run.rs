@@ -83,6 +83,34 @@ fn same_seed_same_results_other_seed_other_run() {
     assert_ne!(a["targets"], c["targets"]);
 }
 
+/// With a finite radio range, a message a fast peer published before this agent drained and
+/// one published after are counted alike: every run of the same seed on a 2-worker runtime gives
+/// the same results.json and the same per-tick message counts.
+#[test]
+fn finite_range_counts_do_not_depend_on_scheduling() {
+    let s = scenario(
+        None,
+        &[
+            "report.figures=false",
+            "comms.range=12",
+            "team[0].count=6",
+            "team[1].count=6",
+            "world.start=\"spread\"",
+            "max_ticks=80",
+            "runtime.stop=\"max_ticks\"",
+        ],
+    );
+    let counts = |r: &RunRecord| format!("{:?}", r.timeline);
+    let first = run(s.clone());
+    let (a, ta) = (comparable(&first), counts(&first));
+    assert!(first.messages().dropped_total() > 0, "the range drops messages");
+    for _ in 0..3 {
+        let r = run(s.clone());
+        assert_eq!(comparable(&r), a);
+        assert_eq!(counts(&r), ta, "per-tick counts");
+    }
+}
+
 /// The lossy scenario completes, and the share of (message, receiver) pairs dropped by Bernoulli
 /// loss matches the configured rate: with n offered pairs, its binomial std is sqrt(0.25 / n);
 /// the tolerance is 5 std.

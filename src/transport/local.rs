@@ -1,33 +1,41 @@
 //! In-process transport: agents as tokio tasks in one process.
 //!
-//! Every subscriber of a topic owns one queue per publisher. Publishing clones an `Arc<[u8]>`
-//! (one allocation and copy per publish, shared by every subscriber) into the queue of each
-//! current subscriber of the topic, except the publishing endpoint's own subscription, and wakes
-//! the subscriber through a [`tokio::sync::Notify`].
+//! Each topic is one append-only log, shared by its subscribers. Publishing appends the message
+//! once (one allocation and copy, whatever the number of subscribers) and wakes whoever waits on
+//! the topic; each subscriber keeps its own cursor into the log and drains from it. The log is
+//! stored in fixed-size segments: a drain clones the few segment handles it needs under a short
+//! lock and reads the messages after releasing it, so readers never contend with each other
+//! message by message and a publish costs the same for 4 subscribers as for 1,000. A segment
+//! is freed once every subscriber's cursor has passed it.
 //!
 //! The semantics deliberately mirror [`super::ipc::IpcNetwork`] (iceoryx2 with safe overflow), so
 //! one conformance suite holds for both:
 //!
 //! * messages larger than [`Sizing::max_message`] are rejected with [`TransportError::TooLarge`];
-//! * each (subscriber, publisher) queue holds at most [`Sizing::per_publisher_backlog`]
-//!   messages; when it is full the oldest message of that publisher is dropped (publishing never
-//!   blocks and never fails because a subscriber is slow);
-//! * order is FIFO per publisher; there is no order across publishers;
+//! * a subscriber receives at most [`Sizing::per_publisher_backlog`] messages of one publisher
+//!   per drain: when more arrived since its last drain, the oldest of that publisher are dropped
+//!   (publishing never blocks and never fails because a subscriber is slow). The log keeps at most
+//!   `per_publisher_backlog × agents` messages (at least one segment) for a lagging subscriber;
+//!   older ones are gone for it;
+//! * order is FIFO per publisher (the log's order, which is also an order across publishers);
 //! * an endpoint subscribed to the topic it publishes on never receives its own messages;
-//! * messages queued before a publisher closed can still be drained.
+//! * a subscriber receives only what was published after it subscribed; messages published
+//!   before a publisher closed can still be drained.
 //!
-//! Locks are `std::sync::Mutex`/`RwLock`, not tokio's: every critical section is a few pointer
-//! pushes or pops, nothing inside is `.await`ed (the [`Endpoint::readable`] future awaits the
-//! `Notify` only after dropping every guard) and the callback of [`Endpoint::drain`] runs after
-//! the queue lock is released, so a blocking lock is cheaper and cannot stall the runtime.
+//! Locks are `std::sync::Mutex`, not tokio's: every critical section is a few pointer pushes,
+//! nothing inside is `.await`ed, and the callback of [`Endpoint::drain`] runs after the lock is
+//! released, so a blocking lock is cheaper and cannot stall the runtime.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
 use super::{Endpoint, Network, Origin, Sizing, Topic, TransportError};
+
+/// Messages per log segment.
+const SEGMENT: usize = 128;
 
 /// An in-process [`Network`]. Cloning is cheap and every clone opens endpoints on the same topics.
 #[derive(Clone)]
@@ -45,38 +53,39 @@ impl std::fmt::Debug for LocalNetwork {
 
 struct NetworkInner {
     sizing: Sizing,
-    /// Per-topic subscriber lists. Only touched when an endpoint is opened or dropped.
+    /// The topics. Only touched when an endpoint is opened.
     topics: Mutex<HashMap<Topic, Arc<TopicState>>>,
     /// Source of endpoint origins; starts at 1 so 0 is never an origin.
     next_origin: AtomicU64,
 }
 
-/// The current subscribers of one topic.
-#[derive(Default)]
+/// One topic: its log, the sequence number of the next message, and the waiters.
 struct TopicState {
-    subscribers: RwLock<Vec<Arc<Inbox>>>,
-}
-
-/// The receiving side of one endpoint.
-struct Inbox {
-    /// Origin of the endpoint owning this inbox: its own publishes are not delivered here.
-    owner: Origin,
-    /// Capacity of each per-publisher queue.
-    backlog: usize,
-    queues: Mutex<Queues>,
-    /// `Queues::len`, readable without the lock: lets `drain` and `readable` look for messages
-    /// without touching the mutex a publisher may be holding (a spinning subscriber would
-    /// otherwise contend with every publish).
-    queued: AtomicUsize,
+    log: Mutex<Log>,
+    /// Sequence number the next message will get (= messages ever published). Written under
+    /// the log lock after the message's slot is filled; read without it.
+    end: AtomicU64,
     notify: Notify,
 }
 
-#[derive(Default)]
-struct Queues {
-    /// One FIFO per publisher.
-    per_publisher: HashMap<Origin, VecDeque<Arc<[u8]>>>,
-    /// Messages queued over all publishers.
-    len: usize,
+struct Log {
+    /// The retained segments; `segments[0]` holds sequence numbers `first..first + SEGMENT`.
+    segments: VecDeque<Arc<Segment>>,
+    first: u64,
+    /// Every subscriber's cursor: the sequence number of the next message it will read.
+    cursors: Vec<Arc<AtomicU64>>,
+    /// Most messages kept for a lagging subscriber.
+    cap: u64,
+}
+
+/// A fixed run of log slots, each filled once by a publisher under the log lock.
+struct Segment {
+    slots: Box<[OnceLock<Entry>]>,
+}
+
+struct Entry {
+    origin: Origin,
+    bytes: Box<[u8]>,
 }
 
 /// Locks a mutex, recovering the data if a panicking thread poisoned it: every critical section
@@ -103,7 +112,57 @@ impl LocalNetwork {
     }
 
     fn topic(&self, topic: Topic) -> Arc<TopicState> {
-        lock(&self.inner.topics).entry(topic).or_default().clone()
+        let s = self.inner.sizing;
+        let cap = (s.per_publisher_backlog.max(1) * s.agents.max(1)).max(SEGMENT) as u64;
+        lock(&self.inner.topics)
+            .entry(topic)
+            .or_insert_with(|| {
+                Arc::new(TopicState {
+                    log: Mutex::new(Log {
+                        segments: VecDeque::new(),
+                        first: 0,
+                        cursors: Vec::new(),
+                        cap,
+                    }),
+                    end: AtomicU64::new(0),
+                    notify: Notify::new(),
+                })
+            })
+            .clone()
+    }
+}
+
+impl Log {
+    /// Room for message `seq`: a new segment when the last one is full, after freeing the
+    /// segments every cursor has passed and those beyond the cap.
+    fn slot(&mut self, seq: u64) -> &OnceLock<Entry> {
+        let held = self.segments.len() as u64 * SEGMENT as u64;
+        if seq >= self.first + held {
+            let oldest = self
+                .cursors
+                .iter()
+                .map(|c| c.load(Ordering::Acquire))
+                .min()
+                .unwrap_or(seq);
+            while !self.segments.is_empty() {
+                let passed = self.first + SEGMENT as u64 <= oldest;
+                let over_cap = seq - self.first > self.cap;
+                if !(passed || over_cap) {
+                    break;
+                }
+                self.segments.pop_front();
+                self.first += SEGMENT as u64;
+            }
+            if self.segments.is_empty() {
+                // Keep `first` a multiple of SEGMENT below `seq`.
+                self.first = seq - seq % SEGMENT as u64;
+            }
+            self.segments.push_back(Arc::new(Segment {
+                slots: (0..SEGMENT).map(|_| OnceLock::new()).collect(),
+            }));
+        }
+        let at = (seq - self.first) as usize;
+        &self.segments[at / SEGMENT].slots[at % SEGMENT]
     }
 }
 
@@ -115,44 +174,42 @@ impl Network for LocalNetwork {
         let publish = publish.map(|t| self.topic(t));
         let subscription = subscribe.map(|t| {
             let topic = self.topic(t);
-            let inbox = Arc::new(Inbox {
-                owner: origin,
-                backlog: self.inner.sizing.per_publisher_backlog.max(1),
-                queues: Mutex::new(Queues::default()),
-                queued: AtomicUsize::new(0),
-                notify: Notify::new(),
-            });
-            topic
-                .subscribers
-                .write()
-                .unwrap_or_else(PoisonError::into_inner)
-                .push(inbox.clone());
-            Subscription { topic, inbox }
+            let cursor = {
+                let mut log = lock(&topic.log);
+                let c = Arc::new(AtomicU64::new(topic.end.load(Ordering::Acquire)));
+                log.cursors.push(c.clone());
+                c
+            };
+            Subscription { topic, cursor }
         });
         Ok(LocalEndpoint {
             origin,
             max_message: self.inner.sizing.max_message,
+            backlog: self.inner.sizing.per_publisher_backlog.max(1),
             publish,
             subscription,
-            scratch: Vec::new(),
+            segments: Vec::new(),
+            over: HashMap::new(),
         })
     }
 }
 
 struct Subscription {
     topic: Arc<TopicState>,
-    inbox: Arc<Inbox>,
+    cursor: Arc<AtomicU64>,
 }
 
 /// An endpoint of a [`LocalNetwork`]. Dropping it removes its subscription.
 pub struct LocalEndpoint {
     origin: Origin,
     max_message: usize,
+    backlog: usize,
     publish: Option<Arc<TopicState>>,
     subscription: Option<Subscription>,
-    /// Reused buffer: messages are moved here under the queue lock and handed to the drain
-    /// callback after the lock is released.
-    scratch: Vec<(Origin, Arc<[u8]>)>,
+    /// Reused: the segments one drain reads, cloned under the log lock.
+    segments: Vec<Arc<Segment>>,
+    /// Reused: per publisher, messages to skip in a drain that found more than the backlog.
+    over: HashMap<Origin, usize>,
 }
 
 impl std::fmt::Debug for LocalEndpoint {
@@ -174,24 +231,18 @@ impl Endpoint for LocalEndpoint {
             });
         }
         let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
-        let message: Arc<[u8]> = Arc::from(bytes);
-        let subscribers = topic.subscribers.read().unwrap_or_else(PoisonError::into_inner);
-        for inbox in subscribers.iter().filter(|i| i.owner != self.origin) {
-            {
-                let mut queues = lock(&inbox.queues);
-                let queues = &mut *queues;
-                let queue = queues.per_publisher.entry(self.origin).or_default();
-                if queue.len() >= inbox.backlog {
-                    // Safe overflow, as iceoryx2 does: the oldest message of this publisher goes.
-                    queue.pop_front();
-                } else {
-                    queues.len += 1;
-                }
-                queue.push_back(message.clone());
-                inbox.queued.store(queues.len, Ordering::Release);
-            }
-            inbox.notify.notify_one();
+        let entry = Entry {
+            origin: self.origin,
+            bytes: bytes.into(),
+        };
+        {
+            let mut log = lock(&topic.log);
+            let seq = topic.end.load(Ordering::Relaxed);
+            // The slot is fresh: only this critical section ever fills slot `seq`.
+            let _ = log.slot(seq).set(entry);
+            topic.end.store(seq + 1, Ordering::Release);
         }
+        topic.notify.notify_waiters();
         Ok(())
     }
 
@@ -200,27 +251,53 @@ impl Endpoint for LocalEndpoint {
             .subscription
             .as_ref()
             .ok_or(TransportError::NotOpened("subscriber"))?;
-        if sub.inbox.queued.load(Ordering::Acquire) == 0 {
+        let cursor = sub.cursor.load(Ordering::Relaxed);
+        let end = sub.topic.end.load(Ordering::Acquire);
+        if cursor >= end {
             return Ok(0);
         }
-        {
-            let mut queues = lock(&sub.inbox.queues);
-            let queues = &mut *queues;
-            for (&origin, queue) in queues.per_publisher.iter_mut() {
-                self.scratch.extend(queue.drain(..).map(|m| (origin, m)));
+        let first = {
+            let log = lock(&sub.topic.log);
+            let start = cursor.max(log.first);
+            let skip = ((start - log.first) / SEGMENT as u64) as usize;
+            self.segments.extend(log.segments.iter().skip(skip).cloned());
+            log.first + (skip * SEGMENT) as u64
+        };
+        sub.cursor.store(end, Ordering::Release);
+        let start = cursor.max(first);
+        let entries = (start..end).filter_map(|seq| {
+            let at = (seq - first) as usize;
+            self.segments.get(at / SEGMENT)?.slots[at % SEGMENT].get()
+        });
+        // More than the backlog since the last drain: of a publisher with more than `backlog`
+        // messages among them, only the newest `backlog` are handed over, as a bounded queue per
+        // publisher would have kept.
+        self.over.clear();
+        if end - start > self.backlog as u64 {
+            for e in entries.clone() {
+                *self.over.entry(e.origin).or_default() += 1;
             }
-            queues.len = 0;
-            sub.inbox.queued.store(0, Ordering::Release);
-            // Forget queues of publishers that went away long ago (bounded bookkeeping).
-            if queues.per_publisher.len() > 64 {
-                queues.per_publisher.clear();
+            self.over.retain(|_, n| *n > self.backlog);
+            for n in self.over.values_mut() {
+                *n -= self.backlog;
             }
         }
-        let n = self.scratch.len();
-        for (origin, message) in self.scratch.drain(..) {
-            f(origin, &message);
+        let mut handed = 0;
+        for e in entries {
+            if e.origin == self.origin {
+                continue;
+            }
+            if let Some(n) = self.over.get_mut(&e.origin) {
+                if *n > 0 {
+                    *n -= 1;
+                    continue;
+                }
+            }
+            f(e.origin, &e.bytes);
+            handed += 1;
         }
-        Ok(n)
+        self.segments.clear();
+        Ok(handed)
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {
@@ -229,12 +306,15 @@ impl Endpoint for LocalEndpoint {
             .as_ref()
             .ok_or(TransportError::NotOpened("subscriber"))?;
         loop {
-            if sub.inbox.queued.load(Ordering::Acquire) > 0 {
+            let notified = sub.topic.notify.notified();
+            tokio::pin!(notified);
+            // Registered before the check: a publish between the check and the await still
+            // wakes this waiter.
+            notified.as_mut().enable();
+            if sub.topic.end.load(Ordering::Acquire) > sub.cursor.load(Ordering::Relaxed) {
                 return Ok(());
             }
-            // `notify_one` stores a permit when nobody waits, so a publish between the check
-            // above and this await is not lost.
-            sub.inbox.notify.notified().await;
+            notified.await;
         }
     }
 
@@ -246,11 +326,7 @@ impl Endpoint for LocalEndpoint {
 impl Drop for LocalEndpoint {
     fn drop(&mut self) {
         if let Some(sub) = self.subscription.take() {
-            sub.topic
-                .subscribers
-                .write()
-                .unwrap_or_else(PoisonError::into_inner)
-                .retain(|i| !Arc::ptr_eq(i, &sub.inbox));
+            lock(&sub.topic.log).cursors.retain(|c| !Arc::ptr_eq(c, &sub.cursor));
         }
     }
 }
@@ -303,24 +379,51 @@ mod tests {
         let net = LocalNetwork::new(sizing());
         let mut p = net.endpoint(Some(Topic::Control(1)), None)?;
         let s = net.endpoint(None, Some(Topic::Control(1)))?;
-        assert_eq!(
-            net.topic(Topic::Control(1))
-                .subscribers
-                .read()
-                .map_err(|_| "poisoned")?
-                .len(),
-            1
-        );
+        assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 1);
         drop(s);
-        assert_eq!(
-            net.topic(Topic::Control(1))
-                .subscribers
-                .read()
-                .map_err(|_| "poisoned")?
-                .len(),
-            0
-        );
+        assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 0);
         p.publish(b"nobody listens")?;
+        Ok(())
+    }
+
+    /// Messages spanning many segments arrive complete and in order, segments every cursor
+    /// passed are freed, and a subscriber lagging past the cap still gets the newest messages.
+    #[test]
+    fn log_spans_segments_and_is_trimmed() -> Result<(), Box<dyn std::error::Error>> {
+        let net = LocalNetwork::new(Sizing {
+            agents: 2,
+            max_message: 64,
+            per_publisher_backlog: 100,
+        });
+        let mut p = net.endpoint(Some(Topic::Peers), None)?;
+        let mut fast = net.endpoint(None, Some(Topic::Peers))?;
+        let mut slow = net.endpoint(None, Some(Topic::Peers))?;
+        let mut got = Vec::new();
+        for i in 0..10 * SEGMENT as u32 {
+            p.publish(&i.to_le_bytes())?;
+            if i % 7 == 0 {
+                fast.drain(&mut |_, m| got.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
+            }
+        }
+        fast.drain(&mut |_, m| got.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
+        assert_eq!(got, (0..10 * SEGMENT as u32).collect::<Vec<_>>());
+        // The cap is 200 messages (backlog × agents): the slow subscriber pins at most that.
+        let held = lock(&net.topic(Topic::Peers).log).segments.len();
+        assert!(held * SEGMENT <= 200 + 2 * SEGMENT, "{held} segments held");
+        let mut late = Vec::new();
+        slow.drain(&mut |_, m| late.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
+        // The newest `backlog` of the one publisher, in order.
+        assert_eq!(
+            late,
+            (10 * SEGMENT as u32 - 100..10 * SEGMENT as u32).collect::<Vec<_>>()
+        );
+        drop(slow);
+        for i in 0..2 * SEGMENT as u32 {
+            p.publish(&i.to_le_bytes())?;
+        }
+        fast.drain(&mut |_, _| {})?;
+        p.publish(b"next")?;
+        assert!(lock(&net.topic(Topic::Peers).log).segments.len() <= 2);
         Ok(())
     }
 }
