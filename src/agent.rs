@@ -618,9 +618,17 @@ impl Agent {
         }
     }
 
-    /// Recompute the predicted map now (for a snapshot).
+    /// Bring the predicted map up to date now (for a snapshot), leaving the responsible map as
+    /// it is. As in [`Agent::refresh_maps`], only the region changed since the last refresh is
+    /// recomputed; the change stays pending for the next refresh of both maps.
     pub fn refresh_predicted(&mut self) {
-        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_into(&self.smoother, s, &mut self.predicted));
+        let changed = self.belief.dirty();
+        if changed.is_empty() {
+            return;
+        }
+        let (w, h) = (self.belief.width(), self.belief.height());
+        let win = changed.grow(self.smoother.radius() as i32, w, h);
+        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
     }
 }
 
@@ -992,6 +1000,42 @@ mod tests {
             pos = oa.mv.apply(pos, 1, 24, 24);
         }
         assert_eq!(a.belief().hash(), b.belief().hash());
+    }
+
+    /// The maps an agent refreshes region by region stay equal to recomputing them whole: the
+    /// predicted map after every snapshot refresh, the responsible map after every map refresh,
+    /// over a walk with its own measurements and peers' observations anywhere on the grid.
+    #[test]
+    fn maps_refreshed_by_region_equal_whole_recomputes() {
+        let (s, w, p) = setup();
+        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let sensor = Sensor::new(&s.kinds[a.kind].sensor);
+        let decomposer = Decomposer::new(&s.kinds, &s.config.decompose);
+        let every = u64::from(s.config.decompose.every);
+        let mut pos = Pos::new(2, 3);
+        let mut refreshes = 0;
+        for t in 0..45u64 {
+            let m = sensor.measure(&w, pos, &mut rng::stream(3, Purpose::Test, 0, t, 0));
+            let mut peer = observation(&s, &w, 1 + (t % 3) as u32, t, t.saturating_sub(1));
+            if let PeerBody::Observation(o) = &mut peer.body {
+                let ks = Sensor::new(&s.kinds[usize::from(o.kind)].sensor);
+                let at = Pos::new(((t * 7) % 24) as i32, ((t * 11) % 24) as i32);
+                o.measurement = ks.measure(&w, at, &mut rng::stream(4, Purpose::Test, 0, t, 0));
+            }
+            let out = a.step(t, &m, &[peer]);
+            pos = Pos::new(
+                (pos.x + i32::from(out.mv.dx)).clamp(0, 23),
+                (pos.y + i32::from(out.mv.dy)).clamp(0, 23),
+            );
+            let whole = a.belief().predict(&a.smoother, &mut PredictScratch::default());
+            if t % every == 0 {
+                refreshes += 1;
+                assert_eq!(a.responsible(), &decomposer.decompose(&whole, a.belief()), "tick {t}");
+            }
+            a.refresh_predicted();
+            assert_eq!(a.predicted(), &whole, "tick {t}");
+        }
+        assert!(refreshes >= 4);
     }
 
     proptest::proptest! {

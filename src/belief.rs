@@ -489,6 +489,11 @@ impl Belief {
         (sw > 0.0).then(|| se / sw)
     }
 
+    /// The region changed since the last [`Belief::take_dirty`], left in place.
+    pub fn dirty(&self) -> Rect {
+        self.dirty
+    }
+
     /// The region changed since the last [`Belief::take_dirty`].
     pub fn take_dirty(&mut self) -> Rect {
         std::mem::replace(

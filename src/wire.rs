@@ -474,12 +474,59 @@ pub fn peek_header(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Res
     if bytes.len() > MAX_MESSAGE {
         return Err(DropCause::Oversized);
     }
-    let h: Header = match bincode::serde::borrow_decode_from_slice::<Header, _>(bytes, config()) {
-        Ok((h, _)) => h,
-        Err(_) => return Err(DropCause::Malformed),
-    };
+    let h = read_header(bytes).ok_or(DropCause::Malformed)?;
     validate_header(&h, scenario, me, tick)?;
     Ok(h)
+}
+
+/// The [`Header`] at the front of `bytes`, read by hand in the codec's layout (bincode's standard
+/// configuration: a `u8` as one byte, unsigned integers as varints — below 251 one byte, else a
+/// tag 251/252/253 and 2/4/8 little-endian bytes, the 8-byte form only for a `u64` — and signed
+/// ones zigzagged first). It accepts
+/// exactly the headers the codec would decode (a test checks both on valid, truncated and
+/// corrupted headers); a large team with a finite radio range peeks at every message it
+/// receives, and the generic decoder costs ten times as much.
+fn read_header(bytes: &[u8]) -> Option<Header> {
+    struct Reader<'a>(&'a [u8]);
+    impl Reader<'_> {
+        fn take<const N: usize>(&mut self) -> Option<[u8; N]> {
+            let (head, rest) = self.0.split_first_chunk::<N>()?;
+            self.0 = rest;
+            Some(*head)
+        }
+        fn u64(&mut self) -> Option<u64> {
+            let [tag] = self.take::<1>()?;
+            match tag {
+                0..=250 => Some(u64::from(tag)),
+                251 => self.take::<2>().map(|b| u64::from(u16::from_le_bytes(b))),
+                252 => self.take::<4>().map(|b| u64::from(u32::from_le_bytes(b))),
+                253 => self.take::<8>().map(u64::from_le_bytes),
+                _ => None,
+            }
+        }
+        fn u32(&mut self) -> Option<u32> {
+            let [tag] = self.take::<1>()?;
+            match tag {
+                0..=250 => Some(u32::from(tag)),
+                251 => self.take::<2>().map(|b| u32::from(u16::from_le_bytes(b))),
+                252 => self.take::<4>().map(u32::from_le_bytes),
+                _ => None,
+            }
+        }
+        fn i32(&mut self) -> Option<i32> {
+            let z = self.u32()?;
+            Some(((z >> 1) as i32) ^ -((z & 1) as i32))
+        }
+    }
+    let mut r = Reader(bytes);
+    let [version] = r.take::<1>()?;
+    Some(Header {
+        version,
+        sender: r.u32()?,
+        seq: r.u64()?,
+        tick: r.u64()?,
+        pos: Pos::new(r.i32()?, r.i32()?),
+    })
 }
 
 /// The header checks of [`validate_peer`].
@@ -723,6 +770,39 @@ mod tests {
             let _ = decode::<PeerMessage>(&bytes);
             let _ = decode::<Action>(&bytes);
             let _ = decode::<Control>(&bytes);
+        }
+    }
+
+    proptest::proptest! {
+        /// The hand-written header reader accepts exactly what the codec decodes, with the same
+        /// value: on encoded headers of any field values, on every truncation of them, and on
+        /// them with any byte overwritten.
+        #[test]
+        fn header_reader_agrees_with_the_codec(
+            version: u8,
+            sender: u32,
+            seq: u64,
+            tick: u64,
+            x: i32,
+            y: i32,
+            small in proptest::bool::ANY,
+            at in 0usize..40,
+            byte: u8,
+        ) {
+            let (seq, tick) = if small { (seq % 300, tick % 70_000) } else { (seq, tick) };
+            let h = Header { version, sender, seq, tick, pos: Pos::new(x, y) };
+            let codec = |b: &[u8]| {
+                bincode::serde::borrow_decode_from_slice::<Header, _>(b, config()).ok().map(|(h, _)| h)
+            };
+            let mut bytes = encode(&h).expect("encode");
+            bytes.extend_from_slice(b"body");
+            proptest::prop_assert_eq!(read_header(&bytes), Some(h));
+            for n in 0..bytes.len() {
+                proptest::prop_assert_eq!(read_header(&bytes[..n]), codec(&bytes[..n]), "truncated to {}", n);
+            }
+            let i = at % bytes.len();
+            bytes[i] = byte;
+            proptest::prop_assert_eq!(read_header(&bytes), codec(&bytes), "byte {} set to {}", i, byte);
         }
     }
 }
