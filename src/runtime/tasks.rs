@@ -64,21 +64,46 @@ pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result
         handles.insert(i, task);
     }
     drop(death_tx);
-    let mut supervisor = TaskSupervisor { handles };
-    let record = drive(
-        &scenario,
-        &mut controls,
-        &mut actions,
-        &mut deaths,
-        &mut supervisor,
-        progress,
-        launched,
-    )
-    .await;
-    for h in supervisor.handles.values() {
-        h.abort();
+    // The world is a task like the agents, so that on a pool of workers an agent's act wakes it
+    // on a worker instead of waking the thread that awaits the run (with 256 agents, that was a
+    // thread wake-up per act). Progress reaches the caller through a channel, once per tick.
+    let (tick_tx, mut ticks) = mpsc::unbounded_channel();
+    let sc = scenario.clone();
+    let mut world = tokio::spawn(async move {
+        let mut supervisor = TaskSupervisor { handles };
+        let record = drive(
+            &sc,
+            &mut controls,
+            &mut actions,
+            &mut deaths,
+            &mut supervisor,
+            &mut Forward(tick_tx),
+            launched,
+        )
+        .await;
+        for h in supervisor.handles.values() {
+            h.abort();
+        }
+        record
+    });
+    loop {
+        tokio::select! {
+            biased;
+            Some((tick, marked)) = ticks.recv() => progress.tick(tick, marked),
+            r = &mut world => {
+                return r.map_err(|e| RunError::Launch(format!("the world's task failed: {e}")))?;
+            }
+        }
     }
-    record
+}
+
+/// Progress of the world's task, sent on to the caller.
+struct Forward(mpsc::UnboundedSender<(u64, usize)>);
+
+impl Progress for Forward {
+    fn tick(&mut self, tick: u64, marked: usize) {
+        let _ = self.0.send((tick, marked));
+    }
 }
 
 /// Sends the agent's id when dropped.
