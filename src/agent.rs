@@ -770,6 +770,12 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                 } => {
                     if agent.is_none() {
                         agent = Some(Agent::new(scenario.clone(), id, &prior)?);
+                        // The belief holds what it needs of the prior; the grids are not kept
+                        // for the agent's lifetime (half a MiB each at 256×256).
+                        prior = Prior {
+                            mean: Grid::filled(0, 0, 0.0),
+                            var: Grid::filled(0, 0, 0.0),
+                        };
                     }
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;

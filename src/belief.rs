@@ -151,9 +151,9 @@ impl Belief {
             width: prior.mean.width(),
             height: prior.mean.height(),
             prior: PriorField::new(prior),
-            prec: vec![0; n],
-            info: vec![0; n],
-            evidence: vec![0; n],
+            prec: written_zeros(n),
+            info: written_zeros(n),
+            evidence: written_zeros(n),
             prior_logodds: logit(target_prior),
             confirm_logodds: logit(confirm),
             marked: BTreeSet::new(),
@@ -637,6 +637,17 @@ pub struct PredictScratch {
     sprec: Vec<f32>,
     sinfo: Vec<f32>,
     k: Scratch,
+}
+
+/// `n` zeros, written now. `vec![0; n]` maps its pages lazily to the kernel's shared zero page;
+/// a belief is read (by map refreshes) around cells before peers' footprints first write them,
+/// and each such first write is then a copy-on-write fault whose TLB flush interrupts every other
+/// core running the team: with 1,000 agents, a sixth of a run. Written zeros are ordinary
+/// first-touch faults, taken once, here.
+fn written_zeros(n: usize) -> Vec<i64> {
+    let mut v = Vec::with_capacity(n);
+    v.resize(n, 0);
+    std::hint::black_box(v)
 }
 
 /// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit, without the libm

@@ -93,8 +93,13 @@ impl Greedy {
 impl Policy for Greedy {
     fn select(&mut self, view: &View<'_>, _rng: &mut Rng) -> Move {
         let (w, h) = (view.width, view.height);
-        if view.refreshed || self.visited.is_none() {
-            self.visited = Some(Grid::filled(w, h, false));
+        match self.visited.as_mut() {
+            Some(v) if v.width() == w && v.height() == h => {
+                if view.refreshed {
+                    v.as_mut_slice().fill(false);
+                }
+            }
+            _ => self.visited = Some(Grid::filled(w, h, false)),
         }
         if let Some(v) = self.visited.as_mut() {
             for c in Rect::around(view.pos, view.radius, w, h).cells() {
