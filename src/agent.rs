@@ -739,6 +739,16 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
         var: Grid::filled(w, h, b.prior_var as f32),
     };
     let mut agent: Option<Agent> = None;
+    if scenario.config.world.prior != crate::config::PriorKind::Given {
+        // Nothing more to wait for: the agent is built before it says hello, so that its
+        // allocation is start-up, not its first tick (a 1,000-agent team at 256×256 writes
+        // 1.5 GiB of beliefs).
+        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
+        prior = Prior {
+            mean: Grid::filled(0, 0, 0.0),
+            var: Grid::filled(0, 0, 0.0),
+        };
+    }
     control.publish(&wire::encode(&Action::Hello {
         version: wire::VERSION,
         agent: id,
