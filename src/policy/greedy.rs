@@ -27,6 +27,9 @@ pub struct Greedy {
     /// Cells covered since the last refresh, as a damping mask.
     visited: Option<Grid<bool>>,
     discount: Vec<f32>,
+    /// Per goal pick: each column's travel discount, and one row's scores.
+    column_discount: Vec<f32>,
+    scores: Vec<f32>,
 }
 
 thread_local! {
@@ -73,16 +76,30 @@ impl Greedy {
         let kind = view.kind as u8;
         let cells = view.responsible.cells.as_slice();
         let rate = rate.as_slice();
+        // The discount is non-increasing in the distance, so the discount of the Chebyshev
+        // distance max(|dx|, |dy|) is the smaller of the two axes' discounts: one table lookup
+        // per row and per column instead of per cell, and a row loop of plain arithmetic.
+        let px = view.pos.x;
+        self.column_discount.clear();
+        self.column_discount.extend(
+            (0..w)
+                .step_by(stride)
+                .map(|x| self.discount[(x as i32 - px).unsigned_abs() as usize]),
+        );
         let mut best: Option<(f32, Pos)> = None;
         for y in (0..h).step_by(stride) {
-            let dy = (y as i32 - view.pos.y).unsigned_abs() as usize;
-            for x in (0..w).step_by(stride) {
-                let i = y * w + x;
-                let d = dy.max((x as i32 - view.pos.x).unsigned_abs() as usize);
-                let boost = if cells[i] == kind { OWN_KIND_BOOST } else { 1.0 };
-                let s = rate[i] * weights[i] * boost * self.discount[d];
+            let row_discount = self.discount[(y as i32 - view.pos.y).unsigned_abs() as usize];
+            let base = y * w;
+            self.scores.clear();
+            self.scores
+                .extend((0..w).step_by(stride).zip(&self.column_discount).map(|(x, &cd)| {
+                    let i = base + x;
+                    let boost = if cells[i] == kind { OWN_KIND_BOOST } else { 1.0 };
+                    rate[i] * weights[i] * boost * row_discount.min(cd)
+                }));
+            for (j, &s) in self.scores.iter().enumerate() {
                 if best.is_none_or(|(b, _)| s > b) {
-                    best = Some((s, Pos::new(x as i32, y as i32)));
+                    best = Some((s, Pos::new((j * stride) as i32, y as i32)));
                 }
             }
         }
