@@ -111,30 +111,39 @@ fn main() {
         }
     }
 
-    println!("\n## A finite radio range at scale (256×256, greedy, 30 ticks)\n");
-    println!("| agents | range (cells) | ticks/s | agent-steps/s | peak RSS (MiB) | delivered per agent-tick |");
-    println!("|---:|---:|---:|---:|---:|---:|");
-    let scale: &[(usize, u32)] = if quick {
-        &[(32, 0), (32, 16)]
+    println!("\n## A finite radio range at scale (256×256, greedy)\n");
+    println!("| agents | range (cells) | start | ticks | ticks/s | agent-steps/s | peak RSS (MiB) | delivered per agent-tick | start-up (s) |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
+    let scale: &[(usize, u32, &str, u64)] = if quick {
+        &[(32, 0, "edge", 30), (32, 16, "edge", 30)]
     } else {
-        &[(32, 0), (32, 16), (256, 0), (256, 16), (1000, 16)]
+        &[
+            (32, 0, "edge", 30),
+            (32, 16, "edge", 30),
+            (256, 0, "edge", 30),
+            (256, 16, "edge", 30),
+            (1000, 16, "edge", 30),
+            (1000, 16, "spread", 30),
+            (1000, 16, "spread", 90),
+        ]
     };
-    for &(n, range) in scale {
+    for &(n, range, start, ticks) in scale {
         let mut set = vec![
             "world.width=256".to_string(),
             "world.height=256".to_string(),
-            "max_ticks=30".to_string(),
+            format!("max_ticks={ticks}"),
             "runtime.stop=\"max_ticks\"".to_string(),
             format!("comms.range={range}"),
+            format!("world.start=\"{start}\""),
         ];
         set.extend(team(n));
         let p = Point {
-            label: format!("{n} agents range {range}"),
+            label: format!("{n} agents range {range} {start} {ticks} ticks"),
             set,
         };
         if let Some(o) = run(&exe, &p) {
             println!(
-                "| {n} | {} | {:.2} | {:.0} | {:.0} | {:.1} |",
+                "| {n} | {} | {start} | {ticks} | {:.2} | {:.0} | {:.0} | {:.1} | {:.2} |",
                 if range == 0 {
                     "∞".to_string()
                 } else {
@@ -143,7 +152,8 @@ fn main() {
                 o.ticks_per_second,
                 o.ticks_per_second * n as f64,
                 o.peak_mib,
-                o.delivered as f64 / (n as f64 * o.ticks as f64)
+                o.delivered as f64 / (n as f64 * o.ticks as f64),
+                o.startup_seconds
             );
         }
     }
