@@ -648,7 +648,9 @@ pub fn validate_observation(o: &Observation, scenario: &Scenario, tick: u64) -> 
     if m.readings.len() != area {
         return Err(DropCause::OutOfRange);
     }
-    if m.readings.iter().any(|z| !z.is_finite() || z.abs() > MAX_READING) {
+    // `|z| ≤ MAX_READING` is false for NaN and ±∞ too; folded without short-circuit, the check
+    // vectorises (every agent checks every peer's footprint).
+    if !m.readings.iter().fold(true, |ok, z| ok & (z.abs() <= MAX_READING)) {
         return Err(DropCause::NonFinite);
     }
     let mut last: Option<u32> = None;
@@ -803,6 +805,52 @@ mod tests {
             let i = at % bytes.len();
             bytes[i] = byte;
             proptest::prop_assert_eq!(read_header(&bytes), codec(&bytes), "byte {} set to {}", i, byte);
+        }
+    }
+
+    /// A footprint reading that is NaN, infinite or beyond ±`MAX_READING` drops the observation
+    /// as non-finite, wherever it sits; `±MAX_READING` itself is accepted.
+    #[test]
+    fn readings_must_be_finite_and_bounded() {
+        let s = Scenario::default_with(&[]).expect("scenario");
+        let agent = 1u32;
+        let kind = s.agents[agent as usize].kind;
+        let (w, h) = (s.config.world.width, s.config.world.height);
+        let pos = Pos::new(20, 20);
+        let rect = Rect::around(pos, s.kinds[kind].sensor.radius as i32, w, h);
+        let obs = |readings: Vec<f32>| Observation {
+            agent,
+            kind: kind as u16,
+            number: 0,
+            tick: 0,
+            measurement: Measurement {
+                pos,
+                rect,
+                readings,
+                alarms: vec![],
+            },
+        };
+        let n = rect.area();
+        assert_eq!(validate_observation(&obs(vec![0.5; n]), &s, 1), Ok(()));
+        for at in [0, n / 2, n - 1] {
+            for bad in [
+                f32::NAN,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                MAX_READING * 1.001,
+                -MAX_READING * 1.001,
+            ] {
+                let mut r = vec![0.5; n];
+                r[at] = bad;
+                assert_eq!(
+                    validate_observation(&obs(r), &s, 1),
+                    Err(DropCause::NonFinite),
+                    "{bad} at {at}"
+                );
+            }
+            let mut r = vec![0.5; n];
+            r[at] = -MAX_READING;
+            assert_eq!(validate_observation(&obs(r), &s, 1), Ok(()));
         }
     }
 }
