@@ -644,6 +644,7 @@ pub struct PredictScratch {
 /// and each such first write is then a copy-on-write fault whose TLB flush interrupts every other
 /// core running the team: with 1,000 agents, a sixth of a run. Written zeros are ordinary
 /// first-touch faults, taken once, here.
+#[allow(clippy::slow_vector_initialization)] // the point: `vec![0; n]` is the lazy kind
 fn written_zeros(n: usize) -> Vec<i64> {
     let mut v = Vec::with_capacity(n);
     v.resize(n, 0);
