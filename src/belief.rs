@@ -648,7 +648,12 @@ pub struct PredictScratch {
 fn written_zeros(n: usize) -> Vec<i64> {
     let mut v = Vec::with_capacity(n);
     v.resize(n, 0);
-    std::hint::black_box(v)
+    // The zeroing itself may be turned into a lazily mapped zeroed allocation; a store the
+    // compiler cannot see through, one per page, makes sure every page is really written.
+    for x in v.iter_mut().step_by(4096 / std::mem::size_of::<i64>()) {
+        *x = std::hint::black_box(0);
+    }
+    v
 }
 
 /// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit, without the libm
