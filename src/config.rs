@@ -374,7 +374,7 @@ pub struct RuntimeConfig {
     /// current-thread tokio runtime); `n ≥ 2` a pool of `n` worker threads; `0` (the default)
     /// picks: the current thread for teams of up to [`SINGLE_THREAD_TEAM`] agents, where the
     /// lockstep hand-offs between threads cost more than a second core gains, else one worker
-    /// per core. 0..=1024.
+    /// per core. 0..=1024. (In processes mode the launcher runs only the world, on one thread.)
     pub threads: usize,
     /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
     pub stop: StopRule,
