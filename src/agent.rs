@@ -1018,6 +1018,42 @@ mod tests {
         assert_eq!(a.belief().hash(), b.belief().hash());
     }
 
+    /// A learning policy is told what its own measurements gained: with every reward term but
+    /// `td.reward.info` set to zero, a TD agent's reward is the information it gained, positive
+    /// from its first look at unvisited cells; without the gain it would stay zero.
+    #[test]
+    fn a_td_agent_is_rewarded_for_the_information_it_gains() {
+        let s = Arc::new(
+            Scenario::default_with(&[
+                "world.width=24".into(),
+                "world.height=24".into(),
+                "team[0].policy=\"td\"".into(),
+                "td.reward.region=0".into(),
+                "td.reward.confirm=0".into(),
+                "td.reward.boundary=0".into(),
+                "td.reward.step=0".into(),
+                "td.reward.info=1".into(),
+            ])
+            .expect("scenario"),
+        );
+        let w = World::generate(&s.config.world, s.config.seed);
+        let b = &s.config.belief;
+        let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
+        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let sensor = Sensor::new(&s.kinds[a.kind].sensor);
+        let mut pos = Pos::new(12, 12);
+        for t in 0..6u64 {
+            let m = sensor.measure(&w, pos, &mut rng::stream(5, Purpose::Test, 0, t, 0));
+            let out = a.step(t, &m, &[]);
+            pos = Pos::new(
+                (pos.x + i32::from(out.mv.dx)).clamp(0, 23),
+                (pos.y + i32::from(out.mv.dy)).clamp(0, 23),
+            );
+        }
+        let learned = a.final_report().learned.expect("the TD policy reports what it learned");
+        assert!(learned.reward > 0.0, "reward {}", learned.reward);
+    }
+
     /// The maps an agent refreshes region by region stay equal to recomputing them whole: the
     /// predicted map after every snapshot refresh, the responsible map after every map refresh,
     /// over a walk with its own measurements and peers' observations anywhere on the grid.
