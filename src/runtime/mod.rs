@@ -431,8 +431,9 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
         let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();
         let mut hashes: BTreeMap<u32, u64> = BTreeMap::new();
-        // The first tick also builds every agent (its belief and first maps), which on a
-        // large team takes far longer than a tick: it gets the start-up allowance as well.
+        // With a given prior, the first tick also builds every agent (its belief and first
+        // maps: an agent waits for the prior first), which on a large team takes far longer
+        // than a tick: it gets the start-up allowance as well.
         let allowance = if tick == 0 {
             Duration::from_secs(10) + Duration::from_millis(20) * n as u32
         } else {
