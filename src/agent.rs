@@ -596,14 +596,22 @@ impl Agent {
     /// recomputing both maps whole (the maps are whole-map exact from `Agent::new` on).
     fn refresh_maps(&mut self) {
         let changed = self.belief.take_dirty();
+        if let Some(win) = self.predict_changed(changed) {
+            self.decomposer
+                .decompose_window(&self.predicted, &self.belief, &mut self.responsible, win);
+        }
+    }
+
+    /// Recompute the predicted map where a change confined to `changed` reaches; returns that
+    /// window (`None` when nothing changed).
+    fn predict_changed(&mut self, changed: crate::grid::Rect) -> Option<crate::grid::Rect> {
         if changed.is_empty() {
-            return;
+            return None;
         }
         let (w, h) = (self.belief.width(), self.belief.height());
         let win = changed.grow(self.smoother.radius() as i32, w, h);
         PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
-        self.decomposer
-            .decompose_window(&self.predicted, &self.belief, &mut self.responsible, win);
+        Some(win)
     }
 
     /// The final report (belief hash and counters), with the maps refreshed for the last time.
@@ -622,13 +630,7 @@ impl Agent {
     /// it is. As in [`Agent::refresh_maps`], only the region changed since the last refresh is
     /// recomputed; the change stays pending for the next refresh of both maps.
     pub fn refresh_predicted(&mut self) {
-        let changed = self.belief.dirty();
-        if changed.is_empty() {
-            return;
-        }
-        let (w, h) = (self.belief.width(), self.belief.height());
-        let win = changed.grow(self.smoother.radius() as i32, w, h);
-        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
+        self.predict_changed(self.belief.dirty());
     }
 }
 
@@ -685,6 +687,17 @@ fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
 }
 
 /// Send the agent's predicted map (and with `full`, variance and responsible map) in row chunks.
+/// Agent `id`, built from `prior`, whose grids are then let go: the belief holds what it needs of
+/// them, and they are not kept for the agent's lifetime (half a MiB each at 256×256).
+fn build(scenario: &Arc<Scenario>, id: u32, prior: &mut Prior) -> Result<Agent, AgentError> {
+    let agent = Agent::new(scenario.clone(), id, prior)?;
+    *prior = Prior {
+        mean: Grid::filled(0, 0, 0.0),
+        var: Grid::filled(0, 0, 0.0),
+    };
+    Ok(agent)
+}
+
 fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) -> Result<(), AgentError> {
     let w = a.belief.width();
     let h = a.belief.height();
@@ -743,11 +756,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
         // Nothing more to wait for: the agent is built before it says hello, so that its
         // allocation is start-up, not its first tick (a 1,000-agent team at 256×256 writes
         // 1.5 GiB of beliefs).
-        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
-        prior = Prior {
-            mean: Grid::filled(0, 0, 0.0),
-            var: Grid::filled(0, 0, 0.0),
-        };
+        agent = Some(build(&scenario, id, &mut prior)?);
     }
     control.publish(&wire::encode(&Action::Hello {
         version: wire::VERSION,
@@ -779,13 +788,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     ..
                 } => {
                     if agent.is_none() {
-                        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
-                        // The belief holds what it needs of the prior; the grids are not kept
-                        // for the agent's lifetime (half a MiB each at 256×256).
-                        prior = Prior {
-                            mean: Grid::filled(0, 0, 0.0),
-                            var: Grid::filled(0, 0, 0.0),
-                        };
+                        agent = Some(build(&scenario, id, &mut prior)?);
                     }
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
@@ -821,7 +824,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                 }
                 Control::Stop { .. } => {
                     if agent.is_none() {
-                        agent = Some(Agent::new(scenario.clone(), id, &prior)?);
+                        agent = Some(build(&scenario, id, &mut prior)?);
                     }
                     if let Some(a) = agent.as_mut() {
                         // What peers sent at the last tick is in by now (they publish before they

@@ -420,13 +420,7 @@ impl Belief {
     /// Readings' precision and information per cell, in `f32`, into `scratch.prec` and
     /// `scratch.info`.
     fn load_readings(&self, scratch: &mut PredictScratch) {
-        let n = self.width * self.height;
-        scratch.prec.resize(n, 0.0);
-        scratch.info.resize(n, 0.0);
-        for i in 0..n {
-            scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
-            scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
-        }
+        self.load_window(scratch, Rect::full(self.width, self.height));
     }
 
     /// [`Belief::load_readings`] of the cells in `win` only (the rest of the scratch is left as

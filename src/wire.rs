@@ -485,7 +485,7 @@ pub fn peek_header(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Res
 /// ones zigzagged first). It accepts
 /// exactly the headers the codec would decode (a test checks both on valid, truncated and
 /// corrupted headers); a large team with a finite radio range peeks at every message it
-/// receives, and the generic decoder costs ten times as much.
+/// receives, and the generic decoder was a tenth of a 1,000-agent run's profile.
 fn read_header(bytes: &[u8]) -> Option<Header> {
     struct Reader<'a>(&'a [u8]);
     impl Reader<'_> {
@@ -796,7 +796,7 @@ mod tests {
             let codec = |b: &[u8]| {
                 bincode::serde::borrow_decode_from_slice::<Header, _>(b, config()).ok().map(|(h, _)| h)
             };
-            let mut bytes = encode(&h).expect("encode");
+            let mut bytes = encode(&h).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
             bytes.extend_from_slice(b"body");
             proptest::prop_assert_eq!(read_header(&bytes), Some(h));
             for n in 0..bytes.len() {
@@ -811,8 +811,8 @@ mod tests {
     /// A footprint reading that is NaN, infinite or beyond ±`MAX_READING` drops the observation
     /// as non-finite, wherever it sits; `±MAX_READING` itself is accepted.
     #[test]
-    fn readings_must_be_finite_and_bounded() {
-        let s = Scenario::default_with(&[]).expect("scenario");
+    fn readings_must_be_finite_and_bounded() -> Result<(), Box<dyn std::error::Error>> {
+        let s = Scenario::default_with(&[])?;
         let agent = 1u32;
         let kind = s.agents[agent as usize].kind;
         let (w, h) = (s.config.world.width, s.config.world.height);
@@ -852,5 +852,6 @@ mod tests {
             r[at] = -MAX_READING;
             assert_eq!(validate_observation(&obs(r), &s, 1), Ok(()));
         }
+        Ok(())
     }
 }
