@@ -392,8 +392,8 @@ fn gp_vs_fast() {
 /// real run. Prints the median time per tick and the ticks/s ceiling it implies on 2 cores.
 fn fusion_floor() {
     println!("\n## All-to-all fusion floor (one thread; ceiling assumes 2 cores and nothing else)\n");
-    println!("| agents | grid | footprints fused per tick | median per tick | ceiling, ticks/s on 2 cores |");
-    println!("|---:|---:|---:|---:|---:|");
+    println!("| agents | grid | footprints fused per tick | median per tick | ceiling, ticks/s on 2 cores | next footprint prefetched (as agents fuse) | its ceiling |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
     for (n, size) in [(256usize, 256usize), (256, 64), (32, 256)] {
         let w = world(size, 3);
         let kinds = [kind("uav"), kind("ugv")];
@@ -404,6 +404,7 @@ fn fusion_floor() {
             .map(|_| Belief::new(&flat_prior(size, size), 6.0 / (size * size) as f64, 0.99))
             .collect();
         let mut ticks = Vec::new();
+        let mut pticks = Vec::new();
         for _ in 0..5 {
             let ms: Vec<(usize, Measurement)> = (0..n)
                 .map(|a| {
@@ -421,13 +422,27 @@ fn fusion_floor() {
                 }
             }
             ticks.push(t0.elapsed());
+            let t0 = Instant::now();
+            for (i, b) in beliefs.iter_mut().enumerate() {
+                let others: Vec<&(usize, Measurement)> =
+                    ms.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, x)| x).collect();
+                for (j, (k, m)) in others.iter().enumerate() {
+                    if let Some((_, next)) = others.get(j + 1) {
+                        b.prefetch(next.rect);
+                    }
+                    black_box(b.apply(&fixed[*k], m));
+                }
+            }
+            pticks.push(t0.elapsed());
         }
-        let t = median(ticks);
+        let (t, p) = (median(ticks), median(pticks));
         println!(
-            "| {n} | {size}×{size} | {} | {:.1} ms | {:.0} |",
+            "| {n} | {size}×{size} | {} | {:.1} ms | {:.0} | {:.1} ms | {:.0} |",
             n * (n - 1),
             t.as_secs_f64() * 1e3,
-            2.0 / t.as_secs_f64()
+            2.0 / t.as_secs_f64(),
+            p.as_secs_f64() * 1e3,
+            2.0 / p.as_secs_f64()
         );
     }
 }

@@ -406,7 +406,11 @@ impl Agent {
         let scenario = self.scenario.clone();
         let cs = &scenario.config.consensus;
         let mut bids_changed = false;
-        for msg in inbox {
+        for (k, msg) in inbox.iter().enumerate() {
+            // The next footprint's accumulators are fetched while this one is fused.
+            if let Some(PeerBody::Observation(next)) = inbox.get(k + 1).map(|m| &m.body) {
+                self.belief.prefetch(next.measurement.rect);
+            }
             let h = msg.header;
             let kind = scenario.agents[h.sender as usize].kind;
             self.peers.insert(

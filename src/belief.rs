@@ -197,11 +197,7 @@ impl Belief {
             let spf = &sensor.precision_f[o0..o0 + rw];
             let sq = &sensor.llr_quiet[o0..o0 + rw];
             let z = &m.readings[row * rw..(row + 1) * rw];
-            for i in 0..rw {
-                prec[i] += sp[i];
-                info[i] += round_to_i64(f64::from(z[i]) * spf[i]);
-                ev[i] += sq[i];
-            }
+            add_row(prec, info, ev, sp, spf, sq, z);
         }
         let mut newly = Vec::new();
         for &j in &m.alarms {
@@ -217,6 +213,36 @@ impl Belief {
         self.dirty = self.dirty.union(&rect);
         self.updates += 1;
         newly
+    }
+
+    /// Ask the memory system for the accumulators of `rect`, the footprint a later
+    /// [`Belief::apply`] will add into, without waiting for them. A team's beliefs do not fit in
+    /// cache, and a footprint's rows are a few cache lines each, a grid row apart: too short and
+    /// too far apart for the hardware prefetcher, so without this every row of every fused
+    /// footprint waits for memory in turn. Only a hint: it changes no value, and a rect off the
+    /// grid is clipped.
+    #[inline]
+    pub fn prefetch(&self, rect: Rect) {
+        let x0 = rect.x0.max(0) as usize;
+        let x1 = (rect.x1.max(0) as usize).min(self.width);
+        let y1 = (rect.y1.max(0) as usize).min(self.height);
+        if x0 >= x1 {
+            return;
+        }
+        const LINE: usize = 64 / std::mem::size_of::<i64>();
+        for y in rect.y0.max(0) as usize..y1 {
+            let (a, b) = (y * self.width + x0, y * self.width + x1 - 1);
+            for v in [&self.prec, &self.info, &self.evidence] {
+                let mut i = a;
+                while i <= b {
+                    prefetch_line(&v[i]);
+                    i += LINE;
+                }
+                if (i - LINE) / LINE != b / LINE {
+                    prefetch_line(&v[b]);
+                }
+            }
+        }
     }
 
     /// Log-odds of a target at row-major cell `i`.
@@ -650,6 +676,61 @@ fn written_zeros(n: usize) -> Vec<i64> {
     v
 }
 
+/// Prefetch the cache line holding `x` (a hint; nothing on targets without one).
+#[inline(always)]
+fn prefetch_line(x: &i64) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `_mm_prefetch` needs SSE, which every x86-64 CPU has; a prefetch reads nothing
+    // and cannot fault, and `x` is a live reference anyway.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(x).cast());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
+/// One footprint row of [`Belief::apply`]: `prec += sp`, `info += round(z·spf)`, `ev += sq`.
+///
+/// The rounding is done in `f64` lanes, so that the loop vectorises on baseline x86-64 (which
+/// has no packed `f64 → i64` conversion): adding `1.5·2⁵²` rounds to the nearest integer (ties
+/// to even) and leaves it in the low bits of the sum, and the ties are then moved away from
+/// zero. It equals [`round_to_i64`] bit for bit for `|x| < 2⁵¹`; a row with a larger product
+/// (only an extreme sensor precision can give one) takes the scalar path.
+#[inline]
+fn add_row(prec: &mut [i64], info: &mut [i64], ev: &mut [i64], sp: &[i64], spf: &[f64], sq: &[i64], z: &[f32]) {
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
+    const LIMIT: f64 = 2_251_799_813_685_248.0; // 2^51
+    let n = z.len();
+    let (prec, info, ev, sp, spf, sq) = (
+        &mut prec[..n],
+        &mut info[..n],
+        &mut ev[..n],
+        &sp[..n],
+        &spf[..n],
+        &sq[..n],
+    );
+    for i in 0..n {
+        prec[i] += sp[i];
+        ev[i] += sq[i];
+    }
+    let small = (0..n).fold(true, |ok, i| ok & ((f64::from(z[i]) * spf[i]).abs() < LIMIT));
+    if !small {
+        for i in 0..n {
+            info[i] += round_to_i64(f64::from(z[i]) * spf[i]);
+        }
+        return;
+    }
+    let magic = MAGIC.to_bits() as i64;
+    for i in 0..n {
+        let x = f64::from(z[i]) * spf[i];
+        let y = x + MAGIC;
+        let d = x - (y - MAGIC);
+        let up = i64::from(d == 0.5 && x > 0.0) - i64::from(d == -0.5 && x < 0.0);
+        info[i] += (y.to_bits() as i64 - magic) + up;
+    }
+}
+
 /// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit, without the libm
 /// call that `f64::round` becomes on baseline x86-64: truncate, then step away from zero if the
 /// (exactly computed) fractional part is at least one half.
@@ -948,8 +1029,29 @@ mod tests {
             special.push(x);
             special.push((x * 2.0).round() / 2.0); // exact halves
         }
-        for x in special {
+        for &x in &special {
             assert_eq!(round_to_i64(x), x.round() as i64, "{x:e}");
+        }
+        // The row kernel's rounding, on products of f32 readings and whole-number scales as in
+        // a real footprint, and on the plain values (`z = 1`), rows past 2^51 included.
+        let scales: Vec<f64> = (0..special.len())
+            .map(|_| (r.random::<f64>() * 2f64.powi(r.random_range(0..44))).round())
+            .collect();
+        for (xs, ks) in special.chunks(37).zip(scales.chunks(37)) {
+            for (z, k) in [
+                (xs.iter().map(|&x| x as f32).collect::<Vec<f32>>(), ks.to_vec()),
+                (vec![1.0; xs.len()], xs.to_vec()),
+            ] {
+                let n = z.len();
+                let zero = vec![0i64; n];
+                let (mut p, mut info, mut e) = (vec![1i64; n], vec![0i64; n], vec![-3i64; n]);
+                add_row(&mut p, &mut info, &mut e, &zero, &k, &zero, &z);
+                for i in 0..n {
+                    let want = round_to_i64(f64::from(z[i]) * k[i]);
+                    assert_eq!(info[i], want, "z = {:e}, scale = {:e}", z[i], k[i]);
+                }
+                assert!(p.iter().all(|&v| v == 1) && e.iter().all(|&v| v == -3));
+            }
         }
     }
 
