@@ -52,7 +52,7 @@ pub struct Mailbox {
     link: LinkModel,
     bandwidth: Bandwidth,
     /// Validated messages not yet admitted (their send tick is not yet past).
-    pending: Vec<(PeerMessage, u64)>,
+    pending: Vec<Option<(PeerMessage, u64)>>,
     /// Admitted messages waiting for their delivery tick, keyed (tick, sender, seq).
     delayed: BTreeMap<(u64, u32, u64), (PeerMessage, u64)>,
     /// The publisher each sender id was first heard from.
@@ -141,7 +141,7 @@ impl Mailbox {
         if !own {
             return self.counters.drop_one(DropCause::Forged);
         }
-        self.pending.push((msg, bytes.len() as u64));
+        self.pending.push(Some((msg, bytes.len() as u64)));
     }
 
     /// Count the drops on receipt of messages sent before tick `before`.
@@ -176,71 +176,72 @@ impl Mailbox {
     /// so the outcome does not depend on how early a fast peer's next message arrived.
     pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
         self.count_early(now);
-        let mut ready: Vec<(PeerMessage, u64)> = Vec::new();
-        let mut keep = Vec::new();
-        for (m, len) in self.pending.drain(..) {
-            if m.header.tick < now {
-                ready.push((m, len));
-            } else {
-                keep.push((m, len));
+        // The messages sent before `now`, in (sender, seq) order: indices are sorted, and each
+        // message moves once, into the delay queue or the output (a team's worth of messages a
+        // tick makes moving them the cost otherwise).
+        let mut order: Vec<u32> = (0..self.pending.len() as u32)
+            .filter(|&i| {
+                self.pending[i as usize]
+                    .as_ref()
+                    .is_some_and(|(m, _)| m.header.tick < now)
+            })
+            .collect();
+        let key = |m: &PeerMessage| (m.header.sender, m.header.seq);
+        order.sort_by_key(|&i| self.pending[i as usize].as_ref().map(|(m, _)| key(m)));
+        // Delivery order is (tick due, sender, seq): first what fell due at earlier ticks, then
+        // what is due now, the delay queue's and this batch's merged. What this batch delays
+        // falls due after `now`, so the queue's due part can be taken first.
+        let mut due_now: Vec<(PeerMessage, u64)> = Vec::new();
+        let mut out = Vec::with_capacity(order.len());
+        while let Some(entry) = self.delayed.first_entry() {
+            match entry.key().0 {
+                t if t < now => {
+                    let m = entry.remove();
+                    self.hand_over(now, m, &mut out);
+                }
+                t if t == now => due_now.push(entry.remove()),
+                _ => break,
             }
         }
-        self.pending = keep;
-        ready.sort_by_key(|(m, _)| (m.header.sender, m.header.seq));
-        // Admitted for delivery now, in (sender, seq) order. Without delay or jitter every
-        // message is, and skips the delay queue.
-        let mut now_batch: Vec<(PeerMessage, u64)> = Vec::new();
-        for (m, len) in ready {
+        let mut due_now = due_now.into_iter().peekable();
+        for i in order {
+            let Some((m, len)) = self.pending[i as usize].take() else {
+                continue;
+            };
             let h = m.header;
             if self.is_duplicate(h.sender, h.seq) {
                 self.counters.drop_one(DropCause::Duplicate);
                 continue;
             }
             match self.link.admit(h.sender, h.seq, h.tick, h.pos, my_pos) {
-                Ok(at) if at <= now => now_batch.push((m, len)),
+                Ok(at) if at <= now => {
+                    while let Some(d) = due_now.next_if(|d| key(&d.0) <= key(&m)) {
+                        self.hand_over(now, d, &mut out);
+                    }
+                    self.hand_over(now, (m, len), &mut out);
+                }
                 Ok(at) => {
                     self.delayed.insert((at, h.sender, h.seq), (m, len));
                 }
                 Err(cause) => self.counters.drop_one(cause),
             }
         }
-        // Delivery order is (tick due, sender, seq): first what fell due at earlier ticks, then
-        // what is due now, the delay queue's and this batch merged.
-        let mut due: Vec<(PeerMessage, u64)> = Vec::new();
-        let mut due_now: Vec<(PeerMessage, u64)> = Vec::new();
-        while let Some(entry) = self.delayed.first_entry() {
-            match entry.key().0 {
-                t if t < now => due.push(entry.remove()),
-                t if t == now => due_now.push(entry.remove()),
-                _ => break,
-            }
+        for d in due_now {
+            self.hand_over(now, d, &mut out);
         }
-        let key = |m: &PeerMessage| (m.header.sender, m.header.seq);
-        if due_now.is_empty() {
-            due.append(&mut now_batch);
-        } else {
-            let (mut a, mut b) = (due_now.into_iter().peekable(), now_batch.into_iter().peekable());
-            loop {
-                let take_a = match (a.peek(), b.peek()) {
-                    (Some(x), Some(y)) => key(&x.0) <= key(&y.0),
-                    (Some(_), None) => true,
-                    (None, Some(_)) => false,
-                    (None, None) => break,
-                };
-                due.extend(if take_a { a.next() } else { b.next() });
-            }
-        }
-        let mut out = Vec::with_capacity(due.len());
-        for (m, len) in due {
-            if self.bandwidth.take(now, len) {
-                self.counters.delivered += 1;
-                self.counters.delivered_bytes += len;
-                out.push(m);
-            } else {
-                self.counters.drop_one(DropCause::Bandwidth);
-            }
-        }
+        self.pending.retain(Option::is_some);
         out
+    }
+
+    /// Deliver one message now, within the bandwidth.
+    fn hand_over(&mut self, now: u64, (m, len): (PeerMessage, u64), out: &mut Vec<PeerMessage>) {
+        if self.bandwidth.take(now, len) {
+            self.counters.delivered += 1;
+            self.counters.delivered_bytes += len;
+            out.push(m);
+        } else {
+            self.counters.drop_one(DropCause::Bandwidth);
+        }
     }
 }
 
@@ -435,7 +436,7 @@ impl Agent {
                 }
                 PeerBody::Digest(v) => {
                     if cs.repair {
-                        let prefix = v.iter().find(|(a, _)| *a == self.id).map_or(0, |&(_, p)| p);
+                        let prefix = v.get(self.id).unwrap_or(0);
                         let lost = self.history.request(prefix, cs.budget);
                         self.summary_wanted |= lost > 0 && cs.summary;
                     }
@@ -554,7 +555,9 @@ impl Agent {
             }
             let d = u64::from(cs.digest_every);
             if tick % d == u64::from(self.id) % d {
-                outbox.push(PeerBody::Digest(self.fused.version_vector()));
+                outbox.push(PeerBody::Digest(wire::VersionVector::from_pairs(
+                    &self.fused.version_vector(),
+                )));
             }
         }
         let outbox = outbox

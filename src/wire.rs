@@ -108,7 +108,7 @@ pub enum PeerBody {
     Observation(Observation),
     /// The sender's version vector: for each origin agent, how many of its observations (all
     /// numbers from 0) the sender has fused. Sorted by agent, no duplicates.
-    Digest(#[serde(with = "crate::le_block")] Vec<(u32, u64)>),
+    Digest(VersionVector),
     /// The sender's own observations, retransmitted because a digest showed them missing.
     Repair(Vec<Observation>),
     /// The sender's bids for region ownership.
@@ -127,6 +127,109 @@ pub enum PeerBody {
         /// Target log-likelihood evidence, fixed point.
         evidence: Vec<i64>,
     },
+}
+
+/// A version vector as it travels: one `(agent, prefix)` record per origin agent, sorted by
+/// agent, each record 12 little-endian bytes (`u32` agent, `u64` prefix), on the wire one byte
+/// block.
+///
+/// It stays in that form once received. Every agent receives every peer's digest, a record per
+/// team member, and reads one record of it, its own: decoding the whole vector into pairs made
+/// digests a twentieth of a 256-agent all-to-all run. [`validate_peer`] checks the order, so
+/// [`VersionVector::get`] may search.
+#[derive(Clone, PartialEq, Eq, Default)]
+pub struct VersionVector {
+    bytes: Vec<u8>,
+}
+
+/// Bytes per [`VersionVector`] record.
+const RECORD: usize = 12;
+
+impl VersionVector {
+    /// The vector of these `(agent, prefix)` pairs (sorted by agent, for a valid digest).
+    pub fn from_pairs(pairs: &[(u32, u64)]) -> Self {
+        let mut bytes = Vec::with_capacity(pairs.len() * RECORD);
+        for &(a, p) in pairs {
+            bytes.extend_from_slice(&a.to_le_bytes());
+            bytes.extend_from_slice(&p.to_le_bytes());
+        }
+        Self { bytes }
+    }
+
+    /// Number of records.
+    pub fn len(&self) -> usize {
+        self.bytes.len() / RECORD
+    }
+
+    /// Whether it has no record.
+    pub fn is_empty(&self) -> bool {
+        self.bytes.is_empty()
+    }
+
+    /// The records in order.
+    pub fn iter(&self) -> impl Iterator<Item = (u32, u64)> + '_ {
+        self.bytes.chunks_exact(RECORD).map(record)
+    }
+
+    /// The prefix recorded for `agent`, if any. Searches, so the records must be sorted by agent
+    /// (as [`validate_peer`] checks).
+    pub fn get(&self, agent: u32) -> Option<u64> {
+        let (mut lo, mut hi) = (0, self.len());
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            let (a, p) = record(&self.bytes[mid * RECORD..(mid + 1) * RECORD]);
+            match a.cmp(&agent) {
+                std::cmp::Ordering::Less => lo = mid + 1,
+                std::cmp::Ordering::Greater => hi = mid,
+                std::cmp::Ordering::Equal => return Some(p),
+            }
+        }
+        None
+    }
+}
+
+fn record(b: &[u8]) -> (u32, u64) {
+    let a = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    let p = u64::from_le_bytes([b[4], b[5], b[6], b[7], b[8], b[9], b[10], b[11]]);
+    (a, p)
+}
+
+impl std::fmt::Debug for VersionVector {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
+impl Serialize for VersionVector {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(&self.bytes)
+    }
+}
+
+impl<'de> Deserialize<'de> for VersionVector {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Records;
+        impl<'de> serde::de::Visitor<'de> for Records {
+            type Value = VersionVector;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "a block of {RECORD}-byte version-vector records")
+            }
+            fn visit_bytes<E: serde::de::Error>(self, b: &[u8]) -> Result<VersionVector, E> {
+                if b.len() % RECORD != 0 {
+                    return Err(E::invalid_length(b.len(), &self));
+                }
+                Ok(VersionVector { bytes: b.to_vec() })
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<VersionVector, A::Error> {
+                let mut b = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+                while let Some(x) = seq.next_element::<u8>()? {
+                    b.push(x);
+                }
+                self.visit_bytes(&b)
+            }
+        }
+        d.deserialize_bytes(Records)
+    }
 }
 
 /// Most observations one repair message may carry.
@@ -560,7 +663,7 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
         PeerBody::Observation(o) => validate_observation(o, scenario, tick),
         PeerBody::Digest(v) => {
             let mut last: Option<u32> = None;
-            for &(a, _) in v {
+            for (a, _) in v.iter() {
                 if a >= n || last.is_some_and(|l| a <= l) {
                     return Err(DropCause::OutOfRange);
                 }
@@ -734,7 +837,7 @@ mod tests {
     #[test]
     fn digest_round_trips_and_partial_pairs_are_malformed() -> Result<(), Box<dyn std::error::Error>> {
         let mut m = msg();
-        m.body = PeerBody::Digest(vec![(0, 3), (2, u64::MAX), (u32::MAX, 0)]);
+        m.body = PeerBody::Digest(VersionVector::from_pairs(&[(0, 3), (2, u64::MAX), (u32::MAX, 0)]));
         let b = encode(&m)?;
         assert_eq!(decode::<PeerMessage>(&b), Ok(m.clone()));
         // Drop one byte from the block and fix up its length prefix (one byte: 36 → 35).
@@ -805,6 +908,25 @@ mod tests {
             let i = at % bytes.len();
             bytes[i] = byte;
             proptest::prop_assert_eq!(read_header(&bytes), codec(&bytes), "byte {} set to {}", i, byte);
+        }
+    }
+
+    proptest::proptest! {
+        /// A version vector keeps its pairs in order, and its search finds what a scan of a
+        /// sorted vector finds, present or absent.
+        #[test]
+        fn version_vector_search_equals_a_scan(
+            agents in proptest::collection::btree_set(0u32..600, 0..80),
+            prefixes in proptest::collection::vec(proptest::num::u64::ANY, 80),
+            probe in 0u32..620,
+        ) {
+            let pairs: Vec<(u32, u64)> = agents.iter().zip(&prefixes).map(|(&a, &p)| (a, p)).collect();
+            let v = VersionVector::from_pairs(&pairs);
+            proptest::prop_assert_eq!(v.iter().collect::<Vec<_>>(), pairs.clone());
+            proptest::prop_assert_eq!(v.len(), pairs.len());
+            for a in pairs.iter().map(|p| p.0).chain([probe]) {
+                proptest::prop_assert_eq!(v.get(a), pairs.iter().find(|p| p.0 == a).map(|p| p.1));
+            }
         }
     }
 
