@@ -117,7 +117,7 @@ impl Mailbox {
                 return self.counters.drop_one(cause);
             }
         }
-        let msg: PeerMessage = match wire::decode(bytes) {
+        let msg = match wire::decode_peer(bytes) {
             Ok(m) => m,
             Err(cause) => return self.counters.drop_one(cause),
         };

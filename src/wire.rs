@@ -590,46 +590,178 @@ pub fn peek_header(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Res
 /// corrupted headers); a large team with a finite radio range peeks at every message it
 /// receives, and the generic decoder was a tenth of a 1,000-agent run's profile.
 fn read_header(bytes: &[u8]) -> Option<Header> {
-    struct Reader<'a>(&'a [u8]);
-    impl Reader<'_> {
-        fn take<const N: usize>(&mut self) -> Option<[u8; N]> {
-            let (head, rest) = self.0.split_first_chunk::<N>()?;
-            self.0 = rest;
-            Some(*head)
-        }
-        fn u64(&mut self) -> Option<u64> {
-            let [tag] = self.take::<1>()?;
-            match tag {
-                0..=250 => Some(u64::from(tag)),
-                251 => self.take::<2>().map(|b| u64::from(u16::from_le_bytes(b))),
-                252 => self.take::<4>().map(|b| u64::from(u32::from_le_bytes(b))),
-                253 => self.take::<8>().map(u64::from_le_bytes),
-                _ => None,
-            }
-        }
-        fn u32(&mut self) -> Option<u32> {
-            let [tag] = self.take::<1>()?;
-            match tag {
-                0..=250 => Some(u32::from(tag)),
-                251 => self.take::<2>().map(|b| u32::from(u16::from_le_bytes(b))),
-                252 => self.take::<4>().map(u32::from_le_bytes),
-                _ => None,
-            }
-        }
-        fn i32(&mut self) -> Option<i32> {
-            let z = self.u32()?;
-            Some(((z >> 1) as i32) ^ -((z & 1) as i32))
+    Reader::new(bytes).header().ok()
+}
+
+/// Decode a peer message from untrusted bytes: [`decode`]`::<PeerMessage>`, with the same result
+/// for every input, and faster for observations.
+///
+/// Every agent decodes every peer's observation each tick. An observation's body is read by
+/// hand, in the codec's layout and with its limit accounting (see [`Reader`]); any other body,
+/// and any header the hand reader refuses, goes to the codec. A property test checks both paths
+/// against the codec on valid, truncated, overwritten and lengthened messages.
+pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
+    if bytes.len() > MAX_MESSAGE {
+        return Err(DropCause::Oversized);
+    }
+    let mut r = Reader::new(bytes);
+    let Ok(header) = r.header() else {
+        return decode(bytes);
+    };
+    match r.u32() {
+        Ok(0) => {}
+        _ => return decode(bytes),
+    }
+    let o = r.observation()?;
+    if !r.rest.is_empty() {
+        return Err(DropCause::Malformed);
+    }
+    Ok(PeerMessage {
+        header,
+        body: PeerBody::Observation(o),
+    })
+}
+
+/// A reader of the codec's layout (bincode's standard configuration: a `u8` as one byte,
+/// unsigned integers as varints — below 251 one byte, else a tag 251/252/253 and 2/4/8
+/// little-endian bytes, a tag too wide for the type refused — signed ones zigzagged first, an
+/// `f32` as 4 bytes, a sequence or byte block as its `u64` length and then its items).
+///
+/// It keeps the codec's limit accounting too: before each primitive the codec claims the
+/// primitive's in-memory size (not the bytes it reads; a byte block claims its length), and a
+/// claim past [`MAX_MESSAGE`] in all is [`DropCause::Oversized`], while running out of bytes or a
+/// bad tag is [`DropCause::Malformed`].
+struct Reader<'a> {
+    rest: &'a [u8],
+    claimed: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        Self {
+            rest: bytes,
+            claimed: 0,
         }
     }
-    let mut r = Reader(bytes);
-    let [version] = r.take::<1>()?;
-    Some(Header {
-        version,
-        sender: r.u32()?,
-        seq: r.u64()?,
-        tick: r.u64()?,
-        pos: Pos::new(r.i32()?, r.i32()?),
-    })
+
+    fn claim(&mut self, n: usize) -> Result<(), DropCause> {
+        self.claimed = self.claimed.checked_add(n).ok_or(DropCause::Oversized)?;
+        if self.claimed > MAX_MESSAGE {
+            return Err(DropCause::Oversized);
+        }
+        Ok(())
+    }
+
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], DropCause> {
+        let (head, rest) = self.rest.split_first_chunk::<N>().ok_or(DropCause::Malformed)?;
+        self.rest = rest;
+        Ok(*head)
+    }
+
+    fn u8(&mut self) -> Result<u8, DropCause> {
+        self.claim(1)?;
+        Ok(self.take::<1>()?[0])
+    }
+
+    /// A varint whose widest form for the type is `max_tag` (251: 2 bytes, 252: 4, 253: 8).
+    fn varint(&mut self, max_tag: u8) -> Result<u64, DropCause> {
+        let [tag] = self.take::<1>()?;
+        match tag {
+            0..=250 => Ok(u64::from(tag)),
+            251 if max_tag >= 251 => self.take::<2>().map(|b| u64::from(u16::from_le_bytes(b))),
+            252 if max_tag >= 252 => self.take::<4>().map(|b| u64::from(u32::from_le_bytes(b))),
+            253 if max_tag >= 253 => self.take::<8>().map(u64::from_le_bytes),
+            _ => Err(DropCause::Malformed),
+        }
+    }
+
+    fn u16(&mut self) -> Result<u16, DropCause> {
+        self.claim(2)?;
+        Ok(self.varint(251)? as u16)
+    }
+
+    fn u32(&mut self) -> Result<u32, DropCause> {
+        self.claim(4)?;
+        Ok(self.varint(252)? as u32)
+    }
+
+    fn u64(&mut self) -> Result<u64, DropCause> {
+        self.claim(8)?;
+        self.varint(253)
+    }
+
+    fn i32(&mut self) -> Result<i32, DropCause> {
+        self.claim(4)?;
+        let z = self.varint(252)? as u32;
+        Ok(((z >> 1) as i32) ^ -((z & 1) as i32))
+    }
+
+    /// A length, as the codec reads one (a `usize`).
+    fn len(&mut self) -> Result<usize, DropCause> {
+        self.claim(std::mem::size_of::<usize>())?;
+        usize::try_from(self.varint(253)?).map_err(|_| DropCause::Malformed)
+    }
+
+    fn pos(&mut self) -> Result<Pos, DropCause> {
+        Ok(Pos::new(self.i32()?, self.i32()?))
+    }
+
+    fn header(&mut self) -> Result<Header, DropCause> {
+        Ok(Header {
+            version: self.u8()?,
+            sender: self.u32()?,
+            seq: self.u64()?,
+            tick: self.u64()?,
+            pos: self.pos()?,
+        })
+    }
+
+    fn observation(&mut self) -> Result<Observation, DropCause> {
+        let agent = self.u32()?;
+        let kind = self.u16()?;
+        let number = self.u64()?;
+        let tick = self.u64()?;
+        let pos = self.pos()?;
+        let rect = Rect {
+            x0: self.i32()?,
+            y0: self.i32()?,
+            x1: self.i32()?,
+            y1: self.i32()?,
+        };
+        // The readings: one byte block (`le_block`) of whole `f32`s.
+        let n = self.len()?;
+        self.claim(n)?;
+        if n > self.rest.len() {
+            return Err(DropCause::Malformed);
+        }
+        let (block, rest) = self.rest.split_at(n);
+        self.rest = rest;
+        if n % 4 != 0 {
+            return Err(DropCause::Malformed);
+        }
+        let readings = block
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        // The alarms: a sequence of `u32`, each claimed as it is read.
+        let n = self.len()?;
+        let mut alarms = Vec::with_capacity(n.min(self.rest.len()));
+        for _ in 0..n {
+            alarms.push(self.u32()?);
+        }
+        Ok(Observation {
+            agent,
+            kind,
+            number,
+            tick,
+            measurement: Measurement {
+                pos,
+                rect,
+                readings,
+                alarms,
+            },
+        })
+    }
 }
 
 /// The header checks of [`validate_peer`].
@@ -908,6 +1040,91 @@ mod tests {
             let i = at % bytes.len();
             bytes[i] = byte;
             proptest::prop_assert_eq!(read_header(&bytes), codec(&bytes), "byte {} set to {}", i, byte);
+        }
+    }
+
+    proptest::proptest! {
+        /// The observation reader gives what the codec gives, value or drop cause, on encoded
+        /// messages of any field values, on their truncations, on them with a byte overwritten
+        /// (tags and length prefixes included) or with bytes appended; and on other bodies,
+        /// which it hands to the codec. Long alarm lists and a long readings block go past the
+        /// codec's limit accounting, and a length prefix is overwritten with an 8-byte length.
+        #[test]
+        fn peer_reader_agrees_with_the_codec(
+            sender: u32,
+            seq: u64,
+            agent: u32,
+            kind: u16,
+            number: u64,
+            x: i32,
+            rect in proptest::array::uniform4(-300i32..300),
+            readings in proptest::collection::vec(proptest::num::f32::ANY, 0..40),
+            alarms in proptest::collection::vec(proptest::num::u32::ANY, 0..12),
+            long in 0usize..4,
+            digest in proptest::bool::ANY,
+            at in 0usize..400,
+            byte in proptest::prop_oneof![proptest::num::u8::ANY, 250u8..=255],
+            tail in proptest::collection::vec(proptest::num::u8::ANY, 1..4),
+        ) {
+            let fail = |e: WireError| proptest::test_runner::TestCaseError::fail(e.to_string());
+            // A long list of one-byte alarms: within the byte limit, past the claimed-bytes one
+            // (4 claimed per alarm) for the largest.
+            let alarms = match long {
+                1 => vec![7; 9_000],
+                2 => vec![7; 30_000],
+                3 => Vec::new(),
+                _ => alarms,
+            };
+            // Readings that fill the message, with one-byte fields around them: within the byte
+            // limit, and past the claimed one (87 bytes are claimed before the block).
+            let readings = if long == 3 { vec![0.5; 24_555] } else { readings };
+            let (sender, seq, agent, kind, number, x, rect) =
+                if long == 3 { (1, 2, 3, 1, 4, 5, [1, 2, 3, 4]) } else { (sender, seq, agent, kind, number, x, rect) };
+            let header = Header { version: VERSION, sender, seq, tick: seq % 1000, pos: Pos::new(x, x / 3) };
+            let body = if digest {
+                PeerBody::Digest(VersionVector::from_pairs(&[(1, number), (agent, 2)]))
+            } else {
+                PeerBody::Observation(Observation {
+                    agent,
+                    kind,
+                    number,
+                    tick: number % 5000,
+                    measurement: Measurement {
+                        pos: Pos::new(x, -x),
+                        rect: Rect { x0: rect[0], y0: rect[1], x1: rect[2], y1: rect[3] },
+                        readings,
+                        alarms,
+                    },
+                })
+            };
+            let bytes = encode(&PeerMessage { header, body }).map_err(fail)?;
+            // Same value (compared as bytes: NaN readings are not equal to themselves) or cause.
+            let same = |b: &[u8]| -> Result<bool, proptest::test_runner::TestCaseError> {
+                Ok(match (decode_peer(b), decode::<PeerMessage>(b)) {
+                    (Ok(x), Ok(y)) => encode(&x).map_err(fail)? == encode(&y).map_err(fail)?,
+                    (x, y) => x.is_err() && x.err() == y.err(),
+                })
+            };
+            proptest::prop_assert!(same(&bytes)?, "as encoded");
+            if long < 2 || digest {
+                proptest::prop_assert!(decode_peer(&bytes).is_ok());
+            } else {
+                proptest::prop_assert_eq!(decode_peer(&bytes).err(), Some(DropCause::Oversized));
+            }
+            for n in (0..bytes.len()).step_by(1 + bytes.len() / 64) {
+                proptest::prop_assert!(same(&bytes[..n])?, "truncated to {}", n);
+            }
+            let mut longer = bytes.clone();
+            longer.extend_from_slice(&tail);
+            proptest::prop_assert!(same(&longer)?, "lengthened");
+            let mut changed = bytes.clone();
+            let i = at % changed.len();
+            changed[i] = byte;
+            proptest::prop_assert!(same(&changed)?, "byte {} set to {}", i, byte);
+            // Any byte made a tag for an 8-byte length, followed by a large one.
+            let mut wide = bytes.clone();
+            wide.splice(i..=i, [253, 0, 0, 1, 0, 0, 0, 0, 0]);
+            proptest::prop_assert!(same(&wide)?, "byte {} made an 8-byte length", i);
         }
     }
 
