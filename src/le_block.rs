@@ -1,8 +1,8 @@
 //! Vectors of fixed-width values (de)serialised as one block of little-endian bytes.
 //!
-//! Every agent decodes every peer's footprint readings and digests each tick; value by value,
-//! a serde format spends a call (and, for integers, a varint) per element, while a block
-//! decodes at the speed of a copy. Use it as `#[serde(with = "crate::le_block")]` on a
+//! Every agent decodes every peer's footprint readings each tick, and the world decodes the
+//! sampled agents' map snapshots; value by value, a serde format spends a call (and, for
+//! integers, a varint) per element, while a block decodes at the speed of a copy. Use it as `#[serde(with = "crate::le_block")]` on a
 //! `Vec<T>` field whose `T` is an [`LeItem`]. A block whose length is not a whole number of
 //! items is an error. Self-describing formats (JSON) carry the block as a list of bytes.
 
@@ -29,16 +29,13 @@ impl LeItem for f32 {
     }
 }
 
-impl LeItem for (u32, u64) {
-    const SIZE: usize = 12;
+impl LeItem for u8 {
+    const SIZE: usize = 1;
     fn put(&self, out: &mut Vec<u8>) {
-        out.extend_from_slice(&self.0.to_le_bytes());
-        out.extend_from_slice(&self.1.to_le_bytes());
+        out.push(*self);
     }
     fn get(b: &[u8]) -> Self {
-        let a = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        let p = u64::from_le_bytes([b[4], b[5], b[6], b[7], b[8], b[9], b[10], b[11]]);
-        (a, p)
+        b[0]
     }
 }
 

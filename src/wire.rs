@@ -15,7 +15,7 @@ use crate::grid::{Pos, Rect};
 use crate::sensor::Measurement;
 
 /// Protocol version; a message of another version is dropped.
-pub const VERSION: u8 = 2;
+pub const VERSION: u8 = 3;
 
 /// Largest encoded message, bytes. An observation of the largest footprint (radius 64) fits.
 pub const MAX_MESSAGE: usize = 96 * 1024;
@@ -254,8 +254,10 @@ pub enum Control {
         /// First row and one past the last.
         rows: [u32; 2],
         /// Prior mean, row-major over the rows.
+        #[serde(with = "crate::le_block")]
         mean: Vec<f32>,
         /// Prior variance, row-major over the rows.
+        #[serde(with = "crate::le_block")]
         var: Vec<f32>,
     },
     /// Tick `tick`: here is your measurement; act.
@@ -429,12 +431,16 @@ pub enum Action {
         /// First row and one past the last.
         rows: [u32; 2],
         /// Predicted mean, row-major over the rows.
+        #[serde(with = "crate::le_block")]
         mean: Vec<f32>,
         /// Predicted variance (final maps only; empty otherwise).
+        #[serde(with = "crate::le_block")]
         var: Vec<f32>,
         /// Responsible kind per cell (final maps only; empty otherwise).
+        #[serde(with = "crate::le_block")]
         responsible: Vec<u8>,
         /// Precision added by readings, raw (final maps only; empty otherwise).
+        #[serde(with = "crate::le_block")]
         precision: Vec<f32>,
     },
     /// The agent's decision for `tick`.
