@@ -161,6 +161,11 @@ impl Mailbox {
             return true;
         }
         let above = self.seen_above.entry(sender).or_default();
+        if seq == *below && above.is_empty() {
+            // In order, the usual case: no set to touch.
+            *below += 1;
+            return false;
+        }
         if !above.insert(seq) {
             return true;
         }

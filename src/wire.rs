@@ -602,9 +602,10 @@ fn read_header(bytes: &[u8]) -> Option<Header> {
 /// Decode a peer message from untrusted bytes: [`decode`]`::<PeerMessage>`, with the same result
 /// for every input, and faster for observations.
 ///
-/// Every agent decodes every peer's observation each tick. An observation's body is read by
-/// hand, in the codec's layout and with its limit accounting (see [`Reader`]); any other body,
-/// and any header the hand reader refuses, goes to the codec. A property test checks both paths
+/// Every agent decodes every peer's observation each tick. An observation's body, and a
+/// repair's (a list of observations), is read by hand, in the codec's layout and with its limit
+/// accounting (see [`Reader`]); any other body, and any header the hand reader refuses, goes to
+/// the codec. A property test checks both paths
 /// against the codec on valid, truncated, overwritten and lengthened messages.
 pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     if bytes.len() > MAX_MESSAGE {
@@ -614,18 +615,22 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     let Ok(header) = r.header() else {
         return decode(bytes);
     };
-    match r.u32() {
-        Ok(0) => {}
+    let body = match r.u32() {
+        Ok(0) => PeerBody::Observation(r.observation()?),
+        Ok(2) => {
+            let n = r.len()?;
+            let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+            for _ in 0..n {
+                obs.push(r.observation()?);
+            }
+            PeerBody::Repair(obs)
+        }
         _ => return decode(bytes),
-    }
-    let o = r.observation()?;
+    };
     if !r.rest.is_empty() {
         return Err(DropCause::Malformed);
     }
-    Ok(PeerMessage {
-        header,
-        body: PeerBody::Observation(o),
-    })
+    Ok(PeerMessage { header, body })
 }
 
 /// A reader of the codec's layout (bincode's standard configuration: a `u8` as one byte,
@@ -1050,8 +1055,8 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The observation reader gives what the codec gives, value or drop cause, on encoded
-        /// messages of any field values, on their truncations, on them with a byte overwritten
+        /// The peer reader gives what the codec gives, value or drop cause, on encoded
+        /// observations and repairs of any field values, on their truncations, on them with a byte overwritten
         /// (tags and length prefixes included) or with bytes appended; and on other bodies,
         /// which it hands to the codec. Long alarm lists and a long readings block go past the
         /// codec's limit accounting, and a length prefix is overwritten with an 8-byte length.
@@ -1067,7 +1072,7 @@ mod tests {
             readings in proptest::collection::vec(proptest::num::f32::ANY, 0..40),
             alarms in proptest::collection::vec(proptest::num::u32::ANY, 0..12),
             long in 0usize..4,
-            digest in proptest::bool::ANY,
+            body_kind in 0usize..3,
             at in 0usize..400,
             byte in proptest::prop_oneof![proptest::num::u8::ANY, 250u8..=255],
             tail in proptest::collection::vec(proptest::num::u8::ANY, 1..4),
@@ -1087,21 +1092,30 @@ mod tests {
             let (sender, seq, agent, kind, number, x, rect) =
                 if long == 3 { (1, 2, 3, 1, 4, 5, [1, 2, 3, 4]) } else { (sender, seq, agent, kind, number, x, rect) };
             let header = Header { version: VERSION, sender, seq, tick: seq % 1000, pos: Pos::new(x, x / 3) };
-            let body = if digest {
-                PeerBody::Digest(VersionVector::from_pairs(&[(1, number), (agent, 2)]))
-            } else {
-                PeerBody::Observation(Observation {
-                    agent,
-                    kind,
-                    number,
-                    tick: number % 5000,
-                    measurement: Measurement {
-                        pos: Pos::new(x, -x),
-                        rect: Rect { x0: rect[0], y0: rect[1], x1: rect[2], y1: rect[3] },
-                        readings,
-                        alarms,
-                    },
-                })
+            // The message-filling readings (`long == 3`) leave no room for a repair's others.
+            let body_kind = if long == 3 { 0 } else { body_kind };
+            let digest = body_kind == 1;
+            let obs = |number: u64, readings: Vec<f32>, alarms: Vec<u32>| Observation {
+                agent,
+                kind,
+                number,
+                tick: number % 5000,
+                measurement: Measurement {
+                    pos: Pos::new(x, -x),
+                    rect: Rect { x0: rect[0], y0: rect[1], x1: rect[2], y1: rect[3] },
+                    readings,
+                    alarms,
+                },
+            };
+            let body = match body_kind {
+                0 => PeerBody::Observation(obs(number, readings, alarms)),
+                1 => PeerBody::Digest(VersionVector::from_pairs(&[(1, number), (agent, 2)])),
+                // A repair: the observation (its limit cases too) between two small ones.
+                _ => PeerBody::Repair(vec![
+                    obs(number / 2, vec![0.25; 3], vec![1]),
+                    obs(number, readings, alarms),
+                    obs(number ^ 1, Vec::new(), Vec::new()),
+                ]),
             };
             let bytes = encode(&PeerMessage { header, body }).map_err(fail)?;
             // Same value (compared as bytes: NaN readings are not equal to themselves) or cause.
