@@ -447,6 +447,59 @@ fn fusion_floor() {
     }
 }
 
+/// Decoding one peer observation, as every receiver does for every peer each tick: the codec's
+/// generic decoder against the hand reader the agents use (same result, property-tested).
+fn peer_decode() {
+    use hetsearch::wire::{self, Header, Observation, PeerBody, PeerMessage};
+    println!("\n## Decoding a peer observation (one thread, per message)\n");
+    println!("| kind | bytes | codec (`wire::decode`) | hand reader (`wire::decode_peer`) | ratio |");
+    println!("|---|---:|---:|---:|---:|");
+    let w = world(64, 3);
+    let mut rng = rng::stream(5, Purpose::Test, 1, 0, 0);
+    for name in ["uav", "ugv"] {
+        let sensor = Sensor::new(&kind(name).sensor);
+        let m = sensor.measure(&w, Pos::new(30, 30), &mut rng);
+        let msg = PeerMessage {
+            header: Header {
+                version: wire::VERSION,
+                sender: 3,
+                seq: 1234,
+                tick: 617,
+                pos: m.pos,
+            },
+            body: PeerBody::Observation(Observation {
+                agent: 3,
+                kind: 0,
+                number: 617,
+                tick: 617,
+                measurement: m,
+            }),
+        };
+        let Ok(bytes) = wire::encode(&msg) else { return };
+        let reps = 200_000;
+        let time = |f: &dyn Fn(&[u8]) -> bool| {
+            let mut v = Vec::new();
+            for _ in 0..5 {
+                let t0 = Instant::now();
+                for _ in 0..reps {
+                    black_box(f(black_box(&bytes)));
+                }
+                v.push(t0.elapsed() / reps);
+            }
+            median(v)
+        };
+        let codec = time(&|b| wire::decode::<PeerMessage>(b).is_ok());
+        let hand = time(&|b| wire::decode_peer(b).is_ok());
+        println!(
+            "| {name} | {} | {} ns | {} ns | {:.1}× |",
+            bytes.len(),
+            codec.as_nanos(),
+            hand.as_nanos(),
+            codec.as_secs_f64() / hand.as_secs_f64()
+        );
+    }
+}
+
 fn main() {
     let filter = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let mut c = Criterion::default().configure_from_args();
@@ -459,6 +512,9 @@ fn main() {
         .is_none_or(|f| "gp_vs_fast".contains(f) || f.contains("gp"))
     {
         gp_vs_fast();
+    }
+    if filter.as_deref().is_none_or(|f| f.contains("decode")) {
+        peer_decode();
     }
     if filter.as_deref().is_none_or(|f| f.contains("fusion")) {
         fusion_floor();

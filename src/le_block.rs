@@ -17,6 +17,10 @@ pub trait LeItem: Sized {
     fn put(&self, out: &mut Vec<u8>);
     /// Read a value from exactly [`LeItem::SIZE`] bytes.
     fn get(b: &[u8]) -> Self;
+    /// Read a whole block (its length a multiple of [`LeItem::SIZE`]).
+    fn get_all(b: &[u8]) -> Vec<Self> {
+        b.chunks_exact(Self::SIZE).map(Self::get).collect()
+    }
 }
 
 impl LeItem for f32 {
@@ -26,6 +30,10 @@ impl LeItem for f32 {
     }
     fn get(b: &[u8]) -> Self {
         f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+    }
+    // Whole arrays, not slices: this one compiles to a copy.
+    fn get_all(b: &[u8]) -> Vec<Self> {
+        b.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c)).collect()
     }
 }
 
@@ -66,7 +74,7 @@ impl<'de, T: LeItem> Visitor<'de> for Block<T> {
         if b.len() % T::SIZE != 0 {
             return Err(E::invalid_length(b.len(), &self));
         }
-        Ok(b.chunks_exact(T::SIZE).map(T::get).collect())
+        Ok(T::get_all(b))
     }
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<T>, A::Error> {

@@ -750,10 +750,7 @@ impl<'a> Reader<'a> {
         if n % 4 != 0 {
             return Err(DropCause::Malformed);
         }
-        let readings = block
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
+        let readings = <f32 as crate::le_block::LeItem>::get_all(block);
         // The alarms: a sequence of `u32`, each claimed as it is read.
         let n = self.len()?;
         let mut alarms = Vec::with_capacity(n.min(self.rest.len()));
