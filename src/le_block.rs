@@ -71,7 +71,7 @@ impl<'de, T: LeItem> Visitor<'de> for Block<T> {
     }
 
     fn visit_bytes<E: de::Error>(self, b: &[u8]) -> Result<Vec<T>, E> {
-        if b.len() % T::SIZE != 0 {
+        if !b.len().is_multiple_of(T::SIZE) {
             return Err(E::invalid_length(b.len(), &self));
         }
         Ok(T::get_all(b))

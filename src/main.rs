@@ -283,7 +283,7 @@ struct Bar(indicatif::ProgressBar, usize);
 impl Progress for Bar {
     fn tick(&mut self, tick: u64, marked: usize) {
         self.0.set_position(tick + 1);
-        if tick % 16 == 0 {
+        if tick.is_multiple_of(16) {
             self.0.set_message(format!("{marked}/{} targets", self.1));
         }
     }

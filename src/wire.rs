@@ -215,7 +215,7 @@ impl<'de> Deserialize<'de> for VersionVector {
                 write!(f, "a block of {RECORD}-byte version-vector records")
             }
             fn visit_bytes<E: serde::de::Error>(self, b: &[u8]) -> Result<VersionVector, E> {
-                if b.len() % RECORD != 0 {
+                if !b.len().is_multiple_of(RECORD) {
                     return Err(E::invalid_length(b.len(), &self));
                 }
                 Ok(VersionVector { bytes: b.to_vec() })
