@@ -629,9 +629,10 @@ impl Agent {
     /// The final report (belief hash and counters), with the maps refreshed for the last time.
     pub fn final_report(&mut self) -> FinalReport {
         self.refresh_maps();
+        let field_hash = self.belief.field_hash();
         FinalReport {
-            belief_hash: self.belief.hash(),
-            field_hash: self.belief.field_hash(),
+            belief_hash: self.belief.hash_from(field_hash),
+            field_hash,
             observations_fused: self.fused.len(),
             messages: self.mailbox.counters.clone(),
             learned: self.policy.learned(),

@@ -534,7 +534,13 @@ impl Belief {
 
     /// A 64-bit hash of the whole belief state (accumulators and marks), for determinism checks.
     pub fn hash(&self) -> u64 {
-        let mut h = self.field_hash();
+        self.hash_from(self.field_hash())
+    }
+
+    /// [`Belief::hash`] from an already computed [`Belief::field_hash`] (the accumulators are
+    /// most of the work: a whole 256×256 belief is 1.5 MiB to hash).
+    pub fn hash_from(&self, field_hash: u64) -> u64 {
+        let mut h = field_hash;
         for m in &self.marked {
             h = mix64(h ^ ((m.x as u64) << 32 | m.y as u32 as u64));
         }
