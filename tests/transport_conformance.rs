@@ -314,6 +314,23 @@ mod checks {
             .collect();
         assert_eq!(from_p, (n - backlog as u32..n).collect::<Vec<_>>());
         assert_eq!(got.iter().filter(|(o, _)| *o == q.origin()).count(), 1);
+        // Nothing of the first overflow carries over: a second one is cut the same way, and a
+        // publisher within the backlog loses nothing.
+        for seq in n..n + backlog as u32 + 2 {
+            p.publish(&msg(0, seq, 64)).unwrap();
+        }
+        for seq in 1..=backlog as u32 {
+            q.publish(&msg(1, seq, 64)).unwrap();
+        }
+        let got = drain_all(&mut s);
+        let of = |origin| {
+            got.iter()
+                .filter(|(o, _)| *o == origin)
+                .map(|(_, m)| parse(m).1)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(of(p.origin()), (n + 2..n + backlog as u32 + 2).collect::<Vec<_>>());
+        assert_eq!(of(q.origin()), (1..=backlog as u32).collect::<Vec<_>>());
     }
 
     /// Operations on a side the endpoint was not opened with report `NotOpened`.

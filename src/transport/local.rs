@@ -189,7 +189,7 @@ impl Network for LocalNetwork {
             publish,
             subscription,
             segments: Vec::new(),
-            over: HashMap::new(),
+            counts: Vec::new(),
         })
     }
 }
@@ -208,8 +208,9 @@ pub struct LocalEndpoint {
     subscription: Option<Subscription>,
     /// Reused: the segments one drain reads, cloned under the log lock.
     segments: Vec<Arc<Segment>>,
-    /// Reused: per publisher, messages to skip in a drain that found more than the backlog.
-    over: HashMap<Origin, usize>,
+    /// Reused: per publisher (indexed by origin), its messages in a drain that found more than
+    /// the backlog; all zero between drains.
+    counts: Vec<usize>,
 }
 
 impl std::fmt::Debug for LocalEndpoint {
@@ -272,14 +273,18 @@ impl Endpoint for LocalEndpoint {
         // More than the backlog since the last drain: of a publisher with more than `backlog`
         // messages among them, only the newest `backlog` are handed over, as a bounded queue per
         // publisher would have kept.
-        self.over.clear();
-        if end - start > self.backlog as u64 {
+        // Origins are small dense integers: the counts are a vector indexed by origin, zero
+        // between drains (every count this drain raises, its handing-over loop lowers to zero).
+        let counting = end - start > self.backlog as u64;
+        if counting {
             for e in entries.clone() {
-                *self.over.entry(e.origin).or_default() += 1;
-            }
-            self.over.retain(|_, n| *n > self.backlog);
-            for n in self.over.values_mut() {
-                *n -= self.backlog;
+                if e.origin != self.origin {
+                    let o = e.origin as usize;
+                    if o >= self.counts.len() {
+                        self.counts.resize(o + 1, 0);
+                    }
+                    self.counts[o] += 1;
+                }
             }
         }
         let mut handed = 0;
@@ -287,11 +292,14 @@ impl Endpoint for LocalEndpoint {
             if e.origin == self.origin {
                 continue;
             }
-            if let Some(n) = self.over.get_mut(&e.origin) {
-                if *n > 0 {
+            if counting {
+                // Of `n` messages from this publisher, the first `n − backlog` are skipped.
+                let n = &mut self.counts[e.origin as usize];
+                if *n > self.backlog {
                     *n -= 1;
                     continue;
                 }
+                *n = 0;
             }
             f(e.origin, &e.bytes);
             handed += 1;
