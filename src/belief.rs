@@ -235,11 +235,11 @@ impl Belief {
             for v in [&self.prec, &self.info, &self.evidence] {
                 let mut i = a;
                 while i <= b {
-                    prefetch_line(&v[i]);
+                    crate::hint::prefetch(&v[i]);
                     i += LINE;
                 }
                 if (i - LINE) / LINE != b / LINE {
-                    prefetch_line(&v[b]);
+                    crate::hint::prefetch(&v[b]);
                 }
             }
         }
@@ -680,20 +680,6 @@ fn written_zeros(n: usize) -> Vec<i64> {
         *x = std::hint::black_box(0);
     }
     v
-}
-
-/// Prefetch the cache line holding `x` (a hint; nothing on targets without one).
-#[inline(always)]
-fn prefetch_line(x: &i64) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: `_mm_prefetch` needs SSE, which every x86-64 CPU has; a prefetch reads nothing
-    // and cannot fault, and `x` is a live reference anyway.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(x).cast());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
 }
 
 /// One footprint row of [`Belief::apply`]: `prec += sp`, `info += round(z·spf)`, `ev += sq`.

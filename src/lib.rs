@@ -16,6 +16,7 @@
 //! `runtime`.
 //!
 //! - [`grid`]: dense grids, cell positions, windows.
+//! - [`hint`]: cache hints (prefetching the next footprint to fuse).
 //! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
 //! - [`rng`]: named, seeded random streams — the only source of randomness.
 //! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].
@@ -49,6 +50,7 @@ pub mod figures;
 pub mod fusion;
 pub mod gp;
 pub mod grid;
+pub mod hint;
 pub mod kernel;
 pub mod le_block;
 pub mod model;
