@@ -1,9 +1,8 @@
 //! Cache hints.
 //!
-//! A team's beliefs and messages do not fit in cache, and the hot loops read them in short runs
-//! far apart (a footprint's rows are a grid row apart): too
-//! short and too scattered for the hardware prefetcher. [`prefetch`] asks for a line ahead of
-//! its use. It is only a hint: it reads nothing, changes nothing, and is nothing on targets
+//! A team's beliefs do not fit in cache, and fusion reads them in short runs far apart (a
+//! footprint's rows are a grid row apart): too short and too scattered for the hardware
+//! prefetcher. [`prefetch`] asks for a line ahead of its use. It is only a hint: it reads nothing, changes nothing, and is nothing on targets
 //! without one.
 
 /// Ask the memory system for the cache line holding `x`, without waiting for it.
