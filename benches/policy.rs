@@ -13,7 +13,6 @@
 //! is not counted. Then it prints their medians against the 125 µs reference. Results are
 //! recorded in `benches/README.md` ("Policies").
 
-use std::collections::BTreeMap;
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -27,7 +26,7 @@ use hetsearch::config::{
 };
 use hetsearch::decompose::{Decomposer, ResponsibleMap};
 use hetsearch::grid::{Grid, Pos};
-use hetsearch::policy::{Band, Ergodic, Footprint, Hedac, PeerState, Policy, View};
+use hetsearch::policy::{Band, Ergodic, Footprint, Hedac, PeerState, PeerTable, Policy, View};
 use hetsearch::rng::{self, Purpose, Rng};
 use hetsearch::world::{Prior, World};
 
@@ -84,7 +83,7 @@ struct Team<P> {
     speeds: Vec<u32>,
     radii: Vec<i32>,
     pos: Vec<Pos>,
-    peers: Vec<BTreeMap<u32, PeerState>>,
+    peers: Vec<PeerTable>,
     next: usize,
     tick: u64,
     rng: Rng,
@@ -99,17 +98,18 @@ impl<P: Policy> Team<P> {
             .collect();
         let peers = (0..n)
             .map(|me| {
-                (0..n)
-                    .filter(|&j| j != me)
-                    .map(|j| {
-                        let p = PeerState {
+                let mut t = PeerTable::new();
+                for j in (0..n).filter(|&j| j != me) {
+                    t.insert(
+                        j as u32,
+                        PeerState {
                             pos: pos[j],
                             tick: 0,
                             kind: team_kinds[j],
-                        };
-                        (j as u32, p)
-                    })
-                    .collect()
+                        },
+                    );
+                }
+                t
             })
             .collect();
         Team {
@@ -128,9 +128,13 @@ impl<P: Policy> Team<P> {
     /// One agent-step of the next agent in turn; `refreshed` as the agent's maps would be.
     fn step(&mut self, maps: &Maps, refreshed: bool) {
         let a = self.next;
-        for (&j, p) in self.peers[a].iter_mut() {
-            p.pos = self.pos[j as usize];
-            p.tick = self.tick;
+        for j in (0..self.pos.len()).filter(|&j| j != a) {
+            let p = PeerState {
+                pos: self.pos[j],
+                tick: self.tick,
+                kind: self.kinds[j],
+            };
+            self.peers[a].insert(j as u32, p);
         }
         let view = View {
             id: a as u32,

@@ -17,7 +17,7 @@ use crate::consensus::{History, SeqSet};
 use crate::decompose::{Decomposer, ResponsibleMap};
 use crate::grid::{Grid, Pos};
 use crate::ownership::{Ownership, OwnershipParams};
-use crate::policy::{self, Feedback, PeerState, Policy, View};
+use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
 use crate::rng::{self, Purpose, Rng};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::link::{Bandwidth, LinkModel};
@@ -287,7 +287,7 @@ pub struct Agent {
     /// Every observation fused, by (agent, number): the belief is a function of this set.
     fused: SeqSet,
     history: History,
-    peers: BTreeMap<u32, PeerState>,
+    peers: PeerTable,
     owned_tiles: Vec<Pos>,
     ownership: Option<Ownership>,
     /// Fixed-point sum of own observations that fell out of the history, for summaries.
@@ -339,7 +339,7 @@ impl Agent {
             observations: 0,
             fused: SeqSet::new(),
             history: History::new(if cfg.consensus.repair { cfg.consensus.history } else { 0 }),
-            peers: BTreeMap::new(),
+            peers: PeerTable::new(),
             owned_tiles: Vec::new(),
             ownership: cfg
                 .ownership

@@ -84,12 +84,12 @@ mod tests {
 /// A hand-built agent view over a fixed map, for driving the coverage policies in unit tests.
 #[cfg(test)]
 pub(super) mod fixture {
-    use std::collections::BTreeMap;
+    use crate::policy::PeerTable;
 
     use crate::belief::{Belief, Predicted};
     use crate::decompose::ResponsibleMap;
     use crate::grid::{Grid, Pos};
-    use crate::policy::{PeerState, View};
+    use crate::policy::View;
     use crate::world::Prior;
 
     /// A fixed map: the gain rate is two Gaussian blobs over a low plateau.
@@ -99,7 +99,7 @@ pub(super) mod fixture {
         pub belief: Belief,
         pub predicted: Predicted,
         pub responsible: ResponsibleMap,
-        pub peers: BTreeMap<u32, PeerState>,
+        pub peers: PeerTable,
     }
 
     impl Fixture {
@@ -130,7 +130,7 @@ pub(super) mod fixture {
                     tile: 8,
                     rates: vec![field],
                 },
-                peers: BTreeMap::new(),
+                peers: PeerTable::new(),
             }
         }
 

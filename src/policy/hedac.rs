@@ -277,7 +277,7 @@ impl Policy for Hedac {
             self.density = density;
         }
         self.observe(view.kind, view.pos);
-        for (&id, peer) in view.peers {
+        for (id, peer) in view.peers.iter() {
             if id == view.id || self.peers_seen.get(&id).is_some_and(|&t| peer.tick <= t) {
                 continue;
             }

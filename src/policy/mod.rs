@@ -17,8 +17,6 @@ mod lawnmower;
 mod random;
 pub mod td;
 
-use std::collections::BTreeMap;
-
 pub use ergodic::{Band, Ergodic};
 pub use greedy::Greedy;
 pub use hedac::{Footprint, Hedac};
@@ -42,6 +40,61 @@ pub struct PeerState {
     pub tick: u64,
     /// The peer's kind index.
     pub kind: usize,
+}
+
+/// Peers' last known states, a slot per agent id: every message updates its sender's, so a
+/// large team's tick does one index per message here instead of a tree search. Iterates in id
+/// order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct PeerTable {
+    slots: Vec<Option<PeerState>>,
+    len: usize,
+}
+
+impl PeerTable {
+    /// An empty table.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Set agent `id`'s state; returns the one it replaces.
+    pub fn insert(&mut self, id: u32, state: PeerState) -> Option<PeerState> {
+        let i = id as usize;
+        if i >= self.slots.len() {
+            self.slots.resize(i + 1, None);
+        }
+        let old = self.slots[i].replace(state);
+        self.len += usize::from(old.is_none());
+        old
+    }
+
+    /// Agent `id`'s state, if heard of.
+    pub fn get(&self, id: u32) -> Option<&PeerState> {
+        self.slots.get(id as usize)?.as_ref()
+    }
+
+    /// Number of peers heard of.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no peer was heard of.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// `(id, state)` of every peer heard of, by id.
+    pub fn iter(&self) -> impl Iterator<Item = (u32, &PeerState)> + '_ {
+        self.slots
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| s.as_ref().map(|s| (i as u32, s)))
+    }
+
+    /// The states of every peer heard of, by id.
+    pub fn values(&self) -> impl Iterator<Item = &PeerState> + '_ {
+        self.slots.iter().flatten()
+    }
 }
 
 /// The agent's own view, all a policy may look at.
@@ -76,7 +129,7 @@ pub struct View<'a> {
     /// Tiles it owns (empty when ownership negotiation is off).
     pub owned_tiles: &'a [Pos],
     /// Peers' last known states.
-    pub peers: &'a BTreeMap<u32, PeerState>,
+    pub peers: &'a PeerTable,
 }
 
 /// What the agent observed of its own last tick, computed from its own state only: the raw
@@ -144,5 +197,30 @@ pub fn build(kind: PolicyKind, scenario: &Scenario, id: u32) -> Result<Box<dyn P
         PolicyKind::Greedy => Ok(Box::new(Greedy::default())),
         PolicyKind::Lawnmower => Ok(Box::new(Lawnmower::default())),
         PolicyKind::Random => Ok(Box::new(RandomWalk)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        /// The peer table holds what a map of the same inserts holds, in id order.
+        #[test]
+        fn peer_table_equals_a_map(inserts in proptest::collection::vec((0u32..300, 0u64..50), 0..100)) {
+            let mut t = PeerTable::new();
+            let mut m = std::collections::BTreeMap::new();
+            for (id, tick) in inserts {
+                let s = PeerState { pos: Pos::new(id as i32, 1), tick, kind: (id % 3) as usize };
+                proptest::prop_assert_eq!(t.insert(id, s), m.insert(id, s));
+            }
+            proptest::prop_assert_eq!(t.len(), m.len());
+            proptest::prop_assert_eq!(t.is_empty(), m.is_empty());
+            proptest::prop_assert!(t.iter().eq(m.iter().map(|(&id, s)| (id, s))));
+            proptest::prop_assert!(t.values().eq(m.values()));
+            for id in 0..310 {
+                proptest::prop_assert_eq!(t.get(id), m.get(&id));
+            }
+        }
     }
 }
