@@ -181,9 +181,9 @@ impl Mailbox {
     /// so the outcome does not depend on how early a fast peer's next message arrived.
     pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
         self.count_early(now);
-        // The messages sent before `now`, in (sender, seq) order: indices are sorted, and each
-        // message moves once, into the delay queue or the output (a team's worth of messages a
-        // tick makes moving them the cost otherwise).
+        // The messages sent before `now`, in (sender, seq) order. Indices are sorted, not the
+        // messages: each message moves once, into the delay queue or the output (with a team's
+        // worth of messages a tick, moving them through sorts and merges was a cost of its own).
         let mut order: Vec<u32> = (0..self.pending.len() as u32)
             .filter(|&i| {
                 self.pending[i as usize]

@@ -2,9 +2,10 @@
 //!
 //! Every agent decodes every peer's footprint readings each tick, and the world decodes the
 //! sampled agents' map snapshots; value by value, a serde format spends a call (and, for
-//! integers, a varint) per element, while a block decodes at the speed of a copy. Use it as `#[serde(with = "crate::le_block")]` on a
-//! `Vec<T>` field whose `T` is an [`LeItem`]. A block whose length is not a whole number of
-//! items is an error. Self-describing formats (JSON) carry the block as a list of bytes.
+//! integers, a varint) per element, while a block decodes at the speed of a copy. Use it as
+//! `#[serde(with = "crate::le_block")]` on a `Vec<T>` field whose `T` is an [`LeItem`]. A block
+//! whose length is not a whole number of items is an error. Self-describing formats (JSON) carry
+//! the block as a list of bytes.
 
 use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserializer, Serializer};
