@@ -22,6 +22,12 @@ pub trait LeItem: Sized {
     fn get_all(b: &[u8]) -> Vec<Self> {
         b.chunks_exact(Self::SIZE).map(Self::get).collect()
     }
+    /// Append the bytes of every value of `v`.
+    fn put_all(v: &[Self], out: &mut Vec<u8>) {
+        for x in v {
+            x.put(out);
+        }
+    }
 }
 
 impl LeItem for f32 {
@@ -32,9 +38,16 @@ impl LeItem for f32 {
     fn get(b: &[u8]) -> Self {
         f32::from_le_bytes([b[0], b[1], b[2], b[3]])
     }
-    // Whole arrays, not slices: this one compiles to a copy.
+    // Whole arrays, not slices: these two compile to a copy.
     fn get_all(b: &[u8]) -> Vec<Self> {
         b.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c)).collect()
+    }
+    fn put_all(v: &[Self], out: &mut Vec<u8>) {
+        let start = out.len();
+        out.resize(start + 4 * v.len(), 0);
+        for (c, x) in out[start..].as_chunks_mut::<4>().0.iter_mut().zip(v) {
+            *c = x.to_le_bytes();
+        }
     }
 }
 
@@ -51,9 +64,7 @@ impl LeItem for u8 {
 /// Serialise `v` as one byte block.
 pub fn serialize<T: LeItem, S: Serializer>(v: &[T], s: S) -> Result<S::Ok, S::Error> {
     let mut bytes = Vec::with_capacity(v.len() * T::SIZE);
-    for x in v {
-        x.put(&mut bytes);
-    }
+    T::put_all(v, &mut bytes);
     s.serialize_bytes(&bytes)
 }
 
@@ -84,5 +95,32 @@ impl<'de, T: LeItem> Visitor<'de> for Block<T> {
             b.push(x);
         }
         self.visit_bytes(&b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        /// A whole block reads and writes as its values one by one do, any bit pattern
+        /// (NaNs included) kept.
+        #[test]
+        fn blocks_equal_their_values_one_by_one(bits in proptest::collection::vec(proptest::num::u32::ANY, 0..70)) {
+            let v: Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();
+            let mut one_by_one = Vec::new();
+            for x in &v {
+                x.put(&mut one_by_one);
+            }
+            let mut whole = vec![9u8];
+            f32::put_all(&v, &mut whole);
+            proptest::prop_assert_eq!(&whole[1..], &one_by_one[..]);
+            let back: Vec<u32> = f32::get_all(&one_by_one).iter().map(|x| x.to_bits()).collect();
+            proptest::prop_assert_eq!(back, bits);
+            let bytes: Vec<u8> = one_by_one.clone();
+            let mut b = Vec::new();
+            u8::put_all(&bytes, &mut b);
+            proptest::prop_assert_eq!(u8::get_all(&b), bytes);
+        }
     }
 }
