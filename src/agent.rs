@@ -868,8 +868,13 @@ mod tests {
     use crate::world::World;
 
     fn setup() -> (Arc<Scenario>, World, Prior) {
-        let s =
-            Arc::new(Scenario::default_with(&["world.width=24".into(), "world.height=24".into()]).expect("scenario"));
+        setup_with(&["world.width=24", "world.height=24"])
+    }
+
+    /// The default scenario with these `--set` overrides, its world and its prior.
+    fn setup_with(sets: &[&str]) -> (Arc<Scenario>, World, Prior) {
+        let sets: Vec<String> = sets.iter().map(|&x| x.into()).collect();
+        let s = Arc::new(Scenario::default_with(&sets).expect("scenario"));
         let w = World::generate(&s.config.world, s.config.seed);
         let b = &s.config.belief;
         let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
@@ -971,17 +976,7 @@ mod tests {
     /// where the receiver then is.
     #[test]
     fn out_of_reach_messages_are_dropped_on_their_header() {
-        let s = Arc::new(
-            Scenario::default_with(&[
-                "world.width=48".into(),
-                "world.height=48".into(),
-                "comms.range=10".into(),
-            ])
-            .expect("scenario"),
-        );
-        let w = World::generate(&s.config.world, s.config.seed);
-        let b = &s.config.belief;
-        let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
+        let (s, w, p) = setup_with(&["world.width=48", "world.height=48", "comms.range=10"]);
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
         let speed = f64::from(s.kind_of(0).speed);
         let here = Pos::new(5, 5);
@@ -1039,22 +1034,16 @@ mod tests {
     /// from its first look at unvisited cells; without the gain it would stay zero.
     #[test]
     fn a_td_agent_is_rewarded_for_the_information_it_gains() {
-        let s = Arc::new(
-            Scenario::default_with(&[
-                "world.width=24".into(),
-                "world.height=24".into(),
-                "team[0].policy=\"td\"".into(),
-                "td.reward.region=0".into(),
-                "td.reward.confirm=0".into(),
-                "td.reward.boundary=0".into(),
-                "td.reward.step=0".into(),
-                "td.reward.info=1".into(),
-            ])
-            .expect("scenario"),
-        );
-        let w = World::generate(&s.config.world, s.config.seed);
-        let b = &s.config.belief;
-        let p = w.prior(s.config.world.prior, b.prior_mean, b.prior_var, 0.3, 1);
+        let (s, w, p) = setup_with(&[
+            "world.width=24",
+            "world.height=24",
+            "team[0].policy=\"td\"",
+            "td.reward.region=0",
+            "td.reward.confirm=0",
+            "td.reward.boundary=0",
+            "td.reward.step=0",
+            "td.reward.info=1",
+        ]);
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
         let sensor = Sensor::new(&s.kinds[a.kind].sensor);
         let mut pos = Pos::new(12, 12);
