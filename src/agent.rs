@@ -8,7 +8,7 @@
 //! when it is delivered; duplicates are dropped; every outcome is counted. [`run_agent`] is the
 //! actor loop over a transport's endpoints; it can be driven in tasks or in processes alike.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
@@ -55,11 +55,11 @@ pub struct Mailbox {
     pending: Vec<Option<(PeerMessage, u64)>>,
     /// Admitted messages waiting for their delivery tick, keyed (tick, sender, seq).
     delayed: BTreeMap<(u64, u32, u64), (PeerMessage, u64)>,
-    /// The publisher each sender id was first heard from.
-    origins: BTreeMap<u32, Origin>,
-    /// Per sender: every sequence below this was seen; and the ones seen above it.
-    seen_below: BTreeMap<u32, u64>,
-    seen_above: BTreeMap<u32, BTreeSet<u64>>,
+    /// The publisher each sender id was first heard from, indexed by sender (validated to be a
+    /// team index).
+    origins: Vec<Option<Origin>>,
+    /// The (sender, seq) pairs delivered or dropped as duplicates so far.
+    seen: SeqSet,
     /// Counters.
     pub counters: MessageCounters,
     /// The receiver's position as of its latest measurement, once known (see [`Mailbox::at`]).
@@ -84,9 +84,8 @@ impl Mailbox {
             scenario,
             pending: Vec::new(),
             delayed: BTreeMap::new(),
-            origins: BTreeMap::new(),
-            seen_below: BTreeMap::new(),
-            seen_above: BTreeMap::new(),
+            origins: Vec::new(),
+            seen: SeqSet::new(),
             counters: MessageCounters::default(),
             here: None,
             slack,
@@ -125,12 +124,14 @@ impl Mailbox {
             return self.counters.drop_one(cause);
         }
         let sender = msg.header.sender;
-        match self.origins.get(&sender) {
-            Some(&o) if o != origin => return self.counters.drop_one(DropCause::Forged),
+        let s = sender as usize;
+        if s >= self.origins.len() {
+            self.origins.resize(s + 1, None);
+        }
+        match self.origins[s] {
+            Some(o) if o != origin => return self.counters.drop_one(DropCause::Forged),
             Some(_) => {}
-            None => {
-                self.origins.insert(sender, origin);
-            }
+            None => self.origins[s] = Some(origin),
         }
         let own = match &msg.body {
             PeerBody::Observation(o) => o.agent == sender,
@@ -156,23 +157,7 @@ impl Mailbox {
     }
 
     fn is_duplicate(&mut self, sender: u32, seq: u64) -> bool {
-        let below = self.seen_below.entry(sender).or_insert(0);
-        if seq < *below {
-            return true;
-        }
-        let above = self.seen_above.entry(sender).or_default();
-        if seq == *below && above.is_empty() {
-            // In order, the usual case: no set to touch.
-            *below += 1;
-            return false;
-        }
-        if !above.insert(seq) {
-            return true;
-        }
-        while above.remove(below) {
-            *below += 1;
-        }
-        false
+        !self.seen.insert(sender, seq)
     }
 
     /// The messages delivered at tick `now` to a receiver at `my_pos`, in (sender, seq) order.

@@ -14,16 +14,43 @@
 //! one footprint of readings), and a [`SeqSet`] holds, per peer, one prefix plus the numbers
 //! received out of order above it.
 
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::{BTreeSet, VecDeque};
 
 use crate::wire::Observation;
 
 /// A set of (agent, number) pairs: per agent, every number below `prefix`, and a sparse set
 /// above it.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+///
+/// Agents are team indices, small dense integers, so the per-agent parts sit in a vector indexed
+/// by agent (memory grows with the largest agent inserted; a receiver only inserts agents its
+/// validation accepted). An agent never inserted and one with nothing in the set are the same.
+#[derive(Debug, Clone, Default)]
 pub struct SeqSet {
-    per: BTreeMap<u32, (u64, BTreeSet<u64>)>,
+    per: Vec<Numbers>,
 }
+
+/// One agent's numbers: all below `prefix`, and `above`, every one of which is > `prefix`.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+struct Numbers {
+    prefix: u64,
+    above: BTreeSet<u64>,
+}
+
+impl Numbers {
+    fn is_empty(&self) -> bool {
+        self.prefix == 0 && self.above.is_empty()
+    }
+}
+
+impl PartialEq for SeqSet {
+    fn eq(&self, other: &Self) -> bool {
+        let n = self.per.len().max(other.per.len());
+        let empty = Numbers::default();
+        (0..n).all(|a| self.per.get(a).unwrap_or(&empty) == other.per.get(a).unwrap_or(&empty))
+    }
+}
+
+impl Eq for SeqSet {}
 
 impl SeqSet {
     /// An empty set.
@@ -31,9 +58,22 @@ impl SeqSet {
         Self::default()
     }
 
+    fn numbers_mut(&mut self, agent: u32) -> &mut Numbers {
+        let a = agent as usize;
+        if a >= self.per.len() {
+            self.per.resize_with(a + 1, Numbers::default);
+        }
+        &mut self.per[a]
+    }
+
     /// Insert; `true` if it was not there before.
     pub fn insert(&mut self, agent: u32, number: u64) -> bool {
-        let (prefix, above) = self.per.entry(agent).or_default();
+        let Numbers { prefix, above } = self.numbers_mut(agent);
+        if number == *prefix && above.is_empty() {
+            // In order, the usual case: no set to touch.
+            *prefix += 1;
+            return true;
+        }
         if number < *prefix || !above.insert(number) {
             return false;
         }
@@ -46,37 +86,38 @@ impl SeqSet {
     /// Whether (agent, number) is in the set.
     pub fn contains(&self, agent: u32, number: u64) -> bool {
         self.per
-            .get(&agent)
-            .is_some_and(|(p, above)| number < *p || above.contains(&number))
+            .get(agent as usize)
+            .is_some_and(|n| number < n.prefix || n.above.contains(&number))
     }
 
     /// How many of `agent`'s numbers, from 0, are all in the set.
     pub fn prefix(&self, agent: u32) -> u64 {
-        self.per.get(&agent).map_or(0, |(p, _)| *p)
+        self.per.get(agent as usize).map_or(0, |n| n.prefix)
     }
 
     /// The version vector: each agent's contiguous prefix (agents with a zero prefix left out).
     pub fn version_vector(&self) -> Vec<(u32, u64)> {
         self.per
             .iter()
-            .filter(|(_, (p, _))| *p > 0)
-            .map(|(&a, (p, _))| (a, *p))
+            .enumerate()
+            .filter(|(_, n)| n.prefix > 0)
+            .map(|(a, n)| (a as u32, n.prefix))
             .collect()
     }
 
     /// Number of (agent, number) pairs.
     pub fn len(&self) -> u64 {
-        self.per.values().map(|(p, above)| p + above.len() as u64).sum()
+        self.per.iter().map(|n| n.prefix + n.above.len() as u64).sum()
     }
 
     /// Whether the set is empty.
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.per.iter().all(Numbers::is_empty)
     }
 
     /// Add every number of `agent` below `prefix` (a summary covered them).
     pub fn insert_prefix(&mut self, agent: u32, prefix: u64) {
-        let (p, above) = self.per.entry(agent).or_default();
+        let Numbers { prefix: p, above } = self.numbers_mut(agent);
         if prefix > *p {
             *p = prefix;
             above.retain(|&n| n >= prefix);
@@ -88,12 +129,13 @@ impl SeqSet {
 
     /// Union with another set.
     pub fn merge(&mut self, other: &SeqSet) {
-        for (&a, (p, above)) in &other.per {
-            for n in 0..*p {
-                self.insert(a, n);
+        for (a, n) in other.per.iter().enumerate() {
+            let a = a as u32;
+            for k in 0..n.prefix {
+                self.insert(a, k);
             }
-            for &n in above {
-                self.insert(a, n);
+            for &k in &n.above {
+                self.insert(a, k);
             }
         }
     }
@@ -194,6 +236,36 @@ mod tests {
     }
 
     proptest! {
+        /// Against a plain set of pairs: what each insert returns, membership, size, prefixes,
+        /// the version vector, and equality (two sets are equal exactly when their pairs are).
+        #[test]
+        fn seqset_is_the_set_of_its_pairs(
+            a in proptest::collection::vec((0u32..6, 0u64..12), 0..80),
+            b in proptest::collection::vec((0u32..6, 0u64..12), 0..80),
+        ) {
+            let mut s = SeqSet::new();
+            let mut model = BTreeSet::new();
+            for &(x, n) in &a {
+                prop_assert_eq!(s.insert(x, n), model.insert((x, n)));
+            }
+            prop_assert_eq!(s.len(), model.len() as u64);
+            prop_assert_eq!(s.is_empty(), model.is_empty());
+            let mut vv = Vec::new();
+            for x in 0..7u32 {
+                let p = (0..).take_while(|&n| model.contains(&(x, n))).count() as u64;
+                prop_assert_eq!(s.prefix(x), p);
+                if p > 0 {
+                    vv.push((x, p));
+                }
+                for n in 0..13 {
+                    prop_assert_eq!(s.contains(x, n), model.contains(&(x, n)));
+                }
+            }
+            prop_assert_eq!(s.version_vector(), vv);
+            let other_model: BTreeSet<(u32, u64)> = b.iter().cloned().collect();
+            prop_assert_eq!(s == set_of(&b), model == other_model);
+        }
+
         /// Merge laws: idempotent, commutative, associative; and any order of insertion, with
         /// duplicates, gives the same set.
         #[test]

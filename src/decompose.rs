@@ -169,6 +169,7 @@ struct Buffers {
     gain: Vec<f32>,
     lut: LutCoords,
     sums: Vec<f64>,
+    acc: Vec<f64>,
     best: Vec<f32>,
     scratch: Scratch,
 }
@@ -309,6 +310,7 @@ impl Decomposer {
             gain,
             lut,
             sums,
+            acc,
             best,
             scratch,
         } = b;
@@ -362,12 +364,18 @@ impl Decomposer {
         for ty in ty0..ty1 {
             sums[(ty * tw + tx0) * nk..(ty * tw + tx1) * nk].fill(0.0);
         }
+        // Each tile's sum is a chain of additions in row-major order; the tiles of a row are
+        // independent, so they are added side by side (one cell of every tile, then the next),
+        // not one tile's chain after another's, and each sum stays in a register meanwhile.
         for (k, r) in rates.iter().enumerate() {
             for y in win.rows() {
-                let row = &r.as_slice()[y * w..(y + 1) * w];
+                let row = &r.as_slice()[y * w + tx0 * t..y * w + win.x1 as usize];
                 let tile_row = &mut sums[(y / t) * tw * nk..];
-                for (x, &v) in row.iter().enumerate().take(win.x1 as usize).skip(win.x0 as usize) {
-                    tile_row[(x / t) * nk + k] += f64::from(v);
+                acc.clear();
+                acc.extend((tx0..tx1).map(|tx| tile_row[tx * nk + k]));
+                add_tile_row(row, t, acc);
+                for (j, &a) in acc.iter().enumerate() {
+                    tile_row[(tx0 + j) * nk + k] = a;
                 }
             }
         }
@@ -384,6 +392,24 @@ impl Decomposer {
         }
         out.tile = t;
         win
+    }
+}
+
+/// Add a row of cells to the sums of the tiles it crosses: `row` starts at a tile's first column
+/// and holds `acc.len()` tiles of `t` cells, the last perhaps cut short. Each sum adds its cells
+/// left to right, as one running sum per tile would.
+#[inline]
+fn add_tile_row(row: &[f32], t: usize, acc: &mut [f64]) {
+    let full = (row.len() / t).min(acc.len());
+    for i in 0..t {
+        for (j, a) in acc[..full].iter_mut().enumerate() {
+            *a += f64::from(row[j * t + i]);
+        }
+    }
+    if let Some(a) = acc.get_mut(full) {
+        for &v in &row[full * t..] {
+            *a += f64::from(v);
+        }
     }
 }
 
@@ -553,6 +579,29 @@ mod tests {
             mutual_information(0.3, 0.5, 0.5) < 1e-12,
             "an uninformative sensor gives nothing"
         );
+    }
+
+    proptest::proptest! {
+        /// Tiles added side by side sum bit for bit as one running sum per tile, cells left to
+        /// right, on rows of any length and tiles of any width, the last tile cut short or not.
+        #[test]
+        fn tile_rows_add_as_running_sums(
+            t in 1usize..12,
+            row in proptest::collection::vec(-1e6f32..1e6, 0..100),
+            start in proptest::collection::vec(-1e3f64..1e3, 10),
+        ) {
+            let tiles = row.len().div_ceil(t).min(start.len());
+            let row = &row[..row.len().min(tiles * t)];
+            let mut acc = start[..tiles].to_vec();
+            add_tile_row(row, t, &mut acc);
+            for (j, &a) in acc.iter().enumerate() {
+                let mut s = start[j];
+                for &v in &row[j * t..((j + 1) * t).min(row.len())] {
+                    s += f64::from(v);
+                }
+                proptest::prop_assert_eq!(a.to_bits(), s.to_bits());
+            }
+        }
     }
 
     proptest::proptest! {

@@ -602,10 +602,10 @@ fn read_header(bytes: &[u8]) -> Option<Header> {
 /// Decode a peer message from untrusted bytes: [`decode`]`::<PeerMessage>`, with the same result
 /// for every input, and faster for observations.
 ///
-/// Every agent decodes every peer's observation each tick. An observation's body, and a
-/// repair's (a list of observations), is read by hand, in the codec's layout and with its limit
-/// accounting (see [`Reader`]); any other body, and any header the hand reader refuses, goes to
-/// the codec. A property test checks both paths
+/// Every agent decodes every peer's observation each tick. An observation's body, a digest's
+/// (one byte block) and a repair's (a list of observations) are read by hand, in the codec's
+/// layout and with its limit accounting (see [`Reader`]); any other body, and any header the
+/// hand reader refuses, goes to the codec. A property test checks both paths
 /// against the codec on valid, truncated, overwritten and lengthened messages.
 pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     if bytes.len() > MAX_MESSAGE {
@@ -617,6 +617,7 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     };
     let body = match r.u32() {
         Ok(0) => PeerBody::Observation(r.observation()?),
+        Ok(1) => PeerBody::Digest(r.version_vector()?),
         Ok(2) => {
             let n = r.len()?;
             let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
@@ -727,6 +728,26 @@ impl<'a> Reader<'a> {
         })
     }
 
+    /// A byte block: its length, claimed, then its bytes.
+    fn block(&mut self) -> Result<&'a [u8], DropCause> {
+        let n = self.len()?;
+        self.claim(n)?;
+        if n > self.rest.len() {
+            return Err(DropCause::Malformed);
+        }
+        let (block, rest) = self.rest.split_at(n);
+        self.rest = rest;
+        Ok(block)
+    }
+
+    fn version_vector(&mut self) -> Result<VersionVector, DropCause> {
+        let block = self.block()?;
+        if !block.len().is_multiple_of(RECORD) {
+            return Err(DropCause::Malformed);
+        }
+        Ok(VersionVector { bytes: block.to_vec() })
+    }
+
     fn observation(&mut self) -> Result<Observation, DropCause> {
         let agent = self.u32()?;
         let kind = self.u16()?;
@@ -740,14 +761,8 @@ impl<'a> Reader<'a> {
             y1: self.i32()?,
         };
         // The readings: one byte block (`le_block`) of whole `f32`s.
-        let n = self.len()?;
-        self.claim(n)?;
-        if n > self.rest.len() {
-            return Err(DropCause::Malformed);
-        }
-        let (block, rest) = self.rest.split_at(n);
-        self.rest = rest;
-        if n % 4 != 0 {
+        let block = self.block()?;
+        if block.len() % 4 != 0 {
             return Err(DropCause::Malformed);
         }
         let readings = <f32 as crate::le_block::LeItem>::get_all(block);
@@ -1053,9 +1068,9 @@ mod tests {
 
     proptest::proptest! {
         /// The peer reader gives what the codec gives, value or drop cause, on encoded
-        /// observations and repairs of any field values, on their truncations, on them with a byte overwritten
-        /// (tags and length prefixes included) or with bytes appended; and on other bodies,
-        /// which it hands to the codec. Long alarm lists and a long readings block go past the
+        /// observations, digests and repairs of any field values, on their truncations, on them
+        /// with a byte overwritten (tags and length prefixes included) or with bytes appended.
+        /// Long alarm lists, a long readings block and a message-filling digest go past the
         /// codec's limit accounting, and a length prefix is overwritten with an 8-byte length.
         #[test]
         fn peer_reader_agrees_with_the_codec(
@@ -1087,11 +1102,10 @@ mod tests {
             // limit, and past the claimed one (87 bytes are claimed before the block).
             let readings = if long == 3 { vec![0.5; 24_555] } else { readings };
             let (sender, seq, agent, kind, number, x, rect) =
-                if long == 3 { (1, 2, 3, 1, 4, 5, [1, 2, 3, 4]) } else { (sender, seq, agent, kind, number, x, rect) };
+                if long >= 2 { (1, 2, 3, 1, 4, 5, [1, 2, 3, 4]) } else { (sender, seq, agent, kind, number, x, rect) };
             let header = Header { version: VERSION, sender, seq, tick: seq % 1000, pos: Pos::new(x, x / 3) };
             // The message-filling readings (`long == 3`) leave no room for a repair's others.
             let body_kind = if long == 3 { 0 } else { body_kind };
-            let digest = body_kind == 1;
             let obs = |number: u64, readings: Vec<f32>, alarms: Vec<u32>| Observation {
                 agent,
                 kind,
@@ -1106,7 +1120,17 @@ mod tests {
             };
             let body = match body_kind {
                 0 => PeerBody::Observation(obs(number, readings, alarms)),
-                1 => PeerBody::Digest(VersionVector::from_pairs(&[(1, number), (agent, 2)])),
+                // A digest of two records, of forty, or filling the message: its bytes within
+                // the limit, its claims past it (the header claims more than its varints take).
+                1 => {
+                    let records = match long {
+                        0 => 2,
+                        1 => 40,
+                        _ => (MAX_MESSAGE - 16) / RECORD,
+                    };
+                    let pairs: Vec<(u32, u64)> = (0..records as u32).map(|a| (a, number ^ u64::from(a))).collect();
+                    PeerBody::Digest(VersionVector::from_pairs(&pairs))
+                }
                 // A repair: the observation (its limit cases too) between two small ones.
                 _ => PeerBody::Repair(vec![
                     obs(number / 2, vec![0.25; 3], vec![1]),
@@ -1123,10 +1147,20 @@ mod tests {
                 })
             };
             proptest::prop_assert!(same(&bytes)?, "as encoded");
-            if long < 2 || digest {
+            if long < 2 {
                 proptest::prop_assert!(decode_peer(&bytes).is_ok());
             } else {
                 proptest::prop_assert_eq!(decode_peer(&bytes).err(), Some(DropCause::Oversized));
+            }
+            if body_kind == 1 && long == 0 {
+                // A digest block one byte short of whole records (its one-byte length, 24, is
+                // just before the block at the end).
+                let mut short = bytes[..bytes.len() - 1].to_vec();
+                let at = short.len() - 2 * RECORD;
+                proptest::prop_assert_eq!(short[at], 2 * RECORD as u8);
+                short[at] -= 1;
+                proptest::prop_assert!(same(&short)?, "digest of a partial record");
+                proptest::prop_assert_eq!(decode_peer(&short).err(), Some(DropCause::Malformed));
             }
             for n in (0..bytes.len()).step_by(1 + bytes.len() / 64) {
                 proptest::prop_assert!(same(&bytes[..n])?, "truncated to {}", n);
