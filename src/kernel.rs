@@ -97,40 +97,100 @@ pub fn convolve_window(
     let need1 = (rows.end + r).min(height);
     scratch.tmp.resize(width * height, 0.0);
     let tmp = &mut scratch.tmp;
-    // Tap by tap over the window's row (`trow[x] += k[t]·row[x + t − r]` on the valid range), so
-    // the inner loop runs along contiguous memory and vectorises. Every output still sums its taps
-    // in increasing order from zero, exactly as a per-cell dot product would.
+    // Outputs whose every tap falls inside the row are summed a block of neighbouring outputs
+    // at a time, each block's sums held in registers over the taps; the few near the row's ends
+    // sum only their valid taps. Every output sums its taps in increasing order from zero, as a
+    // per-cell dot product does, so the results are the same bits either way.
+    let in0 = r.max(c0).min(c1);
+    let in1 = width.saturating_sub(r).min(c1).max(in0);
     for y in need0..need1 {
         let row = &src[y * width..(y + 1) * width];
         let trow = &mut tmp[y * width..(y + 1) * width];
-        trow[c0..c1].iter_mut().for_each(|v| *v = 0.0);
-        for (t, &kt) in taps.iter().enumerate() {
-            // Outputs x in the window with 0 <= x + t - r < width.
-            let x0 = r.saturating_sub(t).max(c0);
-            let x1 = (width + r).saturating_sub(t).min(c1);
-            if x0 >= x1 {
-                continue;
+        for x in (c0..in0).chain(in1..c1) {
+            let lo = x.saturating_sub(r);
+            let hi = (x + r + 1).min(width);
+            let mut acc = 0.0f32;
+            for (a, &kt) in row[lo..hi].iter().zip(&taps[lo + r - x..]) {
+                acc += a * kt;
             }
-            let s0 = x0 + t - r;
-            for (o, &a) in trow[x0..x1].iter_mut().zip(&row[s0..s0 + (x1 - x0)]) {
-                *o += a * kt;
+            trow[x] = acc;
+        }
+        if in0 == in1 {
+            continue;
+        }
+        // Output x reads row[x - r..=x + r]: the block at x reads from x - r on.
+        let (done, blocks) = sum_blocks::<32>(
+            &row[in0 - r..],
+            taps.len(),
+            in1 - in0,
+            |t| taps[t],
+            1,
+            &mut trow[in0..in1],
+        );
+        let (more, _) = sum_blocks::<8>(
+            &row[in0 - r + done..],
+            taps.len(),
+            blocks,
+            |t| taps[t],
+            1,
+            &mut trow[in0 + done..in1],
+        );
+        for x in in0 + done + more..in1 {
+            let mut acc = 0.0f32;
+            for (a, &kt) in row[x - r..=x + r].iter().zip(taps) {
+                acc += a * kt;
             }
+            trow[x] = acc;
         }
     }
-    // Vertical pass, accumulated row by row so the inner loop runs along contiguous memory.
+    // Vertical pass: each output sums its column's valid taps, top to bottom, a block of
+    // neighbouring columns at a time.
+    let n = c1 - c0;
     for y in rows {
         let lo = y.saturating_sub(r);
         let hi = (y + r + 1).min(height);
         let orow = &mut out[y * width + c0..y * width + c1];
-        orow.iter_mut().for_each(|v| *v = 0.0);
-        for yy in lo..hi {
-            let wgt = taps[yy + r - y];
-            let trow = &tmp[yy * width + c0..yy * width + c1];
-            for (o, t) in orow.iter_mut().zip(trow) {
-                *o += wgt * t;
+        let col = &tmp[lo * width + c0..];
+        let weight = |i: usize| taps[lo + i + r - y];
+        let (done, left) = sum_blocks::<32>(col, hi - lo, n, weight, width, orow);
+        let (more, _) = sum_blocks::<8>(&col[done..], hi - lo, left, weight, width, &mut orow[done..]);
+        for x in done + more..n {
+            let mut acc = 0.0f32;
+            for i in 0..hi - lo {
+                acc += weight(i) * col[i * width + x];
             }
+            orow[x] = acc;
         }
     }
+}
+
+/// Weighted sums of `terms` strided inputs for whole blocks of `L` neighbouring outputs, out of
+/// `n`: output `x` is `Σ_i weight(i)·src[i·stride + x]`, added in increasing `i` from zero. Each
+/// block's `L` sums stay in registers over the terms. Returns the outputs written (a multiple of
+/// `L`) and how many are left.
+#[inline(always)]
+fn sum_blocks<const L: usize>(
+    src: &[f32],
+    terms: usize,
+    n: usize,
+    weight: impl Fn(usize) -> f32,
+    stride: usize,
+    out: &mut [f32],
+) -> (usize, usize) {
+    let mut x = 0;
+    while x + L <= n {
+        let mut acc = [0.0f32; L];
+        for i in 0..terms {
+            let w = weight(i);
+            let at = i * stride + x;
+            for (a, &v) in acc.iter_mut().zip(&src[at..at + L]) {
+                *a += v * w;
+            }
+        }
+        out[x..x + L].copy_from_slice(&acc);
+        x += L;
+    }
+    (x, n - x)
 }
 
 #[cfg(test)]
@@ -180,16 +240,26 @@ mod tests {
         }
     }
 
-    /// The tap-by-tap passes give bit-identical results to a per-cell dot product in tap order
-    /// (the original formulation), borders included.
-    #[test]
-    fn tap_by_tap_pass_is_bit_identical_to_the_dot_product() {
-        let (w, h) = (37, 23);
-        let src: Vec<f32> = (0..w * h).map(|i| ((i * 7919) % 1013) as f32 / 97.0 - 3.0).collect();
-        for (r, s) in [(0usize, 1.0f64), (2, 0.7), (6, 2.0), (20, 6.5)] {
-            let k = Kernel1d::gaussian(r, s);
-            let mut out = vec![0.0f32; w * h];
-            convolve(&src, w, h, &k, 0..h, &mut Scratch::default(), &mut out);
+    proptest::proptest! {
+        /// A window of the separable pass is bit-identical to a per-cell dot product in tap
+        /// order (the original formulation) over the valid taps, borders included, on grids,
+        /// kernels and windows of any size (so every block width and the ends are exercised);
+        /// cells outside the window are left as they were.
+        #[test]
+        fn blocked_pass_is_bit_identical_to_the_dot_product(
+            w in 1usize..90,
+            h in 1usize..30,
+            r in 0usize..24,
+            spread in 0.3f64..8.0,
+            cells in proptest::collection::vec(proptest::prop_oneof![-10.0f32..10.0, proptest::strategy::Just(-0.0f32)], 90 * 30),
+            window in proptest::array::uniform4(0usize..100),
+        ) {
+            let src = &cells[..w * h];
+            let k = Kernel1d::gaussian(r, spread);
+            let (c0, c1) = (window[0] % w, (window[0] % w + 1 + window[1]).min(w));
+            let (r0, r1) = (window[2] % h, (window[2] % h + 1 + window[3]).min(h));
+            let mut out = vec![f32::NAN; w * h];
+            convolve_window(src, w, h, &k, c0..c1, r0..r1, &mut Scratch::default(), &mut out);
             let mut tmp = vec![0.0f32; w * h];
             for y in 0..h {
                 for x in 0..w {
@@ -205,13 +275,18 @@ mod tests {
             }
             for y in 0..h {
                 for x in 0..w {
+                    let got = out[y * w + x];
+                    if !((c0..c1).contains(&x) && (r0..r1).contains(&y)) {
+                        proptest::prop_assert!(got.is_nan(), "({}, {}) outside the window was written", x, y);
+                        continue;
+                    }
                     let lo = y.saturating_sub(r);
                     let hi = (y + r + 1).min(h);
                     let mut acc = 0.0f32;
                     for yy in lo..hi {
                         acc += k.taps()[yy + r - y] * tmp[yy * w + x];
                     }
-                    assert_eq!(acc.to_bits(), out[y * w + x].to_bits(), "r = {r} at ({x}, {y})");
+                    proptest::prop_assert_eq!(acc.to_bits(), got.to_bits(), "r = {} at ({}, {})", r, x, y);
                 }
             }
         }
