@@ -446,15 +446,49 @@ impl LutCoords {
                 .zip(self.frac[span.clone()].iter_mut())
                 .zip(&evidence[span])
             {
-                let l = prior + e as f64 * (1.0 / crate::belief::LLR_SCALE);
-                let t = (l.clamp(-c, c) + c) * scale;
-                let j = (t as usize).min(MI_LUT - 2);
-                *idx = j as u32;
-                *fr = (t - j as f64) as f32;
+                (*idx, *fr) = lut_position(prior, e, scale);
             }
         }
     }
 }
+
+/// Where target log-odds `prior + e / LLR_SCALE` falls on the mutual-information table
+/// (`scale` entries per unit above `-LOGODDS_CLAMP`): the entry below and the fraction towards
+/// the next.
+///
+/// In plain lane arithmetic, so that a loop over cells vectorises (baseline x86-64 has no
+/// packed conversion between `i64` or `usize` and `f64`), with the bits of
+/// [`lut_position_reference`]:
+/// * `e` as its two 32-bit halves, each exact in an `f64`, added with one rounding: the
+///   correctly rounded `e`, which `as` gives;
+/// * `t` (in `0..=MI_LUT - 1`) rounded to an integer by adding and removing 1.5·2⁵², then one
+///   down where that rounded up: `t`'s floor, which `as usize` gives.
+#[inline(always)]
+fn lut_position(prior: f64, e: i64, scale: f64) -> (u32, f32) {
+    let c = f64::from(LOGODDS_CLAMP);
+    let hi = (e >> 32) as i32;
+    let lo = e as u32;
+    let e = f64::from(hi) * 4_294_967_296.0 + f64::from(lo);
+    let l = prior + e * (1.0 / crate::belief::LLR_SCALE);
+    let t = (l.clamp(-c, c) + c) * scale;
+    let r = (t + ROUNDER) - ROUNDER;
+    let j = if r > t { r - 1.0 } else { r }.min((MI_LUT - 2) as f64);
+    ((j + ROUNDER).to_bits() as u32, (t - j) as f32)
+}
+
+/// [`lut_position`] written plainly.
+#[cfg(test)]
+fn lut_position_reference(prior: f64, e: i64, scale: f64) -> (u32, f32) {
+    let c = f64::from(LOGODDS_CLAMP);
+    let l = prior + e as f64 * (1.0 / crate::belief::LLR_SCALE);
+    let t = (l.clamp(-c, c) + c) * scale;
+    let j = (t as usize).min(MI_LUT - 2);
+    (j as u32, (t - j as f64) as f32)
+}
+
+/// 1.5·2⁵²: added to an `f64` of magnitude below 2⁵¹, it leaves the value rounded to an integer
+/// in the low bits of the sum's mantissa.
+const ROUNDER: f64 = 6_755_399_441_055_744.0;
 
 /// Index of the largest value; ties go to the lowest index.
 fn argmax(it: impl Iterator<Item = f32>) -> usize {
@@ -582,6 +616,24 @@ mod tests {
     }
 
     proptest::proptest! {
+        /// The table position in lane arithmetic has the plain conversions' bits, for evidence
+        /// anywhere in `i64` and near the table's ends and entries.
+        #[test]
+        fn lut_position_matches_the_plain_conversions(
+            prior in -25.0f64..25.0,
+            e in proptest::prop_oneof![
+                proptest::num::i64::ANY,
+                -(1i64 << 30)..(1i64 << 30),
+                proptest::strategy::Strategy::prop_map(-31i64..31, |k| k << 24),
+                proptest::strategy::Strategy::prop_map(-1200i64..1200, |k| (k << 24) / 20),
+            ],
+        ) {
+            let scale = (MI_LUT - 1) as f64 / (2.0 * f64::from(LOGODDS_CLAMP));
+            let (j, f) = lut_position(prior, e, scale);
+            let (rj, rf) = lut_position_reference(prior, e, scale);
+            proptest::prop_assert_eq!((j, f.to_bits()), (rj, rf.to_bits()));
+        }
+
         /// Tiles added side by side sum bit for bit as one running sum per tile, cells left to
         /// right, on rows of any length and tiles of any width, the last tile cut short or not.
         #[test]
