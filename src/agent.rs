@@ -116,13 +116,10 @@ impl Mailbox {
                 return self.counters.drop_one(cause);
             }
         }
-        let msg = match wire::decode_peer(bytes) {
+        let msg = match wire::receive_peer(bytes, &self.scenario, self.me, now) {
             Ok(m) => m,
             Err(cause) => return self.counters.drop_one(cause),
         };
-        if let Err(cause) = wire::validate_peer(&msg, &self.scenario, self.me, now) {
-            return self.counters.drop_one(cause);
-        }
         let sender = msg.header.sender;
         let s = sender as usize;
         if s >= self.origins.len() {

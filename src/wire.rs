@@ -634,6 +634,60 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     Ok(PeerMessage { header, body })
 }
 
+/// A peer message as a receiver takes it in: [`decode_peer`] and then [`validate_peer`], with
+/// the same outcome for every input (the same drop cause first), except that a digest keeps only
+/// the receiver's own record, the one it reads.
+///
+/// A digest holds a record per team member, and every agent receives every peer's digests: the
+/// records are checked where they lie in `bytes`, and only the receiver's is copied out.
+pub fn receive_peer(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<PeerMessage, DropCause> {
+    if let Some(digest) = digest_in_place(bytes, scenario, me, tick) {
+        return digest;
+    }
+    let msg = decode_peer(bytes)?;
+    validate_peer(&msg, scenario, me, tick)?;
+    Ok(msg)
+}
+
+/// [`receive_peer`] of a digest, `None` for anything else (and for what [`decode_peer`] would
+/// hand to the codec).
+fn digest_in_place(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Option<Result<PeerMessage, DropCause>> {
+    if bytes.len() > MAX_MESSAGE {
+        return None;
+    }
+    let mut r = Reader::new(bytes);
+    let header = r.header().ok()?;
+    if r.u32().ok()? != 1 {
+        return None;
+    }
+    let mut read = || {
+        let block = r.version_vector_block()?;
+        if !r.rest.is_empty() {
+            return Err(DropCause::Malformed);
+        }
+        validate_header(&header, scenario, me, tick)?;
+        // The checks of `validate_peer`, in its order.
+        let n = scenario.team_size() as u32;
+        let mut last: Option<u32> = None;
+        let mut own = None;
+        for (a, p) in block.chunks_exact(RECORD).map(record) {
+            if a >= n || last.is_some_and(|l| a <= l) {
+                return Err(DropCause::OutOfRange);
+            }
+            last = Some(a);
+            if a == me {
+                own = Some((a, p));
+            }
+        }
+        let own: Vec<(u32, u64)> = own.into_iter().collect();
+        Ok(PeerMessage {
+            header,
+            body: PeerBody::Digest(VersionVector::from_pairs(&own)),
+        })
+    };
+    Some(read())
+}
+
 /// A reader of the codec's layout (bincode's standard configuration: a `u8` as one byte,
 /// unsigned integers as varints — below 251 one byte, else a tag 251/252/253 and 2/4/8
 /// little-endian bytes, a tag too wide for the type refused — signed ones zigzagged first, an
@@ -740,12 +794,19 @@ impl<'a> Reader<'a> {
         Ok(block)
     }
 
-    fn version_vector(&mut self) -> Result<VersionVector, DropCause> {
+    /// A version vector's block of whole records.
+    fn version_vector_block(&mut self) -> Result<&'a [u8], DropCause> {
         let block = self.block()?;
         if !block.len().is_multiple_of(RECORD) {
             return Err(DropCause::Malformed);
         }
-        Ok(VersionVector { bytes: block.to_vec() })
+        Ok(block)
+    }
+
+    fn version_vector(&mut self) -> Result<VersionVector, DropCause> {
+        Ok(VersionVector {
+            bytes: self.version_vector_block()?.to_vec(),
+        })
     }
 
     fn observation(&mut self) -> Result<Observation, DropCause> {
@@ -1194,6 +1255,77 @@ mod tests {
             proptest::prop_assert_eq!(v.len(), pairs.len());
             for a in pairs.iter().map(|p| p.0).chain([probe]) {
                 proptest::prop_assert_eq!(v.get(a), pairs.iter().find(|p| p.0 == a).map(|p| p.1));
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// Taking a message in gives what decoding and then validating give: the same drop
+        /// cause, or the same message, but for a digest, which keeps only the receiver's
+        /// record. On digests sorted or not, with agents in the team or past it, the
+        /// receiver's record in them or not, headers valid or not (version, sender, tick); on
+        /// their truncations and overwritten bytes; and on an observation.
+        #[test]
+        fn receiving_equals_decoding_then_validating(
+            agents in proptest::collection::vec(0u32..6, 0..7),
+            sorted: bool,
+            prefixes in proptest::collection::vec(proptest::num::u64::ANY, 7),
+            sender in 0u32..5,
+            version_ok in proptest::bool::weighted(0.8),
+            tick in 0u64..4,
+            me in 0u32..4,
+            observation in proptest::bool::weighted(0.2),
+            at in 0usize..200,
+            byte: u8,
+        ) {
+            let s = Scenario::default_with(&[]).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let now = 2;
+            let mut agents = agents;
+            if sorted {
+                agents.sort();
+                agents.dedup();
+            }
+            let pairs: Vec<(u32, u64)> = agents.iter().zip(&prefixes).map(|(&a, &p)| (a, p)).collect();
+            let header = Header {
+                version: if version_ok { VERSION } else { VERSION + 1 },
+                sender,
+                seq: 3,
+                tick,
+                pos: Pos::new(5, 6),
+            };
+            let body = if observation {
+                let kind = s.agents[sender as usize % s.team_size()].kind;
+                let rect = Rect::around(Pos::new(5, 6), s.kinds[kind].sensor.radius as i32, 64, 64);
+                PeerBody::Observation(Observation {
+                    agent: sender,
+                    kind: kind as u16,
+                    number: 0,
+                    tick,
+                    measurement: Measurement { pos: Pos::new(5, 6), rect, readings: vec![0.25; rect.area()], alarms: vec![] },
+                })
+            } else {
+                PeerBody::Digest(VersionVector::from_pairs(&pairs))
+            };
+            let bytes = encode(&PeerMessage { header, body }).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let mut changed = bytes.clone();
+            let i = at % changed.len();
+            changed[i] = byte;
+            let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
+            for b in &cases {
+                let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
+                match (receive_peer(b, &s, me, now), plain) {
+                    (Ok(got), Ok(want)) => {
+                        proptest::prop_assert_eq!(got.header, want.header);
+                        match (&got.body, &want.body) {
+                            (PeerBody::Digest(g), PeerBody::Digest(w)) => {
+                                proptest::prop_assert_eq!(g.len(), usize::from(w.get(me).is_some()));
+                                proptest::prop_assert_eq!(g.get(me), w.get(me));
+                            }
+                            (g, w) => proptest::prop_assert_eq!(g, w),
+                        }
+                    }
+                    (got, want) => proptest::prop_assert_eq!(got.err(), want.err()),
+                }
             }
         }
     }
