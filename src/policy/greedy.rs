@@ -46,28 +46,43 @@ impl Greedy {
     fn pick_goal_with(&mut self, view: &View<'_>, weights: &mut Vec<f32>) -> Option<Pos> {
         let (w, h) = (view.width, view.height);
         let rate = view.responsible.rates.get(view.kind)?;
+        // Large grids: score every other cell; the goal only needs to be roughly right. Weights
+        // are kept for the scored cells only, each multiplied in the same order as for all.
+        let stride = if w * h > 128 * 128 { 2 } else { 1 };
+        let (ws, hs) = (w.div_ceil(stride), h.div_ceil(stride));
+        // The scored cells of a rect: the multiples of the stride in it.
+        let scored = |r: Rect| {
+            let first = |a: i32| (a.max(0) as usize).div_ceil(stride) * stride;
+            let (x0, y0) = (first(r.x0), first(r.y0));
+            let (x1, y1) = (r.x1.max(0) as usize, r.y1.max(0) as usize);
+            (y0..y1)
+                .step_by(stride)
+                .flat_map(move |y| (x0..x1).step_by(stride).map(move |x| (x, y)))
+        };
         weights.clear();
-        weights.resize(w * h, 1.0);
+        weights.resize(ws * hs, 1.0);
         for p in view.peers.values() {
             let damp = if p.kind == view.kind { PEER_SAME } else { PEER_OTHER };
-            for c in Rect::around(p.pos, view.radius.max(1), w, h).cells() {
-                weights[c.y as usize * w + c.x as usize] *= damp;
+            for (x, y) in scored(Rect::around(p.pos, view.radius.max(1), w, h)) {
+                weights[(y / stride) * ws + x / stride] *= damp;
             }
         }
         if let Some(v) = &self.visited {
-            for (i, &seen) in v.as_slice().iter().enumerate() {
-                if seen {
-                    weights[i] *= 0.1;
+            let v = v.as_slice();
+            for (y, row) in weights.chunks_exact_mut(ws).enumerate() {
+                let vrow = &v[y * stride * w..];
+                for (x, wt) in row.iter_mut().enumerate() {
+                    if vrow[x * stride] {
+                        *wt *= 0.1;
+                    }
                 }
             }
         }
         for t in view.owned_tiles {
-            for c in view.responsible.tile_rect(*t).cells() {
-                weights[c.y as usize * w + c.x as usize] *= OWN_TILE_BOOST;
+            for (x, y) in scored(view.responsible.tile_rect(*t)) {
+                weights[(y / stride) * ws + x / stride] *= OWN_TILE_BOOST;
             }
         }
-        // Large grids: score every other cell; the goal only needs to be roughly right.
-        let stride = if w * h > 128 * 128 { 2 } else { 1 };
         let speed = view.speed.max(1) as f32;
         // The travel discount by Chebyshev distance, tabulated once per pick.
         self.discount.clear();
@@ -87,16 +102,21 @@ impl Greedy {
                 .map(|x| self.discount[(x as i32 - px).unsigned_abs() as usize]),
         );
         let mut best: Option<(f32, Pos)> = None;
-        for y in (0..h).step_by(stride) {
+        for (y, wrow) in (0..h).step_by(stride).zip(weights.chunks_exact(ws)) {
             let row_discount = self.discount[(y as i32 - view.pos.y).unsigned_abs() as usize];
             let base = y * w;
             self.scores.clear();
-            self.scores
-                .extend((0..w).step_by(stride).zip(&self.column_discount).map(|(x, &cd)| {
-                    let i = base + x;
-                    let boost = if cells[i] == kind { OWN_KIND_BOOST } else { 1.0 };
-                    rate[i] * weights[i] * boost * row_discount.min(cd)
-                }));
+            self.scores.extend(
+                (0..w)
+                    .step_by(stride)
+                    .zip(&self.column_discount)
+                    .zip(wrow)
+                    .map(|((x, &cd), &wt)| {
+                        let i = base + x;
+                        let boost = if cells[i] == kind { OWN_KIND_BOOST } else { 1.0 };
+                        rate[i] * wt * boost * row_discount.min(cd)
+                    }),
+            );
             for (j, &s) in self.scores.iter().enumerate() {
                 if best.is_none_or(|(b, _)| s > b) {
                     best = Some((s, Pos::new((j * stride) as i32, y as i32)));
