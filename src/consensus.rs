@@ -4,21 +4,21 @@
 //! (agent, number); an agent's belief is a function of the *set* of observations it has fused,
 //! and fusion adds fixed-point information exactly, so merging is a grow-only set union —
 //! idempotent, commutative and associative (a CRDT). [`SeqSet`] is that set, stored as a
-//! contiguous prefix per agent plus the numbers seen above it; its prefixes form the version
+//! contiguous prefix per agent plus the runs of numbers seen above it; its prefixes form the version
 //! vector that agents gossip in digests. [`History`] keeps an agent's own last observations (a
 //! bounded window) and [`History::plan_repair`] answers a peer's digest by retransmitting what
 //! the peer lacks, within a per-tick budget and without resending an observation that is still
 //! in flight.
 //!
 //! Memory per agent is bounded: the history holds at most `history` observations (each at most
-//! one footprint of readings), and a [`SeqSet`] holds, per peer, one prefix plus the numbers
-//! received out of order above it.
+//! one footprint of readings), and a [`SeqSet`] holds, per peer, one prefix plus a run per
+//! stretch of numbers received above a gap.
 
 use std::collections::{BTreeSet, VecDeque};
 
 use crate::wire::Observation;
 
-/// A set of (agent, number) pairs: per agent, every number below `prefix`, and a sparse set
+/// A set of (agent, number) pairs: per agent, every number below a prefix, and runs of numbers
 /// above it.
 ///
 /// Agents are team indices, small dense integers, so the per-agent parts sit in a vector indexed
@@ -29,16 +29,70 @@ pub struct SeqSet {
     per: Vec<Numbers>,
 }
 
-/// One agent's numbers: all below `prefix`, and `above`, every one of which is > `prefix`.
+/// One agent's numbers: all below `prefix`, and the runs `ranges` above it (half-open, sorted,
+/// neither touching each other nor `prefix`). Runs, not single numbers: a receiver that hears
+/// a sender only while in radio range holds a run per stretch it heard, not every number.
+/// The form is canonical, so equal sets have equal parts.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Numbers {
     prefix: u64,
-    above: BTreeSet<u64>,
+    ranges: Vec<(u64, u64)>,
 }
 
 impl Numbers {
     fn is_empty(&self) -> bool {
-        self.prefix == 0 && self.above.is_empty()
+        self.prefix == 0 && self.ranges.is_empty()
+    }
+
+    fn contains(&self, n: u64) -> bool {
+        if n < self.prefix {
+            return true;
+        }
+        let i = self.ranges.partition_point(|&(_, end)| end <= n);
+        self.ranges.get(i).is_some_and(|&(start, _)| start <= n)
+    }
+
+    fn insert(&mut self, n: u64) -> bool {
+        if n < self.prefix {
+            return false;
+        }
+        if n == self.prefix && self.ranges.is_empty() {
+            // In order, the usual case.
+            self.prefix += 1;
+            return true;
+        }
+        // The first run ending at or after `n`.
+        let i = self.ranges.partition_point(|&(_, end)| end < n);
+        match self.ranges.get(i).copied() {
+            Some((start, end)) if start <= n && n < end => return false,
+            Some((_, end)) if end == n => {
+                // Extends run `i`, and joins the next if that starts right after.
+                self.ranges[i].1 = n + 1;
+                if self.ranges.get(i + 1).is_some_and(|&(s, _)| s == n + 1) {
+                    self.ranges[i].1 = self.ranges[i + 1].1;
+                    self.ranges.remove(i + 1);
+                }
+            }
+            Some((start, _)) if start == n + 1 => self.ranges[i].0 = n,
+            _ => self.ranges.insert(i, (n, n + 1)),
+        }
+        self.absorb();
+        true
+    }
+
+    /// Move a first run that now touches the prefix into it.
+    fn absorb(&mut self) {
+        while let Some(&(start, end)) = self.ranges.first() {
+            if start > self.prefix {
+                break;
+            }
+            self.prefix = self.prefix.max(end);
+            self.ranges.remove(0);
+        }
+    }
+
+    fn len(&self) -> u64 {
+        self.prefix + self.ranges.iter().map(|&(s, e)| e - s).sum::<u64>()
     }
 }
 
@@ -68,26 +122,12 @@ impl SeqSet {
 
     /// Insert; `true` if it was not there before.
     pub fn insert(&mut self, agent: u32, number: u64) -> bool {
-        let Numbers { prefix, above } = self.numbers_mut(agent);
-        if number == *prefix && above.is_empty() {
-            // In order, the usual case: no set to touch.
-            *prefix += 1;
-            return true;
-        }
-        if number < *prefix || !above.insert(number) {
-            return false;
-        }
-        while above.remove(prefix) {
-            *prefix += 1;
-        }
-        true
+        self.numbers_mut(agent).insert(number)
     }
 
     /// Whether (agent, number) is in the set.
     pub fn contains(&self, agent: u32, number: u64) -> bool {
-        self.per
-            .get(agent as usize)
-            .is_some_and(|n| number < n.prefix || n.above.contains(&number))
+        self.per.get(agent as usize).is_some_and(|n| n.contains(number))
     }
 
     /// How many of `agent`'s numbers, from 0, are all in the set.
@@ -107,7 +147,7 @@ impl SeqSet {
 
     /// Number of (agent, number) pairs.
     pub fn len(&self) -> u64 {
-        self.per.iter().map(|n| n.prefix + n.above.len() as u64).sum()
+        self.per.iter().map(Numbers::len).sum()
     }
 
     /// Whether the set is empty.
@@ -117,13 +157,10 @@ impl SeqSet {
 
     /// Add every number of `agent` below `prefix` (a summary covered them).
     pub fn insert_prefix(&mut self, agent: u32, prefix: u64) {
-        let Numbers { prefix: p, above } = self.numbers_mut(agent);
-        if prefix > *p {
-            *p = prefix;
-            above.retain(|&n| n >= prefix);
-            while above.remove(p) {
-                *p += 1;
-            }
+        let n = self.numbers_mut(agent);
+        if prefix > n.prefix {
+            n.prefix = prefix;
+            n.absorb();
         }
     }
 
@@ -131,10 +168,7 @@ impl SeqSet {
     pub fn merge(&mut self, other: &SeqSet) {
         for (a, n) in other.per.iter().enumerate() {
             let a = a as u32;
-            for k in 0..n.prefix {
-                self.insert(a, k);
-            }
-            for &k in &n.above {
+            for k in (0..n.prefix).chain(n.ranges.iter().flat_map(|&(s, e)| s..e)) {
                 self.insert(a, k);
             }
         }
@@ -236,8 +270,9 @@ mod tests {
     }
 
     proptest! {
-        /// Against a plain set of pairs: what each insert returns, membership, size, prefixes,
-        /// the version vector, and equality (two sets are equal exactly when their pairs are).
+        /// Against a plain set of pairs, over inserts and summary prefixes in any order: what
+        /// each insert returns, membership, size, prefixes, the version vector, and equality
+        /// (two sets are equal exactly when their pairs are).
         #[test]
         fn seqset_is_the_set_of_its_pairs(
             a in proptest::collection::vec((0u32..6, 0u64..12), 0..80),
@@ -245,8 +280,14 @@ mod tests {
         ) {
             let mut s = SeqSet::new();
             let mut model = BTreeSet::new();
-            for &(x, n) in &a {
-                prop_assert_eq!(s.insert(x, n), model.insert((x, n)));
+            for (k, &(x, n)) in a.iter().enumerate() {
+                if k % 9 == 8 {
+                    // Now and then a summary's prefix instead.
+                    s.insert_prefix(x, n / 2);
+                    model.extend((0..n / 2).map(|m| (x, m)));
+                } else {
+                    prop_assert_eq!(s.insert(x, n), model.insert((x, n)));
+                }
             }
             prop_assert_eq!(s.len(), model.len() as u64);
             prop_assert_eq!(s.is_empty(), model.is_empty());
@@ -262,6 +303,8 @@ mod tests {
                 }
             }
             prop_assert_eq!(s.version_vector(), vv);
+            let sorted: Vec<(u32, u64)> = model.iter().cloned().collect();
+            prop_assert_eq!(&s, &set_of(&sorted), "the same set, built in order, is equal");
             let other_model: BTreeSet<(u32, u64)> = b.iter().cloned().collect();
             prop_assert_eq!(s == set_of(&b), model == other_model);
         }
