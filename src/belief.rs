@@ -21,6 +21,14 @@ pub const FIELD_SCALE: f64 = (1u64 << 20) as f64;
 /// Fixed-point scale of log-likelihood ratios: `2^24` units per nat.
 pub const LLR_SCALE: f64 = (1u64 << 24) as f64;
 
+/// `x as f64`, in plain lane arithmetic so that loops over accumulators vectorise (baseline
+/// x86-64 has no packed `i64` to `f64` conversion): `x`'s two 32-bit halves are each exact in
+/// an `f64`, and their sum is rounded once, to the correctly rounded `x` that `as` gives.
+#[inline(always)]
+pub(crate) fn to_f64(x: i64) -> f64 {
+    f64::from((x >> 32) as i32) * 4_294_967_296.0 + f64::from(x as u32)
+}
+
 /// A sensor's per-offset tables in fixed point, ready to add into a belief.
 #[derive(Debug, Clone)]
 pub struct FixedSensor {
@@ -458,8 +466,8 @@ impl Belief {
         for y in win.rows() {
             let span = y * self.width + win.x0 as usize..y * self.width + win.x1 as usize;
             for i in span {
-                scratch.prec[i] = (self.prec[i] as f64 / FIELD_SCALE) as f32;
-                scratch.info[i] = (self.info[i] as f64 / FIELD_SCALE) as f32;
+                scratch.prec[i] = (to_f64(self.prec[i]) / FIELD_SCALE) as f32;
+                scratch.info[i] = (to_f64(self.info[i]) / FIELD_SCALE) as f32;
             }
         }
     }
@@ -986,6 +994,23 @@ mod tests {
             chosen.push(sel.length_scale());
         }
         assert!(chosen[1] < chosen[0], "denser data, shorter length scale: {chosen:?}");
+    }
+
+    proptest::proptest! {
+        /// The lane conversion gives the bits of `as f64` for any `i64`: small, near the 2⁵³
+        /// where `f64` stops being exact, and anywhere.
+        #[test]
+        fn lane_conversion_equals_as(
+            x in proptest::prop_oneof![
+                proptest::num::i64::ANY,
+                -(1i64 << 34)..(1i64 << 34),
+                proptest::strategy::Strategy::prop_map(-4096i64..4096, |d| (1i64 << 53) + d),
+                proptest::strategy::Strategy::prop_map(-4096i64..4096, |d| i64::MIN + 4096 + d),
+            ],
+        ) {
+            proptest::prop_assert_eq!(to_f64(x).to_bits(), (x as f64).to_bits());
+            proptest::prop_assert_eq!(to_f64(-x.max(i64::MIN + 1)).to_bits(), (-x.max(i64::MIN + 1) as f64).to_bits());
+        }
     }
 
     /// The fixed-point rounding equals `f64::round` exactly, halves, huge values and NaN

@@ -459,17 +459,13 @@ impl LutCoords {
 /// In plain lane arithmetic, so that a loop over cells vectorises (baseline x86-64 has no
 /// packed conversion between `i64` or `usize` and `f64`), with the bits of
 /// [`lut_position_reference`]:
-/// * `e` as its two 32-bit halves, each exact in an `f64`, added with one rounding: the
-///   correctly rounded `e`, which `as` gives;
+/// * `e` converted by [`crate::belief::to_f64`];
 /// * `t` (in `0..=MI_LUT - 1`) rounded to an integer by adding and removing 1.5·2⁵², then one
 ///   down where that rounded up: `t`'s floor, which `as usize` gives.
 #[inline(always)]
 fn lut_position(prior: f64, e: i64, scale: f64) -> (u32, f32) {
     let c = f64::from(LOGODDS_CLAMP);
-    let hi = (e >> 32) as i32;
-    let lo = e as u32;
-    let e = f64::from(hi) * 4_294_967_296.0 + f64::from(lo);
-    let l = prior + e * (1.0 / crate::belief::LLR_SCALE);
+    let l = prior + crate::belief::to_f64(e) * (1.0 / crate::belief::LLR_SCALE);
     let t = (l.clamp(-c, c) + c) * scale;
     let r = (t + ROUNDER) - ROUNDER;
     let j = if r > t { r - 1.0 } else { r }.min((MI_LUT - 2) as f64);
