@@ -174,18 +174,23 @@ impl VersionVector {
     /// The prefix recorded for `agent`, if any. Searches, so the records must be sorted by agent
     /// (as [`validate_peer`] checks).
     pub fn get(&self, agent: u32) -> Option<u64> {
-        let (mut lo, mut hi) = (0, self.len());
-        while lo < hi {
-            let mid = lo + (hi - lo) / 2;
-            let (a, p) = record(&self.bytes[mid * RECORD..(mid + 1) * RECORD]);
-            match a.cmp(&agent) {
-                std::cmp::Ordering::Less => lo = mid + 1,
-                std::cmp::Ordering::Greater => hi = mid,
-                std::cmp::Ordering::Equal => return Some(p),
-            }
-        }
-        None
+        search(&self.bytes, agent)
     }
+}
+
+/// The prefix of `agent` in a block of records sorted by agent.
+fn search(records: &[u8], agent: u32) -> Option<u64> {
+    let (mut lo, mut hi) = (0, records.len() / RECORD);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        let (a, p) = record(&records[mid * RECORD..(mid + 1) * RECORD]);
+        match a.cmp(&agent) {
+            std::cmp::Ordering::Less => lo = mid + 1,
+            std::cmp::Ordering::Greater => hi = mid,
+            std::cmp::Ordering::Equal => return Some(p),
+        }
+    }
+    None
 }
 
 fn record(b: &[u8]) -> (u32, u64) {
@@ -666,20 +671,20 @@ fn digest_in_place(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Opt
             return Err(DropCause::Malformed);
         }
         validate_header(&header, scenario, me, tick)?;
-        // The checks of `validate_peer`, in its order.
+        // The checks of `validate_peer` (agents in the team, strictly increasing), folded
+        // without a branch per record; then the receiver's record is searched for.
         let n = scenario.team_size() as u32;
-        let mut last: Option<u32> = None;
-        let mut own = None;
-        for (a, p) in block.chunks_exact(RECORD).map(record) {
-            if a >= n || last.is_some_and(|l| a <= l) {
-                return Err(DropCause::OutOfRange);
-            }
-            last = Some(a);
-            if a == me {
-                own = Some((a, p));
-            }
+        let mut ok = true;
+        let mut last = -1i64;
+        for c in block.chunks_exact(RECORD) {
+            let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            ok &= (a < n) & (i64::from(a) > last);
+            last = i64::from(a);
         }
-        let own: Vec<(u32, u64)> = own.into_iter().collect();
+        if !ok {
+            return Err(DropCause::OutOfRange);
+        }
+        let own: Vec<(u32, u64)> = search(block, me).map(|p| (me, p)).into_iter().collect();
         Ok(PeerMessage {
             header,
             body: PeerBody::Digest(VersionVector::from_pairs(&own)),
