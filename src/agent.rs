@@ -166,15 +166,19 @@ impl Mailbox {
         // The messages sent before `now`, in (sender, seq) order. Indices are sorted, not the
         // messages: each message moves once, into the delay queue or the output (with a team's
         // worth of messages a tick, moving them through sorts and merges was a cost of its own).
-        let mut order: Vec<u32> = (0..self.pending.len() as u32)
-            .filter(|&i| {
-                self.pending[i as usize]
-                    .as_ref()
-                    .is_some_and(|(m, _)| m.header.tick < now)
+        // Sorted by (sender, seq, arrival): the arrival index keeps duplicates in the order they
+        // came, so the first to arrive is the one delivered.
+        let mut order: Vec<(u32, u64, u32)> = self
+            .pending
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let (m, _) = p.as_ref()?;
+                (m.header.tick < now).then_some((m.header.sender, m.header.seq, i as u32))
             })
             .collect();
+        order.sort_unstable();
         let key = |m: &PeerMessage| (m.header.sender, m.header.seq);
-        order.sort_by_key(|&i| self.pending[i as usize].as_ref().map(|(m, _)| key(m)));
         // Delivery order is (tick due, sender, seq): first what fell due at earlier ticks, then
         // what is due now, the delay queue's and this batch's merged. What this batch delays
         // falls due after `now`, so the queue's due part can be taken first.
@@ -191,7 +195,7 @@ impl Mailbox {
             }
         }
         let mut due_now = due_now.into_iter().peekable();
-        for i in order {
+        for (_, _, i) in order {
             let Some((m, len)) = self.pending[i as usize].take() else {
                 continue;
             };
