@@ -32,11 +32,12 @@ pub struct SeqSet {
 /// One agent's numbers: all below `prefix`, and the runs `ranges` above it (half-open, sorted,
 /// neither touching each other nor `prefix`). Runs, not single numbers: a receiver that hears
 /// a sender only while in radio range holds a run per stretch it heard, not every number.
-/// The form is canonical, so equal sets have equal parts.
+/// The form is canonical, so equal sets have equal parts. Bounds are `u128`, so that a run may
+/// end past `u64::MAX` (numbers come from peers: any `u64` is possible) without overflow.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Numbers {
-    prefix: u64,
-    ranges: Vec<(u64, u64)>,
+    prefix: u128,
+    ranges: Vec<(u128, u128)>,
 }
 
 impl Numbers {
@@ -45,6 +46,7 @@ impl Numbers {
     }
 
     fn contains(&self, n: u64) -> bool {
+        let n = u128::from(n);
         if n < self.prefix {
             return true;
         }
@@ -53,6 +55,7 @@ impl Numbers {
     }
 
     fn insert(&mut self, n: u64) -> bool {
+        let n = u128::from(n);
         if n < self.prefix {
             return false;
         }
@@ -91,8 +94,13 @@ impl Numbers {
         }
     }
 
-    fn len(&self) -> u64 {
-        self.prefix + self.ranges.iter().map(|&(s, e)| e - s).sum::<u64>()
+    fn len(&self) -> u128 {
+        self.prefix + self.ranges.iter().map(|&(s, e)| e - s).sum::<u128>()
+    }
+
+    /// The prefix as a count of numbers from 0 (all 2⁶⁴ of them saturate to `u64::MAX`).
+    fn prefix(&self) -> u64 {
+        u64::try_from(self.prefix).unwrap_or(u64::MAX)
     }
 }
 
@@ -132,7 +140,7 @@ impl SeqSet {
 
     /// How many of `agent`'s numbers, from 0, are all in the set.
     pub fn prefix(&self, agent: u32) -> u64 {
-        self.per.get(agent as usize).map_or(0, |n| n.prefix)
+        self.per.get(agent as usize).map_or(0, Numbers::prefix)
     }
 
     /// The version vector: each agent's contiguous prefix (agents with a zero prefix left out).
@@ -141,13 +149,13 @@ impl SeqSet {
             .iter()
             .enumerate()
             .filter(|(_, n)| n.prefix > 0)
-            .map(|(a, n)| (a as u32, n.prefix))
+            .map(|(a, n)| (a as u32, n.prefix()))
             .collect()
     }
 
-    /// Number of (agent, number) pairs.
+    /// Number of (agent, number) pairs (saturating at `u64::MAX`).
     pub fn len(&self) -> u64 {
-        self.per.iter().map(Numbers::len).sum()
+        u64::try_from(self.per.iter().map(Numbers::len).sum::<u128>()).unwrap_or(u64::MAX)
     }
 
     /// Whether the set is empty.
@@ -158,6 +166,7 @@ impl SeqSet {
     /// Add every number of `agent` below `prefix` (a summary covered them).
     pub fn insert_prefix(&mut self, agent: u32, prefix: u64) {
         let n = self.numbers_mut(agent);
+        let prefix = u128::from(prefix);
         if prefix > n.prefix {
             n.prefix = prefix;
             n.absorb();
@@ -169,7 +178,8 @@ impl SeqSet {
         for (a, n) in other.per.iter().enumerate() {
             let a = a as u32;
             for k in (0..n.prefix).chain(n.ranges.iter().flat_map(|&(s, e)| s..e)) {
-                self.insert(a, k);
+                // Every number held is a `u64`.
+                self.insert(a, k as u64);
             }
         }
     }
@@ -275,13 +285,13 @@ mod tests {
         /// (two sets are equal exactly when their pairs are).
         #[test]
         fn seqset_is_the_set_of_its_pairs(
-            a in proptest::collection::vec((0u32..6, 0u64..12), 0..80),
+            a in proptest::collection::vec((0u32..6, proptest::prop_oneof![4 => 0u64..12, 1 => (u64::MAX - 3)..=u64::MAX]), 0..80),
             b in proptest::collection::vec((0u32..6, 0u64..12), 0..80),
         ) {
             let mut s = SeqSet::new();
             let mut model = BTreeSet::new();
             for (k, &(x, n)) in a.iter().enumerate() {
-                if k % 9 == 8 {
+                if k % 9 == 8 && n < 100 {
                     // Now and then a summary's prefix instead.
                     s.insert_prefix(x, n / 2);
                     model.extend((0..n / 2).map(|m| (x, m)));
@@ -298,7 +308,7 @@ mod tests {
                 if p > 0 {
                     vv.push((x, p));
                 }
-                for n in 0..13 {
+                for n in (0..13).chain((u64::MAX - 4)..=u64::MAX) {
                     prop_assert_eq!(s.contains(x, n), model.contains(&(x, n)));
                 }
             }
@@ -340,6 +350,26 @@ mod tests {
                 prop_assert!(sa.contains(x, n));
             }
         }
+    }
+
+    /// Numbers come from peers, so any `u64` is one: the largest, and a prefix that covers all
+    /// but it, are held without overflow.
+    #[test]
+    fn the_largest_numbers_are_held_without_overflow() {
+        let mut s = SeqSet::new();
+        assert!(s.insert(2, u64::MAX));
+        assert!(s.insert(2, u64::MAX - 1));
+        assert!(!s.insert(2, u64::MAX));
+        assert!(s.contains(2, u64::MAX - 1) && !s.contains(2, u64::MAX - 2));
+        assert_eq!((s.len(), s.prefix(2)), (2, 0));
+        s.insert_prefix(2, u64::MAX);
+        assert_eq!(s.prefix(2), u64::MAX, "all numbers, saturated");
+        assert_eq!(s.len(), u64::MAX);
+        assert!(!s.insert(2, u64::MAX) && !s.insert(2, 0));
+        let mut t = SeqSet::new();
+        t.insert_prefix(2, u64::MAX - 1);
+        assert!(t.insert(2, u64::MAX - 1) && t.insert(2, u64::MAX));
+        assert_eq!(t.version_vector(), vec![(2, u64::MAX)]);
     }
 
     #[test]
