@@ -14,7 +14,7 @@
 //! one footprint of readings), and a [`SeqSet`] holds, per peer, one prefix plus a run per
 //! stretch of numbers received above a gap.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use crate::wire::Observation;
 
@@ -29,15 +29,17 @@ pub struct SeqSet {
     per: Vec<Numbers>,
 }
 
-/// One agent's numbers: all below `prefix`, and the runs `ranges` above it (half-open, sorted,
-/// neither touching each other nor `prefix`). Runs, not single numbers: a receiver that hears
-/// a sender only while in radio range holds a run per stretch it heard, not every number.
-/// The form is canonical, so equal sets have equal parts. Bounds are `u128`, so that a run may
-/// end past `u64::MAX` (numbers come from peers: any `u64` is possible) without overflow.
+/// One agent's numbers: all below `prefix`, and the runs above it, `ranges` mapping each run's
+/// first number to one past its last (neither touching another run nor `prefix`). Runs, not
+/// single numbers: a receiver that hears a sender only while in radio range holds a run per
+/// stretch it heard, not every number. The form is canonical, so equal sets have equal parts.
+/// Bounds are `u128`, so that a run may end past `u64::MAX` (numbers come from peers: any `u64`
+/// is possible) without overflow; the runs are a search tree, so that no order of a peer's
+/// numbers makes an insert cost more than a logarithm of the runs.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Numbers {
     prefix: u128,
-    ranges: Vec<(u128, u128)>,
+    ranges: BTreeMap<u128, u128>,
 }
 
 impl Numbers {
@@ -47,11 +49,7 @@ impl Numbers {
 
     fn contains(&self, n: u64) -> bool {
         let n = u128::from(n);
-        if n < self.prefix {
-            return true;
-        }
-        let i = self.ranges.partition_point(|&(_, end)| end <= n);
-        self.ranges.get(i).is_some_and(|&(start, _)| start <= n)
+        n < self.prefix || self.ranges.range(..=n).next_back().is_some_and(|(_, &end)| n < end)
     }
 
     fn insert(&mut self, n: u64) -> bool {
@@ -64,38 +62,39 @@ impl Numbers {
             self.prefix += 1;
             return true;
         }
-        // The first run ending at or after `n`.
-        let i = self.ranges.partition_point(|&(_, end)| end < n);
-        match self.ranges.get(i).copied() {
-            Some((start, end)) if start <= n && n < end => return false,
-            Some((_, end)) if end == n => {
-                // Extends run `i`, and joins the next if that starts right after.
-                self.ranges[i].1 = n + 1;
-                if self.ranges.get(i + 1).is_some_and(|&(s, _)| s == n + 1) {
-                    self.ranges[i].1 = self.ranges[i + 1].1;
-                    self.ranges.remove(i + 1);
-                }
+        let before = self.ranges.range(..=n).next_back().map(|(&s, &e)| (s, e));
+        let (mut start, mut end) = (n, n + 1);
+        match before {
+            Some((_, e)) if n < e => return false,
+            // Extends the run that ends right before it.
+            Some((s, e)) if e == n => {
+                self.ranges.remove(&s);
+                start = s;
             }
-            Some((start, _)) if start == n + 1 => self.ranges[i].0 = n,
-            _ => self.ranges.insert(i, (n, n + 1)),
+            _ => {}
         }
+        // Joins the run that starts right after it.
+        if let Some(e) = self.ranges.remove(&(n + 1)) {
+            end = e;
+        }
+        self.ranges.insert(start, end);
         self.absorb();
         true
     }
 
     /// Move a first run that now touches the prefix into it.
     fn absorb(&mut self) {
-        while let Some(&(start, end)) = self.ranges.first() {
+        while let Some((&start, &end)) = self.ranges.first_key_value() {
             if start > self.prefix {
                 break;
             }
             self.prefix = self.prefix.max(end);
-            self.ranges.remove(0);
+            self.ranges.remove(&start);
         }
     }
 
     fn len(&self) -> u128 {
-        self.prefix + self.ranges.iter().map(|&(s, e)| e - s).sum::<u128>()
+        self.prefix + self.ranges.iter().map(|(&s, &e)| e - s).sum::<u128>()
     }
 
     /// The prefix as a count of numbers from 0 (all 2⁶⁴ of them saturate to `u64::MAX`).
@@ -177,7 +176,7 @@ impl SeqSet {
     pub fn merge(&mut self, other: &SeqSet) {
         for (a, n) in other.per.iter().enumerate() {
             let a = a as u32;
-            for k in (0..n.prefix).chain(n.ranges.iter().flat_map(|&(s, e)| s..e)) {
+            for k in (0..n.prefix).chain(n.ranges.iter().flat_map(|(&s, &e)| s..e)) {
                 // Every number held is a `u64`.
                 self.insert(a, k as u64);
             }
