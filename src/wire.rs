@@ -193,6 +193,19 @@ fn search(records: &[u8], agent: u32) -> Option<u64> {
     None
 }
 
+/// Whether a block of version-vector records names only agents below `n`, in strictly
+/// increasing order. Folded without a branch per record: every receiver checks every digest.
+fn records_valid(records: &[u8], n: u32) -> bool {
+    let mut ok = true;
+    let mut last = -1i64;
+    for c in records.chunks_exact(RECORD) {
+        let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        ok &= (a < n) & (i64::from(a) > last);
+        last = i64::from(a);
+    }
+    ok
+}
+
 fn record(b: &[u8]) -> (u32, u64) {
     let a = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
     let p = u64::from_le_bytes([b[4], b[5], b[6], b[7], b[8], b[9], b[10], b[11]]);
@@ -671,17 +684,8 @@ fn digest_in_place(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Opt
             return Err(DropCause::Malformed);
         }
         validate_header(&header, scenario, me, tick)?;
-        // The checks of `validate_peer` (agents in the team, strictly increasing), folded
-        // without a branch per record; then the receiver's record is searched for.
-        let n = scenario.team_size() as u32;
-        let mut ok = true;
-        let mut last = -1i64;
-        for c in block.chunks_exact(RECORD) {
-            let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-            ok &= (a < n) & (i64::from(a) > last);
-            last = i64::from(a);
-        }
-        if !ok {
+        // The checks of `validate_peer`; then the receiver's record is searched for.
+        if !records_valid(block, scenario.team_size() as u32) {
             return Err(DropCause::OutOfRange);
         }
         let own: Vec<(u32, u64)> = search(block, me).map(|p| (me, p)).into_iter().collect();
@@ -882,16 +886,7 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
     let (w, hgt) = (scenario.config.world.width, scenario.config.world.height);
     match &msg.body {
         PeerBody::Observation(o) => validate_observation(o, scenario, tick),
-        PeerBody::Digest(v) => {
-            let mut last: Option<u32> = None;
-            for (a, _) in v.iter() {
-                if a >= n || last.is_some_and(|l| a <= l) {
-                    return Err(DropCause::OutOfRange);
-                }
-                last = Some(a);
-            }
-            Ok(())
-        }
+        PeerBody::Digest(v) => records_valid(&v.bytes, n).then_some(()).ok_or(DropCause::OutOfRange),
         PeerBody::Repair(obs) => {
             if obs.is_empty() || obs.len() > MAX_REPAIR {
                 return Err(DropCause::OutOfRange);
@@ -1261,6 +1256,20 @@ mod tests {
             for a in pairs.iter().map(|p| p.0).chain([probe]) {
                 proptest::prop_assert_eq!(v.get(a), pairs.iter().find(|p| p.0 == a).map(|p| p.1));
             }
+        }
+    }
+
+    proptest::proptest! {
+        /// The branch-free record check accepts exactly the digests whose agents are in the team
+        /// and strictly increasing.
+        #[test]
+        fn digest_records_are_valid_exactly_when_in_the_team_and_increasing(
+            agents in proptest::collection::vec(0u32..8, 0..8),
+            n in 0u32..8,
+        ) {
+            let pairs: Vec<(u32, u64)> = agents.iter().map(|&a| (a, 1)).collect();
+            let plain = agents.iter().all(|&a| a < n) && agents.windows(2).all(|w| w[0] < w[1]);
+            proptest::prop_assert_eq!(records_valid(&VersionVector::from_pairs(&pairs).bytes, n), plain);
         }
     }
 
