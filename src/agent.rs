@@ -64,8 +64,6 @@ pub struct Mailbox {
     pub counters: MessageCounters,
     /// The receiver's position as of its latest measurement, once known (see [`Mailbox::at`]).
     here: Option<Pos>,
-    /// How far the receiver can move before a message received now is admitted.
-    slack: f64,
     /// Messages dropped on receipt that were sent at the receiving tick or later, with that
     /// tick: counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
     /// tick do not depend on whether a peer published before or after this agent drained.
@@ -76,10 +74,11 @@ impl Mailbox {
     /// The mailbox of agent `me`.
     pub fn new(scenario: Arc<Scenario>, me: u32) -> Self {
         let c = &scenario.config;
+        // How far the receiver can move before a message received now is admitted.
         let slack = f64::from(scenario.kind_of(me).speed) * std::f64::consts::SQRT_2;
         Self {
             me,
-            link: LinkModel::new(c.seed, me, &c.comms, &c.faults),
+            link: LinkModel::new(c.seed, me, &c.comms, &c.faults).with_slack(slack),
             bandwidth: Bandwidth::new(c.comms.bandwidth),
             scenario,
             pending: Vec::new(),
@@ -88,7 +87,6 @@ impl Mailbox {
             seen: SeqSet::new(),
             counters: MessageCounters::default(),
             here: None,
-            slack,
             early: Vec::new(),
         }
     }
@@ -102,21 +100,38 @@ impl Mailbox {
 
     /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
     pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
+        let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+        self.receive_headed(origin, head, bytes, now, &|_, _| false);
+    }
+
+    /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart (as
+    /// [`crate::transport::Endpoint::drain_heads`] hands it), and what the agent has fused
+    /// (`known(agent, number)`; see [`wire::receive_peer`]): a message dropped on its header is
+    /// read no further than `head`, and a repair's observations the agent has are checked but
+    /// not kept.
+    pub fn receive_headed(
+        &mut self,
+        origin: Origin,
+        head: &[u8],
+        bytes: &[u8],
+        now: u64,
+        known: &dyn Fn(u32, u64) -> bool,
+    ) {
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
             // dropped on their header alone, before their body is decoded.
-            let h = match wire::peek_header(bytes, &self.scenario, self.me, now) {
+            let h = match wire::peek_header(head, bytes, &self.scenario, self.me, now) {
                 Ok(h) => h,
                 Err(cause) => return self.counters.drop_one(cause),
             };
-            if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos, self.slack) {
+            if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos) {
                 if h.tick >= now {
                     return self.early.push((h.tick, cause));
                 }
                 return self.counters.drop_one(cause);
             }
         }
-        let msg = match wire::receive_peer(bytes, &self.scenario, self.me, now) {
+        let msg = match wire::receive_peer(bytes, &self.scenario, self.me, now, known) {
             Ok(m) => m,
             Err(cause) => return self.counters.drop_one(cause),
         };
@@ -792,7 +807,13 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
                     a.mailbox.at(measurement.pos);
-                    peers.drain(&mut |origin, bytes| a.mailbox.receive(origin, bytes, tick))?;
+                    {
+                        let (mailbox, fused) = (&mut a.mailbox, &a.fused);
+                        let known = |agent, number| fused.contains(agent, number);
+                        peers.drain_heads(&mut |origin, head, bytes| {
+                            mailbox.receive_headed(origin, head, bytes, tick, &known)
+                        })?;
+                    }
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = a.step(tick, &measurement, &inbox);
                     for msg in &out.outbox {
@@ -829,7 +850,9 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         // What peers sent at the last tick is in by now (they publish before they
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
-                        peers.drain(&mut |origin, bytes| a.mailbox.receive(origin, bytes, last_tick))?;
+                        peers.drain_heads(&mut |origin, head, bytes| {
+                            a.mailbox.receive_headed(origin, head, bytes, last_tick, &|_, _| false)
+                        })?;
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
                         publish_maps(&mut control, a, u64::MAX, true)?;

@@ -62,6 +62,14 @@ impl Numbers {
             self.prefix += 1;
             return true;
         }
+        // In order after a gap (a sender heard again after it was out of range): the number
+        // extends the last run, which has no run after it to join.
+        if let Some(mut last) = self.ranges.last_entry() {
+            if *last.get() == n {
+                *last.get_mut() = n + 1;
+                return true;
+            }
+        }
         let before = self.ranges.range(..=n).next_back().map(|(&s, &e)| (s, e));
         let (mut start, mut end) = (n, n + 1);
         match before {

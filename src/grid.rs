@@ -28,9 +28,15 @@ impl Pos {
 
     /// Euclidean distance, in cells.
     pub fn distance(self, other: Pos) -> f64 {
+        self.distance_squared(other).sqrt()
+    }
+
+    /// The square of [`Pos::distance`], as it computes it (so `distance_squared().sqrt()` is
+    /// `distance()` exactly).
+    pub fn distance_squared(self, other: Pos) -> f64 {
         let dx = f64::from(self.x - other.x);
         let dy = f64::from(self.y - other.y);
-        (dx * dx + dy * dy).sqrt()
+        dx * dx + dy * dy
     }
 }
 

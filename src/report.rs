@@ -236,7 +236,7 @@ impl Results {
                 delivered: msgs.delivered,
                 dropped,
                 offered: msgs.delivered + dropped,
-                dropped_by_cause: msgs.dropped.clone(),
+                dropped_by_cause: msgs.dropped.to_map(),
                 fused: msgs.fused,
             },
             false_marks: r.false_marks,

@@ -57,6 +57,46 @@ pub enum DropCause {
 }
 
 impl DropCause {
+    /// Every cause, in order ([`DropCause::index`]).
+    pub const ALL: [DropCause; 15] = [
+        DropCause::Malformed,
+        DropCause::Oversized,
+        DropCause::Version,
+        DropCause::UnknownSender,
+        DropCause::Forged,
+        DropCause::KindMismatch,
+        DropCause::OutOfRange,
+        DropCause::NonFinite,
+        DropCause::FromFuture,
+        DropCause::Duplicate,
+        DropCause::Loss,
+        DropCause::Burst,
+        DropCause::Range,
+        DropCause::Bandwidth,
+        DropCause::Partition,
+    ];
+
+    /// The cause's place in [`DropCause::ALL`] (and in the order of causes).
+    pub const fn index(self) -> usize {
+        match self {
+            DropCause::Malformed => 0,
+            DropCause::Oversized => 1,
+            DropCause::Version => 2,
+            DropCause::UnknownSender => 3,
+            DropCause::Forged => 4,
+            DropCause::KindMismatch => 5,
+            DropCause::OutOfRange => 6,
+            DropCause::NonFinite => 7,
+            DropCause::FromFuture => 8,
+            DropCause::Duplicate => 9,
+            DropCause::Loss => 10,
+            DropCause::Burst => 11,
+            DropCause::Range => 12,
+            DropCause::Bandwidth => 13,
+            DropCause::Partition => 14,
+        }
+    }
+
     /// Causes that mean the message itself was bad (as opposed to the link model dropping it).
     pub fn is_rejection(self) -> bool {
         !matches!(
@@ -364,18 +404,77 @@ pub struct MessageCounters {
     /// Bytes of repair traffic it sent (digests and retransmissions).
     pub repair_bytes: u64,
     /// Messages dropped at this receiver, by cause.
-    pub dropped: std::collections::BTreeMap<DropCause, u64>,
+    pub dropped: DropCounts,
+}
+
+/// Drops counted by cause, one counter per cause in an array: a receiver in a large team with a
+/// finite radio range counts most of the messages it sees as dropped, each with one add.
+/// Serialised as a map from cause to count without the zeros, in the order of causes (the form
+/// of a `BTreeMap<DropCause, u64>`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct DropCounts([u64; DropCause::ALL.len()]);
+
+impl DropCounts {
+    /// Count `n` drops of `cause`.
+    #[inline]
+    pub fn add(&mut self, cause: DropCause, n: u64) {
+        let c = &mut self.0[cause.index()];
+        *c = c.saturating_add(n);
+    }
+
+    /// The count of `cause`, `None` if there was none (as a map without zeros answers).
+    pub fn get(&self, cause: &DropCause) -> Option<&u64> {
+        Some(&self.0[cause.index()]).filter(|&&n| n > 0)
+    }
+
+    /// The causes with a drop, in order, with their counts.
+    pub fn iter(&self) -> impl Iterator<Item = (DropCause, u64)> + '_ {
+        DropCause::ALL.into_iter().zip(self.0).filter(|&(_, n)| n > 0)
+    }
+
+    /// All drops.
+    pub fn total(&self) -> u64 {
+        self.0.iter().sum()
+    }
+
+    /// As a map from cause to count, without the zeros.
+    pub fn to_map(&self) -> std::collections::BTreeMap<DropCause, u64> {
+        self.iter().collect()
+    }
+}
+
+impl Serialize for DropCounts {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = s.serialize_map(Some(self.iter().count()))?;
+        for (cause, n) in self.iter() {
+            map.serialize_entry(&cause, &n)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for DropCounts {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let map = std::collections::BTreeMap::<DropCause, u64>::deserialize(d)?;
+        let mut counts = DropCounts::default();
+        for (cause, n) in map {
+            counts.add(cause, n);
+        }
+        Ok(counts)
+    }
 }
 
 impl MessageCounters {
     /// Count one drop.
+    #[inline]
     pub fn drop_one(&mut self, cause: DropCause) {
-        *self.dropped.entry(cause).or_insert(0) += 1;
+        self.dropped.add(cause, 1);
     }
 
     /// Total drops.
     pub fn dropped_total(&self) -> u64 {
-        self.dropped.values().sum()
+        self.dropped.total()
     }
 
     /// Add another agent's counters.
@@ -386,8 +485,8 @@ impl MessageCounters {
         self.delivered_bytes += o.delivered_bytes;
         self.fused += o.fused;
         self.repair_bytes += o.repair_bytes;
-        for (k, v) in &o.dropped {
-            *self.dropped.entry(*k).or_insert(0) += v;
+        for (k, v) in o.dropped.iter() {
+            self.dropped.add(k, v);
         }
     }
 }
@@ -597,11 +696,24 @@ pub const MAX_READING: f32 = 1.0e3;
 /// Decode only the header at the front of a peer message (the body is not looked at) and
 /// check it as [`validate_peer`] does: enough to drop a message the link will not carry
 /// without paying for its body.
-pub fn peek_header(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
+///
+/// `head` is a prefix of `bytes` (a transport's copy of the message's start, see
+/// [`crate::transport::Endpoint::drain_heads`]): the header is read from it, and from `bytes`
+/// only when it does not fit in `head`, so the result is the same for any prefix.
+pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
+    debug_assert!(bytes.starts_with(head));
     if bytes.len() > MAX_MESSAGE {
         return Err(DropCause::Oversized);
     }
-    let h = read_header(bytes).ok_or(DropCause::Malformed)?;
+    let h = read_header(head)
+        .or_else(|| {
+            if head.len() < bytes.len() {
+                read_header(bytes)
+            } else {
+                None
+            }
+        })
+        .ok_or(DropCause::Malformed)?;
     validate_header(&h, scenario, me, tick)?;
     Ok(h)
 }
@@ -653,18 +765,77 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
 }
 
 /// A peer message as a receiver takes it in: [`decode_peer`] and then [`validate_peer`], with
-/// the same outcome for every input (the same drop cause first), except that a digest keeps only
-/// the receiver's own record, the one it reads.
+/// the same outcome for every input (the same drop cause first), except that
+///
+/// * a digest keeps only the receiver's own record, the one it reads;
+/// * a repair leaves out the sender's own observations the receiver already has (`known(agent,
+///   number)`), which fusing would skip. They are still checked as [`validate_observation`]
+///   checks them; an observation of another agent than the sender is always kept, so a forged
+///   repair still shows.
 ///
 /// A digest holds a record per team member, and every agent receives every peer's digests: the
-/// records are checked where they lie in `bytes`, and only the receiver's is copied out.
-pub fn receive_peer(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<PeerMessage, DropCause> {
+/// records are checked where they lie in `bytes`, and only the receiver's is copied out. A
+/// repair answers one peer's gap, but every receiver in range takes it in, and most had those
+/// observations already: their readings are checked where they lie, not copied.
+pub fn receive_peer(
+    bytes: &[u8],
+    scenario: &Scenario,
+    me: u32,
+    tick: u64,
+    known: &dyn Fn(u32, u64) -> bool,
+) -> Result<PeerMessage, DropCause> {
     if let Some(digest) = digest_in_place(bytes, scenario, me, tick) {
         return digest;
+    }
+    if let Some(repair) = repair_in_place(bytes, scenario, me, tick, known) {
+        return repair;
     }
     let msg = decode_peer(bytes)?;
     validate_peer(&msg, scenario, me, tick)?;
     Ok(msg)
+}
+
+/// [`receive_peer`] of a repair, `None` for anything else (and for what [`decode_peer`] would
+/// hand to the codec). The order of checks is [`decode_peer`]'s and then [`validate_peer`]'s:
+/// every observation is read before any is validated.
+fn repair_in_place(
+    bytes: &[u8],
+    scenario: &Scenario,
+    me: u32,
+    tick: u64,
+    known: &dyn Fn(u32, u64) -> bool,
+) -> Option<Result<PeerMessage, DropCause>> {
+    if bytes.len() > MAX_MESSAGE {
+        return None;
+    }
+    let mut r = Reader::new(bytes);
+    let header = r.header().ok()?;
+    if r.u32().ok()? != 2 {
+        return None;
+    }
+    let mut read = || {
+        let n = r.len()?;
+        let mut kept = Vec::new();
+        let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+        for _ in 0..n {
+            let (f, whole) = r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
+            facts.push(f);
+            kept.extend(whole);
+        }
+        if !r.rest.is_empty() {
+            return Err(DropCause::Malformed);
+        }
+        validate_header(&header, scenario, me, tick)?;
+        if n == 0 || n > MAX_REPAIR {
+            return Err(DropCause::OutOfRange);
+        }
+        facts.iter().try_for_each(|f| validate_facts(f, scenario, tick))?;
+        Ok(PeerMessage {
+            header,
+            body: PeerBody::Repair(kept),
+        })
+    };
+    Some(read())
 }
 
 /// [`receive_peer`] of a digest, `None` for anything else (and for what [`decode_peer`] would
@@ -819,22 +990,7 @@ impl<'a> Reader<'a> {
     }
 
     fn observation(&mut self) -> Result<Observation, DropCause> {
-        let agent = self.u32()?;
-        let kind = self.u16()?;
-        let number = self.u64()?;
-        let tick = self.u64()?;
-        let pos = self.pos()?;
-        let rect = Rect {
-            x0: self.i32()?,
-            y0: self.i32()?,
-            x1: self.i32()?,
-            y1: self.i32()?,
-        };
-        // The readings: one byte block (`le_block`) of whole `f32`s.
-        let block = self.block()?;
-        if block.len() % 4 != 0 {
-            return Err(DropCause::Malformed);
-        }
+        let (agent, kind, number, tick, pos, rect, block) = self.observation_head()?;
         let readings = <f32 as crate::le_block::LeItem>::get_all(block);
         // The alarms: a sequence of `u32`, each claimed as it is read.
         let n = self.len()?;
@@ -854,6 +1010,63 @@ impl<'a> Reader<'a> {
                 alarms,
             },
         })
+    }
+
+    /// An observation's fields up to its readings, which it leaves as their byte block.
+    #[allow(clippy::type_complexity)]
+    fn observation_head(&mut self) -> Result<(u32, u16, u64, u64, Pos, Rect, &'a [u8]), DropCause> {
+        let agent = self.u32()?;
+        let kind = self.u16()?;
+        let number = self.u64()?;
+        let tick = self.u64()?;
+        let pos = self.pos()?;
+        let rect = Rect {
+            x0: self.i32()?,
+            y0: self.i32()?,
+            x1: self.i32()?,
+            y1: self.i32()?,
+        };
+        // The readings: one byte block (`le_block`) of whole `f32`s.
+        let block = self.block()?;
+        if block.len() % 4 != 0 {
+            return Err(DropCause::Malformed);
+        }
+        Ok((agent, kind, number, tick, pos, rect, block))
+    }
+
+    /// An observation, read as [`Reader::observation`] reads it: with the facts its validation
+    /// needs, and whole unless `skip(agent, number)`, in which case its readings and alarms are
+    /// checked where they lie instead of being copied out.
+    fn observation_unless(
+        &mut self,
+        skip: &dyn Fn(u32, u64) -> bool,
+    ) -> Result<(ObsFacts, Option<Observation>), DropCause> {
+        let mut ahead = Reader {
+            rest: self.rest,
+            claimed: self.claimed,
+        };
+        let (agent, kind, number, tick, pos, rect, block) = ahead.observation_head()?;
+        if !skip(agent, number) {
+            let o = self.observation()?;
+            return Ok((ObsFacts::of(&o), Some(o)));
+        }
+        *self = ahead;
+        let n = self.len()?;
+        let mut alarms = Alarms::new();
+        for _ in 0..n {
+            alarms.add(self.u32()?);
+        }
+        let facts = ObsFacts {
+            agent,
+            kind,
+            tick,
+            pos,
+            rect,
+            readings: block.len() / 4,
+            readings_in_bounds: readings_in_bounds(block.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c))),
+            alarms,
+        };
+        Ok((facts, None))
     }
 }
 
@@ -942,42 +1155,106 @@ pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64)
 
 /// Check one observation (fresh, or relayed by another agent).
 pub fn validate_observation(o: &Observation, scenario: &Scenario, tick: u64) -> Result<(), DropCause> {
+    validate_facts(&ObsFacts::of(o), scenario, tick)
+}
+
+/// What [`validate_observation`] checks of an observation: its fields, how many readings it has
+/// and whether they are all in bounds, and its alarms' order.
+/// A receiver gets these from a whole observation or from its bytes alone.
+struct ObsFacts {
+    agent: u32,
+    kind: u16,
+    tick: u64,
+    pos: Pos,
+    rect: Rect,
+    readings: usize,
+    readings_in_bounds: bool,
+    alarms: Alarms,
+}
+
+impl ObsFacts {
+    fn of(o: &Observation) -> Self {
+        let m = &o.measurement;
+        let mut alarms = Alarms::new();
+        for &a in &m.alarms {
+            alarms.add(a);
+        }
+        ObsFacts {
+            agent: o.agent,
+            kind: o.kind,
+            tick: o.tick,
+            pos: m.pos,
+            rect: m.rect,
+            readings: m.readings.len(),
+            readings_in_bounds: readings_in_bounds(m.readings.iter().copied()),
+            alarms,
+        }
+    }
+}
+
+/// Whether every reading is at most [`MAX_READING`] in size. `|z| ≤ MAX_READING` is false for
+/// NaN and ±∞ too; folded without short-circuit, the check vectorises (every agent checks every
+/// peer's footprint).
+#[inline]
+fn readings_in_bounds(z: impl Iterator<Item = f32>) -> bool {
+    z.fold(true, |ok, z| ok & (z.abs() <= MAX_READING))
+}
+
+/// Whether alarm cells, added in turn, are strictly increasing, and the last one: they are all
+/// within a footprint exactly when they increase and the last is below its area. (The area is
+/// computed only once the footprint is known to be sane: a hostile rectangle's would overflow.)
+struct Alarms {
+    last: Option<u32>,
+    increasing: bool,
+}
+
+impl Alarms {
+    fn new() -> Self {
+        Alarms {
+            last: None,
+            increasing: true,
+        }
+    }
+
+    fn add(&mut self, a: u32) {
+        self.increasing &= self.last.is_none_or(|l| a > l);
+        self.last = Some(a);
+    }
+
+    fn within(&self, area: usize) -> bool {
+        self.increasing && self.last.is_none_or(|a| (a as usize) < area)
+    }
+}
+
+fn validate_facts(f: &ObsFacts, scenario: &Scenario, tick: u64) -> Result<(), DropCause> {
     let n = scenario.team_size() as u32;
-    if o.agent >= n {
+    if f.agent >= n {
         return Err(DropCause::UnknownSender);
     }
-    if o.tick > tick {
+    if f.tick > tick {
         return Err(DropCause::FromFuture);
     }
-    let kind = scenario.agents[o.agent as usize].kind;
-    if usize::from(o.kind) != kind {
+    let kind = scenario.agents[f.agent as usize].kind;
+    if usize::from(f.kind) != kind {
         return Err(DropCause::KindMismatch);
     }
     let (w, hgt) = (scenario.config.world.width, scenario.config.world.height);
-    let m = &o.measurement;
-    let p = m.pos;
+    let p = f.pos;
     if !(p.x >= 0 && p.y >= 0 && (p.x as usize) < w && (p.y as usize) < hgt) {
         return Err(DropCause::OutOfRange);
     }
     let radius = scenario.kinds[kind].sensor.radius as i32;
-    if m.rect != Rect::around(p, radius, w, hgt) {
+    if f.rect != Rect::around(p, radius, w, hgt) {
         return Err(DropCause::KindMismatch);
     }
-    let area = m.rect.area();
-    if m.readings.len() != area {
+    if f.readings != f.rect.area() {
         return Err(DropCause::OutOfRange);
     }
-    // `|z| ≤ MAX_READING` is false for NaN and ±∞ too; folded without short-circuit, the check
-    // vectorises (every agent checks every peer's footprint).
-    if !m.readings.iter().fold(true, |ok, z| ok & (z.abs() <= MAX_READING)) {
+    if !f.readings_in_bounds {
         return Err(DropCause::NonFinite);
     }
-    let mut last: Option<u32> = None;
-    for &a in &m.alarms {
-        if a as usize >= area || last.is_some_and(|l| a <= l) {
-            return Err(DropCause::OutOfRange);
-        }
-        last = Some(a);
+    if !f.alarms.within(f.readings) {
+        return Err(DropCause::OutOfRange);
     }
     Ok(())
 }
@@ -1010,6 +1287,48 @@ mod tests {
             ..ok
         };
         assert!(!inf.is_valid());
+    }
+
+    #[test]
+    fn causes_are_listed_once_in_order() {
+        for (i, c) in DropCause::ALL.iter().enumerate() {
+            assert_eq!(c.index(), i, "{c:?}");
+        }
+        assert!(DropCause::ALL.windows(2).all(|w| w[0] < w[1]));
+    }
+
+    fn fail(e: impl std::fmt::Display) -> proptest::test_runner::TestCaseError {
+        proptest::test_runner::TestCaseError::fail(e.to_string())
+    }
+
+    proptest::proptest! {
+        /// Drop counts read, add and serialise (JSON and the codec) as the map of causes to
+        /// non-zero counts they stand for.
+        #[test]
+        fn drop_counts_behave_as_a_map_of_causes(adds in proptest::collection::vec((0usize..15, 0u64..1000), 0..40)) {
+            let mut counts = DropCounts::default();
+            let mut map = std::collections::BTreeMap::<DropCause, u64>::new();
+            for &(i, n) in &adds {
+                let c = DropCause::ALL[i];
+                counts.add(c, n);
+                if n > 0 {
+                    *map.entry(c).or_insert(0) += n;
+                }
+            }
+            proptest::prop_assert_eq!(counts.to_map(), map.clone());
+            proptest::prop_assert_eq!(counts.total(), map.values().sum::<u64>());
+            for c in DropCause::ALL {
+                proptest::prop_assert_eq!(counts.get(&c), map.get(&c));
+            }
+            let json = serde_json::to_string(&counts).map_err(fail)?;
+            proptest::prop_assert_eq!(&json, &serde_json::to_string(&map).map_err(fail)?);
+            let back: DropCounts = serde_json::from_str(&json).map_err(fail)?;
+            proptest::prop_assert_eq!(&back, &counts);
+            let bytes = bincode::serde::encode_to_vec(&counts, config()).map_err(fail)?;
+            proptest::prop_assert_eq!(&bytes, &bincode::serde::encode_to_vec(&map, config()).map_err(fail)?);
+            let (back, _): (DropCounts, usize) = bincode::serde::decode_from_slice(&bytes, config()).map_err(fail)?;
+            proptest::prop_assert_eq!(back, counts);
+        }
     }
 
     fn msg() -> PeerMessage {
@@ -1115,7 +1434,7 @@ mod tests {
             let codec = |b: &[u8]| {
                 bincode::serde::borrow_decode_from_slice::<Header, _>(b, config()).ok().map(|(h, _)| h)
             };
-            let mut bytes = encode(&h).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let mut bytes = encode(&h).map_err(fail)?;
             bytes.extend_from_slice(b"body");
             proptest::prop_assert_eq!(read_header(&bytes), Some(h));
             for n in 0..bytes.len() {
@@ -1292,7 +1611,7 @@ mod tests {
             at in 0usize..200,
             byte: u8,
         ) {
-            let s = Scenario::default_with(&[]).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let s = Scenario::default_with(&[]).map_err(fail)?;
             let now = 2;
             let mut agents = agents;
             if sorted {
@@ -1320,14 +1639,14 @@ mod tests {
             } else {
                 PeerBody::Digest(VersionVector::from_pairs(&pairs))
             };
-            let bytes = encode(&PeerMessage { header, body }).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let bytes = encode(&PeerMessage { header, body }).map_err(fail)?;
             let mut changed = bytes.clone();
             let i = at % changed.len();
             changed[i] = byte;
             let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
             for b in &cases {
                 let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
-                match (receive_peer(b, &s, me, now), plain) {
+                match (receive_peer(b, &s, me, now, &|_, _| false), plain) {
                     (Ok(got), Ok(want)) => {
                         proptest::prop_assert_eq!(got.header, want.header);
                         match (&got.body, &want.body) {
@@ -1337,6 +1656,97 @@ mod tests {
                             }
                             (g, w) => proptest::prop_assert_eq!(g, w),
                         }
+                    }
+                    (got, want) => proptest::prop_assert_eq!(got.err(), want.err()),
+                }
+            }
+        }
+    }
+
+    /// One observation of a repair for the property below: its agent (the sender or not), its
+    /// number, and what may be wrong with it (nothing, a reading, its alarms, its footprint, its
+    /// tick).
+    fn repair_observation(s: &Scenario, sender: u32, (other, number, flaw, at): (bool, u64, u8, usize)) -> Observation {
+        let agent = if other {
+            (sender + 1) % s.team_size() as u32
+        } else {
+            sender
+        };
+        let kind = s.agents[agent as usize].kind;
+        let pos = Pos::new(5 + number as i32, 6);
+        let mut rect = Rect::around(pos, s.kinds[kind].sensor.radius as i32, 64, 64);
+        let mut readings = vec![0.25; rect.area()];
+        let mut alarms = vec![1, 3];
+        let mut tick = 1;
+        match flaw {
+            1 => {
+                let i = at % readings.len();
+                readings[i] = f32::NAN;
+            }
+            2 => alarms = vec![3, 3],
+            3 => alarms = vec![1, rect.area() as u32],
+            4 => rect.x1 = i32::MAX,
+            5 => rect.x0 = i32::MIN,
+            6 => tick = 9,
+            7 => {
+                readings.pop();
+            }
+            _ => {}
+        }
+        Observation {
+            agent,
+            kind: kind as u16,
+            number,
+            tick,
+            measurement: Measurement {
+                pos,
+                rect,
+                readings,
+                alarms,
+            },
+        }
+    }
+
+    proptest::proptest! {
+        /// Taking a repair in gives what decoding and then validating give, the same drop cause
+        /// first, but without the sender's own observations the receiver already has. On
+        /// repairs of any length (none and past the limit too), with observations of the sender
+        /// or another agent, known or not, sound or with a bad reading, bad alarms, a hostile
+        /// footprint or a future tick; on their truncations and overwritten bytes.
+        #[test]
+        fn receiving_a_repair_leaves_out_only_what_the_receiver_has(
+            items in proptest::collection::vec(
+                (proptest::bool::weighted(0.1), 0u64..6, proptest::prop_oneof![6 => proptest::strategy::Just(0u8), 4 => 1u8..8], 0usize..300),
+                0..5,
+            ),
+            too_many: bool,
+            known_mask: u8,
+            sender in 0u32..4,
+            at in 0usize..4000,
+            byte: u8,
+        ) {
+            let s = Scenario::default_with(&[]).map_err(fail)?;
+            let (me, now) = (sender ^ 1, 2);
+            let mut obs: Vec<Observation> = items.iter().map(|&i| repair_observation(&s, sender, i)).collect();
+            if too_many {
+                let first = obs.first().cloned();
+                obs.extend(first.into_iter().cycle().take(MAX_REPAIR));
+            }
+            let header = Header { version: VERSION, sender, seq: 3, tick: 1, pos: Pos::new(5, 6) };
+            let known = |a: u32, n: u64| (known_mask >> ((n + u64::from(a)) % 8)) & 1 == 1;
+            let bytes = encode(&PeerMessage { header, body: PeerBody::Repair(obs) }).map_err(fail)?;
+            let mut changed = bytes.clone();
+            let i = at % changed.len();
+            changed[i] = byte;
+            let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
+            for b in &cases {
+                let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
+                match (receive_peer(b, &s, me, now, &known), plain) {
+                    (Ok(got), Ok(mut want)) => {
+                        if let PeerBody::Repair(obs) = &mut want.body {
+                            obs.retain(|o| !(o.agent == want.header.sender && known(o.agent, o.number)));
+                        }
+                        proptest::prop_assert_eq!(got, want);
                     }
                     (got, want) => proptest::prop_assert_eq!(got.err(), want.err()),
                 }

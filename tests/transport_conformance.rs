@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use hetsearch::transport::ipc::{self, IpcNetwork};
 use hetsearch::transport::local::LocalNetwork;
-use hetsearch::transport::{Endpoint, Network, Origin, Sizing, Topic, TransportError};
+use hetsearch::transport::{Endpoint, Network, Origin, Sizing, Topic, TransportError, HEAD};
 use tokio::time::timeout;
 
 /// Generous deadline for anything that waits.
@@ -135,6 +135,35 @@ mod checks {
                 .collect();
             assert_eq!(seqs, (0..8).collect::<Vec<_>>());
         }
+    }
+
+    /// `drain_heads` hands over what `drain` would, in the same order, each with its start:
+    /// the first `HEAD` bytes, or all of a shorter message (lengths around `HEAD` included),
+    /// and overflow drops the same messages.
+    pub fn heads_are_the_starts_of_what_drain_gives<N: Network>(net: N, backlog: usize) {
+        let mut pubs: Vec<_> = (0..2)
+            .map(|_| net.endpoint(Some(Topic::Actions), None).unwrap())
+            .collect();
+        let mut plain = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut headed = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let lens = [8, HEAD - 1, HEAD, HEAD + 1, 3 * HEAD, 200];
+        // More than the backlog of each publisher, so both drains drop the same oldest ones.
+        for seq in 0..(backlog + 3) as u32 {
+            for (i, p) in pubs.iter_mut().enumerate() {
+                p.publish(&msg(i as u32, seq, lens[(seq as usize + i) % lens.len()])).unwrap();
+            }
+        }
+        let want = drain_all(&mut plain);
+        let mut got = Vec::new();
+        let n = headed
+            .drain_heads(&mut |o, head, bytes| {
+                assert_eq!(head, &bytes[..bytes.len().min(HEAD)], "head is not the message's start");
+                got.push((o, bytes.to_vec()));
+            })
+            .unwrap();
+        assert_eq!(n, got.len());
+        assert_eq!(got.len(), 2 * backlog);
+        assert_eq!(got, want);
     }
 
     /// 8 publishers × 1,000 messages, drained after every round of `backlog` messages per
@@ -511,6 +540,13 @@ macro_rules! suite {
             fn overflow_keeps_newest() {
                 run::<$backend>("overflow", sizing(2, 64, 4), |n| {
                     checks::overflow_keeps_newest(n, 4)
+                });
+            }
+
+            #[test]
+            fn heads_are_the_starts_of_what_drain_gives() {
+                run::<$backend>("heads", sizing(2, 256, 8), |n| {
+                    checks::heads_are_the_starts_of_what_drain_gives(n, 8)
                 });
             }
 

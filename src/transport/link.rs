@@ -39,6 +39,33 @@ pub struct LinkModel {
     cuts: Vec<Cut>,
     /// Gilbert–Elliott state per sender: `true` = bad.
     bad: BTreeMap<u32, bool>,
+    /// [`first_beyond`] the range, and the range plus the receiver's slack (see
+    /// [`LinkModel::with_slack`]): the range checks compare squared distances with these.
+    beyond_range: f64,
+    beyond_reach: f64,
+}
+
+/// The least `d2` (a squared distance, as [`Pos::distance_squared`] gives it) whose square root
+/// is above `limit`: for every `d2 ≥ 0`, `d2 >= first_beyond(limit)` exactly when
+/// `d2.sqrt() > limit`. The square root is correctly rounded, so it never decreases as `d2`
+/// grows, and the `d2` above `limit` are all the floats from one on; this finds that one.
+/// A receiver checks every message's sender against its radio range: comparing squares skips
+/// a square root per message with the same outcome.
+pub fn first_beyond(limit: f64) -> f64 {
+    if limit.is_nan() || limit < 0.0 {
+        return 0.0;
+    }
+    if limit == f64::INFINITY {
+        return f64::INFINITY;
+    }
+    let mut x = limit * limit;
+    while x > 0.0 && x.next_down().sqrt() > limit {
+        x = x.next_down();
+    }
+    while x.sqrt() <= limit {
+        x = x.next_up();
+    }
+    x
 }
 
 impl LinkModel {
@@ -56,13 +83,23 @@ impl LinkModel {
                 _ => None,
             })
             .collect();
+        let range = f64::from(comms.range);
         Self {
             seed,
             me,
             comms: comms.clone(),
             cuts,
             bad: BTreeMap::new(),
+            beyond_range: first_beyond(range),
+            beyond_reach: first_beyond(range),
         }
+    }
+
+    /// This model for a receiver that moves at most `slack` cells between receiving a message
+    /// and admitting it (see [`LinkModel::out_of_reach`]).
+    pub fn with_slack(mut self, slack: f64) -> Self {
+        self.beyond_reach = first_beyond(f64::from(self.comms.range) + slack);
+        self
     }
 
     /// Whether the link between `a` and `b` is cut at `tick`.
@@ -73,22 +110,15 @@ impl LinkModel {
     }
 
     /// Whether a message from `sender` (sent at `sent_tick` from `sender_pos`) will surely be
-    /// dropped by [`LinkModel::admit`] for a receiver now at `my_pos` that moves at most
-    /// `slack` cells before the message is admitted: cut by a partition, or out of range by more
-    /// than `slack`. Both checks are stateless, so dropping such a message early changes no
-    /// other decision.
-    pub fn out_of_reach(
-        &self,
-        sender: u32,
-        sent_tick: u64,
-        sender_pos: Pos,
-        my_pos: Pos,
-        slack: f64,
-    ) -> Option<DropCause> {
+    /// dropped by [`LinkModel::admit`] for a receiver now at `my_pos` that moves at most its
+    /// slack ([`LinkModel::with_slack`], 0 unless set) before the message is admitted: cut by a
+    /// partition, or out of range by more than the slack. Both checks are stateless, so
+    /// dropping such a message early changes no other decision.
+    pub fn out_of_reach(&self, sender: u32, sent_tick: u64, sender_pos: Pos, my_pos: Pos) -> Option<DropCause> {
         if self.is_cut(self.me, sender, sent_tick) {
             return Some(DropCause::Partition);
         }
-        if self.comms.range > 0 && sender_pos.distance(my_pos) > f64::from(self.comms.range) + slack {
+        if self.comms.range > 0 && sender_pos.distance_squared(my_pos) >= self.beyond_reach {
             return Some(DropCause::Range);
         }
         None
@@ -108,7 +138,7 @@ impl LinkModel {
         if self.is_cut(self.me, sender, sent_tick) {
             return Err(DropCause::Partition);
         }
-        if self.comms.range > 0 && sender_pos.distance(my_pos) > f64::from(self.comms.range) {
+        if self.comms.range > 0 && sender_pos.distance_squared(my_pos) >= self.beyond_range {
             return Err(DropCause::Range);
         }
         let (me, s) = (u64::from(self.me), u64::from(sender));
@@ -207,6 +237,23 @@ mod tests {
         for t in 14..=16 {
             let share = ticks.iter().filter(|&&x| x == t).count() as f64 / 2000.0;
             assert!((share - 1.0 / 3.0).abs() < 0.05, "tick {t}: {share}");
+        }
+    }
+
+    proptest::proptest! {
+        /// Comparing squares with `first_beyond` decides as the square root does, for integer
+        /// squared distances (all a grid gives) and any float.
+        #[test]
+        fn squares_beyond_decide_as_the_root(limit in 0.0f64..2000.0, d2 in 0u64..5_000_000, x in 0.0f64..1e7) {
+            let b = first_beyond(limit);
+            for v in [d2 as f64, x, limit * limit, (limit * limit).next_up(), (limit * limit).next_down()] {
+                let v = v.max(0.0);
+                proptest::prop_assert_eq!(v >= b, v.sqrt() > limit, "limit {} d2 {}", limit, v);
+            }
+            let r = limit.round();
+            for v in [r * r, r * r + 1.0, (r * r - 1.0).max(0.0)] {
+                proptest::prop_assert_eq!(v >= first_beyond(r), v.sqrt() > r);
+            }
         }
     }
 

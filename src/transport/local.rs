@@ -32,7 +32,7 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
-use super::{Endpoint, Network, Origin, Sizing, Topic, TransportError};
+use super::{Endpoint, HeadsFn, Network, Origin, Sizing, Topic, TransportError, HEAD};
 
 /// Messages per log segment.
 const SEGMENT: usize = 128;
@@ -86,6 +86,30 @@ struct Segment {
 struct Entry {
     origin: Origin,
     bytes: Box<[u8]>,
+    /// A copy of the message's first `head_len` bytes (`HEAD` or fewer), in the slot itself:
+    /// a drain reads the slots in order, so the heads of a segment's messages lie in a few
+    /// consecutive cache lines instead of one line per message, wherever its bytes were
+    /// allocated.
+    head: [u8; HEAD],
+    head_len: u8,
+}
+
+impl Entry {
+    fn new(origin: Origin, bytes: &[u8]) -> Self {
+        let n = bytes.len().min(HEAD);
+        let mut head = [0; HEAD];
+        head[..n].copy_from_slice(&bytes[..n]);
+        Entry {
+            origin,
+            bytes: bytes.into(),
+            head,
+            head_len: n as u8,
+        }
+    }
+
+    fn head(&self) -> &[u8] {
+        &self.head[..self.head_len as usize]
+    }
 }
 
 /// Locks a mutex, recovering the data if a panicking thread poisoned it: every critical section
@@ -223,31 +247,9 @@ impl std::fmt::Debug for LocalEndpoint {
     }
 }
 
-impl Endpoint for LocalEndpoint {
-    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > self.max_message {
-            return Err(TransportError::TooLarge {
-                size: bytes.len(),
-                limit: self.max_message,
-            });
-        }
-        let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
-        let entry = Entry {
-            origin: self.origin,
-            bytes: bytes.into(),
-        };
-        {
-            let mut log = lock(&topic.log);
-            let seq = topic.end.load(Ordering::Relaxed);
-            // The slot is fresh: only this critical section ever fills slot `seq`.
-            let _ = log.slot(seq).set(entry);
-            topic.end.store(seq + 1, Ordering::Release);
-        }
-        topic.notify.notify_waiters();
-        Ok(())
-    }
-
-    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
+impl LocalEndpoint {
+    /// The messages a drain hands over, each as its log entry.
+    fn drain_entries(&mut self, mut f: impl FnMut(&Entry)) -> Result<usize, TransportError> {
         let sub = self
             .subscription
             .as_ref()
@@ -301,11 +303,41 @@ impl Endpoint for LocalEndpoint {
                 }
                 *n = 0;
             }
-            f(e.origin, &e.bytes);
+            f(e);
             handed += 1;
         }
         self.segments.clear();
         Ok(handed)
+    }
+}
+
+impl Endpoint for LocalEndpoint {
+    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        if bytes.len() > self.max_message {
+            return Err(TransportError::TooLarge {
+                size: bytes.len(),
+                limit: self.max_message,
+            });
+        }
+        let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
+        let entry = Entry::new(self.origin, bytes);
+        {
+            let mut log = lock(&topic.log);
+            let seq = topic.end.load(Ordering::Relaxed);
+            // The slot is fresh: only this critical section ever fills slot `seq`.
+            let _ = log.slot(seq).set(entry);
+            topic.end.store(seq + 1, Ordering::Release);
+        }
+        topic.notify.notify_waiters();
+        Ok(())
+    }
+
+    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
+        self.drain_entries(|e| f(e.origin, &e.bytes))
+    }
+
+    fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
+        self.drain_entries(|e| f(e.origin, e.head(), &e.bytes))
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {

@@ -95,6 +95,12 @@ impl TransportError {
 /// forged sender ids.
 pub type Origin = u64;
 
+/// Bytes of a message's start that [`Endpoint::drain_heads`] hands out apart from the whole.
+pub const HEAD: usize = 40;
+
+/// What [`Endpoint::drain_heads`] hands each message to: `(origin, head, bytes)`.
+pub type HeadsFn<'a> = dyn FnMut(Origin, &[u8], &[u8]) + 'a;
+
 /// One side of a run's pub/sub: publishes on one topic, receives on another.
 pub trait Endpoint: Send + 'static {
     /// Publish `bytes` to every current subscriber of the publishing topic. Never blocks.
@@ -103,6 +109,15 @@ pub trait Endpoint: Send + 'static {
     /// Hand every message that has arrived to `f` (origin, bytes), oldest first per publisher.
     /// Never blocks. Returns how many messages were handed over.
     fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError>;
+
+    /// [`Endpoint::drain`], handing each message's start beside the whole: `f(origin, head,
+    /// bytes)`, where `head` is `bytes[..bytes.len().min(HEAD)]`. A receiver that can decide on a
+    /// message's start alone (a header out of radio range) reads only `head`; a transport that
+    /// keeps each message's start apart from its body (the local one, beside its log's entries)
+    /// then never has the body's memory touched. Handing out the same messages as `drain`.
+    fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
+        self.drain(&mut |origin, bytes| f(origin, &bytes[..bytes.len().min(HEAD)], bytes))
+    }
 
     /// Wait until a message may be ready to drain. Spurious wake-ups are allowed; waiting never
     /// busy-polls.
