@@ -898,18 +898,15 @@ impl<'a> Reader<'a> {
         Ok(())
     }
 
+    #[inline]
     fn take<const N: usize>(&mut self) -> Result<[u8; N], DropCause> {
         let (head, rest) = self.rest.split_first_chunk::<N>().ok_or(DropCause::Malformed)?;
         self.rest = rest;
         Ok(*head)
     }
 
-    fn u8(&mut self) -> Result<u8, DropCause> {
-        self.claim(1)?;
-        Ok(self.take::<1>()?[0])
-    }
-
     /// A varint whose widest form for the type is `max_tag` (251: 2 bytes, 252: 4, 253: 8).
+    #[inline]
     fn varint(&mut self, max_tag: u8) -> Result<u64, DropCause> {
         let [tag] = self.take::<1>()?;
         match tag {
@@ -952,13 +949,22 @@ impl<'a> Reader<'a> {
         Ok(Pos::new(self.i32()?, self.i32()?))
     }
 
+    /// The header, which a reader reads first. Its fields claim 29 bytes in all (a `u8`, a
+    /// `u32`, two `u64`s, two `i32`s), which a fresh reader's limit always has room for: they
+    /// are claimed at once, which gives the outcome of claiming them one by one, and the
+    /// varints are read without a claim each (every receiver reads every message's header).
+    #[inline]
     fn header(&mut self) -> Result<Header, DropCause> {
+        debug_assert_eq!(self.claimed, 0, "the header is read first");
+        self.claim(29)?;
+        let zigzag = |z: u64| ((z as u32 >> 1) as i32) ^ -((z as u32 & 1) as i32);
+        let [version] = self.take::<1>()?;
         Ok(Header {
-            version: self.u8()?,
-            sender: self.u32()?,
-            seq: self.u64()?,
-            tick: self.u64()?,
-            pos: self.pos()?,
+            version,
+            sender: self.varint(252)? as u32,
+            seq: self.varint(253)?,
+            tick: self.varint(253)?,
+            pos: Pos::new(zigzag(self.varint(252)?), zigzag(self.varint(252)?)),
         })
     }
 

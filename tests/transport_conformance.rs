@@ -150,7 +150,8 @@ mod checks {
         // More than the backlog of each publisher, so both drains drop the same oldest ones.
         for seq in 0..(backlog + 3) as u32 {
             for (i, p) in pubs.iter_mut().enumerate() {
-                p.publish(&msg(i as u32, seq, lens[(seq as usize + i) % lens.len()])).unwrap();
+                p.publish(&msg(i as u32, seq, lens[(seq as usize + i) % lens.len()]))
+                    .unwrap();
             }
         }
         let want = drain_all(&mut plain);
