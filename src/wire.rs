@@ -234,16 +234,27 @@ fn search(records: &[u8], agent: u32) -> Option<u64> {
 }
 
 /// Whether a block of version-vector records names only agents below `n`, in strictly
-/// increasing order. Folded without a branch per record: every receiver checks every digest.
+/// increasing order.
 fn records_valid(records: &[u8], n: u32) -> bool {
+    records_check(records, n, 0).0
+}
+
+/// [`records_valid`], and `agent`'s prefix if a record names it (what [`search`] finds, when the
+/// records are valid), in one pass. Folded without a branch per record: every receiver checks
+/// every digest, and the binary search after the check waited on a cache miss at each of its
+/// steps, where the check's pass reads the records in order.
+fn records_check(records: &[u8], n: u32, agent: u32) -> (bool, Option<u64>) {
     let mut ok = true;
     let mut last = -1i64;
-    for c in records.chunks_exact(RECORD) {
+    let mut at = usize::MAX;
+    for (i, c) in records.chunks_exact(RECORD).enumerate() {
         let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
         ok &= (a < n) & (i64::from(a) > last);
         last = i64::from(a);
+        at = if a == agent { i } else { at };
     }
-    ok
+    let prefix = records.get(at.saturating_mul(RECORD)..).map(|r| record(r).1);
+    (ok, prefix)
 }
 
 fn record(b: &[u8]) -> (u32, u64) {
@@ -856,10 +867,11 @@ fn digest_in_place(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Opt
         }
         validate_header(&header, scenario, me, tick)?;
         // The checks of `validate_peer`; then the receiver's record is searched for.
-        if !records_valid(block, scenario.team_size() as u32) {
+        let (valid, prefix) = records_check(block, scenario.team_size() as u32, me);
+        if !valid {
             return Err(DropCause::OutOfRange);
         }
-        let own: Vec<(u32, u64)> = search(block, me).map(|p| (me, p)).into_iter().collect();
+        let own: Vec<(u32, u64)> = prefix.map(|p| (me, p)).into_iter().collect();
         Ok(PeerMessage {
             header,
             body: PeerBody::Digest(VersionVector::from_pairs(&own)),
@@ -1592,9 +1604,18 @@ mod tests {
             agents in proptest::collection::vec(0u32..8, 0..8),
             n in 0u32..8,
         ) {
-            let pairs: Vec<(u32, u64)> = agents.iter().map(|&a| (a, 1)).collect();
+            let pairs: Vec<(u32, u64)> = agents.iter().enumerate().map(|(i, &a)| (a, 10 + i as u64)).collect();
             let plain = agents.iter().all(|&a| a < n) && agents.windows(2).all(|w| w[0] < w[1]);
-            proptest::prop_assert_eq!(records_valid(&VersionVector::from_pairs(&pairs).bytes, n), plain);
+            let bytes = VersionVector::from_pairs(&pairs).bytes;
+            proptest::prop_assert_eq!(records_valid(&bytes, n), plain);
+            // One pass finds what the search finds, whenever the records are valid.
+            for agent in 0..9 {
+                let (valid, prefix) = records_check(&bytes, n, agent);
+                proptest::prop_assert_eq!(valid, plain);
+                if valid {
+                    proptest::prop_assert_eq!(prefix, search(&bytes, agent));
+                }
+            }
         }
     }
 
