@@ -736,6 +736,7 @@ pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick
 /// exactly the headers the codec would decode (a test checks both on valid, truncated and
 /// corrupted headers); a large team with a finite radio range peeks at every message it
 /// receives, and the generic decoder was a tenth of a 1,000-agent run's profile.
+#[inline(always)]
 fn read_header(bytes: &[u8]) -> Option<Header> {
     Reader::new(bytes).header().ok()
 }
@@ -965,7 +966,7 @@ impl<'a> Reader<'a> {
     /// `u32`, two `u64`s, two `i32`s), which a fresh reader's limit always has room for: they
     /// are claimed at once, which gives the outcome of claiming them one by one, and the
     /// varints are read without a claim each (every receiver reads every message's header).
-    #[inline]
+    #[inline(always)]
     fn header(&mut self) -> Result<Header, DropCause> {
         debug_assert_eq!(self.claimed, 0, "the header is read first");
         self.claim(29)?;
