@@ -210,7 +210,14 @@ impl Mailbox {
             }
         }
         let mut due_now = due_now.into_iter().peekable();
-        for (_, _, i) in order {
+        const AHEAD: usize = 8;
+        for &(sender, _, _) in order.iter().take(AHEAD) {
+            self.seen.prefetch(sender);
+        }
+        for (k, &(_, _, i)) in order.iter().enumerate() {
+            if let Some(&(sender, _, _)) = order.get(k + AHEAD) {
+                self.seen.prefetch(sender);
+            }
             let Some((m, len)) = self.pending[i as usize].take() else {
                 continue;
             };
@@ -417,6 +424,9 @@ impl Agent {
             // The next footprint's accumulators are fetched while this one is fused.
             if let Some(PeerBody::Observation(next)) = inbox.get(k + 1).map(|m| &m.body) {
                 self.belief.prefetch(next.measurement.rect);
+            }
+            if let Some(later) = inbox.get(k + 4) {
+                self.fused.prefetch(later.header.sender);
             }
             let h = msg.header;
             let kind = scenario.agents[h.sender as usize].kind;

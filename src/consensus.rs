@@ -135,6 +135,16 @@ impl SeqSet {
         &mut self.per[a]
     }
 
+    /// Ask the memory system for `agent`'s slot, which a later insert or lookup will read,
+    /// without waiting for it: a large team's receivers each touch a slot per delivered
+    /// message, and the slots of a tick's senders are far apart and out of cache. Only a hint.
+    #[inline]
+    pub fn prefetch(&self, agent: u32) {
+        if let Some(n) = self.per.get(agent as usize) {
+            crate::hint::prefetch(n);
+        }
+    }
+
     /// Insert; `true` if it was not there before.
     pub fn insert(&mut self, agent: u32, number: u64) -> bool {
         self.numbers_mut(agent).insert(number)
