@@ -29,27 +29,40 @@ pub struct SeqSet {
     per: Vec<Numbers>,
 }
 
-/// One agent's numbers: all below `prefix`, and the runs above it, `ranges` mapping each run's
-/// first number to one past its last (neither touching another run nor `prefix`). Runs, not
-/// single numbers: a receiver that hears a sender only while in radio range holds a run per
-/// stretch it heard, not every number. The form is canonical, so equal sets have equal parts.
-/// Bounds are `u128`, so that a run may end past `u64::MAX` (numbers come from peers: any `u64`
-/// is possible) without overflow; the runs are a search tree, so that no order of a peer's
-/// numbers makes an insert cost more than a logarithm of the runs.
+/// One agent's numbers: all below `prefix`, and the runs above it, each from its first number to
+/// one past its last (neither touching another run nor `prefix`): the last run in `last`, the
+/// others in `ranges`, mapping each run's first number to its end. Runs, not single numbers: a
+/// receiver that hears a sender only while in radio range holds a run per stretch it heard, not
+/// every number. The form is canonical, so equal sets have equal parts. Bounds are `u128`, so
+/// that a run may end past `u64::MAX` (numbers come from peers: any `u64` is possible) without
+/// overflow; the runs are a search tree, so that no order of a peer's numbers makes an insert
+/// cost more than a logarithm of the runs; and the last run is kept out of the tree, so that the
+/// usual insert after a gap (a sender heard in order again) extends it without reading a tree
+/// node, a cache miss per delivered message in a large team.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 struct Numbers {
     prefix: u128,
+    /// The runs above the prefix but the last, all ending before `last` starts.
     ranges: BTreeMap<u128, u128>,
+    /// The last run above the prefix; `None` when there is no run (then `ranges` is empty).
+    last: Option<(u128, u128)>,
 }
 
 impl Numbers {
     fn is_empty(&self) -> bool {
-        self.prefix == 0 && self.ranges.is_empty()
+        self.prefix == 0 && self.last.is_none()
     }
 
     fn contains(&self, n: u64) -> bool {
         let n = u128::from(n);
-        n < self.prefix || self.ranges.range(..=n).next_back().is_some_and(|(_, &end)| n < end)
+        if n < self.prefix {
+            return true;
+        }
+        match self.last {
+            Some((s, e)) if n >= s => n < e,
+            Some(_) => self.ranges.range(..=n).next_back().is_some_and(|(_, &end)| n < end),
+            None => false,
+        }
     }
 
     fn insert(&mut self, n: u64) -> bool {
@@ -57,19 +70,30 @@ impl Numbers {
         if n < self.prefix {
             return false;
         }
-        if n == self.prefix && self.ranges.is_empty() {
-            // In order, the usual case.
-            self.prefix += 1;
+        let Some((s, e)) = self.last else {
+            // No run above the prefix: in order (the usual case), or a first gap.
+            if n == self.prefix {
+                self.prefix += 1;
+            } else {
+                self.last = Some((n, n + 1));
+            }
+            return true;
+        };
+        if n >= s {
+            if n < e {
+                return false;
+            }
+            if n > e {
+                // Past a gap: a new last run.
+                self.ranges.insert(s, e);
+                self.last = Some((n, n + 1));
+            } else {
+                // In order after a gap: the last run grows.
+                self.last = Some((s, e + 1));
+            }
             return true;
         }
-        // In order after a gap (a sender heard again after it was out of range): the number
-        // extends the last run, which has no run after it to join.
-        if let Some(mut last) = self.ranges.last_entry() {
-            if *last.get() == n {
-                *last.get_mut() = n + 1;
-                return true;
-            }
-        }
+        // Below the last run: into the tree, joining the runs it touches.
         let before = self.ranges.range(..=n).next_back().map(|(&s, &e)| (s, e));
         let (mut start, mut end) = (n, n + 1);
         match before {
@@ -81,28 +105,44 @@ impl Numbers {
             }
             _ => {}
         }
-        // Joins the run that starts right after it.
-        if let Some(e) = self.ranges.remove(&(n + 1)) {
-            end = e;
+        if end == s {
+            // Joins the last run.
+            self.last = Some((start, e));
+        } else {
+            // Joins the run that starts right after it.
+            if let Some(e) = self.ranges.remove(&end) {
+                end = e;
+            }
+            self.ranges.insert(start, end);
         }
-        self.ranges.insert(start, end);
         self.absorb();
         true
     }
 
-    /// Move a first run that now touches the prefix into it.
+    /// Move the runs that now touch the prefix into it.
     fn absorb(&mut self) {
         while let Some((&start, &end)) = self.ranges.first_key_value() {
             if start > self.prefix {
-                break;
+                return;
             }
             self.prefix = self.prefix.max(end);
             self.ranges.remove(&start);
         }
+        if let Some((start, end)) = self.last {
+            if start <= self.prefix {
+                self.prefix = self.prefix.max(end);
+                self.last = None;
+            }
+        }
+    }
+
+    /// The runs above the prefix, in order.
+    fn runs(&self) -> impl Iterator<Item = (u128, u128)> + '_ {
+        self.ranges.iter().map(|(&s, &e)| (s, e)).chain(self.last)
     }
 
     fn len(&self) -> u128 {
-        self.prefix + self.ranges.iter().map(|(&s, &e)| e - s).sum::<u128>()
+        self.prefix + self.runs().map(|(s, e)| e - s).sum::<u128>()
     }
 
     /// The prefix as a count of numbers from 0 (all 2⁶⁴ of them saturate to `u64::MAX`).
@@ -194,7 +234,7 @@ impl SeqSet {
     pub fn merge(&mut self, other: &SeqSet) {
         for (a, n) in other.per.iter().enumerate() {
             let a = a as u32;
-            for k in (0..n.prefix).chain(n.ranges.iter().flat_map(|(&s, &e)| s..e)) {
+            for k in (0..n.prefix).chain(n.runs().flat_map(|(s, e)| s..e)) {
                 // Every number held is a `u64`.
                 self.insert(a, k as u64);
             }
