@@ -796,89 +796,79 @@ pub fn receive_peer(
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
-    if let Some(digest) = digest_in_place(bytes, scenario, me, tick) {
-        return digest;
-    }
-    if let Some(repair) = repair_in_place(bytes, scenario, me, tick, known) {
-        return repair;
+    // A digest or a repair is read in place from here; anything else (and what the hand
+    // reader refuses, which `decode_peer` hands to the codec) is decoded and then validated.
+    if bytes.len() <= MAX_MESSAGE {
+        let mut r = Reader::new(bytes);
+        if let Ok(header) = r.header() {
+            match r.u32() {
+                Ok(1) => return digest_in_place(r, header, scenario, me, tick),
+                Ok(2) => return repair_in_place(r, header, scenario, me, tick, known),
+                _ => {}
+            }
+        }
     }
     let msg = decode_peer(bytes)?;
     validate_peer(&msg, scenario, me, tick)?;
     Ok(msg)
 }
 
-/// [`receive_peer`] of a repair, `None` for anything else (and for what [`decode_peer`] would
-/// hand to the codec). The order of checks is [`decode_peer`]'s and then [`validate_peer`]'s:
-/// every observation is read before any is validated.
+/// [`receive_peer`] of a repair, read by `r` up to its body. The order of checks is
+/// [`decode_peer`]'s and then [`validate_peer`]'s: every observation is read before any is
+/// validated.
 fn repair_in_place(
-    bytes: &[u8],
+    mut r: Reader<'_>,
+    header: Header,
     scenario: &Scenario,
     me: u32,
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
-) -> Option<Result<PeerMessage, DropCause>> {
-    if bytes.len() > MAX_MESSAGE {
-        return None;
+) -> Result<PeerMessage, DropCause> {
+    let n = r.len()?;
+    let mut kept = Vec::new();
+    let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+    for _ in 0..n {
+        let (f, whole) = r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
+        facts.push(f);
+        kept.extend(whole);
     }
-    let mut r = Reader::new(bytes);
-    let header = r.header().ok()?;
-    if r.u32().ok()? != 2 {
-        return None;
+    if !r.rest.is_empty() {
+        return Err(DropCause::Malformed);
     }
-    let mut read = || {
-        let n = r.len()?;
-        let mut kept = Vec::new();
-        let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
-        for _ in 0..n {
-            let (f, whole) = r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
-            facts.push(f);
-            kept.extend(whole);
-        }
-        if !r.rest.is_empty() {
-            return Err(DropCause::Malformed);
-        }
-        validate_header(&header, scenario, me, tick)?;
-        if n == 0 || n > MAX_REPAIR {
-            return Err(DropCause::OutOfRange);
-        }
-        facts.iter().try_for_each(|f| validate_facts(f, scenario, tick))?;
-        Ok(PeerMessage {
-            header,
-            body: PeerBody::Repair(kept),
-        })
-    };
-    Some(read())
+    validate_header(&header, scenario, me, tick)?;
+    if n == 0 || n > MAX_REPAIR {
+        return Err(DropCause::OutOfRange);
+    }
+    facts.iter().try_for_each(|f| validate_facts(f, scenario, tick))?;
+    Ok(PeerMessage {
+        header,
+        body: PeerBody::Repair(kept),
+    })
 }
 
-/// [`receive_peer`] of a digest, `None` for anything else (and for what [`decode_peer`] would
-/// hand to the codec).
-fn digest_in_place(bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Option<Result<PeerMessage, DropCause>> {
-    if bytes.len() > MAX_MESSAGE {
-        return None;
+/// [`receive_peer`] of a digest, read by `r` up to its body.
+fn digest_in_place(
+    mut r: Reader<'_>,
+    header: Header,
+    scenario: &Scenario,
+    me: u32,
+    tick: u64,
+) -> Result<PeerMessage, DropCause> {
+    let block = r.version_vector_block()?;
+    if !r.rest.is_empty() {
+        return Err(DropCause::Malformed);
     }
-    let mut r = Reader::new(bytes);
-    let header = r.header().ok()?;
-    if r.u32().ok()? != 1 {
-        return None;
+    validate_header(&header, scenario, me, tick)?;
+    // The checks of `validate_peer`, finding the receiver's record on the way.
+    let (valid, prefix) = records_check(block, scenario.team_size() as u32, me);
+    if !valid {
+        return Err(DropCause::OutOfRange);
     }
-    let mut read = || {
-        let block = r.version_vector_block()?;
-        if !r.rest.is_empty() {
-            return Err(DropCause::Malformed);
-        }
-        validate_header(&header, scenario, me, tick)?;
-        // The checks of `validate_peer`; then the receiver's record is searched for.
-        let (valid, prefix) = records_check(block, scenario.team_size() as u32, me);
-        if !valid {
-            return Err(DropCause::OutOfRange);
-        }
-        let own: Vec<(u32, u64)> = prefix.map(|p| (me, p)).into_iter().collect();
-        Ok(PeerMessage {
-            header,
-            body: PeerBody::Digest(VersionVector::from_pairs(&own)),
-        })
-    };
-    Some(read())
+    let own: Vec<(u32, u64)> = prefix.map(|p| (me, p)).into_iter().collect();
+    Ok(PeerMessage {
+        header,
+        body: PeerBody::Digest(VersionVector::from_pairs(&own)),
+    })
 }
 
 /// A reader of the codec's layout (bincode's standard configuration: a `u8` as one byte,
@@ -1009,31 +999,12 @@ impl<'a> Reader<'a> {
     }
 
     fn observation(&mut self) -> Result<Observation, DropCause> {
-        let (agent, kind, number, tick, pos, rect, block) = self.observation_head()?;
-        let readings = <f32 as crate::le_block::LeItem>::get_all(block);
-        // The alarms: a sequence of `u32`, each claimed as it is read.
-        let n = self.len()?;
-        let mut alarms = Vec::with_capacity(n.min(self.rest.len()));
-        for _ in 0..n {
-            alarms.push(self.u32()?);
-        }
-        Ok(Observation {
-            agent,
-            kind,
-            number,
-            tick,
-            measurement: Measurement {
-                pos,
-                rect,
-                readings,
-                alarms,
-            },
-        })
+        let head = self.observation_head()?;
+        self.observation_rest(head)
     }
 
     /// An observation's fields up to its readings, which it leaves as their byte block.
-    #[allow(clippy::type_complexity)]
-    fn observation_head(&mut self) -> Result<(u32, u16, u64, u64, Pos, Rect, &'a [u8]), DropCause> {
+    fn observation_head(&mut self) -> Result<ObsHead<'a>, DropCause> {
         let agent = self.u32()?;
         let kind = self.u16()?;
         let number = self.u64()?;
@@ -1046,11 +1017,42 @@ impl<'a> Reader<'a> {
             y1: self.i32()?,
         };
         // The readings: one byte block (`le_block`) of whole `f32`s.
-        let block = self.block()?;
-        if block.len() % 4 != 0 {
+        let readings = self.block()?;
+        if readings.len() % 4 != 0 {
             return Err(DropCause::Malformed);
         }
-        Ok((agent, kind, number, tick, pos, rect, block))
+        Ok(ObsHead {
+            agent,
+            kind,
+            number,
+            tick,
+            pos,
+            rect,
+            readings,
+        })
+    }
+
+    /// The rest of an observation whose head is read: its readings copied out, its alarms.
+    fn observation_rest(&mut self, h: ObsHead<'a>) -> Result<Observation, DropCause> {
+        let readings = <f32 as crate::le_block::LeItem>::get_all(h.readings);
+        // The alarms: a sequence of `u32`, each claimed as it is read.
+        let n = self.len()?;
+        let mut alarms = Vec::with_capacity(n.min(self.rest.len()));
+        for _ in 0..n {
+            alarms.push(self.u32()?);
+        }
+        Ok(Observation {
+            agent: h.agent,
+            kind: h.kind,
+            number: h.number,
+            tick: h.tick,
+            measurement: Measurement {
+                pos: h.pos,
+                rect: h.rect,
+                readings,
+                alarms,
+            },
+        })
     }
 
     /// An observation, read as [`Reader::observation`] reads it: with the facts its validation
@@ -1060,33 +1062,41 @@ impl<'a> Reader<'a> {
         &mut self,
         skip: &dyn Fn(u32, u64) -> bool,
     ) -> Result<(ObsFacts, Option<Observation>), DropCause> {
-        let mut ahead = Reader {
-            rest: self.rest,
-            claimed: self.claimed,
-        };
-        let (agent, kind, number, tick, pos, rect, block) = ahead.observation_head()?;
-        if !skip(agent, number) {
-            let o = self.observation()?;
+        let h = self.observation_head()?;
+        if !skip(h.agent, h.number) {
+            let o = self.observation_rest(h)?;
             return Ok((ObsFacts::of(&o), Some(o)));
         }
-        *self = ahead;
         let n = self.len()?;
         let mut alarms = Alarms::new();
         for _ in 0..n {
             alarms.add(self.u32()?);
         }
         let facts = ObsFacts {
-            agent,
-            kind,
-            tick,
-            pos,
-            rect,
-            readings: block.len() / 4,
-            readings_in_bounds: readings_in_bounds(block.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c))),
+            agent: h.agent,
+            kind: h.kind,
+            tick: h.tick,
+            pos: h.pos,
+            rect: h.rect,
+            readings: h.readings.len() / 4,
+            readings_in_bounds: readings_in_bounds(
+                h.readings.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c)),
+            ),
             alarms,
         };
         Ok((facts, None))
     }
+}
+
+/// An observation's fields up to its readings, and the readings' byte block.
+struct ObsHead<'a> {
+    agent: u32,
+    kind: u16,
+    number: u64,
+    tick: u64,
+    pos: Pos,
+    rect: Rect,
+    readings: &'a [u8],
 }
 
 /// The header checks of [`validate_peer`].
