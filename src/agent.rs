@@ -317,7 +317,7 @@ impl Agent {
         let belief = Belief::new(prior, scenario.target_prior(), cfg.belief.confirm);
         let smoother = Smoother::new(cfg.belief.length_scale);
         let predicted = PREDICT_SCRATCH.with_borrow_mut(|s| belief.predict(&smoother, s));
-        let decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose);
+        let decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose).keeping(spec.kind);
         let responsible = decomposer.decompose(&predicted, &belief);
         let same: Vec<u32> = scenario
             .agents

@@ -117,11 +117,18 @@ pub struct ResponsibleMap {
     pub tiles: Grid<u8>,
     /// Tile edge, cells.
     pub tile: usize,
-    /// Gain rate of each kind per cell (nats per tick).
+    /// Gain rate of each kind per cell (nats per tick). A map refreshed by a decomposer that
+    /// keeps one kind ([`Decomposer::keeping`]) holds that kind's rates only; the others are
+    /// empty grids. [`ResponsibleMap::rate`] tells the two apart.
     pub rates: Vec<Grid<f32>>,
 }
 
 impl ResponsibleMap {
+    /// Kind `k`'s gain rate per cell, if this map holds it.
+    pub fn rate(&self, k: usize) -> Option<&Grid<f32>> {
+        self.rates.get(k).filter(|r| !r.is_empty())
+    }
+
     /// The kind responsible for cell `c`.
     pub fn kind_at(&self, c: Pos) -> usize {
         usize::from(self.cells[c])
@@ -160,6 +167,8 @@ pub struct Decomposer {
     kinds: Vec<KindGain>,
     focus: f32,
     tile: usize,
+    /// The one kind whose rates the maps keep, if not all ([`Decomposer::keeping`]).
+    keep: Option<usize>,
 }
 
 /// A refresh's working buffers. They hold nothing between refreshes, so one set per thread
@@ -172,6 +181,8 @@ struct Buffers {
     acc: Vec<f64>,
     best: Vec<f32>,
     scratch: Scratch,
+    /// The rates of the kinds a map does not keep, over the refreshed window only.
+    unkept: Vec<Vec<f32>>,
 }
 
 thread_local! {
@@ -185,7 +196,22 @@ impl Decomposer {
             kinds: kinds.iter().map(KindGain::new).collect(),
             focus: cfg.focus as f32,
             tile: cfg.tile,
+            keep: None,
         }
+    }
+
+    /// This decomposer, but the maps it computes keep only kind `k`'s rates: the other kinds'
+    /// rates are computed where a refresh needs them (its window) in a per-thread buffer, and
+    /// dropped. Cells, tiles and kind `k`'s rates are bit-identical to a decomposer that keeps
+    /// every kind. An agent needs only its own kind's rates; a large team would otherwise hold
+    /// every kind's rates for every agent (256 KiB a kind on a 256 × 256 grid).
+    pub fn keeping(mut self, k: usize) -> Self {
+        self.keep = Some(k);
+        self
+    }
+
+    fn keeps(&self, k: usize) -> bool {
+        self.keep.is_none_or(|j| j == k)
     }
 
     /// The kinds' gain models.
@@ -286,7 +312,11 @@ impl Decomposer {
         let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
         // A map of another shape or tiling is recomputed whole.
         let fresh = out.rates.len() != nk
-            || out.rates.iter().any(|r| r.width() != w || r.height() != h)
+            || out
+                .rates
+                .iter()
+                .enumerate()
+                .any(|(k, r)| self.keeps(k) && (r.width() != w || r.height() != h))
             || out.cells.width() != w
             || out.cells.height() != h
             || out.tiles.width() != tw
@@ -313,21 +343,29 @@ impl Decomposer {
             acc,
             best,
             scratch,
+            unkept,
         } = b;
         let reach = win.grow(self.reach() as i32, w, h);
         lut.load(belief, reach);
         out.rates.truncate(nk);
         while out.rates.len() < nk {
-            out.rates.push(Grid::filled(w, h, 0.0));
+            out.rates.push(Grid::filled(0, 0, 0.0));
         }
+        unkept.resize(nk, Vec::new());
         for k in 0..nk {
-            let rate = &mut out.rates[k];
-            if rate.width() != w || rate.height() != h {
-                *rate = Grid::filled(w, h, 0.0);
-            }
+            let rate = if self.keeps(k) {
+                let rate = &mut out.rates[k];
+                if rate.width() != w || rate.height() != h {
+                    *rate = Grid::filled(w, h, 0.0);
+                }
+                rate.as_mut_slice()
+            } else {
+                out.rates[k] = Grid::filled(0, 0, 0.0);
+                unkept[k].resize(w * h, 0.0);
+                unkept[k].as_mut_slice()
+            };
             let fp = &self.kinds[k].footprint;
             self.gain_window(k, pred, lut, gain, win.grow(fp.radius() as i32, w, h));
-            let rate = rate.as_mut_slice();
             kernel::convolve_window(gain, w, h, fp, win.cols(), win.rows(), scratch, rate);
             let speed = self.kinds[k].speed;
             for y in win.rows() {
@@ -336,7 +374,16 @@ impl Decomposer {
                     .for_each(|r| *r *= speed);
             }
         }
-        let rates = &out.rates;
+        // Every kind's rates, kept or not: the loops below read them inside the window only.
+        let rates: Vec<&[f32]> = (0..nk)
+            .map(|k| {
+                if self.keeps(k) {
+                    out.rates[k].as_slice()
+                } else {
+                    unkept[k].as_slice()
+                }
+            })
+            .collect();
         if out.cells.width() != w || out.cells.height() != h {
             out.cells = Grid::filled(w, h, 0);
         }
@@ -347,9 +394,9 @@ impl Decomposer {
             let cells = &mut cells[span.clone()];
             cells.fill(0);
             best.clear();
-            best.extend_from_slice(&rates[0].as_slice()[span.clone()]);
+            best.extend_from_slice(&rates[0][span.clone()]);
             for (k, r) in rates.iter().enumerate().skip(1) {
-                for ((c, b), &v) in cells.iter_mut().zip(best.iter_mut()).zip(&r.as_slice()[span.clone()]) {
+                for ((c, b), &v) in cells.iter_mut().zip(best.iter_mut()).zip(&r[span.clone()]) {
                     if v > *b {
                         *b = v;
                         *c = k as u8;
@@ -369,7 +416,7 @@ impl Decomposer {
         // not one tile's chain after another's, and each sum stays in a register meanwhile.
         for (k, r) in rates.iter().enumerate() {
             for y in win.rows() {
-                let row = &r.as_slice()[y * w + tx0 * t..y * w + win.x1 as usize];
+                let row = &r[y * w + tx0 * t..y * w + win.x1 as usize];
                 let tile_row = &mut sums[(y / t) * tw * nk..];
                 acc.clear();
                 acc.extend((tx0..tx1).map(|tx| tile_row[tx * nk + k]));
@@ -656,7 +703,9 @@ mod tests {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
         /// Refreshing only the region a belief changed in (grown by the smoother's radius), as an
         /// agent does, gives predicted and responsible maps bit-identical to recomputing both
-        /// whole, over several rounds of measurements anywhere on grids of any shape and tiling.
+        /// whole, over several rounds of measurements anywhere on grids of any shape and tiling;
+        /// and so does each map that keeps one kind's rates only ([`Decomposer::keeping`]), for
+        /// its cells, its tiles and the kind it keeps, and it holds no other kind's rates.
         #[test]
         fn windowed_refresh_is_bit_identical_to_a_whole_recompute(
             seed in 0u64..10_000,
@@ -680,6 +729,8 @@ mod tests {
             let mut belief = Belief::new(&prior, 6.0 / (w * h) as f64, 0.99);
             let mut pred = belief.predict(&smoother, &mut scratch);
             let mut resp = d.decompose(&pred, &belief);
+            let keeping: Vec<Decomposer> = (0..kinds.len()).map(|k| d.clone().keeping(k)).collect();
+            let mut kept: Vec<ResponsibleMap> = keeping.iter().map(|dk| dk.decompose(&pred, &belief)).collect();
             for (r, round) in rounds.iter().enumerate() {
                 for (i, &(fx, fy, k)) in round.iter().enumerate() {
                     let at = Pos::new((fx * w as f64) as i32, (fy * h as f64) as i32);
@@ -692,17 +743,32 @@ mod tests {
                     let win = changed.grow(smoother.radius() as i32, w, h);
                     belief.predict_window(&smoother, &mut scratch, &mut pred, win);
                     d.decompose_window(&pred, &belief, &mut resp, win);
+                    for (dk, map) in keeping.iter().zip(kept.iter_mut()) {
+                        dk.decompose_window(&pred, &belief, map, win);
+                    }
                 }
                 let whole_pred = belief.predict(&smoother, &mut PredictScratch::default());
                 let whole = d.decompose(&whole_pred, &belief);
                 let bits = |g: &Grid<f32>| g.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
                 proptest::prop_assert_eq!(bits(&pred.mean), bits(&whole_pred.mean));
                 proptest::prop_assert_eq!(bits(&pred.var), bits(&whole_pred.var));
+                proptest::prop_assert_eq!(resp.rates.len(), whole.rates.len());
                 for (a, b) in resp.rates.iter().zip(&whole.rates) {
                     proptest::prop_assert_eq!(bits(a), bits(b));
                 }
                 proptest::prop_assert_eq!(&resp.cells, &whole.cells);
                 proptest::prop_assert_eq!(&resp.tiles, &whole.tiles);
+                for (k, map) in kept.iter().enumerate() {
+                    for j in 0..kinds.len() {
+                        match map.rate(j) {
+                            Some(rate) if j == k => proptest::prop_assert_eq!(bits(rate), bits(&whole.rates[k])),
+                            Some(_) => proptest::prop_assert!(false, "a map keeping kind {} holds kind {}'s rates", k, j),
+                            None => proptest::prop_assert!(j != k, "a map keeping kind {} lost its rates", k),
+                        }
+                    }
+                    proptest::prop_assert_eq!(&map.cells, &whole.cells);
+                    proptest::prop_assert_eq!(&map.tiles, &whole.tiles);
+                }
             }
         }
     }

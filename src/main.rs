@@ -1,6 +1,6 @@
 //! The `hetsearch` command line: parse arguments, then hand over to the library.
 
-/// mimalloc instead of the system allocator: with agents on several worker threads, glibc's
+/// jemalloc instead of the system allocator: with agents on several worker threads, glibc's
 /// malloc serialised them on its arena locks (a message is allocated on the thread that sends it
 /// and freed on the one that drops it last), and that lock traffic was a tenth of a large run.
 #[global_allocator]

@@ -188,7 +188,7 @@ pub fn compute_bids(
     tick: u64,
 ) -> BidVector {
     let mut bids = Vec::new();
-    if let Some(rate) = map.rates.get(kind) {
+    if let Some(rate) = map.rate(kind) {
         let tw = map.tiles.width();
         let speed = f64::from(speed.max(1));
         let horizon = params.horizon.max(f64::MIN_POSITIVE);

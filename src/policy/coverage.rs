@@ -20,7 +20,7 @@ pub fn target_density(view: &View<'_>, which: TargetDensity, out: &mut Vec<f64>)
     let n = view.width * view.height;
     out.clear();
     match which {
-        TargetDensity::Gain => match view.responsible.rates.get(view.kind) {
+        TargetDensity::Gain => match view.responsible.rate(view.kind) {
             Some(rate) if rate.len() == n => out.extend(rate.as_slice().iter().map(|&r| f64::from(r))),
             _ => out.resize(n, 1.0),
         },

@@ -6,7 +6,7 @@
 //! then heads for the best cell. Cells it has just covered are damped until the next refresh.
 
 use super::{Policy, View};
-use crate::grid::{Grid, Pos, Rect};
+use crate::grid::{Pos, Rect};
 use crate::rng::Rng;
 use crate::wire::Move;
 
@@ -25,11 +25,42 @@ const PEER_OTHER: f32 = 0.7;
 pub struct Greedy {
     goal: Option<Pos>,
     /// Cells covered since the last refresh, as a damping mask.
-    visited: Option<Grid<bool>>,
+    visited: Option<Visited>,
     discount: Vec<f32>,
     /// Per goal pick: each column's travel discount, and one row's scores.
     column_discount: Vec<f32>,
     scores: Vec<f32>,
+}
+
+/// A set of cells as one bit each, row-major: a large team keeps one per agent.
+#[derive(Debug, Clone)]
+struct Visited {
+    width: usize,
+    height: usize,
+    bits: Vec<u64>,
+}
+
+impl Visited {
+    fn new(width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            bits: vec![0; (width * height).div_ceil(64)],
+        }
+    }
+
+    fn clear(&mut self) {
+        self.bits.fill(0);
+    }
+
+    fn insert(&mut self, c: Pos) {
+        let i = c.y as usize * self.width + c.x as usize;
+        self.bits[i / 64] |= 1 << (i % 64);
+    }
+
+    fn contains(&self, i: usize) -> bool {
+        self.bits[i / 64] >> (i % 64) & 1 == 1
+    }
 }
 
 thread_local! {
@@ -45,7 +76,7 @@ impl Greedy {
 
     fn pick_goal_with(&mut self, view: &View<'_>, weights: &mut Vec<f32>) -> Option<Pos> {
         let (w, h) = (view.width, view.height);
-        let rate = view.responsible.rates.get(view.kind)?;
+        let rate = view.responsible.rate(view.kind)?;
         // Large grids: score every other cell; the goal only needs to be roughly right. Weights
         // are kept for the scored cells only, each multiplied in the same order as for all.
         let stride = if w * h > 128 * 128 { 2 } else { 1 };
@@ -68,11 +99,10 @@ impl Greedy {
             }
         }
         if let Some(v) = &self.visited {
-            let v = v.as_slice();
             for (y, row) in weights.chunks_exact_mut(ws).enumerate() {
-                let vrow = &v[y * stride * w..];
+                let base = y * stride * w;
                 for (x, wt) in row.iter_mut().enumerate() {
-                    if vrow[x * stride] {
+                    if v.contains(base + x * stride) {
                         *wt *= 0.1;
                     }
                 }
@@ -131,16 +161,16 @@ impl Policy for Greedy {
     fn select(&mut self, view: &View<'_>, _rng: &mut Rng) -> Move {
         let (w, h) = (view.width, view.height);
         match self.visited.as_mut() {
-            Some(v) if v.width() == w && v.height() == h => {
+            Some(v) if v.width == w && v.height == h => {
                 if view.refreshed {
-                    v.as_mut_slice().fill(false);
+                    v.clear();
                 }
             }
-            _ => self.visited = Some(Grid::filled(w, h, false)),
+            _ => self.visited = Some(Visited::new(w, h)),
         }
         if let Some(v) = self.visited.as_mut() {
             for c in Rect::around(view.pos, view.radius, w, h).cells() {
-                v[c] = true;
+                v.insert(c);
             }
         }
         let reached = self
@@ -152,6 +182,36 @@ impl Policy for Greedy {
         match self.goal {
             Some(g) => Move::toward(view.pos, g),
             None => Move::STAY,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    proptest::proptest! {
+        /// The bit set holds exactly the cells inserted since it was last cleared, on grids of
+        /// any shape (the last word only partly used or not).
+        #[test]
+        fn visited_is_the_set_of_inserted_cells(
+            w in 1usize..80,
+            h in 1usize..20,
+            rounds in proptest::collection::vec(proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0), 0..40), 1..4),
+        ) {
+            let mut v = Visited::new(w, h);
+            for round in rounds {
+                v.clear();
+                let mut model = std::collections::BTreeSet::new();
+                for (fx, fy) in round {
+                    let c = Pos::new((fx * w as f64) as i32, (fy * h as f64) as i32);
+                    v.insert(c);
+                    model.insert(c.y as usize * w + c.x as usize);
+                }
+                for i in 0..w * h {
+                    proptest::prop_assert_eq!(v.contains(i), model.contains(&i), "cell {}", i);
+                }
+            }
         }
     }
 }

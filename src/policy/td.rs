@@ -205,7 +205,7 @@ impl Td {
     pub fn features(&mut self, view: &View<'_>) -> [Features; 9] {
         let (w, h) = (view.width, view.height);
         let empty;
-        let rate = match view.responsible.rates.get(view.kind) {
+        let rate = match view.responsible.rate(view.kind) {
             Some(r) if r.width() == w && r.height() == h => r,
             _ => {
                 empty = Grid::filled(w, h, 0.0f32);
