@@ -1086,7 +1086,8 @@ mod tests {
         let (s, w, p) = setup();
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
         let sensor = Sensor::new(&s.kinds[a.kind].sensor);
-        let decomposer = Decomposer::new(&s.kinds, &s.config.decompose);
+        // An agent's map keeps its own kind's rates only.
+        let decomposer = Decomposer::new(&s.kinds, &s.config.decompose).keeping(a.kind);
         let every = u64::from(s.config.decompose.every);
         let mut pos = Pos::new(2, 3);
         let mut refreshes = 0;

@@ -31,30 +31,36 @@ pub struct SeqSet {
 
 /// One agent's numbers: all below `prefix`, and the runs above it, each from its first number to
 /// one past its last (neither touching another run nor `prefix`): the last run in `last`, the
-/// others in `ranges`, mapping each run's first number to its end. Runs, not single numbers: a
-/// receiver that hears a sender only while in radio range holds a run per stretch it heard, not
-/// every number. The form is canonical, so equal sets have equal parts. Bounds are `u128`, so
-/// that a run may end past `u64::MAX` (numbers come from peers: any `u64` is possible) without
-/// overflow; the runs are a search tree, so that no order of a peer's numbers makes an insert
-/// cost more than a logarithm of the runs; and the last run is kept out of the tree, so that the
-/// usual insert after a gap (a sender heard in order again) extends it without reading a tree
-/// node, a cache miss per delivered message in a large team.
+/// others in `ranges`, mapping each run's first number to its end; and `u64::MAX`, the one number
+/// whose run could not end within a `u64`, as a flag of its own (`top`), so that every bound fits
+/// a `u64` (numbers come from peers: any `u64` is possible). Runs, not single numbers: a receiver
+/// that hears a sender only while in radio range holds a run per stretch it heard, not every
+/// number. The form is canonical, so equal sets have equal parts. The runs are a search tree, so
+/// that no order of a peer's numbers makes an insert cost more than a logarithm of the runs; and
+/// the last run is kept out of the tree, so that the usual insert after a gap (a sender heard in
+/// order again) extends it without reading a tree node, a cache miss per delivered message in a
+/// large team. One agent's part is a cache line: a receiver's set holds one per sender heard.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[repr(align(64))]
 struct Numbers {
-    prefix: u128,
+    prefix: u64,
     /// The runs above the prefix but the last, all ending before `last` starts.
-    ranges: BTreeMap<u128, u128>,
+    ranges: BTreeMap<u64, u64>,
     /// The last run above the prefix; `None` when there is no run (then `ranges` is empty).
-    last: Option<(u128, u128)>,
+    last: Option<(u64, u64)>,
+    /// Whether `u64::MAX` is in the set (it is never in `prefix` or a run).
+    top: bool,
 }
 
 impl Numbers {
     fn is_empty(&self) -> bool {
-        self.prefix == 0 && self.last.is_none()
+        self.prefix == 0 && self.last.is_none() && !self.top
     }
 
     fn contains(&self, n: u64) -> bool {
-        let n = u128::from(n);
+        if n == u64::MAX {
+            return self.top;
+        }
         if n < self.prefix {
             return true;
         }
@@ -66,7 +72,10 @@ impl Numbers {
     }
 
     fn insert(&mut self, n: u64) -> bool {
-        let n = u128::from(n);
+        if n == u64::MAX {
+            return !std::mem::replace(&mut self.top, true);
+        }
+        // From here on `n + 1` cannot overflow.
         if n < self.prefix {
             return false;
         }
@@ -136,18 +145,23 @@ impl Numbers {
         }
     }
 
-    /// The runs above the prefix, in order.
+    /// The runs above the prefix, in order, `u64::MAX` as the run `[u64::MAX, 2⁶⁴)`.
     fn runs(&self) -> impl Iterator<Item = (u128, u128)> + '_ {
-        self.ranges.iter().map(|(&s, &e)| (s, e)).chain(self.last)
+        self.ranges
+            .iter()
+            .map(|(&s, &e)| (s, e))
+            .chain(self.last)
+            .map(|(s, e)| (u128::from(s), u128::from(e)))
+            .chain(self.top.then_some((u128::from(u64::MAX), 1 << 64)))
     }
 
     fn len(&self) -> u128 {
-        self.prefix + self.runs().map(|(s, e)| e - s).sum::<u128>()
+        u128::from(self.prefix) + self.runs().map(|(s, e)| e - s).sum::<u128>()
     }
 
     /// The prefix as a count of numbers from 0 (all 2⁶⁴ of them saturate to `u64::MAX`).
     fn prefix(&self) -> u64 {
-        u64::try_from(self.prefix).unwrap_or(u64::MAX)
+        self.prefix
     }
 }
 
@@ -223,7 +237,6 @@ impl SeqSet {
     /// Add every number of `agent` below `prefix` (a summary covered them).
     pub fn insert_prefix(&mut self, agent: u32, prefix: u64) {
         let n = self.numbers_mut(agent);
-        let prefix = u128::from(prefix);
         if prefix > n.prefix {
             n.prefix = prefix;
             n.absorb();
@@ -234,7 +247,7 @@ impl SeqSet {
     pub fn merge(&mut self, other: &SeqSet) {
         for (a, n) in other.per.iter().enumerate() {
             let a = a as u32;
-            for k in (0..n.prefix).chain(n.runs().flat_map(|(s, e)| s..e)) {
+            for k in (0..u128::from(n.prefix)).chain(n.runs().flat_map(|(s, e)| s..e)) {
                 // Every number held is a `u64`.
                 self.insert(a, k as u64);
             }
@@ -406,6 +419,49 @@ mod tests {
             for &(x, n) in &a {
                 prop_assert!(sa.contains(x, n));
             }
+        }
+    }
+
+    proptest! {
+        /// Near the top of the number space, where a run would end past `u64::MAX`: inserts and
+        /// summary prefixes in any order against a model (a prefix count and a set of numbers),
+        /// for what inserts return, membership, size, the prefix, and equality with the same set
+        /// built another way.
+        #[test]
+        fn seqset_holds_the_top_numbers(
+            ops in proptest::collection::vec((proptest::bool::weighted(0.2), 0u64..8), 0..40),
+        ) {
+            let top = |k: u64| u64::MAX - k;
+            let mut s = SeqSet::new();
+            let mut below: u128 = 0;
+            let mut model = BTreeSet::new();
+            for &(is_prefix, k) in &ops {
+                if is_prefix {
+                    s.insert_prefix(0, top(k));
+                    below = below.max(u128::from(top(k)));
+                } else {
+                    let fresh = u128::from(top(k)) >= below && !model.contains(&top(k));
+                    prop_assert_eq!(s.insert(0, top(k)), fresh);
+                    model.insert(top(k));
+                }
+            }
+            let held = |n: u64| u128::from(n) < below || model.contains(&n);
+            for k in 0..10 {
+                prop_assert_eq!(s.contains(0, top(k)), held(top(k)));
+            }
+            let extra = model.iter().filter(|&&n| u128::from(n) >= below).count() as u128;
+            prop_assert_eq!(u128::from(s.len()), (below + extra).min(u128::from(u64::MAX)));
+            let mut p = below;
+            while p <= u128::from(u64::MAX) && model.contains(&(p as u64)) {
+                p += 1;
+            }
+            prop_assert_eq!(u128::from(s.prefix(0)), p.min(u128::from(u64::MAX)));
+            let mut t = SeqSet::new();
+            t.insert_prefix(0, below.min(u128::from(u64::MAX)) as u64);
+            for &n in model.iter().rev() {
+                t.insert(0, n);
+            }
+            prop_assert_eq!(&s, &t);
         }
     }
 
