@@ -352,17 +352,16 @@ impl Decomposer {
             out.rates.push(Grid::filled(0, 0, 0.0));
         }
         unkept.resize(nk, Vec::new());
-        for k in 0..nk {
+        for (k, (rate, buffer)) in out.rates.iter_mut().zip(unkept.iter_mut()).enumerate() {
             let rate = if self.keeps(k) {
-                let rate = &mut out.rates[k];
                 if rate.width() != w || rate.height() != h {
                     *rate = Grid::filled(w, h, 0.0);
                 }
                 rate.as_mut_slice()
             } else {
-                out.rates[k] = Grid::filled(0, 0, 0.0);
-                unkept[k].resize(w * h, 0.0);
-                unkept[k].as_mut_slice()
+                *rate = Grid::filled(0, 0, 0.0);
+                buffer.resize(w * h, 0.0);
+                buffer.as_mut_slice()
             };
             let fp = &self.kinds[k].footprint;
             self.gain_window(k, pred, lut, gain, win.grow(fp.radius() as i32, w, h));
