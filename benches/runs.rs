@@ -112,38 +112,50 @@ fn main() {
     }
 
     println!("\n## A finite radio range at scale (256×256, greedy)\n");
-    println!("| agents | range (cells) | start | ticks | ticks/s | agent-steps/s | peak RSS (MiB) | delivered per agent-tick | start-up (s) |");
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
-    let scale: &[(usize, u32, &str, u64)] = if quick {
-        &[(32, 0, "edge", 30), (32, 16, "edge", 30)]
+    println!("A run of a fixed number of ticks, or (\"until found\") until every target is marked.\n");
+    println!("| agents | range (cells) | start | ticks | ticks/s | agent-steps/s | peak RSS (MiB) | delivered per agent-tick | start-up (s) | marked |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|");
+    // `None`: until every target is marked (the default stop).
+    let scale: &[(usize, u32, &str, Option<u64>)] = if quick {
+        &[(32, 0, "edge", Some(30)), (32, 16, "edge", Some(30))]
     } else {
         &[
-            (32, 0, "edge", 30),
-            (32, 16, "edge", 30),
-            (256, 0, "edge", 30),
-            (256, 16, "edge", 30),
-            (1000, 16, "edge", 30),
-            (1000, 16, "spread", 30),
-            (1000, 16, "spread", 90),
+            (32, 0, "edge", Some(30)),
+            (32, 16, "edge", Some(30)),
+            (256, 0, "edge", Some(30)),
+            (256, 16, "edge", Some(30)),
+            (1000, 16, "edge", Some(30)),
+            (1000, 16, "spread", Some(30)),
+            (1000, 16, "spread", Some(90)),
+            (1000, 16, "edge", None),
+            (1000, 16, "spread", None),
+            (1000, 16, "edge", Some(200)),
         ]
     };
     for &(n, range, start, ticks) in scale {
         let mut set = vec![
             "world.width=256".to_string(),
             "world.height=256".to_string(),
-            format!("max_ticks={ticks}"),
-            "runtime.stop=\"max_ticks\"".to_string(),
             format!("comms.range={range}"),
             format!("world.start=\"{start}\""),
         ];
+        if let Some(t) = ticks {
+            set.push(format!("max_ticks={t}"));
+            set.push("runtime.stop=\"max_ticks\"".to_string());
+        }
         set.extend(team(n));
+        let until = ticks.map_or("until found".to_string(), |t| format!("{t} ticks"));
         let p = Point {
-            label: format!("{n} agents range {range} {start} {ticks} ticks"),
+            label: format!("{n} agents range {range} {start} {until}"),
             set,
         };
         if let Some(o) = run(&exe, &p) {
+            let ticks = match ticks {
+                Some(t) => t.to_string(),
+                None => format!("{} (until found)", o.ticks),
+            };
             println!(
-                "| {n} | {} | {start} | {ticks} | {:.2} | {:.0} | {:.0} | {:.1} | {:.2} |",
+                "| {n} | {} | {start} | {ticks} | {:.2} | {:.0} | {:.0} | {:.1} | {:.2} | {} |",
                 if range == 0 {
                     "∞".to_string()
                 } else {
@@ -153,7 +165,8 @@ fn main() {
                 o.ticks_per_second * n as f64,
                 o.peak_mib,
                 o.delivered as f64 / (n as f64 * o.ticks as f64),
-                o.startup_seconds
+                o.startup_seconds,
+                o.marked
             );
         }
     }

@@ -101,22 +101,19 @@ impl Mailbox {
     /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
     pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
         let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
-        self.receive_headed(origin, head, bytes, now, &|_, _| false);
+        self.receive_headed(origin, head, bytes, now, None);
     }
 
     /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart (as
-    /// [`crate::transport::Endpoint::drain_heads`] hands it), and what the agent has fused
-    /// (`known(agent, number)`; see [`wire::receive_peer`]): a message dropped on its header is
-    /// read no further than `head`, and a repair's observations the agent has are checked but
-    /// not kept.
-    pub fn receive_headed(
-        &mut self,
-        origin: Origin,
-        head: &[u8],
-        bytes: &[u8],
-        now: u64,
-        known: &dyn Fn(u32, u64) -> bool,
-    ) {
+    /// [`crate::transport::Endpoint::drain_heads`] hands it), and what the agent has fused, if
+    /// given: a message dropped on its header is read no further than `head`; a repair's
+    /// observations the agent has are checked but not kept (see [`wire::receive_peer`]); and a
+    /// summary of observations the agent has all fused is checked but its rows are not kept,
+    /// so it is delivered as an empty summary. Summaries are a whole map's worth of
+    /// accumulators, broadcast to every peer in range when one of them lacks what fell out of
+    /// the sender's history: in a large range-limited team most receivers have it all, and
+    /// each held its own copy of every summary for a tick.
+    pub fn receive_headed(&mut self, origin: Origin, head: &[u8], bytes: &[u8], now: u64, fused: Option<&SeqSet>) {
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
             // dropped on their header alone, before their body is decoded.
@@ -131,7 +128,8 @@ impl Mailbox {
                 return self.counters.drop_one(cause);
             }
         }
-        let msg = match wire::receive_peer(bytes, &self.scenario, self.me, now, known) {
+        let known = |agent, number| fused.is_some_and(|f| f.contains(agent, number));
+        let mut msg = match wire::receive_peer(bytes, &self.scenario, self.me, now, &known) {
             Ok(m) => m,
             Err(cause) => return self.counters.drop_one(cause),
         };
@@ -153,6 +151,21 @@ impl Mailbox {
         };
         if !own {
             return self.counters.drop_one(DropCause::Forged);
+        }
+        if let (
+            PeerBody::Summary {
+                covers,
+                prec,
+                info,
+                evidence,
+                ..
+            },
+            Some(f),
+        ) = (&mut msg.body, fused)
+        {
+            if f.prefix(sender) >= *covers {
+                (*prec, *info, *evidence) = Default::default();
+            }
         }
         self.pending.push(Some((msg, bytes.len() as u64)));
     }
@@ -819,9 +832,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     a.mailbox.at(measurement.pos);
                     {
                         let (mailbox, fused) = (&mut a.mailbox, &a.fused);
-                        let known = |agent, number| fused.contains(agent, number);
                         peers.drain_heads(&mut |origin, head, bytes| {
-                            mailbox.receive_headed(origin, head, bytes, tick, &known)
+                            mailbox.receive_headed(origin, head, bytes, tick, Some(fused))
                         })?;
                     }
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
@@ -861,7 +873,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
                         peers.drain_heads(&mut |origin, head, bytes| {
-                            a.mailbox.receive_headed(origin, head, bytes, last_tick, &|_, _| false)
+                            a.mailbox.receive_headed(origin, head, bytes, last_tick, None)
                         })?;
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
@@ -1076,6 +1088,68 @@ mod tests {
         }
         let learned = a.final_report().learned.expect("the TD policy reports what it learned");
         assert!(learned.reward > 0.0, "reward {}", learned.reward);
+    }
+
+    /// A summary of observations the receiver has all fused is delivered with its rows left
+    /// out, and absorbing it changes nothing; a summary covering one more observation keeps its
+    /// rows, and absorbing them makes the belief more precise. A malformed summary is dropped
+    /// as before, whatever the receiver has.
+    #[test]
+    fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
+        let (s, _, p) = setup();
+        let (w, h) = (s.config.world.width, s.config.world.height);
+        let summary = |seq: u64, covers: u64, rows: usize| PeerMessage {
+            header: Header {
+                version: wire::VERSION,
+                sender: 1,
+                seq,
+                tick: 0,
+                pos: Pos::new(3, 3),
+            },
+            body: PeerBody::Summary {
+                covers,
+                rows: [0, h as u32],
+                prec: vec![1 << 20; rows * w],
+                info: vec![1 << 18; rows * w],
+                evidence: vec![0; rows * w],
+            },
+        };
+        let mut fused = SeqSet::new();
+        fused.insert_prefix(1, 5);
+        let rows_of = |m: &PeerMessage| match &m.body {
+            PeerBody::Summary { prec, .. } => prec.len(),
+            _ => usize::MAX,
+        };
+        for (covers, kept) in [(5, false), (3, false), (6, true)] {
+            let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+            let bytes = wire::encode(&summary(0, covers, h)).expect("encode");
+            let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+            a.mailbox.receive_headed(7, head, &bytes, 1, Some(&fused));
+            let inbox = a.mailbox.deliver(1, Pos::new(3, 3));
+            assert_eq!(inbox.len(), 1, "covers {covers}: delivered");
+            assert_eq!(rows_of(&inbox[0]), if kept { w * h } else { 0 }, "covers {covers}");
+            let before = a.belief().field_hash();
+            let m = Measurement {
+                pos: Pos::new(3, 3),
+                rect: Rect {
+                    x0: 3,
+                    y0: 3,
+                    x1: 3,
+                    y1: 3,
+                },
+                readings: Vec::new(),
+                alarms: Vec::new(),
+            };
+            a.step(1, &m, &inbox);
+            assert_eq!(a.belief().field_hash() != before, kept, "covers {covers}: absorbed");
+        }
+        // Malformed: rows that do not match the row range. Dropped, even though it is "known".
+        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let bytes = wire::encode(&summary(1, 5, h - 1)).expect("encode");
+        let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+        a.mailbox.receive_headed(7, head, &bytes, 1, Some(&fused));
+        assert!(a.mailbox.deliver(1, Pos::new(3, 3)).is_empty());
+        assert_eq!(a.mailbox.counters.dropped_total(), 1);
     }
 
     /// The maps an agent refreshes region by region stay equal to recomputing them whole: the
