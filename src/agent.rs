@@ -701,7 +701,9 @@ fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
         .sum()
 }
 
-/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks.
+/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks. A chunk whose
+/// cells have no precision is left out (absorbing it changes no cell: see
+/// [`Belief::absorb_summary`]), but for the last, which tells the receiver the summary is over.
 fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
     let (w, h) = (ev.width(), ev.height());
     let (prec, info, evidence) = ev.accumulators();
@@ -711,6 +713,10 @@ fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
     while y0 < h {
         let y1 = (y0 + per).min(h);
         let span = y0 * w..y1 * w;
+        if y1 < h && prec[span.clone()].iter().all(|&p| p == 0) {
+            y0 = y1;
+            continue;
+        }
         out.push(PeerBody::Summary {
             covers,
             rows: [y0 as u32, y1 as u32],
@@ -1150,6 +1156,70 @@ mod tests {
         a.mailbox.receive_headed(7, head, &bytes, 1, Some(&fused));
         assert!(a.mailbox.deliver(1, Pos::new(3, 3)).is_empty());
         assert_eq!(a.mailbox.counters.dropped_total(), 1);
+    }
+
+    /// A summary leaves out the row chunks its sum never touched, but for the last; absorbing
+    /// what it sends changes a belief exactly as absorbing every chunk does.
+    #[test]
+    fn a_summary_leaves_out_untouched_rows_and_absorbs_the_same() {
+        let (s, w, _) = setup_with(&["world.width=40", "world.height=600"]);
+        let (gw, gh) = (40usize, 600usize);
+        let flat = Prior {
+            mean: Grid::filled(gw, gh, 0.5),
+            var: Grid::filled(gw, gh, 1.0),
+        };
+        let mut ev = Belief::new(&flat, 0.5, 0.99);
+        let sensor = Sensor::new(&s.kinds[0].sensor);
+        let fixed = FixedSensor::new(&sensor);
+        for (i, y) in [20, 24, 300].into_iter().enumerate() {
+            let m = sensor.measure(&w, Pos::new(10, y), &mut rng::stream(5, Purpose::Test, 0, i as u64, 0));
+            ev.apply(&fixed, &m);
+        }
+        let sent = summary_chunks(&ev, 9);
+        let per = wire::rows_per_chunk(gw, 32);
+        let all = gh.div_ceil(per);
+        assert!(sent.len() < all, "{} of {all} chunks sent", sent.len());
+        let rows: Vec<[u32; 2]> = sent
+            .iter()
+            .map(|b| match b {
+                PeerBody::Summary { rows, .. } => *rows,
+                _ => [0, 0],
+            })
+            .collect();
+        assert_eq!(rows.last().map(|r| r[1] as usize), Some(gh), "the last chunk is sent");
+        let (prec, _, _) = ev.accumulators();
+        for y0 in (0..gh).step_by(per) {
+            let y1 = (y0 + per).min(gh);
+            let touched = prec[y0 * gw..y1 * gw].iter().any(|&p| p != 0);
+            let included = rows.contains(&[y0 as u32, y1 as u32]);
+            assert_eq!(included, touched || y1 == gh, "rows {y0}..{y1}");
+        }
+        // Every chunk, as before, against what is sent.
+        let mut every = Belief::new(&flat, 0.5, 0.99);
+        let mut some = every.clone();
+        let (prec, info, evidence) = ev.accumulators();
+        for y0 in (0..gh).step_by(per) {
+            let span = y0 * gw..(y0 + per).min(gh) * gw;
+            every.absorb_summary(y0, &prec[span.clone()], &info[span.clone()], &evidence[span]);
+        }
+        for b in &sent {
+            if let PeerBody::Summary {
+                rows,
+                prec,
+                info,
+                evidence,
+                ..
+            } = b
+            {
+                some.absorb_summary(rows[0] as usize, prec, info, evidence);
+            }
+        }
+        assert_eq!(some.field_hash(), every.field_hash());
+        assert_eq!(
+            some.field_hash(),
+            ev.field_hash(),
+            "a fresh belief takes the summary whole"
+        );
     }
 
     /// The maps an agent refreshes region by region stay equal to recomputing them whole: the
