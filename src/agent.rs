@@ -109,10 +109,10 @@ impl Mailbox {
     /// given: a message dropped on its header is read no further than `head`; a repair's
     /// observations the agent has are checked but not kept (see [`wire::receive_peer`]); and a
     /// summary of observations the agent has all fused is checked but its rows are not kept,
-    /// so it is delivered as an empty summary. Summaries are a whole map's worth of
-    /// accumulators, broadcast to every peer in range when one of them lacks what fell out of
-    /// the sender's history: in a large range-limited team most receivers have it all, and
-    /// each held its own copy of every summary for a tick.
+    /// so it is delivered as an empty summary. A summary carries every map row its observations
+    /// touched (up to a whole map of accumulators), broadcast to every peer in range when one of
+    /// them lacks what fell out of the sender's history: in a large range-limited team most
+    /// receivers have it all, and each held its own copy of every summary for a tick.
     pub fn receive_headed(&mut self, origin: Origin, head: &[u8], bytes: &[u8], now: u64, fused: Option<&SeqSet>) {
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
