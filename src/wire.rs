@@ -938,8 +938,7 @@ impl<'a> Reader<'a> {
 
     fn i32(&mut self) -> Result<i32, DropCause> {
         self.claim(4)?;
-        let z = self.varint(252)? as u32;
-        Ok(((z >> 1) as i32) ^ -((z & 1) as i32))
+        Ok(unzigzag(self.varint(252)? as u32))
     }
 
     /// A length, as the codec reads one (a `usize`).
@@ -960,14 +959,13 @@ impl<'a> Reader<'a> {
     fn header(&mut self) -> Result<Header, DropCause> {
         debug_assert_eq!(self.claimed, 0, "the header is read first");
         self.claim(29)?;
-        let zigzag = |z: u64| ((z as u32 >> 1) as i32) ^ -((z as u32 & 1) as i32);
         let [version] = self.take::<1>()?;
         Ok(Header {
             version,
             sender: self.varint(252)? as u32,
             seq: self.varint(253)?,
             tick: self.varint(253)?,
-            pos: Pos::new(zigzag(self.varint(252)?), zigzag(self.varint(252)?)),
+            pos: Pos::new(unzigzag(self.varint(252)? as u32), unzigzag(self.varint(252)? as u32)),
         })
     }
 
@@ -1086,6 +1084,12 @@ impl<'a> Reader<'a> {
         };
         Ok((facts, None))
     }
+}
+
+/// The `i32` a zigzag-encoded `u32` stands for (the codec's signed varints).
+#[inline(always)]
+fn unzigzag(z: u32) -> i32 {
+    ((z >> 1) as i32) ^ -((z & 1) as i32)
 }
 
 /// An observation's fields up to its readings, and the readings' byte block.
