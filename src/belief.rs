@@ -189,38 +189,7 @@ impl Belief {
     /// posterior passed the confirm threshold with this update and were not marked before; they
     /// are now marked.
     pub fn apply(&mut self, sensor: &FixedSensor, m: &Measurement) -> Vec<Pos> {
-        let rect = m.rect;
-        debug_assert!(rect.x0 >= 0 && rect.y0 >= 0);
-        debug_assert!(rect.x1 as usize <= self.width && rect.y1 as usize <= self.height);
-        debug_assert_eq!(m.readings.len(), rect.area());
-        let rw = rect.width();
-        for (row, y) in (rect.y0..rect.y1).enumerate() {
-            let base = y as usize * self.width + rect.x0 as usize;
-            let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
-            let o0 = oy + (rect.x0 - m.pos.x + sensor.radius) as usize;
-            let prec = &mut self.prec[base..base + rw];
-            let info = &mut self.info[base..base + rw];
-            let ev = &mut self.evidence[base..base + rw];
-            let sp = &sensor.precision[o0..o0 + rw];
-            let spf = &sensor.precision_f[o0..o0 + rw];
-            let sq = &sensor.llr_quiet[o0..o0 + rw];
-            let z = &m.readings[row * rw..(row + 1) * rw];
-            add_row(prec, info, ev, sp, spf, sq, z);
-        }
-        let mut newly = Vec::new();
-        for &j in &m.alarms {
-            let j = j as usize;
-            let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
-            let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
-            let i = c.y as usize * self.width + c.x as usize;
-            self.evidence[i] += sensor.llr_alarm_minus_quiet[o];
-            if self.logodds_at(i) >= self.confirm_logodds && self.marked.insert(c) {
-                newly.push(c);
-            }
-        }
-        self.dirty = self.dirty.union(&rect);
-        self.updates += 1;
-        newly
+        apply_footprint(self, sensor, m)
     }
 
     /// Ask the memory system for the accumulators of `rect`, the footprint a later
@@ -690,6 +659,44 @@ fn written_zeros(n: usize) -> Vec<i64> {
     v
 }
 
+crate::avx2_dispatch! {
+    /// [`Belief::apply`], compiled for AVX2 too: the team's most frequent loop.
+    fn apply_footprint(b: &mut Belief, sensor: &FixedSensor, m: &Measurement) -> Vec<Pos> {
+        let rect = m.rect;
+        debug_assert!(rect.x0 >= 0 && rect.y0 >= 0);
+        debug_assert!(rect.x1 as usize <= b.width && rect.y1 as usize <= b.height);
+        debug_assert_eq!(m.readings.len(), rect.area());
+        let rw = rect.width();
+        for (row, y) in (rect.y0..rect.y1).enumerate() {
+            let base = y as usize * b.width + rect.x0 as usize;
+            let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
+            let o0 = oy + (rect.x0 - m.pos.x + sensor.radius) as usize;
+            let prec = &mut b.prec[base..base + rw];
+            let info = &mut b.info[base..base + rw];
+            let ev = &mut b.evidence[base..base + rw];
+            let sp = &sensor.precision[o0..o0 + rw];
+            let spf = &sensor.precision_f[o0..o0 + rw];
+            let sq = &sensor.llr_quiet[o0..o0 + rw];
+            let z = &m.readings[row * rw..(row + 1) * rw];
+            add_row(prec, info, ev, sp, spf, sq, z);
+        }
+        let mut newly = Vec::new();
+        for &j in &m.alarms {
+            let j = j as usize;
+            let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
+            let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
+            let i = c.y as usize * b.width + c.x as usize;
+            b.evidence[i] += sensor.llr_alarm_minus_quiet[o];
+            if b.logodds_at(i) >= b.confirm_logodds && b.marked.insert(c) {
+                newly.push(c);
+            }
+        }
+        b.dirty = b.dirty.union(&rect);
+        b.updates += 1;
+        newly
+    }
+}
+
 /// One footprint row of [`Belief::apply`]: `prec += sp`, `info += round(z·spf)`, `ev += sq`.
 ///
 /// The rounding is done in `f64` lanes, so that the loop vectorises on baseline x86-64 (which
@@ -697,7 +704,7 @@ fn written_zeros(n: usize) -> Vec<i64> {
 /// to even) and leaves it in the low bits of the sum, and the ties are then moved away from
 /// zero. It equals [`round_to_i64`] bit for bit for `|x| < 2⁵¹`; a row with a larger product
 /// (only an extreme sensor precision can give one) takes the scalar path.
-#[inline]
+#[inline(always)]
 fn add_row(prec: &mut [i64], info: &mut [i64], ev: &mut [i64], sp: &[i64], spf: &[f64], sq: &[i64], z: &[f32]) {
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
     const LIMIT: f64 = 2_251_799_813_685_248.0; // 2^51

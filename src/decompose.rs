@@ -236,32 +236,7 @@ impl Decomposer {
     /// The gain of the cells in `win` only, into `out` (grid-sized; cells outside `win` are left
     /// as they are). `lut` must hold the cells of `win`.
     fn gain_window(&self, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>, win: Rect) {
-        let kind = &self.kinds[k];
-        let w = pred.mean.width();
-        out.resize(pred.mean.len(), 0.0);
-        let focus = self.focus;
-        // An integer focus (the default is 2) needs no `powf`.
-        let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
-        let mi = &kind.mi;
-        for y in win.rows() {
-            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
-            let out = &mut out[span.clone()];
-            let mean = &pred.mean.as_slice()[span.clone()];
-            let var = &pred.var.as_slice()[span.clone()];
-            // The field term first, in a loop of plain arithmetic that vectorises.
-            match int_focus {
-                Some(0) => field_term(kind, mean, var, out, |_| 1.0),
-                Some(1) => field_term(kind, mean, var, out, |v| v),
-                Some(2) => field_term(kind, mean, var, out, |v| v * v),
-                Some(p) => field_term(kind, mean, var, out, |v| v.powi(p)),
-                None => field_term(kind, mean, var, out, |v| v.powf(focus)),
-            }
-            // Then the target term, a table lookup per cell.
-            for ((o, &i), &f) in out.iter_mut().zip(&lut.index[span.clone()]).zip(&lut.frac[span]) {
-                let i = i as usize;
-                *o += mi[i] * (1.0 - f) + mi[i + 1] * f;
-            }
-        }
+        gain_window(self, k, pred, lut, out, win);
     }
 
     /// Compute the responsible map from a belief and its predicted map.
@@ -455,6 +430,38 @@ fn add_tile_row(row: &[f32], t: usize, acc: &mut [f64]) {
     if let Some(a) = acc.get_mut(full) {
         for &v in &row[full * t..] {
             *a += f64::from(v);
+        }
+    }
+}
+
+crate::avx2_dispatch! {
+    /// [`Decomposer::gain_window`], compiled for AVX2 too: every map refresh runs it per kind.
+    fn gain_window(d: &Decomposer, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>, win: Rect) {
+        let kind = &d.kinds[k];
+        let w = pred.mean.width();
+        out.resize(pred.mean.len(), 0.0);
+        let focus = d.focus;
+        // An integer focus (the default is 2) needs no `powf`.
+        let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
+        let mi = &kind.mi;
+        for y in win.rows() {
+            let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+            let out = &mut out[span.clone()];
+            let mean = &pred.mean.as_slice()[span.clone()];
+            let var = &pred.var.as_slice()[span.clone()];
+            // The field term first, in a loop of plain arithmetic that vectorises.
+            match int_focus {
+                Some(0) => field_term(kind, mean, var, out, |_| 1.0),
+                Some(1) => field_term(kind, mean, var, out, |v| v),
+                Some(2) => field_term(kind, mean, var, out, |v| v * v),
+                Some(p) => field_term(kind, mean, var, out, |v| v.powi(p)),
+                None => field_term(kind, mean, var, out, |v| v.powf(focus)),
+            }
+            // Then the target term, a table lookup per cell.
+            for ((o, &i), &f) in out.iter_mut().zip(&lut.index[span.clone()]).zip(&lut.frac[span]) {
+                let i = i as usize;
+                *o += mi[i] * (1.0 - f) + mi[i + 1] * f;
+            }
         }
     }
 }

@@ -69,97 +69,99 @@ pub fn convolve(
     convolve_window(src, width, height, k, 0..width, rows, scratch, out);
 }
 
-/// [`convolve`] restricted to the output window `cols × rows`: only those cells of `out` are
-/// written, each bit-identical to what the whole-grid pass writes there (every output sums the
-/// same taps in the same order). This is what lets a map refresh recompute only the region a
-/// belief change can reach.
-#[allow(clippy::too_many_arguments)]
-pub fn convolve_window(
-    src: &[f32],
-    width: usize,
-    height: usize,
-    k: &Kernel1d,
-    cols: std::ops::Range<usize>,
-    rows: std::ops::Range<usize>,
-    scratch: &mut Scratch,
-    out: &mut [f32],
-) {
-    debug_assert_eq!(src.len(), width * height);
-    debug_assert_eq!(out.len(), width * height);
-    let (c0, c1) = (cols.start, cols.end.min(width));
-    if c0 >= c1 {
-        return;
-    }
-    let r = k.radius;
-    let taps = &k.taps;
-    // Horizontal pass over the rows the vertical pass needs.
-    let need0 = rows.start.saturating_sub(r);
-    let need1 = (rows.end + r).min(height);
-    scratch.tmp.resize(width * height, 0.0);
-    let tmp = &mut scratch.tmp;
-    // Outputs whose every tap falls inside the row are summed a block of neighbouring outputs
-    // at a time, each block's sums held in registers over the taps; the few near the row's ends
-    // sum only their valid taps. Every output sums its taps in increasing order from zero, as a
-    // per-cell dot product does, so the results are the same bits either way.
-    let in0 = r.max(c0).min(c1);
-    let in1 = width.saturating_sub(r).min(c1).max(in0);
-    for y in need0..need1 {
-        let row = &src[y * width..(y + 1) * width];
-        let trow = &mut tmp[y * width..(y + 1) * width];
-        for x in (c0..in0).chain(in1..c1) {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r + 1).min(width);
-            let mut acc = 0.0f32;
-            for (a, &kt) in row[lo..hi].iter().zip(&taps[lo + r - x..]) {
-                acc += a * kt;
-            }
-            trow[x] = acc;
+crate::avx2_dispatch! {
+    /// [`convolve`] restricted to the output window `cols × rows`: only those cells of `out` are
+    /// written, each bit-identical to what the whole-grid pass writes there (every output sums the
+    /// same taps in the same order). This is what lets a map refresh recompute only the region a
+    /// belief change can reach.
+    #[allow(clippy::too_many_arguments)]
+    pub fn convolve_window(
+        src: &[f32],
+        width: usize,
+        height: usize,
+        k: &Kernel1d,
+        cols: std::ops::Range<usize>,
+        rows: std::ops::Range<usize>,
+        scratch: &mut Scratch,
+        out: &mut [f32],
+    ) {
+        debug_assert_eq!(src.len(), width * height);
+        debug_assert_eq!(out.len(), width * height);
+        let (c0, c1) = (cols.start, cols.end.min(width));
+        if c0 >= c1 {
+            return;
         }
-        if in0 == in1 {
-            continue;
-        }
-        // Output x reads row[x - r..=x + r]: the block at x reads from x - r on.
-        let (done, blocks) = sum_blocks::<32>(
-            &row[in0 - r..],
-            taps.len(),
-            in1 - in0,
-            |t| taps[t],
-            1,
-            &mut trow[in0..in1],
-        );
-        let (more, _) = sum_blocks::<8>(
-            &row[in0 - r + done..],
-            taps.len(),
-            blocks,
-            |t| taps[t],
-            1,
-            &mut trow[in0 + done..in1],
-        );
-        for x in in0 + done + more..in1 {
-            let mut acc = 0.0f32;
-            for (a, &kt) in row[x - r..=x + r].iter().zip(taps) {
-                acc += a * kt;
+        let r = k.radius;
+        let taps = &k.taps;
+        // Horizontal pass over the rows the vertical pass needs.
+        let need0 = rows.start.saturating_sub(r);
+        let need1 = (rows.end + r).min(height);
+        scratch.tmp.resize(width * height, 0.0);
+        let tmp = &mut scratch.tmp;
+        // Outputs whose every tap falls inside the row are summed a block of neighbouring outputs
+        // at a time, each block's sums held in registers over the taps; the few near the row's ends
+        // sum only their valid taps. Every output sums its taps in increasing order from zero, as a
+        // per-cell dot product does, so the results are the same bits either way.
+        let in0 = r.max(c0).min(c1);
+        let in1 = width.saturating_sub(r).min(c1).max(in0);
+        for y in need0..need1 {
+            let row = &src[y * width..(y + 1) * width];
+            let trow = &mut tmp[y * width..(y + 1) * width];
+            for x in (c0..in0).chain(in1..c1) {
+                let lo = x.saturating_sub(r);
+                let hi = (x + r + 1).min(width);
+                let mut acc = 0.0f32;
+                for (a, &kt) in row[lo..hi].iter().zip(&taps[lo + r - x..]) {
+                    acc += a * kt;
+                }
+                trow[x] = acc;
             }
-            trow[x] = acc;
-        }
-    }
-    // Vertical pass: each output sums its column's valid taps, top to bottom, a block of
-    // neighbouring columns at a time.
-    let n = c1 - c0;
-    for y in rows {
-        let lo = y.saturating_sub(r);
-        let hi = (y + r + 1).min(height);
-        let orow = &mut out[y * width + c0..y * width + c1];
-        let col = &tmp[lo * width + c0..];
-        let weight = |i: usize| taps[lo + i + r - y];
-        let (done, left) = sum_blocks::<32>(col, hi - lo, n, weight, width, orow);
-        let (more, _) = sum_blocks::<8>(&col[done..], hi - lo, left, weight, width, &mut orow[done..]);
-        for x in done + more..n {
-            let mut acc = 0.0f32;
-            for i in 0..hi - lo {
-                acc += weight(i) * col[i * width + x];
+            if in0 == in1 {
+                continue;
             }
-            orow[x] = acc;
+            // Output x reads row[x - r..=x + r]: the block at x reads from x - r on.
+            let (done, blocks) = sum_blocks::<32>(
+                &row[in0 - r..],
+                taps.len(),
+                in1 - in0,
+                |t| taps[t],
+                1,
+                &mut trow[in0..in1],
+            );
+            let (more, _) = sum_blocks::<8>(
+                &row[in0 - r + done..],
+                taps.len(),
+                blocks,
+                |t| taps[t],
+                1,
+                &mut trow[in0 + done..in1],
+            );
+            for x in in0 + done + more..in1 {
+                let mut acc = 0.0f32;
+                for (a, &kt) in row[x - r..=x + r].iter().zip(taps) {
+                    acc += a * kt;
+                }
+                trow[x] = acc;
+            }
+        }
+        // Vertical pass: each output sums its column's valid taps, top to bottom, a block of
+        // neighbouring columns at a time.
+        let n = c1 - c0;
+        for y in rows {
+            let lo = y.saturating_sub(r);
+            let hi = (y + r + 1).min(height);
+            let orow = &mut out[y * width + c0..y * width + c1];
+            let col = &tmp[lo * width + c0..];
+            let weight = |i: usize| taps[lo + i + r - y];
+            let (done, left) = sum_blocks::<32>(col, hi - lo, n, weight, width, orow);
+            let (more, _) = sum_blocks::<8>(&col[done..], hi - lo, left, weight, width, &mut orow[done..]);
+            for x in done + more..n {
+                let mut acc = 0.0f32;
+                for i in 0..hi - lo {
+                    acc += weight(i) * col[i * width + x];
+                }
+                orow[x] = acc;
+            }
         }
     }
 }

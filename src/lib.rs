@@ -16,7 +16,7 @@
 //! `runtime`.
 //!
 //! - [`grid`]: dense grids, cell positions, windows.
-//! - [`hint`]: cache hints (prefetching the next footprint to fuse).
+//! - [`hint`]: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
 //! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
 //! - [`rng`]: named, seeded random streams — the only source of randomness.
 //! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].

@@ -75,6 +75,13 @@ impl Greedy {
     }
 
     fn pick_goal_with(&mut self, view: &View<'_>, weights: &mut Vec<f32>) -> Option<Pos> {
+        goal(self, view, weights)
+    }
+}
+
+crate::avx2_dispatch! {
+    /// [`Greedy::pick_goal_with`], compiled for AVX2 too: a pass over the whole grid.
+    fn goal(g: &mut Greedy, view: &View<'_>, weights: &mut Vec<f32>) -> Option<Pos> {
         let (w, h) = (view.width, view.height);
         let rate = view.responsible.rate(view.kind)?;
         // Large grids: score every other cell; the goal only needs to be roughly right. Weights
@@ -98,7 +105,7 @@ impl Greedy {
                 weights[(y / stride) * ws + x / stride] *= damp;
             }
         }
-        if let Some(v) = &self.visited {
+        if let Some(v) = &g.visited {
             for (y, row) in weights.chunks_exact_mut(ws).enumerate() {
                 let base = y * stride * w;
                 for (x, wt) in row.iter_mut().enumerate() {
@@ -115,8 +122,8 @@ impl Greedy {
         }
         let speed = view.speed.max(1) as f32;
         // The travel discount by Chebyshev distance, tabulated once per pick.
-        self.discount.clear();
-        self.discount
+        g.discount.clear();
+        g.discount
             .extend((0..=w.max(h)).map(|d| 1.0 / (1.0 + d as f32 / speed / TAU_TICKS)));
         let kind = view.kind as u8;
         let cells = view.responsible.cells.as_slice();
@@ -125,21 +132,21 @@ impl Greedy {
         // distance max(|dx|, |dy|) is the smaller of the two axes' discounts: one table lookup
         // per row and per column instead of per cell, and a row loop of plain arithmetic.
         let px = view.pos.x;
-        self.column_discount.clear();
-        self.column_discount.extend(
+        g.column_discount.clear();
+        g.column_discount.extend(
             (0..w)
                 .step_by(stride)
-                .map(|x| self.discount[(x as i32 - px).unsigned_abs() as usize]),
+                .map(|x| g.discount[(x as i32 - px).unsigned_abs() as usize]),
         );
         let mut best: Option<(f32, Pos)> = None;
         for (y, wrow) in (0..h).step_by(stride).zip(weights.chunks_exact(ws)) {
-            let row_discount = self.discount[(y as i32 - view.pos.y).unsigned_abs() as usize];
+            let row_discount = g.discount[(y as i32 - view.pos.y).unsigned_abs() as usize];
             let base = y * w;
-            self.scores.clear();
-            self.scores.extend(
+            g.scores.clear();
+            g.scores.extend(
                 (0..w)
                     .step_by(stride)
-                    .zip(&self.column_discount)
+                    .zip(&g.column_discount)
                     .zip(wrow)
                     .map(|((x, &cd), &wt)| {
                         let i = base + x;
@@ -147,7 +154,7 @@ impl Greedy {
                         rate[i] * wt * boost * row_discount.min(cd)
                     }),
             );
-            for (j, &s) in self.scores.iter().enumerate() {
+            for (j, &s) in g.scores.iter().enumerate() {
                 if best.is_none_or(|(b, _)| s > b) {
                     best = Some((s, Pos::new((j * stride) as i32, y as i32)));
                 }
