@@ -429,16 +429,7 @@ impl Belief {
     /// [`Belief::load_readings`] of the cells in `win` only (the rest of the scratch is left as
     /// it is).
     fn load_window(&self, scratch: &mut PredictScratch, win: Rect) {
-        let n = self.width * self.height;
-        scratch.prec.resize(n, 0.0);
-        scratch.info.resize(n, 0.0);
-        for y in win.rows() {
-            let span = y * self.width + win.x0 as usize..y * self.width + win.x1 as usize;
-            for i in span {
-                scratch.prec[i] = (to_f64(self.prec[i]) / FIELD_SCALE) as f32;
-                scratch.info[i] = (to_f64(self.info[i]) / FIELD_SCALE) as f32;
-            }
-        }
+        load_window(self, scratch, win);
     }
 
     /// Smooth the loaded readings into `scratch.sprec` and `scratch.sinfo`.
@@ -657,6 +648,22 @@ fn written_zeros(n: usize) -> Vec<i64> {
         *x = std::hint::black_box(0);
     }
     v
+}
+
+crate::avx2_dispatch! {
+    /// [`Belief::load_window`], compiled for AVX2 too.
+    fn load_window(b: &Belief, scratch: &mut PredictScratch, win: Rect) {
+        let n = b.width * b.height;
+        scratch.prec.resize(n, 0.0);
+        scratch.info.resize(n, 0.0);
+        for y in win.rows() {
+            let span = y * b.width + win.x0 as usize..y * b.width + win.x1 as usize;
+            for i in span {
+                scratch.prec[i] = (to_f64(b.prec[i]) / FIELD_SCALE) as f32;
+                scratch.info[i] = (to_f64(b.info[i]) / FIELD_SCALE) as f32;
+            }
+        }
+    }
 }
 
 crate::avx2_dispatch! {

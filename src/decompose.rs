@@ -485,18 +485,25 @@ struct LutCoords {
 impl LutCoords {
     /// The cells of `win` (the rest is left as it is).
     fn load(&mut self, belief: &Belief, win: Rect) {
+        lut_load(self, belief, win);
+    }
+}
+
+crate::avx2_dispatch! {
+    /// [`LutCoords::load`], compiled for AVX2 too.
+    fn lut_load(l: &mut LutCoords, belief: &Belief, win: Rect) {
         let w = belief.width();
         let n = w * belief.height();
-        self.index.resize(n, 0);
-        self.frac.resize(n, 0.0);
+        l.index.resize(n, 0);
+        l.frac.resize(n, 0.0);
         let c = f64::from(LOGODDS_CLAMP);
         let scale = (MI_LUT - 1) as f64 / (2.0 * c);
         let (prior, evidence) = belief.logodds_parts();
         for y in win.rows() {
             let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
-            for ((idx, fr), &e) in self.index[span.clone()]
+            for ((idx, fr), &e) in l.index[span.clone()]
                 .iter_mut()
-                .zip(self.frac[span.clone()].iter_mut())
+                .zip(l.frac[span.clone()].iter_mut())
                 .zip(&evidence[span])
             {
                 (*idx, *fr) = lut_position(prior, e, scale);
