@@ -15,7 +15,7 @@ use crate::grid::{Pos, Rect};
 use crate::sensor::Measurement;
 
 /// Protocol version; a message of another version is dropped.
-pub const VERSION: u8 = 3;
+pub const VERSION: u8 = 4;
 
 /// Largest encoded message, bytes. An observation of the largest footprint (radius 64) fits.
 pub const MAX_MESSAGE: usize = 96 * 1024;
@@ -149,8 +149,10 @@ pub enum PeerBody {
     /// The sender's version vector: for each origin agent, how many of its observations (all
     /// numbers from 0) the sender has fused. Sorted by agent, no duplicates.
     Digest(VersionVector),
-    /// The sender's own observations, retransmitted because a digest showed them missing.
-    Repair(Vec<Observation>),
+    /// The sender's own observations, retransmitted because a digest showed them missing. On
+    /// the wire it opens with their numbers ([`repair_index`]), so that a receiver that has them
+    /// all reads no further.
+    Repair(#[serde(with = "repair_index")] Vec<Observation>),
     /// The sender's bids for region ownership.
     Bids(crate::ownership::BidVector),
     /// A conservative summary of the sender's own observations `0..covers` (those that fell out
@@ -167,6 +169,37 @@ pub enum PeerBody {
         /// Target log-likelihood evidence, fixed point.
         evidence: Vec<i64>,
     },
+}
+
+/// A repair's wire form: the numbers of its observations, then the observations.
+///
+/// A repair answers one peer's gap, but every receiver in range takes it in, and most have every
+/// observation it carries already (two in three repairs, in a 1,000-agent range-limited run):
+/// with the numbers first, such a receiver stops after a few bytes instead of walking the
+/// whole message ([`receive_peer`]). A repair whose numbers are not its observations' numbers,
+/// in order, does not decode.
+mod repair_index {
+    use serde::{de::Error as _, Deserialize, Deserializer, Serialize, Serializer};
+
+    use super::Observation;
+
+    pub fn serialize<S: Serializer>(obs: &[Observation], s: S) -> Result<S::Ok, S::Error> {
+        let numbers: Vec<u64> = obs.iter().map(|o| o.number).collect();
+        (numbers, obs).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Observation>, D::Error> {
+        let (numbers, obs) = <(Vec<u64>, Vec<Observation>)>::deserialize(d)?;
+        if !super::index_matches(&numbers, obs.iter().map(|o| o.number)) {
+            return Err(D::Error::custom("a repair's numbers are not its observations'"));
+        }
+        Ok(obs)
+    }
+}
+
+/// Whether a repair's index lists exactly these observation numbers, in order.
+fn index_matches(index: &[u64], numbers: impl ExactSizeIterator<Item = u64>) -> bool {
+    index.len() == numbers.len() && index.iter().copied().eq(numbers)
 }
 
 /// A version vector as it travels: one `(agent, prefix)` record per origin agent, sorted by
@@ -761,10 +794,14 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
         Ok(0) => PeerBody::Observation(r.observation()?),
         Ok(1) => PeerBody::Digest(r.version_vector()?),
         Ok(2) => {
+            let index = r.repair_index()?;
             let n = r.len()?;
             let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
             for _ in 0..n {
                 obs.push(r.observation()?);
+            }
+            if !index_matches(&index, obs.iter().map(|o| o.number)) {
+                return Err(DropCause::Malformed);
             }
             PeerBody::Repair(obs)
         }
@@ -783,12 +820,17 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
 /// * a repair leaves out the sender's own observations the receiver already has (`known(agent,
 ///   number)`), which fusing would skip. They are still checked as [`validate_observation`]
 ///   checks them; an observation of another agent than the sender is always kept, so a forged
-///   repair still shows.
+///   repair still shows;
+/// * a repair whose index ([`repair_index`]) lists only observations the receiver has of its
+///   sender, at most [`MAX_REPAIR`] of them, is an empty repair once its header checks out: the
+///   rest of it is not read, so a flaw there goes unseen by that receiver (and never reaches
+///   its belief); a receiver that lacks one of them reads and checks it all.
 ///
 /// A digest holds a record per team member, and every agent receives every peer's digests: the
 /// records are checked where they lie in `bytes`, and only the receiver's is copied out. A
 /// repair answers one peer's gap, but every receiver in range takes it in, and most had those
-/// observations already: their readings are checked where they lie, not copied.
+/// observations already: most stop at its index, and the others check the known observations'
+/// readings where they lie, not copied.
 pub fn receive_peer(
     bytes: &[u8],
     scenario: &Scenario,
@@ -824,15 +866,27 @@ fn repair_in_place(
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
+    let index = r.repair_index()?;
+    if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&number| known(header.sender, number)) {
+        // Nothing in it the receiver lacks: the rest is not read.
+        validate_header(&header, scenario, me, tick)?;
+        return Ok(PeerMessage {
+            header,
+            body: PeerBody::Repair(Vec::new()),
+        });
+    }
     let n = r.len()?;
     let mut kept = Vec::new();
     let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+    let mut numbers = Vec::with_capacity(n.min(MAX_REPAIR + 1));
     for _ in 0..n {
-        let (f, whole) = r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
+        let (f, number, whole) =
+            r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
         facts.push(f);
+        numbers.push(number);
         kept.extend(whole);
     }
-    if !r.rest.is_empty() {
+    if !index_matches(&index, numbers.into_iter()) || !r.rest.is_empty() {
         return Err(DropCause::Malformed);
     }
     validate_header(&header, scenario, me, tick)?;
@@ -1059,11 +1113,12 @@ impl<'a> Reader<'a> {
     fn observation_unless(
         &mut self,
         skip: &dyn Fn(u32, u64) -> bool,
-    ) -> Result<(ObsFacts, Option<Observation>), DropCause> {
+    ) -> Result<(ObsFacts, u64, Option<Observation>), DropCause> {
         let h = self.observation_head()?;
+        let number = h.number;
         if !skip(h.agent, h.number) {
             let o = self.observation_rest(h)?;
-            return Ok((ObsFacts::of(&o), Some(o)));
+            return Ok((ObsFacts::of(&o), number, Some(o)));
         }
         let n = self.len()?;
         let mut alarms = Alarms::new();
@@ -1082,7 +1137,18 @@ impl<'a> Reader<'a> {
             ),
             alarms,
         };
-        Ok((facts, None))
+        Ok((facts, number, None))
+    }
+
+    /// A repair's index: the numbers of its observations ([`repair_index`]), each claimed as it
+    /// is read.
+    fn repair_index(&mut self) -> Result<Vec<u64>, DropCause> {
+        let n = self.len()?;
+        let mut index = Vec::with_capacity(n.min(MAX_REPAIR + 1).min(self.rest.len()));
+        for _ in 0..n {
+            index.push(self.u64()?);
+        }
+        Ok(index)
     }
 }
 
@@ -1751,7 +1817,8 @@ mod tests {
 
     proptest::proptest! {
         /// Taking a repair in gives what decoding and then validating give, the same drop cause
-        /// first, but without the sender's own observations the receiver already has. On
+        /// first, but without the sender's own observations the receiver already has; and a
+        /// repair whose index lists only those is an empty one once its header checks out. On
         /// repairs of any length (none and past the limit too), with observations of the sender
         /// or another agent, known or not, sound or with a bad reading, bad alarms, a hostile
         /// footprint or a future tick; on their truncations and overwritten bytes.
@@ -1782,6 +1849,15 @@ mod tests {
             changed[i] = byte;
             let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
             for b in &cases {
+                // The index, read by the codec: a receiver that has every observation it lists
+                // checks the header and reads no further.
+                if let Ok(((h, 2, index), _)) = bincode::serde::borrow_decode_from_slice::<(Header, u32, Vec<u64>), _>(b, config()) {
+                    if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&n| known(h.sender, n)) {
+                        let want = validate_header(&h, &s, me, now).map(|()| PeerMessage { header: h, body: PeerBody::Repair(Vec::new()) });
+                        proptest::prop_assert_eq!(receive_peer(b, &s, me, now, &known), want);
+                        continue;
+                    }
+                }
                 let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
                 match (receive_peer(b, &s, me, now, &known), plain) {
                     (Ok(got), Ok(mut want)) => {
@@ -1794,6 +1870,57 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A repair's index must list its observations' numbers in order: one that lists others
+    /// does not decode, by the codec or by hand. A receiver that has every observation the
+    /// index lists reads no further, so the same repair is an empty one for it.
+    #[test]
+    fn a_repair_index_must_match_its_observations() -> Result<(), Box<dyn std::error::Error>> {
+        let s = Scenario::default_with(&[])?;
+        let (sender, me, now) = (0u32, 1u32, 2u64);
+        let obs: Vec<Observation> = (0..3)
+            .map(|n| repair_observation(&s, sender, (false, n, 0, 0)))
+            .collect();
+        let header = Header {
+            version: VERSION,
+            sender,
+            seq: 3,
+            tick: 1,
+            pos: Pos::new(5, 6),
+        };
+        let bytes = encode(&PeerMessage {
+            header,
+            body: PeerBody::Repair(obs.clone()),
+        })?;
+        let none = |_: u32, _: u64| false;
+        assert_eq!(
+            receive_peer(&bytes, &s, me, now, &none).map_err(|c| format!("{c:?}"))?,
+            PeerMessage {
+                header,
+                body: PeerBody::Repair(obs)
+            }
+        );
+        // The index is the header, the variant, then the numbers 0, 1, 2 (a byte each).
+        let prefix = bincode::serde::encode_to_vec((header, 2u32, vec![0u64, 1, 2]), config())?;
+        assert!(bytes.starts_with(&prefix));
+        let mut forged = bytes.clone();
+        forged[prefix.len() - 1] = 5;
+        assert_eq!(decode::<PeerMessage>(&forged).err(), Some(DropCause::Malformed));
+        assert_eq!(decode_peer(&forged).err(), Some(DropCause::Malformed));
+        assert_eq!(
+            receive_peer(&forged, &s, me, now, &none).err(),
+            Some(DropCause::Malformed)
+        );
+        let all = |_: u32, _: u64| true;
+        assert_eq!(
+            receive_peer(&forged, &s, me, now, &all).map_err(|c| format!("{c:?}"))?,
+            PeerMessage {
+                header,
+                body: PeerBody::Repair(Vec::new())
+            }
+        );
+        Ok(())
     }
 
     /// A footprint reading that is NaN, infinite or beyond ±`MAX_READING` drops the observation
