@@ -34,11 +34,12 @@ pub fn avx2() -> bool {
     !BASELINE_ONLY.load(std::sync::atomic::Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
 }
 
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// Make every [`avx2_dispatch!`] function take its baseline copy (`true`) or the best copy the
-/// CPU runs (`false`, the default), process-wide: for the tests that compare the two copies'
-/// bits, and the benchmarks that compare their speed.
+/// CPU runs (`false`, the default), process-wide: for the test that compares the two copies'
+/// bits (`tests/wide.rs`). Only x86-64 has two copies.
 pub fn set_baseline_only(on: bool) {
     BASELINE_ONLY.store(on, std::sync::atomic::Ordering::Relaxed);
 }
