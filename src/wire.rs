@@ -878,15 +878,17 @@ fn repair_in_place(
     let n = r.len()?;
     let mut kept = Vec::new();
     let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
-    let mut numbers = Vec::with_capacity(n.min(MAX_REPAIR + 1));
-    for _ in 0..n {
+    // Whether the index lists these observations' numbers, in order: checked once all are read,
+    // as the codec checks it.
+    let mut listed = index.len() == n;
+    for i in 0..n {
         let (f, number, whole) =
             r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
         facts.push(f);
-        numbers.push(number);
+        listed &= index.get(i) == Some(&number);
         kept.extend(whole);
     }
-    if !index_matches(&index, numbers.into_iter()) || !r.rest.is_empty() {
+    if !listed || !r.rest.is_empty() {
         return Err(DropCause::Malformed);
     }
     validate_header(&header, scenario, me, tick)?;
