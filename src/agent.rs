@@ -21,7 +21,7 @@ use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
 use crate::rng::{self, Purpose, Rng};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::link::{Bandwidth, LinkModel};
-use crate::transport::{Endpoint, Origin, TransportError};
+use crate::transport::{Endpoint, Memo, Origin, TransportError};
 use crate::wire::{
     self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage,
 };
@@ -101,7 +101,7 @@ impl Mailbox {
     /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
     pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
         let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
-        self.receive_headed(origin, head, bytes, now, None);
+        self.receive_headed(origin, head, bytes, &Memo::new(), now, None);
     }
 
     /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart (as
@@ -113,11 +113,32 @@ impl Mailbox {
     /// touched (up to a whole map of accumulators), broadcast to every peer in range when one of
     /// them lacks what fell out of the sender's history: in a large range-limited team most
     /// receivers have it all, and each held its own copy of every summary for a tick.
-    pub fn receive_headed(&mut self, origin: Origin, head: &[u8], bytes: &[u8], now: u64, fused: Option<&SeqSet>) {
+    pub fn receive_headed(
+        &mut self,
+        origin: Origin,
+        head: &[u8],
+        bytes: &[u8],
+        memo: &Memo,
+        now: u64,
+        fused: Option<&SeqSet>,
+    ) {
+        // What the bytes alone say, as another receiver of the same copy may have read it
+        // already (see `wire::Parsed`); only this module puts anything in a peer message's memo.
+        let own;
+        let parsed = match memo
+            .get_or_init(|| Box::new(wire::Parsed::new(head, bytes)))
+            .downcast_ref::<wire::Parsed>()
+        {
+            Some(p) => p,
+            None => {
+                own = wire::Parsed::new(head, bytes);
+                &own
+            }
+        };
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
             // dropped on their header alone, before their body is decoded.
-            let h = match wire::peek_header(head, bytes, &self.scenario, self.me, now) {
+            let h = match wire::peek_parsed(parsed, &self.scenario, self.me, now) {
                 Ok(h) => h,
                 Err(cause) => return self.counters.drop_one(cause),
             };
@@ -129,7 +150,7 @@ impl Mailbox {
             }
         }
         let known = |agent, number| fused.is_some_and(|f| f.contains(agent, number));
-        let mut msg = match wire::receive_peer(bytes, &self.scenario, self.me, now, &known) {
+        let mut msg = match wire::accept(parsed, bytes, &self.scenario, self.me, now, &known) {
             Ok(m) => m,
             Err(cause) => return self.counters.drop_one(cause),
         };
@@ -838,8 +859,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     a.mailbox.at(measurement.pos);
                     {
                         let (mailbox, fused) = (&mut a.mailbox, &a.fused);
-                        peers.drain_heads(&mut |origin, head, bytes| {
-                            mailbox.receive_headed(origin, head, bytes, tick, Some(fused))
+                        peers.drain_heads(&mut |origin, head, bytes, memo| {
+                            mailbox.receive_headed(origin, head, bytes, memo, tick, Some(fused))
                         })?;
                     }
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
@@ -878,8 +899,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         // What peers sent at the last tick is in by now (they publish before they
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
-                        peers.drain_heads(&mut |origin, head, bytes| {
-                            a.mailbox.receive_headed(origin, head, bytes, last_tick, None)
+                        peers.drain_heads(&mut |origin, head, bytes, memo| {
+                            a.mailbox.receive_headed(origin, head, bytes, memo, last_tick, None)
                         })?;
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
@@ -1130,7 +1151,7 @@ mod tests {
             let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
             let bytes = wire::encode(&summary(0, covers, h)).expect("encode");
             let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
-            a.mailbox.receive_headed(7, head, &bytes, 1, Some(&fused));
+            a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
             let inbox = a.mailbox.deliver(1, Pos::new(3, 3));
             assert_eq!(inbox.len(), 1, "covers {covers}: delivered");
             assert_eq!(rows_of(&inbox[0]), if kept { w * h } else { 0 }, "covers {covers}");
@@ -1153,7 +1174,7 @@ mod tests {
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
         let bytes = wire::encode(&summary(1, 5, h - 1)).expect("encode");
         let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
-        a.mailbox.receive_headed(7, head, &bytes, 1, Some(&fused));
+        a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
         assert!(a.mailbox.deliver(1, Pos::new(3, 3)).is_empty());
         assert_eq!(a.mailbox.counters.dropped_total(), 1);
     }

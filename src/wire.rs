@@ -745,11 +745,25 @@ pub const MAX_READING: f32 = 1.0e3;
 /// [`crate::transport::Endpoint::drain_heads`]): the header is read from it, and from `bytes`
 /// only when it does not fit in `head`, so the result is the same for any prefix.
 pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
+    let h = header_of(head, bytes)?;
+    validate_header(&h, scenario, me, tick)?;
+    Ok(h)
+}
+
+/// [`peek_header`] of a message already [`Parsed`].
+pub fn peek_parsed(parsed: &Parsed, scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
+    let h = parsed.header?;
+    validate_header(&h, scenario, me, tick)?;
+    Ok(h)
+}
+
+/// [`peek_header`] but for its checks against the receiver.
+fn header_of(head: &[u8], bytes: &[u8]) -> Result<Header, DropCause> {
     debug_assert!(bytes.starts_with(head));
     if bytes.len() > MAX_MESSAGE {
         return Err(DropCause::Oversized);
     }
-    let h = read_header(head)
+    read_header(head)
         .or_else(|| {
             if head.len() < bytes.len() {
                 read_header(bytes)
@@ -757,9 +771,7 @@ pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick
                 None
             }
         })
-        .ok_or(DropCause::Malformed)?;
-    validate_header(&h, scenario, me, tick)?;
-    Ok(h)
+        .ok_or(DropCause::Malformed)
 }
 
 /// The [`Header`] at the front of `bytes`, read by hand in the codec's layout (bincode's standard
@@ -826,11 +838,7 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
 ///   rest of it is not read, so a flaw there goes unseen by that receiver (and never reaches
 ///   its belief); a receiver that lacks one of them reads and checks it all.
 ///
-/// A digest holds a record per team member, and every agent receives every peer's digests: the
-/// records are checked where they lie in `bytes`, and only the receiver's is copied out. A
-/// repair answers one peer's gap, but every receiver in range takes it in, and most had those
-/// observations already: most stop at its index, and the others check the known observations'
-/// readings where they lie, not copied.
+/// It is [`accept`] of the message's [`Parsed`] form.
 pub fn receive_peer(
     bytes: &[u8],
     scenario: &Scenario,
@@ -838,93 +846,206 @@ pub fn receive_peer(
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
-    // A digest or a repair is read in place from here; anything else (and what the hand
-    // reader refuses, which `decode_peer` hands to the codec) is decoded and then validated.
-    if bytes.len() <= MAX_MESSAGE {
-        let mut r = Reader::new(bytes);
-        if let Ok(header) = r.header() {
-            match r.u32() {
-                Ok(1) => return digest_in_place(r, header, scenario, me, tick),
-                Ok(2) => return repair_in_place(r, header, scenario, me, tick, known),
-                _ => {}
-            }
-        }
-    }
-    let msg = decode_peer(bytes)?;
-    validate_peer(&msg, scenario, me, tick)?;
-    Ok(msg)
+    let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+    accept(&Parsed::new(head, bytes), bytes, scenario, me, tick, known)
 }
 
-/// [`receive_peer`] of a repair, read by `r` up to its body. The order of checks is
-/// [`decode_peer`]'s and then [`validate_peer`]'s: every observation is read before any is
-/// validated.
-fn repair_in_place(
-    mut r: Reader<'_>,
-    header: Header,
+/// What a receiver reads of a peer message from its bytes alone, before anything of its own
+/// (who it is, its tick, what it has fused) comes in: so it is the same for every receiver of
+/// the same bytes, and receivers of one copy may share it.
+///
+/// The local transport hands every subscriber of a message the same place to keep it
+/// ([`crate::transport::Memo`]): a message that the peers in range all take in (about 220 of
+/// them, in a 1,000-agent team with a finite range) is then parsed once instead of by each, and
+/// each receiver only checks it against itself ([`accept`]). Its header is read when it is made
+/// (every receiver needs it, most to drop the message out of range); its body, once, when the
+/// first receiver needs it.
+pub struct Parsed {
+    /// The header, as [`peek_header`] reads it, before its checks against the receiver.
+    header: Result<Header, DropCause>,
+    shape: Shape,
+    body: std::sync::OnceLock<Result<Body, DropCause>>,
+}
+
+/// How a message's body is read, from its header and variant read off the whole message.
+enum Shape {
+    /// A digest, read by hand.
+    Digest,
+    /// A repair, read by hand, and its index (or why the index does not read).
+    Repair(Result<Vec<u64>, DropCause>),
+    /// Anything else, and any message whose header the hand reader refuses: [`decode_peer`].
+    Other,
+}
+
+/// A message's body, read and checked as far as the bytes alone allow.
+enum Body {
+    /// A digest's header, records, and whether they are valid for the team.
+    Digest {
+        header: Header,
+        records: Vec<u8>,
+        valid: bool,
+    },
+    /// A repair's header and observations, each with what its validation needs.
+    Repair {
+        header: Header,
+        obs: Vec<(Observation, ObsFacts)>,
+    },
+    /// Any other message, what an observation's validation needs, and a summary's verdict
+    /// past its header (its checks depend on nothing of the receiver's).
+    Other {
+        msg: PeerMessage,
+        facts: Option<ObsFacts>,
+        summary: Option<Result<(), DropCause>>,
+    },
+}
+
+impl Parsed {
+    /// Read the header of the message `bytes`, whose first bytes are `head` (see
+    /// [`peek_header`]), and how its body reads.
+    pub fn new(head: &[u8], bytes: &[u8]) -> Self {
+        let header = header_of(head, bytes);
+        let mut shape = Shape::Other;
+        if bytes.len() <= MAX_MESSAGE {
+            let mut r = Reader::new(bytes);
+            if r.header().is_ok() {
+                match r.u32() {
+                    Ok(1) => shape = Shape::Digest,
+                    Ok(2) => shape = Shape::Repair(r.repair_index()),
+                    _ => {}
+                }
+            }
+        }
+        Parsed {
+            header,
+            shape,
+            body: std::sync::OnceLock::new(),
+        }
+    }
+
+    fn body(&self, bytes: &[u8], scenario: &Scenario) -> &Result<Body, DropCause> {
+        self.body.get_or_init(|| read_body(&self.shape, bytes, scenario))
+    }
+}
+
+/// The body of `bytes`, read as `shape` says. The order of checks is [`decode_peer`]'s and then
+/// [`validate_peer`]'s, but for what depends on the receiver ([`accept`] checks that).
+fn read_body(shape: &Shape, bytes: &[u8], scenario: &Scenario) -> Result<Body, DropCause> {
+    let mut r = Reader::new(bytes);
+    match shape {
+        Shape::Digest => {
+            let header = r.header()?;
+            r.u32()?;
+            let records = r.version_vector_block()?;
+            if !r.rest.is_empty() {
+                return Err(DropCause::Malformed);
+            }
+            Ok(Body::Digest {
+                header,
+                records: records.to_vec(),
+                valid: records_valid(records, scenario.team_size() as u32),
+            })
+        }
+        Shape::Repair(index) => {
+            let header = r.header()?;
+            r.u32()?;
+            let index_read = r.repair_index()?;
+            debug_assert_eq!(index.as_ref().ok(), Some(&index_read));
+            let n = r.len()?;
+            let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+            for _ in 0..n {
+                let o = r.observation()?;
+                let f = ObsFacts::of(&o);
+                obs.push((o, f));
+            }
+            if !index_matches(&index_read, obs.iter().map(|(o, _)| o.number)) || !r.rest.is_empty() {
+                return Err(DropCause::Malformed);
+            }
+            Ok(Body::Repair { header, obs })
+        }
+        Shape::Other => {
+            let msg = decode_peer(bytes)?;
+            let facts = match &msg.body {
+                PeerBody::Observation(o) => Some(ObsFacts::of(o)),
+                _ => None,
+            };
+            // A summary's checks past its header depend on nothing of the receiver's (not on its
+            // tick either), so they are made once, for a sender in the team; for another, the
+            // header's checks fail first.
+            let summary = (matches!(msg.body, PeerBody::Summary { .. })
+                && msg.header.sender < scenario.team_size() as u32)
+                .then(|| validate_body(&msg, scenario, 0));
+            Ok(Body::Other { msg, facts, summary })
+        }
+    }
+}
+
+/// [`receive_peer`] of a message already [`Parsed`] (perhaps by another receiver of the same
+/// bytes): the checks against this receiver — who it is (`me`), its `tick`, and what it has
+/// (`known`) — and its own copy of what it keeps.
+pub fn accept(
+    parsed: &Parsed,
+    bytes: &[u8],
     scenario: &Scenario,
     me: u32,
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
-    let index = r.repair_index()?;
-    if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&number| known(header.sender, number)) {
-        // Nothing in it the receiver lacks: the rest is not read.
-        validate_header(&header, scenario, me, tick)?;
-        return Ok(PeerMessage {
-            header,
-            body: PeerBody::Repair(Vec::new()),
-        });
+    if let Shape::Repair(index) = &parsed.shape {
+        let index = index.as_ref().map_err(|&c| c)?;
+        if let Ok(header) = parsed.header {
+            if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&number| known(header.sender, number)) {
+                // Nothing in it the receiver lacks: the rest is not read.
+                validate_header(&header, scenario, me, tick)?;
+                return Ok(PeerMessage {
+                    header,
+                    body: PeerBody::Repair(Vec::new()),
+                });
+            }
+        }
     }
-    let n = r.len()?;
-    let mut kept = Vec::new();
-    let mut facts = Vec::with_capacity(n.min(MAX_REPAIR + 1));
-    // Whether the index lists these observations' numbers, in order: checked once all are read,
-    // as the codec checks it.
-    let mut listed = index.len() == n;
-    for i in 0..n {
-        let (f, number, whole) =
-            r.observation_unless(&|agent, number| agent == header.sender && known(agent, number))?;
-        facts.push(f);
-        listed &= index.get(i) == Some(&number);
-        kept.extend(whole);
+    match parsed.body(bytes, scenario).as_ref().map_err(|&c| c)? {
+        Body::Digest { header, records, valid } => {
+            validate_header(header, scenario, me, tick)?;
+            if !valid {
+                return Err(DropCause::OutOfRange);
+            }
+            let own: Vec<(u32, u64)> = search(records, me).map(|p| (me, p)).into_iter().collect();
+            Ok(PeerMessage {
+                header: *header,
+                body: PeerBody::Digest(VersionVector::from_pairs(&own)),
+            })
+        }
+        Body::Repair { header, obs } => {
+            validate_header(header, scenario, me, tick)?;
+            if obs.is_empty() || obs.len() > MAX_REPAIR {
+                return Err(DropCause::OutOfRange);
+            }
+            obs.iter().try_for_each(|(_, f)| validate_facts(f, scenario, tick))?;
+            let kept = obs
+                .iter()
+                .filter(|(o, _)| !(o.agent == header.sender && known(o.agent, o.number)))
+                .map(|(o, _)| o.clone())
+                .collect();
+            Ok(PeerMessage {
+                header: *header,
+                body: PeerBody::Repair(kept),
+            })
+        }
+        Body::Other { msg, facts, summary } => {
+            match (facts, summary) {
+                (Some(f), _) => {
+                    validate_header(&msg.header, scenario, me, tick)?;
+                    validate_facts(f, scenario, tick)?;
+                }
+                (None, Some(verdict)) => {
+                    validate_header(&msg.header, scenario, me, tick)?;
+                    (*verdict)?;
+                }
+                (None, None) => validate_peer(msg, scenario, me, tick)?,
+            }
+            Ok(msg.clone())
+        }
     }
-    if !listed || !r.rest.is_empty() {
-        return Err(DropCause::Malformed);
-    }
-    validate_header(&header, scenario, me, tick)?;
-    if n == 0 || n > MAX_REPAIR {
-        return Err(DropCause::OutOfRange);
-    }
-    facts.iter().try_for_each(|f| validate_facts(f, scenario, tick))?;
-    Ok(PeerMessage {
-        header,
-        body: PeerBody::Repair(kept),
-    })
-}
-
-/// [`receive_peer`] of a digest, read by `r` up to its body.
-fn digest_in_place(
-    mut r: Reader<'_>,
-    header: Header,
-    scenario: &Scenario,
-    me: u32,
-    tick: u64,
-) -> Result<PeerMessage, DropCause> {
-    let block = r.version_vector_block()?;
-    if !r.rest.is_empty() {
-        return Err(DropCause::Malformed);
-    }
-    validate_header(&header, scenario, me, tick)?;
-    // The checks of `validate_peer`, finding the receiver's record on the way.
-    let (valid, prefix) = records_check(block, scenario.team_size() as u32, me);
-    if !valid {
-        return Err(DropCause::OutOfRange);
-    }
-    let own: Vec<(u32, u64)> = prefix.map(|p| (me, p)).into_iter().collect();
-    Ok(PeerMessage {
-        header,
-        body: PeerBody::Digest(VersionVector::from_pairs(&own)),
-    })
 }
 
 /// A reader of the codec's layout (bincode's standard configuration: a `u8` as one byte,
@@ -1109,39 +1230,6 @@ impl<'a> Reader<'a> {
         })
     }
 
-    /// An observation, read as [`Reader::observation`] reads it: with the facts its validation
-    /// needs, and whole unless `skip(agent, number)`, in which case its readings and alarms are
-    /// checked where they lie instead of being copied out.
-    fn observation_unless(
-        &mut self,
-        skip: &dyn Fn(u32, u64) -> bool,
-    ) -> Result<(ObsFacts, u64, Option<Observation>), DropCause> {
-        let h = self.observation_head()?;
-        let number = h.number;
-        if !skip(h.agent, h.number) {
-            let o = self.observation_rest(h)?;
-            return Ok((ObsFacts::of(&o), number, Some(o)));
-        }
-        let n = self.len()?;
-        let mut alarms = Alarms::new();
-        for _ in 0..n {
-            alarms.add(self.u32()?);
-        }
-        let facts = ObsFacts {
-            agent: h.agent,
-            kind: h.kind,
-            tick: h.tick,
-            pos: h.pos,
-            rect: h.rect,
-            readings: h.readings.len() / 4,
-            readings_in_bounds: readings_in_bounds(
-                h.readings.as_chunks::<4>().0.iter().map(|&c| f32::from_le_bytes(c)),
-            ),
-            alarms,
-        };
-        Ok((facts, number, None))
-    }
-
     /// A repair's index: the numbers of its observations ([`repair_index`]), each claimed as it
     /// is read.
     fn repair_index(&mut self) -> Result<Vec<u64>, DropCause> {
@@ -1195,6 +1283,11 @@ fn validate_header(h: &Header, scenario: &Scenario, me: u32, tick: u64) -> Resul
 /// `me` is the receiver's id; `tick` its current tick.
 pub fn validate_peer(msg: &PeerMessage, scenario: &Scenario, me: u32, tick: u64) -> Result<(), DropCause> {
     validate_header(&msg.header, scenario, me, tick)?;
+    validate_body(msg, scenario, tick)
+}
+
+/// [`validate_peer`] past the header, of a message whose header names a sender in the team.
+fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -> Result<(), DropCause> {
     let h = &msg.header;
     let n = scenario.team_size() as u32;
     let (w, hgt) = (scenario.config.world.width, scenario.config.world.height);
@@ -1363,6 +1456,30 @@ fn validate_facts(f: &ObsFacts, scenario: &Scenario, tick: u64) -> Result<(), Dr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`receive_peer`], checked against [`accept`] of a [`Parsed`] that another receiver (with
+    /// another id and tick, and knowing every observation, or none) took in first: a message's
+    /// parsed form serves every receiver as if it were its own.
+    fn take_in(
+        b: &[u8],
+        s: &Scenario,
+        me: u32,
+        now: u64,
+        known: &dyn Fn(u32, u64) -> bool,
+    ) -> Result<PeerMessage, DropCause> {
+        let got = receive_peer(b, s, me, now, known);
+        let head = &b[..b.len().min(crate::transport::HEAD)];
+        for other_knows in [false, true] {
+            let shared = Parsed::new(head, b);
+            let _ = accept(&shared, b, s, me ^ 1, now + 1, &|_, _| other_knows);
+            assert_eq!(
+                accept(&shared, b, s, me, now, known),
+                got,
+                "shared after a receiver knowing {other_knows}"
+            );
+        }
+        got
+    }
 
     /// A learned-weights report is usable only when bounded and finite.
     #[test]
@@ -1756,7 +1873,7 @@ mod tests {
             let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
             for b in &cases {
                 let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
-                match (receive_peer(b, &s, me, now, &|_, _| false), plain) {
+                match (take_in(b, &s, me, now, &|_, _| false), plain) {
                     (Ok(got), Ok(want)) => {
                         proptest::prop_assert_eq!(got.header, want.header);
                         match (&got.body, &want.body) {
@@ -1856,12 +1973,12 @@ mod tests {
                 if let Ok(((h, 2, index), _)) = bincode::serde::borrow_decode_from_slice::<(Header, u32, Vec<u64>), _>(b, config()) {
                     if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&n| known(h.sender, n)) {
                         let want = validate_header(&h, &s, me, now).map(|()| PeerMessage { header: h, body: PeerBody::Repair(Vec::new()) });
-                        proptest::prop_assert_eq!(receive_peer(b, &s, me, now, &known), want);
+                        proptest::prop_assert_eq!(take_in(b, &s, me, now, &known), want);
                         continue;
                     }
                 }
                 let plain = decode_peer(b).and_then(|m| validate_peer(&m, &s, me, now).map(|()| m));
-                match (receive_peer(b, &s, me, now, &known), plain) {
+                match (take_in(b, &s, me, now, &known), plain) {
                     (Ok(got), Ok(mut want)) => {
                         if let PeerBody::Repair(obs) = &mut want.body {
                             obs.retain(|o| !(o.agent == want.header.sender && known(o.agent, o.number)));
@@ -1872,6 +1989,54 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A summary is checked past its header once for all its receivers, so its verdict must
+    /// still come after each receiver's checks of the header: a sound one is taken in, one
+    /// with a negative precision is non-finite, and one from outside the team, or from the
+    /// receiver itself, is an unknown sender whatever its rows hold.
+    #[test]
+    fn a_summary_is_checked_after_its_header_for_every_receiver() -> Result<(), Box<dyn std::error::Error>> {
+        let s = Scenario::default_with(&[])?;
+        let w = s.config.world.width;
+        let summary = |sender: u32, first: i64| {
+            let header = Header {
+                version: VERSION,
+                sender,
+                seq: 3,
+                tick: 1,
+                pos: Pos::new(5, 6),
+            };
+            let mut prec = vec![1i64; 2 * w];
+            prec[0] = first;
+            encode(&PeerMessage {
+                header,
+                body: PeerBody::Summary {
+                    covers: 4,
+                    rows: [2, 4],
+                    prec,
+                    info: vec![0; 2 * w],
+                    evidence: vec![0; 2 * w],
+                },
+            })
+        };
+        let none = |_: u32, _: u64| false;
+        assert!(matches!(
+            take_in(&summary(1, 1)?, &s, 0, 2, &none).map(|m| m.body),
+            Ok(PeerBody::Summary { covers: 4, .. })
+        ));
+        assert_eq!(
+            take_in(&summary(1, -1)?, &s, 0, 2, &none).err(),
+            Some(DropCause::NonFinite)
+        );
+        for (sender, bad) in [(42, 1), (42, -1), (0, -1)] {
+            assert_eq!(
+                take_in(&summary(sender, bad)?, &s, 0, 2, &none).err(),
+                Some(DropCause::UnknownSender),
+                "sender {sender}"
+            );
+        }
+        Ok(())
     }
 
     /// A repair's index must list its observations' numbers in order: one that lists others
@@ -1897,7 +2062,7 @@ mod tests {
         })?;
         let none = |_: u32, _: u64| false;
         assert_eq!(
-            receive_peer(&bytes, &s, me, now, &none).map_err(|c| format!("{c:?}"))?,
+            take_in(&bytes, &s, me, now, &none).map_err(|c| format!("{c:?}"))?,
             PeerMessage {
                 header,
                 body: PeerBody::Repair(obs)
@@ -1910,13 +2075,10 @@ mod tests {
         forged[prefix.len() - 1] = 5;
         assert_eq!(decode::<PeerMessage>(&forged).err(), Some(DropCause::Malformed));
         assert_eq!(decode_peer(&forged).err(), Some(DropCause::Malformed));
-        assert_eq!(
-            receive_peer(&forged, &s, me, now, &none).err(),
-            Some(DropCause::Malformed)
-        );
+        assert_eq!(take_in(&forged, &s, me, now, &none).err(), Some(DropCause::Malformed));
         let all = |_: u32, _: u64| true;
         assert_eq!(
-            receive_peer(&forged, &s, me, now, &all).map_err(|c| format!("{c:?}"))?,
+            take_in(&forged, &s, me, now, &all).map_err(|c| format!("{c:?}"))?,
             PeerMessage {
                 header,
                 body: PeerBody::Repair(Vec::new())

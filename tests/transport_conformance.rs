@@ -157,7 +157,7 @@ mod checks {
         let want = drain_all(&mut plain);
         let mut got = Vec::new();
         let n = headed
-            .drain_heads(&mut |o, head, bytes| {
+            .drain_heads(&mut |o, head, bytes, _| {
                 assert_eq!(head, &bytes[..bytes.len().min(HEAD)], "head is not the message's start");
                 got.push((o, bytes.to_vec()));
             })

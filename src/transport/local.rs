@@ -32,7 +32,7 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
-use super::{Endpoint, HeadsFn, Network, Origin, Sizing, Topic, TransportError, HEAD};
+use super::{Endpoint, HeadsFn, Memo, Network, Origin, Sizing, Topic, TransportError, HEAD};
 
 /// Messages per log segment.
 const SEGMENT: usize = 128;
@@ -92,6 +92,8 @@ struct Entry {
     /// allocated.
     head: [u8; HEAD],
     head_len: u8,
+    /// Shared by every subscriber: see [`Memo`].
+    memo: Memo,
 }
 
 impl Entry {
@@ -104,6 +106,7 @@ impl Entry {
             bytes: bytes.into(),
             head,
             head_len: n as u8,
+            memo: Memo::new(),
         }
     }
 
@@ -337,7 +340,7 @@ impl Endpoint for LocalEndpoint {
     }
 
     fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
-        self.drain_entries(|e| f(e.origin, e.head(), &e.bytes))
+        self.drain_entries(|e| f(e.origin, e.head(), &e.bytes, &e.memo))
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {

@@ -98,8 +98,18 @@ pub type Origin = u64;
 /// Bytes of a message's start that [`Endpoint::drain_heads`] hands out apart from the whole.
 pub const HEAD: usize = 40;
 
-/// What [`Endpoint::drain_heads`] hands each message to: `(origin, head, bytes)`.
-pub type HeadsFn<'a> = dyn FnMut(Origin, &[u8], &[u8]) + 'a;
+/// A place beside a received message for what its receivers make of its bytes alone, handed
+/// with the message by [`Endpoint::drain_heads`].
+///
+/// A transport that keeps one copy of a message for all its subscribers (the local one) hands
+/// them all the same place, so the first receiver's work serves the others; any other hands an
+/// empty one with each message. What a receiver keeps there must be a function of the bytes and
+/// the run alone (the same whoever made it), so that what any receiver does with a message is
+/// the same whether it found the place empty or filled.
+pub type Memo = std::sync::OnceLock<Box<dyn std::any::Any + Send + Sync>>;
+
+/// What [`Endpoint::drain_heads`] hands each message to: `(origin, head, bytes, memo)`.
+pub type HeadsFn<'a> = dyn FnMut(Origin, &[u8], &[u8], &Memo) + 'a;
 
 /// One side of a run's pub/sub: publishes on one topic, receives on another.
 pub trait Endpoint: Send + 'static {
@@ -110,13 +120,14 @@ pub trait Endpoint: Send + 'static {
     /// Never blocks. Returns how many messages were handed over.
     fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError>;
 
-    /// [`Endpoint::drain`], handing each message's start beside the whole: `f(origin, head,
-    /// bytes)`, where `head` is `bytes[..bytes.len().min(HEAD)]`. A receiver that can decide on a
-    /// message's start alone (a header out of radio range) reads only `head`; a transport that
-    /// keeps each message's start apart from its body (the local one, beside its log's entries)
-    /// then never has the body's memory touched. Handing out the same messages as `drain`.
+    /// [`Endpoint::drain`], handing each message's start beside the whole, and its [`Memo`]:
+    /// `f(origin, head, bytes, memo)`, where `head` is `bytes[..bytes.len().min(HEAD)]`. A
+    /// receiver that can decide on a message's start alone (a header out of radio range) reads
+    /// only `head`; a transport that keeps each message's start apart from its body (the local
+    /// one, beside its log's entries) then never has the body's memory touched. Handing out the
+    /// same messages as `drain`.
     fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
-        self.drain(&mut |origin, bytes| f(origin, &bytes[..bytes.len().min(HEAD)], bytes))
+        self.drain(&mut |origin, bytes| f(origin, &bytes[..bytes.len().min(HEAD)], bytes, &Memo::new()))
     }
 
     /// Wait until a message may be ready to drain. Spurious wake-ups are allowed; waiting never
