@@ -467,13 +467,16 @@ fn peer_decode() {
                 tick: 617,
                 pos: m.pos,
             },
-            body: PeerBody::Observation(Observation {
-                agent: 3,
-                kind: 0,
-                number: 617,
-                tick: 617,
-                measurement: m,
-            }),
+            body: PeerBody::Observation(
+                Observation {
+                    agent: 3,
+                    kind: 0,
+                    number: 617,
+                    tick: 617,
+                    measurement: m,
+                }
+                .into(),
+            ),
         };
         let Ok(bytes) = wire::encode(&msg) else { return };
         let reps = 200_000;

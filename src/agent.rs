@@ -430,13 +430,13 @@ impl Agent {
                 .is_some_and(|(p, mv)| mv.leaves_grid(p, spec.speed, self.belief.width(), self.belief.height())),
             ..Feedback::default()
         };
-        let own = Observation {
+        let own = Arc::new(Observation {
             agent: self.id,
             kind: self.kind as u16,
             number: self.observations,
             tick,
             measurement: m.clone(),
-        };
+        });
         if sensing {
             self.fused.insert(self.id, own.number);
             let before = self
@@ -952,13 +952,16 @@ mod tests {
                 tick,
                 pos,
             },
-            body: PeerBody::Observation(Observation {
-                agent: sender,
-                kind: kind as u16,
-                number: seq,
-                tick,
-                measurement: m,
-            }),
+            body: PeerBody::Observation(
+                Observation {
+                    agent: sender,
+                    kind: kind as u16,
+                    number: seq,
+                    tick,
+                    measurement: m,
+                }
+                .into(),
+            ),
         }
     }
 
@@ -988,13 +991,13 @@ mod tests {
         let PeerBody::Observation(o) = &mut nan.body else {
             panic!("an observation")
         };
-        o.measurement.readings[0] = f32::NAN;
+        Arc::make_mut(o).measurement.readings[0] = f32::NAN;
         a.mailbox.receive(7, &wire::encode(&nan).expect("encode"), 1);
         let mut outside = observation(&s, &w, 1, 3, 0);
         let PeerBody::Observation(o) = &mut outside.body else {
             panic!("an observation")
         };
-        o.measurement.rect = Rect {
+        Arc::make_mut(o).measurement.rect = Rect {
             x0: 20,
             y0: 20,
             x1: 40,
@@ -1262,7 +1265,7 @@ mod tests {
             if let PeerBody::Observation(o) = &mut peer.body {
                 let ks = Sensor::new(&s.kinds[usize::from(o.kind)].sensor);
                 let at = Pos::new(((t * 7) % 24) as i32, ((t * 11) % 24) as i32);
-                o.measurement = ks.measure(&w, at, &mut rng::stream(4, Purpose::Test, 0, t, 0));
+                Arc::make_mut(o).measurement = ks.measure(&w, at, &mut rng::stream(4, Purpose::Test, 0, t, 0));
             }
             let out = a.step(t, &m, &[peer]);
             pos = Pos::new(

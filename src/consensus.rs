@@ -16,6 +16,8 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
+use std::sync::Arc;
+
 use crate::wire::Observation;
 
 /// A set of (agent, number) pairs: per agent, every number below a prefix, and runs of numbers
@@ -260,7 +262,7 @@ impl SeqSet {
 pub struct History {
     capacity: usize,
     /// Observations numbered `first..first + len`, with the tick each was last sent.
-    entries: VecDeque<(Observation, u64)>,
+    entries: VecDeque<(Arc<Observation>, u64)>,
     first: u64,
     /// Numbers peers asked for, not yet retransmitted.
     wanted: BTreeSet<u64>,
@@ -277,7 +279,7 @@ impl History {
 
     /// Record an own observation (numbers must be consecutive from 0), sent at `tick`. Returns
     /// the observation that fell out of the window, if one did.
-    pub fn push(&mut self, obs: Observation, tick: u64) -> Option<Observation> {
+    pub fn push(&mut self, obs: Arc<Observation>, tick: u64) -> Option<Arc<Observation>> {
         if self.capacity == 0 {
             self.first = obs.number + 1;
             return Some(obs);
@@ -315,7 +317,7 @@ impl History {
 
     /// The observations to retransmit at `tick`: wanted ones not sent within `resend_after`
     /// ticks, at most `budget`, oldest first.
-    pub fn plan_repair(&mut self, tick: u64, budget: usize, resend_after: u64) -> Vec<Observation> {
+    pub fn plan_repair(&mut self, tick: u64, budget: usize, resend_after: u64) -> Vec<Arc<Observation>> {
         let mut out = Vec::new();
         let wanted = std::mem::take(&mut self.wanted);
         for n in wanted {

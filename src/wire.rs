@@ -144,15 +144,16 @@ pub struct Observation {
 /// What a peer message carries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum PeerBody {
-    /// A fresh observation.
-    Observation(Observation),
+    /// A fresh observation. Shared, not copied, by the receivers of one parse ([`Parsed`]) and
+    /// by the sender's history.
+    Observation(std::sync::Arc<Observation>),
     /// The sender's version vector: for each origin agent, how many of its observations (all
     /// numbers from 0) the sender has fused. Sorted by agent, no duplicates.
     Digest(VersionVector),
     /// The sender's own observations, retransmitted because a digest showed them missing. On
     /// the wire it opens with their numbers ([`repair_index`]), so that a receiver that has them
     /// all reads no further.
-    Repair(#[serde(with = "repair_index")] Vec<Observation>),
+    Repair(#[serde(with = "repair_index")] Vec<std::sync::Arc<Observation>>),
     /// The sender's bids for region ownership.
     Bids(crate::ownership::BidVector),
     /// A conservative summary of the sender's own observations `0..covers` (those that fell out
@@ -182,14 +183,15 @@ mod repair_index {
     use serde::{de::Error as _, Deserialize, Deserializer, Serialize, Serializer};
 
     use super::Observation;
+    use std::sync::Arc;
 
-    pub fn serialize<S: Serializer>(obs: &[Observation], s: S) -> Result<S::Ok, S::Error> {
+    pub fn serialize<S: Serializer>(obs: &[Arc<Observation>], s: S) -> Result<S::Ok, S::Error> {
         let numbers: Vec<u64> = obs.iter().map(|o| o.number).collect();
         (numbers, obs).serialize(s)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Observation>, D::Error> {
-        let (numbers, obs) = <(Vec<u64>, Vec<Observation>)>::deserialize(d)?;
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Arc<Observation>>, D::Error> {
+        let (numbers, obs) = <(Vec<u64>, Vec<Arc<Observation>>)>::deserialize(d)?;
         if !super::index_matches(&numbers, obs.iter().map(|o| o.number)) {
             return Err(D::Error::custom("a repair's numbers are not its observations'"));
         }
@@ -803,14 +805,14 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
         return decode(bytes);
     };
     let body = match r.u32() {
-        Ok(0) => PeerBody::Observation(r.observation()?),
+        Ok(0) => PeerBody::Observation(r.observation()?.into()),
         Ok(1) => PeerBody::Digest(r.version_vector()?),
         Ok(2) => {
             let index = r.repair_index()?;
             let n = r.len()?;
-            let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
+            let mut obs: Vec<std::sync::Arc<Observation>> = Vec::with_capacity(n.min(MAX_REPAIR + 1));
             for _ in 0..n {
-                obs.push(r.observation()?);
+                obs.push(r.observation()?.into());
             }
             if !index_matches(&index, obs.iter().map(|o| o.number)) {
                 return Err(DropCause::Malformed);
@@ -888,7 +890,7 @@ enum Body {
     /// A repair's header and observations, each with what its validation needs.
     Repair {
         header: Header,
-        obs: Vec<(Observation, ObsFacts)>,
+        obs: Vec<(std::sync::Arc<Observation>, ObsFacts)>,
     },
     /// Any other message, what an observation's validation needs, and a summary's verdict
     /// past its header (its checks depend on nothing of the receiver's).
@@ -955,7 +957,7 @@ fn read_body(shape: &Shape, bytes: &[u8], scenario: &Scenario) -> Result<Body, D
             for _ in 0..n {
                 let o = r.observation()?;
                 let f = ObsFacts::of(&o);
-                obs.push((o, f));
+                obs.push((std::sync::Arc::new(o), f));
             }
             if !index_matches(&index_read, obs.iter().map(|(o, _)| o.number)) || !r.rest.is_empty() {
                 return Err(DropCause::Malformed);
@@ -1558,23 +1560,26 @@ mod tests {
                 tick: 2,
                 pos: Pos::new(3, 3),
             },
-            body: PeerBody::Observation(Observation {
-                agent: 1,
-                kind: 0,
-                number: 3,
-                tick: 2,
-                measurement: Measurement {
-                    pos: Pos::new(3, 3),
-                    rect: Rect {
-                        x0: 0,
-                        y0: 0,
-                        x1: 4,
-                        y1: 4,
+            body: PeerBody::Observation(
+                Observation {
+                    agent: 1,
+                    kind: 0,
+                    number: 3,
+                    tick: 2,
+                    measurement: Measurement {
+                        pos: Pos::new(3, 3),
+                        rect: Rect {
+                            x0: 0,
+                            y0: 0,
+                            x1: 4,
+                            y1: 4,
+                        },
+                        readings: vec![0.5; 16],
+                        alarms: vec![1, 5],
                     },
-                    readings: vec![0.5; 16],
-                    alarms: vec![1, 5],
-                },
-            }),
+                }
+                .into(),
+            ),
         }
     }
 
@@ -1717,7 +1722,7 @@ mod tests {
                 },
             };
             let body = match body_kind {
-                0 => PeerBody::Observation(obs(number, readings, alarms)),
+                0 => PeerBody::Observation(obs(number, readings, alarms).into()),
                 // A digest of two records, of forty, or filling the message: its bytes within
                 // the limit, its claims past it (the header claims more than its varints take).
                 1 => {
@@ -1731,9 +1736,9 @@ mod tests {
                 }
                 // A repair: the observation (its limit cases too) between two small ones.
                 _ => PeerBody::Repair(vec![
-                    obs(number / 2, vec![0.25; 3], vec![1]),
-                    obs(number, readings, alarms),
-                    obs(number ^ 1, Vec::new(), Vec::new()),
+                    obs(number / 2, vec![0.25; 3], vec![1]).into(),
+                    obs(number, readings, alarms).into(),
+                    obs(number ^ 1, Vec::new(), Vec::new()).into(),
                 ]),
             };
             let bytes = encode(&PeerMessage { header, body }).map_err(fail)?;
@@ -1862,7 +1867,7 @@ mod tests {
                     number: 0,
                     tick,
                     measurement: Measurement { pos: Pos::new(5, 6), rect, readings: vec![0.25; rect.area()], alarms: vec![] },
-                })
+                }.into())
             } else {
                 PeerBody::Digest(VersionVector::from_pairs(&pairs))
             };
@@ -1962,7 +1967,7 @@ mod tests {
             }
             let header = Header { version: VERSION, sender, seq: 3, tick: 1, pos: Pos::new(5, 6) };
             let known = |a: u32, n: u64| (known_mask >> ((n + u64::from(a)) % 8)) & 1 == 1;
-            let bytes = encode(&PeerMessage { header, body: PeerBody::Repair(obs) }).map_err(fail)?;
+            let bytes = encode(&PeerMessage { header, body: PeerBody::Repair(obs.into_iter().map(Into::into).collect()) }).map_err(fail)?;
             let mut changed = bytes.clone();
             let i = at % changed.len();
             changed[i] = byte;
@@ -2046,8 +2051,8 @@ mod tests {
     fn a_repair_index_must_match_its_observations() -> Result<(), Box<dyn std::error::Error>> {
         let s = Scenario::default_with(&[])?;
         let (sender, me, now) = (0u32, 1u32, 2u64);
-        let obs: Vec<Observation> = (0..3)
-            .map(|n| repair_observation(&s, sender, (false, n, 0, 0)))
+        let obs: Vec<std::sync::Arc<Observation>> = (0..3)
+            .map(|n| repair_observation(&s, sender, (false, n, 0, 0)).into())
             .collect();
         let header = Header {
             version: VERSION,

@@ -176,7 +176,7 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         let PeerBody::Observation(o) = &mut forged.body else {
             panic!("an observation")
         };
-        o.agent = forged.header.sender;
+        std::sync::Arc::make_mut(o).agent = forged.header.sender;
         hostile.push(wire::encode(&forged).expect("encode"));
         let mut unknown = real.clone();
         unknown.header.sender = 77;
@@ -186,14 +186,14 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         let PeerBody::Observation(o) = &mut nan.body else {
             panic!("an observation")
         };
-        o.measurement.readings[0] = f32::NAN;
+        std::sync::Arc::make_mut(o).measurement.readings[0] = f32::NAN;
         hostile.push(wire::encode(&nan).expect("encode"));
         let mut outside = real.clone();
         outside.header.seq = 3_000_000;
         let PeerBody::Observation(o) = &mut outside.body else {
             panic!("an observation")
         };
-        o.measurement.pos.x = 10_000;
+        std::sync::Arc::make_mut(o).measurement.pos.x = 10_000;
         hostile.push(wire::encode(&outside).expect("encode"));
         for h in &hostile {
             // The oversized one is refused by the transport itself; the rest go out.
