@@ -122,6 +122,23 @@ impl Mailbox {
         now: u64,
         fused: Option<&SeqSet>,
     ) {
+        if let Some(pos) = self.here {
+            // Large teams with a finite radio range: most messages are out of reach, and are
+            // dropped on their header alone, before their body is decoded. The header is read
+            // from the transport's copy of the message's start (beside its neighbours', in the
+            // local transport's log), not from the shared parse below, which only receivers in
+            // range touch.
+            let h = match wire::peek_header(head, bytes, &self.scenario, self.me, now) {
+                Ok(h) => h,
+                Err(cause) => return self.counters.drop_one(cause),
+            };
+            if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos) {
+                if h.tick >= now {
+                    return self.early.push((h.tick, cause));
+                }
+                return self.counters.drop_one(cause);
+            }
+        }
         // What the bytes alone say, as another receiver of the same copy may have read it
         // already (see `wire::Parsed`); only this module puts anything in a peer message's memo.
         let own;
@@ -135,20 +152,6 @@ impl Mailbox {
                 &own
             }
         };
-        if let Some(pos) = self.here {
-            // Large teams with a finite radio range: most messages are out of reach, and are
-            // dropped on their header alone, before their body is decoded.
-            let h = match wire::peek_parsed(parsed, &self.scenario, self.me, now) {
-                Ok(h) => h,
-                Err(cause) => return self.counters.drop_one(cause),
-            };
-            if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos) {
-                if h.tick >= now {
-                    return self.early.push((h.tick, cause));
-                }
-                return self.counters.drop_one(cause);
-            }
-        }
         let known = |agent, number| fused.is_some_and(|f| f.contains(agent, number));
         let mut msg = match wire::accept(parsed, bytes, &self.scenario, self.me, now, &known) {
             Ok(m) => m,

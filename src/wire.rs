@@ -752,13 +752,6 @@ pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick
     Ok(h)
 }
 
-/// [`peek_header`] of a message already [`Parsed`].
-pub fn peek_parsed(parsed: &Parsed, scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
-    let h = parsed.header?;
-    validate_header(&h, scenario, me, tick)?;
-    Ok(h)
-}
-
 /// [`peek_header`] but for its checks against the receiver.
 fn header_of(head: &[u8], bytes: &[u8]) -> Result<Header, DropCause> {
     debug_assert!(bytes.starts_with(head));
