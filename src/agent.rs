@@ -104,9 +104,11 @@ impl Mailbox {
         self.receive_headed(origin, head, bytes, &Memo::new(), now, None);
     }
 
-    /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart (as
-    /// [`crate::transport::Endpoint::drain_heads`] hands it), and what the agent has fused, if
-    /// given: a message dropped on its header is read no further than `head`; a repair's
+    /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart and the message's `memo` (as
+    /// [`crate::transport::Endpoint::drain_heads`] hands them), and what the agent has fused, if
+    /// given: a message dropped on its header is read no further than `head`; one in range is
+    /// taken from its [`wire::Parsed`] form, which the first receiver of the same copy of the
+    /// bytes leaves in `memo` for the others (so its observations are shared, not copied); a repair's
     /// observations the agent has are checked but not kept (see [`wire::receive_peer`]); and a
     /// summary of observations the agent has all fused is checked but its rows are not kept,
     /// so it is delivered as an empty summary. A summary carries every map row its observations

@@ -8,6 +8,11 @@
 //! message by message and a publish costs the same for 4 subscribers as for 1,000. A segment
 //! is freed once every subscriber's cursor has passed it.
 //!
+//! Each log entry also holds the message's [`Memo`], handed to every subscriber with the
+//! message by [`Endpoint::drain_heads`]: what the first receiver makes of the bytes alone (the
+//! agents keep their parse of a peer message there) serves every later one, as the one copy
+//! of the bytes does.
+//!
 //! The semantics deliberately mirror [`super::ipc::IpcNetwork`] (iceoryx2 with safe overflow), so
 //! one conformance suite holds for both:
 //!
