@@ -1016,9 +1016,11 @@ pub fn accept(
                 return Err(DropCause::OutOfRange);
             }
             obs.iter().try_for_each(|(_, f)| validate_facts(f, scenario, tick))?;
+            // Decided on the facts, which lie side by side, rather than on the shared
+            // observations, each a cache miss of its own.
             let kept = obs
                 .iter()
-                .filter(|(o, _)| !(o.agent == header.sender && known(o.agent, o.number)))
+                .filter(|(_, f)| !(f.agent == header.sender && known(f.agent, f.number)))
                 .map(|(o, _)| o.clone())
                 .collect();
             Ok(PeerMessage {
@@ -1353,6 +1355,7 @@ pub fn validate_observation(o: &Observation, scenario: &Scenario, tick: u64) -> 
 struct ObsFacts {
     agent: u32,
     kind: u16,
+    number: u64,
     tick: u64,
     pos: Pos,
     rect: Rect,
@@ -1371,6 +1374,7 @@ impl ObsFacts {
         ObsFacts {
             agent: o.agent,
             kind: o.kind,
+            number: o.number,
             tick: o.tick,
             pos: m.pos,
             rect: m.rect,
