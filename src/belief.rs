@@ -36,6 +36,10 @@ pub struct FixedSensor {
     radius: i32,
     precision: Vec<i64>,
     precision_f: Vec<f64>,
+    /// Readings all below this in magnitude make every product `z · precision_f` in a
+    /// footprint small enough for [`add_row`]'s vector rounding (half the exact bound, so that
+    /// the rounding of the bound and of the products cannot matter).
+    small_reading: f64,
     llr_quiet: Vec<i64>,
     llr_alarm_minus_quiet: Vec<i64>,
 }
@@ -57,6 +61,12 @@ impl FixedSensor {
                 .iter()
                 .map(|&p| (f64::from(p) * FIELD_SCALE).round())
                 .collect(),
+            small_reading: small_reading(
+                s.precisions()
+                    .iter()
+                    .map(|&p| (f64::from(p) * FIELD_SCALE).round().abs())
+                    .fold(0.0, f64::max),
+            ),
             llr_quiet: quiet
                 .iter()
                 .map(|&q| (f64::from(q) * LLR_SCALE).round() as i64)
@@ -674,6 +684,11 @@ crate::avx2_dispatch! {
         debug_assert!(rect.x1 as usize <= b.width && rect.y1 as usize <= b.height);
         debug_assert_eq!(m.readings.len(), rect.area());
         let rw = rect.width();
+        // One pass over the readings instead of one per row over their products: a
+        // measurement's readings are almost always far below the bound (a peer's are checked
+        // against `MAX_READING`), and when they are not, each row checks its own.
+        let bound = sensor.small_reading;
+        let small = m.readings.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound));
         for (row, y) in (rect.y0..rect.y1).enumerate() {
             let base = y as usize * b.width + rect.x0 as usize;
             let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
@@ -685,7 +700,7 @@ crate::avx2_dispatch! {
             let spf = &sensor.precision_f[o0..o0 + rw];
             let sq = &sensor.llr_quiet[o0..o0 + rw];
             let z = &m.readings[row * rw..(row + 1) * rw];
-            add_row(prec, info, ev, sp, spf, sq, z);
+            add_row(prec, info, ev, sp, spf, sq, z, small);
         }
         let mut newly = Vec::new();
         for &j in &m.alarms {
@@ -704,6 +719,14 @@ crate::avx2_dispatch! {
     }
 }
 
+/// Products `z · precision` below this in magnitude are rounded in vector lanes by [`add_row`].
+const ROUNDING_LIMIT: f64 = 2_251_799_813_685_248.0; // 2^51
+
+/// [`FixedSensor`]'s bound on readings, for a largest fixed-point precision magnitude of `max`.
+fn small_reading(max: f64) -> f64 {
+    ROUNDING_LIMIT / max.max(1.0) / 2.0
+}
+
 /// One footprint row of [`Belief::apply`]: `prec += sp`, `info += round(z·spf)`, `ev += sq`.
 ///
 /// The rounding is done in `f64` lanes, so that the loop vectorises on baseline x86-64 (which
@@ -712,9 +735,19 @@ crate::avx2_dispatch! {
 /// zero. It equals [`round_to_i64`] bit for bit for `|x| < 2⁵¹`; a row with a larger product
 /// (only an extreme sensor precision can give one) takes the scalar path.
 #[inline(always)]
-fn add_row(prec: &mut [i64], info: &mut [i64], ev: &mut [i64], sp: &[i64], spf: &[f64], sq: &[i64], z: &[f32]) {
+#[allow(clippy::too_many_arguments)]
+fn add_row(
+    prec: &mut [i64],
+    info: &mut [i64],
+    ev: &mut [i64],
+    sp: &[i64],
+    spf: &[f64],
+    sq: &[i64],
+    z: &[f32],
+    known_small: bool,
+) {
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
-    const LIMIT: f64 = 2_251_799_813_685_248.0; // 2^51
+    const LIMIT: f64 = ROUNDING_LIMIT;
     let n = z.len();
     let (prec, info, ev, sp, spf, sq) = (
         &mut prec[..n],
@@ -728,7 +761,7 @@ fn add_row(prec: &mut [i64], info: &mut [i64], ev: &mut [i64], sp: &[i64], spf: 
         prec[i] += sp[i];
         ev[i] += sq[i];
     }
-    let small = (0..n).fold(true, |ok, i| ok & ((f64::from(z[i]) * spf[i]).abs() < LIMIT));
+    let small = known_small || (0..n).fold(true, |ok, i| ok & ((f64::from(z[i]) * spf[i]).abs() < LIMIT));
     if !small {
         for i in 0..n {
             info[i] += round_to_i64(f64::from(z[i]) * spf[i]);
@@ -1075,13 +1108,19 @@ mod tests {
             ] {
                 let n = z.len();
                 let zero = vec![0i64; n];
-                let (mut p, mut info, mut e) = (vec![1i64; n], vec![0i64; n], vec![-3i64; n]);
-                add_row(&mut p, &mut info, &mut e, &zero, &k, &zero, &z);
-                for i in 0..n {
-                    let want = round_to_i64(f64::from(z[i]) * k[i]);
-                    assert_eq!(info[i], want, "z = {:e}, scale = {:e}", z[i], k[i]);
+                // Each row checks its products, and then as `apply_footprint` decides it for
+                // the whole measurement: from the readings and the sensor's bound.
+                let bound = small_reading(k.iter().map(|k| k.abs()).fold(0.0, f64::max));
+                let known = z.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound));
+                for known_small in [false, known] {
+                    let (mut p, mut info, mut e) = (vec![1i64; n], vec![0i64; n], vec![-3i64; n]);
+                    add_row(&mut p, &mut info, &mut e, &zero, &k, &zero, &z, known_small);
+                    for i in 0..n {
+                        let want = round_to_i64(f64::from(z[i]) * k[i]);
+                        assert_eq!(info[i], want, "z = {:e}, scale = {:e}, known small {known_small}", z[i], k[i]);
+                    }
+                    assert!(p.iter().all(|&v| v == 1) && e.iter().all(|&v| v == -3));
                 }
-                assert!(p.iter().all(|&v| v == 1) && e.iter().all(|&v| v == -3));
             }
         }
     }
