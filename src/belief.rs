@@ -1117,7 +1117,11 @@ mod tests {
                     add_row(&mut p, &mut info, &mut e, &zero, &k, &zero, &z, known_small);
                     for i in 0..n {
                         let want = round_to_i64(f64::from(z[i]) * k[i]);
-                        assert_eq!(info[i], want, "z = {:e}, scale = {:e}, known small {known_small}", z[i], k[i]);
+                        assert_eq!(
+                            info[i], want,
+                            "z = {:e}, scale = {:e}, known small {known_small}",
+                            z[i], k[i]
+                        );
                     }
                     assert!(p.iter().all(|&v| v == 1) && e.iter().all(|&v| v == -3));
                 }
