@@ -852,9 +852,10 @@ pub fn receive_peer(
 /// The local transport hands every subscriber of a message the same place to keep it
 /// ([`crate::transport::Memo`]): a message that the peers in range all take in (about 220 of
 /// them, in a 1,000-agent team with a finite range) is then parsed once instead of by each, and
-/// each receiver only checks it against itself ([`accept`]). Its header is read when it is made
-/// (every receiver needs it, most to drop the message out of range); its body, once, when the
-/// first receiver needs it.
+/// each receiver only checks it against itself ([`accept`]). The agents make it only once a
+/// message has passed its header's checks and the range (most receivers drop a message on its
+/// header, read from the transport's copy of its start), so its header and its body's shape are
+/// read by the first receiver in range, and its body when that receiver first needs it.
 pub struct Parsed {
     /// The header, as [`peek_header`] reads it, before its checks against the receiver.
     header: Result<Header, DropCause>,

@@ -404,6 +404,27 @@ mod tests {
         Ok(())
     }
 
+    /// Every subscriber of a message gets the same memo with it: what the first leaves there,
+    /// the next finds.
+    #[test]
+    fn subscribers_of_a_message_share_its_memo() -> Result<(), Box<dyn std::error::Error>> {
+        let net = LocalNetwork::new(sizing());
+        let mut p = net.endpoint(Some(Topic::Peers), None)?;
+        let mut a = net.endpoint(None, Some(Topic::Peers))?;
+        let mut b = net.endpoint(None, Some(Topic::Peers))?;
+        p.publish(b"one")?;
+        p.publish(b"two")?;
+        a.drain_heads(&mut |_, _, bytes, memo| {
+            memo.get_or_init(|| Box::new(bytes.len() * 10));
+        })?;
+        let mut seen = Vec::new();
+        b.drain_heads(&mut |_, _, bytes, memo| {
+            seen.push((bytes.to_vec(), memo.get().and_then(|m| m.downcast_ref::<usize>()).copied()));
+        })?;
+        assert_eq!(seen, vec![(b"one".to_vec(), Some(30)), (b"two".to_vec(), Some(30))]);
+        Ok(())
+    }
+
     #[test]
     fn overflow_drops_oldest_per_publisher() -> Result<(), Box<dyn std::error::Error>> {
         let net = LocalNetwork::new(sizing());
