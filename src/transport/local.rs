@@ -419,7 +419,10 @@ mod tests {
         })?;
         let mut seen = Vec::new();
         b.drain_heads(&mut |_, _, bytes, memo| {
-            seen.push((bytes.to_vec(), memo.get().and_then(|m| m.downcast_ref::<usize>()).copied()));
+            seen.push((
+                bytes.to_vec(),
+                memo.get().and_then(|m| m.downcast_ref::<usize>()).copied(),
+            ));
         })?;
         assert_eq!(seen, vec![(b"one".to_vec(), Some(30)), (b"two".to_vec(), Some(30))]);
         Ok(())
