@@ -690,7 +690,7 @@ impl Agent {
     }
 
     /// Bring the predicted map up to date now (for a snapshot), leaving the responsible map as
-    /// it is. As in [`Agent::refresh_maps`], only the region changed since the last refresh is
+    /// it is. As in `Agent::refresh_maps`, only the region changed since the last refresh is
     /// recomputed; the change stays pending for the next refresh of both maps.
     pub fn refresh_predicted(&mut self) {
         self.predict_changed(self.belief.dirty());

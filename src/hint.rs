@@ -8,7 +8,7 @@
 //! The binary is built for baseline x86-64 (SSE2, two `f64` or four `f32` lanes), so that it runs
 //! on any x86-64 machine. The few loops a run spends most of its time in (fusing footprints,
 //! smoothing the predicted map, the gain rates, the greedy goal) are written to vectorise;
-//! [`avx2_dispatch!`] compiles such a function a second time with AVX2 enabled and picks that
+//! [`avx2_dispatch!`](crate::avx2_dispatch) compiles such a function a second time with AVX2 enabled and picks that
 //! copy at run time on a CPU that has it. Both copies compute the same bits: the compiler may
 //! not reorder floating-point operations (no fast-math), and AVX2 adds no fused multiply-add.
 
@@ -26,7 +26,7 @@ pub fn prefetch<T: ?Sized>(x: &T) {
     let _ = x;
 }
 
-/// Whether [`avx2_dispatch!`] functions take their AVX2 copy: the running CPU has AVX2
+/// Whether [`avx2_dispatch!`](crate::avx2_dispatch) functions take their AVX2 copy: the running CPU has AVX2
 /// (detected once; then a load and a test) and [`set_baseline_only`] has not turned it off.
 #[cfg(target_arch = "x86_64")]
 #[inline]
@@ -37,7 +37,7 @@ pub fn avx2() -> bool {
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Make every [`avx2_dispatch!`] function take its baseline copy (`true`) or the best copy the
+/// Make every [`avx2_dispatch!`](crate::avx2_dispatch) function take its baseline copy (`true`) or the best copy the
 /// CPU runs (`false`, the default), process-wide: for the test that compares the two copies'
 /// bits (`tests/wide.rs`). Only x86-64 has two copies.
 pub fn set_baseline_only(on: bool) {

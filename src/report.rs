@@ -1,6 +1,6 @@
 //! The run's report: `results.json`, `timeline.csv` and the figures a paper would show.
 //!
-//! [`Results`] is the JSON summary built from a [`RunRecord`]; [`write`] puts it, the timeline and
+//! [`Results`] is the JSON summary built from a [`RunRecord`]; [`write()`] puts it, the timeline and
 //! the PNG figures (ground truth with trajectories and targets, predicted mean, variance,
 //! responsible map, map error over time) into the output directory. The report is the only place
 //! where beliefs are compared with the truth.

@@ -3,7 +3,7 @@
 //! Every random decision in a run comes from one run seed. A [`Purpose`] names what the draws are
 //! for; together with up to three integer coordinates (agent, link, sequence, tick ...) it selects
 //! an independent stream. Streams are portable: [`stream`] builds a ChaCha8 generator from a
-//! SplitMix64 mix of the coordinates, and [`unit`] is a stateless draw for per-message decisions,
+//! SplitMix64 mix of the coordinates, and [`unit()`] is a stateless draw for per-message decisions,
 //! so the same seed gives the same run on any machine, in tasks or processes.
 
 use rand::SeedableRng;

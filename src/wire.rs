@@ -151,7 +151,7 @@ pub enum PeerBody {
     /// numbers from 0) the sender has fused. Sorted by agent, no duplicates.
     Digest(VersionVector),
     /// The sender's own observations, retransmitted because a digest showed them missing. On
-    /// the wire it opens with their numbers ([`repair_index`]), so that a receiver that has them
+    /// the wire it opens with their numbers (`repair_index`), so that a receiver that has them
     /// all reads no further.
     Repair(#[serde(with = "repair_index")] Vec<std::sync::Arc<Observation>>),
     /// The sender's bids for region ownership.
@@ -786,7 +786,7 @@ fn read_header(bytes: &[u8]) -> Option<Header> {
 ///
 /// Every agent decodes every peer's observation each tick. An observation's body, a digest's
 /// (one byte block) and a repair's (a list of observations) are read by hand, in the codec's
-/// layout and with its limit accounting (see [`Reader`]); any other body, and any header the
+/// layout and with its limit accounting (see `Reader`); any other body, and any header the
 /// hand reader refuses, goes to the codec. A property test checks both paths
 /// against the codec on valid, truncated, overwritten and lengthened messages.
 pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
@@ -828,7 +828,7 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
 ///   number)`), which fusing would skip. They are still checked as [`validate_observation`]
 ///   checks them; an observation of another agent than the sender is always kept, so a forged
 ///   repair still shows;
-/// * a repair whose index ([`repair_index`]) lists only observations the receiver has of its
+/// * a repair whose index (`repair_index`) lists only observations the receiver has of its
 ///   sender, at most [`MAX_REPAIR`] of them, is an empty repair once its header checks out: the
 ///   rest of it is not read, so a flaw there goes unseen by that receiver (and never reaches
 ///   its belief); a receiver that lacks one of them reads and checks it all.
