@@ -107,6 +107,46 @@ fn a_run_of_64_agent_processes_completes() {
     );
 }
 
+/// A quiet run of 64 agent processes writes nothing to stderr: in particular, agents whose
+/// nodes go out of scope together at the end do not clean up each other's half torn-down
+/// nodes with iceoryx2's global configuration (which warns, and names another file prefix).
+#[test]
+fn a_quiet_run_of_64_agent_processes_prints_nothing() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run_id = processes::fresh_run_id();
+    for attempt in 0..2 {
+        let out = std::process::Command::new(exe())
+            .args(["run", "--quiet", "--mode", "processes", "--run-id", &run_id, "--out"])
+            .arg(dir.path().join(format!("r{attempt}")))
+            .args([
+                "--set",
+                "team[0].count=32",
+                "--set",
+                "team[1].count=32",
+                "--set",
+                "max_ticks=10",
+            ])
+            .args([
+                "--set",
+                "world.width=48",
+                "--set",
+                "world.height=48",
+                "--set",
+                "report.figures=false",
+            ])
+            .output()
+            .expect("run the launcher");
+        assert!(
+            out.status.success(),
+            "run failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(String::from_utf8_lossy(&out.stderr), "", "stderr of a quiet run");
+        let left = ipc::run_files(&run_id);
+        assert!(left.is_empty(), "run {run_id} left files behind: {left:#?}");
+    }
+}
+
 #[test]
 fn killing_one_of_four_agents_mid_run() {
     let s = scenario(&["faults=[{ kind = \"kill\", agent = 1, tick = 30 }]"]);

@@ -163,6 +163,12 @@ fn prefix_config(prefix: &str) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes())
         .map_err(|e| TransportError::backend("iceoryx2 file prefix", format!("{e:?}")))?;
+    // A node going out of scope would scan the run's nodes for dead ones. At the end of a run
+    // the agents' nodes go out of scope together, and one that is half torn down (its details
+    // removed, its monitor not yet) looks dead without details; iceoryx2 then cleans it up
+    // with its global configuration, under another file prefix, and warns. The launcher
+    // cleans up dead nodes itself, at start and at the end of a run.
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
     Ok(config)
 }
 
@@ -579,8 +585,11 @@ pub fn cleanup_dead_nodes_of_run(run_id: &str) -> Result<usize, TransportError> 
 fn cleanup_dead_nodes_of(config: &Config) -> usize {
     let mut dead = Vec::new();
     let _ = Node::<Svc>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            dead.push(view);
+        // A dead node without details is half torn down (or half created): iceoryx2 would
+        // clean it up with its global configuration, not this one. Its files go with the run's.
+        match state {
+            NodeState::Dead(view) if view.details().is_some() => dead.push(view),
+            _ => {}
         }
         CallbackProgression::Continue
     });
