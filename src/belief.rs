@@ -48,25 +48,17 @@ impl FixedSensor {
     /// Convert a sensor's tables.
     pub fn new(s: &Sensor) -> Self {
         let (alarm, quiet) = s.llrs();
+        let precision_f: Vec<f64> = s
+            .precisions()
+            .iter()
+            .map(|&p| (f64::from(p) * FIELD_SCALE).round())
+            .collect();
         Self {
             side: s.side(),
             radius: s.radius,
-            precision: s
-                .precisions()
-                .iter()
-                .map(|&p| (f64::from(p) * FIELD_SCALE).round() as i64)
-                .collect(),
-            precision_f: s
-                .precisions()
-                .iter()
-                .map(|&p| (f64::from(p) * FIELD_SCALE).round())
-                .collect(),
-            small_reading: small_reading(
-                s.precisions()
-                    .iter()
-                    .map(|&p| (f64::from(p) * FIELD_SCALE).round().abs())
-                    .fold(0.0, f64::max),
-            ),
+            precision: precision_f.iter().map(|&p| p as i64).collect(),
+            small_reading: small_reading(&precision_f),
+            precision_f,
             llr_quiet: quiet
                 .iter()
                 .map(|&q| (f64::from(q) * LLR_SCALE).round() as i64)
@@ -687,8 +679,7 @@ crate::avx2_dispatch! {
         // One pass over the readings instead of one per row over their products: a
         // measurement's readings are almost always far below the bound (a peer's are checked
         // against `MAX_READING`), and when they are not, each row checks its own.
-        let bound = sensor.small_reading;
-        let small = m.readings.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound));
+        let small = all_below(&m.readings, sensor.small_reading);
         for (row, y) in (rect.y0..rect.y1).enumerate() {
             let base = y as usize * b.width + rect.x0 as usize;
             let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
@@ -722,9 +713,16 @@ crate::avx2_dispatch! {
 /// Products `z · precision` below this in magnitude are rounded in vector lanes by [`add_row`].
 const ROUNDING_LIMIT: f64 = 2_251_799_813_685_248.0; // 2^51
 
-/// [`FixedSensor`]'s bound on readings, for a largest fixed-point precision magnitude of `max`.
-fn small_reading(max: f64) -> f64 {
+/// [`FixedSensor`]'s bound on readings, for its fixed-point precisions `precision_f`.
+fn small_reading(precision_f: &[f64]) -> f64 {
+    let max = precision_f.iter().map(|p| p.abs()).fold(0.0, f64::max);
     ROUNDING_LIMIT / max.max(1.0) / 2.0
+}
+
+/// Whether every reading in `z` is below `bound` in magnitude (one pass, no early exit, so
+/// that it vectorises).
+fn all_below(z: &[f32], bound: f64) -> bool {
+    z.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound))
 }
 
 /// One footprint row of [`Belief::apply`]: `prec += sp`, `info += round(z·spf)`, `ev += sq`.
@@ -747,7 +745,6 @@ fn add_row(
     known_small: bool,
 ) {
     const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
-    const LIMIT: f64 = ROUNDING_LIMIT;
     let n = z.len();
     let (prec, info, ev, sp, spf, sq) = (
         &mut prec[..n],
@@ -761,7 +758,7 @@ fn add_row(
         prec[i] += sp[i];
         ev[i] += sq[i];
     }
-    let small = known_small || (0..n).fold(true, |ok, i| ok & ((f64::from(z[i]) * spf[i]).abs() < LIMIT));
+    let small = known_small || (0..n).fold(true, |ok, i| ok & ((f64::from(z[i]) * spf[i]).abs() < ROUNDING_LIMIT));
     if !small {
         for i in 0..n {
             info[i] += round_to_i64(f64::from(z[i]) * spf[i]);
@@ -1110,8 +1107,7 @@ mod tests {
                 let zero = vec![0i64; n];
                 // Each row checks its products, and then as `apply_footprint` decides it for
                 // the whole measurement: from the readings and the sensor's bound.
-                let bound = small_reading(k.iter().map(|k| k.abs()).fold(0.0, f64::max));
-                let known = z.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound));
+                let known = all_below(&z, small_reading(&k));
                 for known_small in [false, known] {
                     let (mut p, mut info, mut e) = (vec![1i64; n], vec![0i64; n], vec![-3i64; n]);
                     add_row(&mut p, &mut info, &mut e, &zero, &k, &zero, &z, known_small);
