@@ -18,10 +18,11 @@ use crate::decompose::{Decomposer, ResponsibleMap};
 use crate::grid::{Grid, Pos};
 use crate::ownership::{Ownership, OwnershipParams};
 use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
+use crate::reach::BlockIndex;
 use crate::rng::{self, Purpose, Rng};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::link::{Bandwidth, LinkModel};
-use crate::transport::{Endpoint, Memo, Origin, TransportError};
+use crate::transport::{Block, Drained, Endpoint, Memo, Origin, TransportError, BLOCK};
 use crate::wire::{
     self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage,
 };
@@ -66,8 +67,9 @@ pub struct Mailbox {
     here: Option<Pos>,
     /// Messages dropped on receipt that were sent at the receiving tick or later, with that
     /// tick: counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
-    /// tick do not depend on whether a peer published before or after this agent drained.
-    early: Vec<(u64, DropCause)>,
+    /// tick do not depend on whether a peer published before or after this agent drained. Each
+    /// is (tick, cause, how many).
+    early: Vec<(u64, DropCause, u64)>,
 }
 
 impl Mailbox {
@@ -135,10 +137,7 @@ impl Mailbox {
                 Err(cause) => return self.counters.drop_one(cause),
             };
             if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos) {
-                if h.tick >= now {
-                    return self.early.push((h.tick, cause));
-                }
-                return self.counters.drop_one(cause);
+                return self.drop_sent(h.tick, cause, 1, now);
             }
         }
         // What the bytes alone say, as another receiver of the same copy may have read it
@@ -196,12 +195,79 @@ impl Mailbox {
         self.pending.push(Some((msg, bytes.len() as u64)));
     }
 
+    /// Count `n` drops on receipt at tick `now` of messages sent at `tick`: at once if `tick` is
+    /// past, else once it is.
+    fn drop_sent(&mut self, tick: u64, cause: DropCause, n: u64, now: u64) {
+        if tick >= now {
+            self.early.push((tick, cause, n));
+        } else {
+            self.counters.dropped.add(cause, n);
+        }
+    }
+
+    /// Take in a block of messages at tick `now`, as [`Mailbox::receive_headed`] would each of
+    /// them whose origin is not `skip`, in order, with what the agent has fused.
+    ///
+    /// With a radio range, the block's [`BlockIndex`] (made by its first receiver, kept in its
+    /// memo) leaves out the messages surely out of range: those are counted as dropped for
+    /// range, as they would have been one by one, and only the rest are looked at.
+    pub fn receive_block(&mut self, block: &dyn Block, skip: Origin, now: u64, fused: Option<&SeqSet>) {
+        let n = block.len();
+        if n > BLOCK {
+            for i in 0..n {
+                if let Some((origin, head, bytes, memo)) = block.get(i) {
+                    if origin != skip {
+                        self.receive_headed(origin, head, bytes, memo, now, fused);
+                    }
+                }
+            }
+            return;
+        }
+        let mut visit = if n == BLOCK { u128::MAX } else { (1u128 << n) - 1 };
+        if let (Some(pos), Some(r)) = (self.here, self.link.reach_square()) {
+            let scenario = &self.scenario;
+            let index = block
+                .memo()
+                .get_or_init(|| Box::new(BlockIndex::new(block, scenario)))
+                .downcast_ref::<BlockIndex>();
+            if let Some(index) = index {
+                let own = index.of_origin(skip);
+                // One by one: what the index left out, what names this receiver as its sender,
+                // and (not at all) its own.
+                let single = index.loose | index.of_sender(self.me) | own;
+                visit = single;
+                for t in &index.ticks {
+                    if t.tick > now || self.link.cut_at(t.tick) {
+                        visit |= t.all;
+                        continue;
+                    }
+                    let near = index.near(t, pos, r);
+                    visit |= near;
+                    let far = t.all & !near & !single;
+                    if far != 0 {
+                        self.drop_sent(t.tick, DropCause::Range, u64::from(far.count_ones()), now);
+                    }
+                }
+                visit &= !own;
+            }
+        }
+        while visit != 0 {
+            let i = visit.trailing_zeros() as usize;
+            visit &= visit - 1;
+            if let Some((origin, head, bytes, memo)) = block.get(i) {
+                if origin != skip {
+                    self.receive_headed(origin, head, bytes, memo, now, fused);
+                }
+            }
+        }
+    }
+
     /// Count the drops on receipt of messages sent before tick `before`.
     pub fn count_early(&mut self, before: u64) {
         let counters = &mut self.counters;
-        self.early.retain(|&(t, cause)| {
+        self.early.retain(|&(t, cause, n)| {
             if t < before {
-                counters.drop_one(cause);
+                counters.dropped.add(cause, n);
             }
             t >= before
         });
@@ -864,8 +930,11 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     a.mailbox.at(measurement.pos);
                     {
                         let (mailbox, fused) = (&mut a.mailbox, &a.fused);
-                        peers.drain_heads(&mut |origin, head, bytes, memo| {
-                            mailbox.receive_headed(origin, head, bytes, memo, tick, Some(fused))
+                        peers.drain_blocks(&mut |d| match d {
+                            Drained::One(origin, head, bytes, memo) => {
+                                mailbox.receive_headed(origin, head, bytes, memo, tick, Some(fused))
+                            }
+                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, tick, Some(fused)),
                         })?;
                     }
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
@@ -904,8 +973,12 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         // What peers sent at the last tick is in by now (they publish before they
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
-                        peers.drain_heads(&mut |origin, head, bytes, memo| {
-                            a.mailbox.receive_headed(origin, head, bytes, memo, last_tick, None)
+                        let mailbox = &mut a.mailbox;
+                        peers.drain_blocks(&mut |d| match d {
+                            Drained::One(origin, head, bytes, memo) => {
+                                mailbox.receive_headed(origin, head, bytes, memo, last_tick, None)
+                            }
+                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, last_tick, None),
                         })?;
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());

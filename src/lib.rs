@@ -56,6 +56,7 @@ pub mod le_block;
 pub mod model;
 pub mod ownership;
 pub mod policy;
+pub mod reach;
 pub mod report;
 pub mod rng;
 pub mod runtime;

@@ -752,6 +752,12 @@ pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick
     Ok(h)
 }
 
+/// The header [`peek_header`] reads, if it is of this protocol's version: what it decides
+/// about the message apart from its checks of the sender, tick and position.
+pub fn versioned_header(head: &[u8], bytes: &[u8]) -> Option<Header> {
+    header_of(head, bytes).ok().filter(|h| h.version == VERSION)
+}
+
 /// [`peek_header`] but for its checks against the receiver.
 fn header_of(head: &[u8], bytes: &[u8]) -> Result<Header, DropCause> {
     debug_assert!(bytes.starts_with(head));

@@ -1,10 +1,13 @@
 //! Whole runs in tasks mode: the default scenario, determinism, lossy links, three kinds.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use hetsearch::config::Scenario;
 use hetsearch::report::{Results, WALL_CLOCK_KEYS};
 use hetsearch::runtime::{tasks, RunRecord};
+use hetsearch::transport::local::{LocalEndpoint, LocalNetwork};
+use hetsearch::transport::{BlocksFn, Drained, Endpoint, HeadsFn, Network, Origin, Topic, TransportError};
 
 fn scenario(base: Option<&str>, set: &[&str]) -> Scenario {
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
@@ -194,4 +197,115 @@ fn kill_pause_and_partition_in_tasks_mode() {
     // Four directed links are cut for 40 ticks, each carrying one observation per tick and a
     // digest every 5th tick (fewer while agent 2 is paused).
     assert!(cut > 100 && cut <= 4 * 48, "partition drops: {cut}");
+}
+
+/// The in-process network behind a wrapper: [`OneByOne`] endpoints hand every message one by
+/// one (the default `drain_blocks`), others pass blocks through and count them.
+#[derive(Clone)]
+struct Wrapped {
+    net: LocalNetwork,
+    one_by_one: bool,
+    blocks: Arc<AtomicUsize>,
+}
+
+struct OneByOne {
+    ep: LocalEndpoint,
+    one_by_one: bool,
+    blocks: Arc<AtomicUsize>,
+}
+
+impl Network for Wrapped {
+    type Endpoint = OneByOne;
+
+    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<OneByOne, TransportError> {
+        Ok(OneByOne {
+            ep: self.net.endpoint(publish, subscribe)?,
+            one_by_one: self.one_by_one,
+            blocks: self.blocks.clone(),
+        })
+    }
+}
+
+impl Endpoint for OneByOne {
+    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        self.ep.publish(bytes)
+    }
+
+    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
+        self.ep.drain(f)
+    }
+
+    fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
+        self.ep.drain_heads(f)
+    }
+
+    fn drain_blocks(&mut self, f: &mut BlocksFn<'_>) -> Result<usize, TransportError> {
+        if self.one_by_one {
+            return self
+                .ep
+                .drain_heads(&mut |o, head, bytes, memo| f(Drained::One(o, head, bytes, memo)));
+        }
+        let blocks = &self.blocks;
+        self.ep.drain_blocks(&mut |d| {
+            if let Drained::Block(..) = d {
+                blocks.fetch_add(1, Ordering::Relaxed);
+            }
+            f(d)
+        })
+    }
+
+    fn readable(&mut self) -> impl std::future::Future<Output = Result<(), TransportError>> + Send {
+        self.ep.readable()
+    }
+
+    fn origin(&self) -> Origin {
+        self.ep.origin()
+    }
+}
+
+/// A team of 300 with a radio range, whose receivers count most messages out of range a block
+/// at a time, runs exactly as when every message is received one by one: the same
+/// results.json and the same per-tick counts.
+#[test]
+fn receiving_by_blocks_gives_the_run_of_receiving_one_by_one() {
+    let s = Arc::new(scenario(
+        None,
+        &[
+            "report.figures=false",
+            "world.width=96",
+            "world.height=96",
+            "team[0].count=150",
+            "team[1].count=150",
+            "comms.range=10",
+            "max_ticks=12",
+            "runtime.stop=\"max_ticks\"",
+        ],
+    ));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let mut runs = Vec::new();
+    for one_by_one in [false, true] {
+        let net = Wrapped {
+            net: LocalNetwork::new(tasks::sizing(&s)),
+            one_by_one,
+            blocks: Arc::new(AtomicUsize::new(0)),
+        };
+        let blocks = net.blocks.clone();
+        let r = rt.block_on(tasks::run_on(s.clone(), net, &mut ())).expect("run");
+        runs.push((
+            comparable(&r),
+            format!("{:?}", r.timeline),
+            blocks.load(Ordering::Relaxed),
+        ));
+    }
+    assert!(runs[0].2 > 0, "the agents received blocks");
+    assert_eq!(runs[1].2, 0);
+    assert_eq!(runs[0].0, runs[1].0, "results.json");
+    assert_eq!(runs[0].1, runs[1].1, "per-tick counts");
+    assert!(runs[0].0["messages"]["dropped_by_cause"]["range"]
+        .as_u64()
+        .is_some_and(|n| n > 0));
 }

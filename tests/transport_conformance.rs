@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use hetsearch::transport::ipc::{self, IpcNetwork};
 use hetsearch::transport::local::LocalNetwork;
-use hetsearch::transport::{Endpoint, Network, Origin, Sizing, Topic, TransportError, HEAD};
+use hetsearch::transport::{Drained, Endpoint, Network, Origin, Sizing, Topic, TransportError, HEAD};
 use tokio::time::timeout;
 
 /// Generous deadline for anything that waits.
@@ -165,6 +165,48 @@ mod checks {
         assert_eq!(n, got.len());
         assert_eq!(got.len(), 2 * backlog);
         assert_eq!(got, want);
+    }
+
+    /// `drain_blocks` hands over what `drain` would, in the same order, whether a round of
+    /// messages fits in the backlog or overflows it; a block's messages are its own but for
+    /// those of the origin it names.
+    pub fn blocks_hand_over_what_drain_gives<N: Network>(net: N, backlog: usize) {
+        let mut pubs: Vec<_> = (0..2)
+            .map(|_| net.endpoint(Some(Topic::Actions), None).unwrap())
+            .collect();
+        let mut plain = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut blocked = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let lens = [8, HEAD - 1, HEAD, HEAD + 1, 3 * HEAD];
+        for per in [backlog - 3, backlog + 3] {
+            for seq in 0..per as u32 {
+                for (i, p) in pubs.iter_mut().enumerate() {
+                    p.publish(&msg(i as u32, seq, lens[(seq as usize + i) % lens.len()]))
+                        .unwrap();
+                }
+            }
+            let want = drain_all(&mut plain);
+            let mut got = Vec::new();
+            let mut take = |o: Origin, head: &[u8], bytes: &[u8]| {
+                assert_eq!(head, &bytes[..bytes.len().min(HEAD)], "head is not the message's start");
+                got.push((o, bytes.to_vec()));
+            };
+            let n = blocked
+                .drain_blocks(&mut |d| match d {
+                    Drained::One(o, head, bytes, _) => take(o, head, bytes),
+                    Drained::Block(b, skip) => {
+                        for i in 0..b.len() {
+                            let (o, head, bytes, _) = b.get(i).expect("a block's message");
+                            if o != skip {
+                                take(o, head, bytes);
+                            }
+                        }
+                    }
+                })
+                .unwrap();
+            assert_eq!(n, got.len());
+            assert_eq!(got.len(), 2 * per.min(backlog));
+            assert_eq!(got, want);
+        }
     }
 
     /// 8 publishers × 1,000 messages, drained after every round of `backlog` messages per
@@ -548,6 +590,13 @@ macro_rules! suite {
             fn heads_are_the_starts_of_what_drain_gives() {
                 run::<$backend>("heads", sizing(2, 256, 8), |n| {
                     checks::heads_are_the_starts_of_what_drain_gives(n, 8)
+                });
+            }
+
+            #[test]
+            fn blocks_hand_over_what_drain_gives() {
+                run::<$backend>("blocks", sizing(2, 256, 200), |n| {
+                    checks::blocks_hand_over_what_drain_gives(n, 200)
                 });
             }
 

@@ -38,8 +38,19 @@ impl Supervisor for TaskSupervisor {
 
 /// Run a scenario with agents as tokio tasks. Must be called within a tokio runtime.
 pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
-    let launched = Instant::now();
     let net = LocalNetwork::new(sizing(&scenario));
+    run_on(scenario, net, progress).await
+}
+
+/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`] (the
+/// tests run one that hands the in-process network's messages one by one where it would hand
+/// blocks, to compare).
+pub async fn run_on<N: Network>(
+    scenario: Arc<Scenario>,
+    net: N,
+    progress: &mut dyn Progress,
+) -> Result<RunRecord, RunError> {
+    let launched = Instant::now();
     let n = scenario.team_size();
     let mut controls = Vec::with_capacity(n);
     for i in 0..n as u32 {

@@ -102,6 +102,33 @@ impl LinkModel {
         self
     }
 
+    /// The largest whole `r` with `r²` below the squared reach (the range plus the slack): a
+    /// sender more than `r` cells away along either axis is out of reach (`(r + 1)²` is not
+    /// below it). `None` without a range.
+    pub fn reach_square(&self) -> Option<i64> {
+        if self.comms.range == 0 {
+            return None;
+        }
+        let bound = self.beyond_reach;
+        let square = |r: i64| (i128::from(r) * i128::from(r)) as f64;
+        let mut r = (bound.sqrt().floor() as i64).max(0);
+        while r > 0 && square(r) >= bound {
+            r -= 1;
+        }
+        while square(r + 1) < bound {
+            r += 1;
+        }
+        Some(r)
+    }
+
+    /// Whether some link of this receiver may be cut at `tick`: if not, [`LinkModel::is_cut`]
+    /// is false for it and every sender.
+    pub fn cut_at(&self, tick: u64) -> bool {
+        self.cuts
+            .iter()
+            .any(|c| tick >= c.from && tick < c.to && (c.a.contains(&self.me) || c.b.contains(&self.me)))
+    }
+
     /// Whether the link between `a` and `b` is cut at `tick`.
     pub fn is_cut(&self, a: u32, b: u32, tick: u64) -> bool {
         self.cuts

@@ -37,10 +37,10 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
-use super::{Endpoint, HeadsFn, Memo, Network, Origin, Sizing, Topic, TransportError, HEAD};
+use super::{Block, BlocksFn, Drained, Endpoint, HeadsFn, Memo, Network, Origin, Sizing, Topic, TransportError, HEAD};
 
-/// Messages per log segment.
-const SEGMENT: usize = 128;
+/// Messages per log segment: a full segment is one [`Block`].
+const SEGMENT: usize = super::BLOCK;
 
 /// An in-process [`Network`]. Cloning is cheap and every clone opens endpoints on the same topics.
 #[derive(Clone)]
@@ -86,6 +86,62 @@ struct Log {
 /// A fixed run of log slots, each filled once by a publisher under the log lock.
 struct Segment {
     slots: Box<[OnceLock<Entry>]>,
+    /// Shared by every subscriber once the segment is full: see [`Block::memo`].
+    memo: Memo,
+    /// Who published in the segment, once it is full.
+    origins: OnceLock<Origins>,
+}
+
+/// The origins of a full segment's messages.
+struct Origins {
+    /// Sorted.
+    sorted: Box<[Origin]>,
+    /// The most messages of any one origin.
+    most: usize,
+}
+
+impl Segment {
+    fn new() -> Self {
+        Segment {
+            slots: (0..SEGMENT).map(|_| OnceLock::new()).collect(),
+            memo: Memo::new(),
+            origins: OnceLock::new(),
+        }
+    }
+
+    /// The origins of the segment's messages. Only for a full segment: its slots never change.
+    fn origins(&self) -> &Origins {
+        self.origins.get_or_init(|| {
+            let mut sorted: Vec<Origin> = self.slots.iter().filter_map(|s| s.get()).map(|e| e.origin).collect();
+            sorted.sort_unstable();
+            let most = sorted.chunk_by(|a, b| a == b).map(<[Origin]>::len).max().unwrap_or(0);
+            Origins {
+                sorted: sorted.into(),
+                most,
+            }
+        })
+    }
+}
+
+impl Block for Segment {
+    fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    fn get(&self, i: usize) -> Option<(Origin, &[u8], &[u8], &Memo)> {
+        let e = self.slots.get(i)?.get()?;
+        Some((e.origin, e.head(), &e.bytes, &e.memo))
+    }
+
+    fn memo(&self) -> &Memo {
+        &self.memo
+    }
+}
+
+/// What a drain hands over: one message, or a whole (full) segment.
+enum Run<'a> {
+    One(&'a Entry),
+    Whole(&'a Segment),
 }
 
 struct Entry {
@@ -189,9 +245,7 @@ impl Log {
                 // Keep `first` a multiple of SEGMENT below `seq`.
                 self.first = seq - seq % SEGMENT as u64;
             }
-            self.segments.push_back(Arc::new(Segment {
-                slots: (0..SEGMENT).map(|_| OnceLock::new()).collect(),
-            }));
+            self.segments.push_back(Arc::new(Segment::new()));
         }
         let at = (seq - self.first) as usize;
         &self.segments[at / SEGMENT].slots[at % SEGMENT]
@@ -256,8 +310,9 @@ impl std::fmt::Debug for LocalEndpoint {
 }
 
 impl LocalEndpoint {
-    /// The messages a drain hands over, each as its log entry.
-    fn drain_entries(&mut self, mut f: impl FnMut(&Entry)) -> Result<usize, TransportError> {
+    /// The messages a drain hands over, each as its log entry, or (if `blocks`) as the full
+    /// segments that hold them where nothing in a segment is held back.
+    fn drain_entries(&mut self, blocks: bool, mut f: impl FnMut(Run<'_>)) -> Result<usize, TransportError> {
         let sub = self
             .subscription
             .as_ref()
@@ -276,25 +331,58 @@ impl LocalEndpoint {
         };
         sub.cursor.store(end, Ordering::Release);
         let start = cursor.max(first);
-        let entries = (start..end).filter_map(|seq| {
-            let at = (seq - first) as usize;
-            self.segments.get(at / SEGMENT)?.slots[at % SEGMENT].get()
-        });
         // More than the backlog since the last drain: of a publisher with more than `backlog`
         // messages among them, only the newest `backlog` are handed over, as a bounded queue per
-        // publisher would have kept.
+        // publisher would have kept. That needs counting them unless no publisher can have that
+        // many, by a bound from each segment's most messages of one publisher.
+        let counting = end - start > self.backlog as u64
+            && !at_most(&self.segments, first, start, end, self.backlog, &mut self.counts);
+        let handed = if counting {
+            self.drain_counted(first, start, end, |e| f(Run::One(e)))
+        } else {
+            let mut handed = 0;
+            for (k, seg) in self.segments.iter().enumerate() {
+                let at = first + (k * SEGMENT) as u64;
+                let (lo, hi) = (start.max(at), end.min(at + SEGMENT as u64));
+                if blocks && (lo, hi) == (at, at + SEGMENT as u64) {
+                    let o = &seg.origins().sorted;
+                    let own = o.partition_point(|&x| x <= self.origin) - o.partition_point(|&x| x < self.origin);
+                    handed += SEGMENT - own;
+                    f(Run::Whole(seg));
+                    continue;
+                }
+                for seq in lo..hi {
+                    if let Some(e) = seg.slots[(seq - at) as usize].get() {
+                        if e.origin != self.origin {
+                            f(Run::One(e));
+                            handed += 1;
+                        }
+                    }
+                }
+            }
+            handed
+        };
+        self.segments.clear();
+        Ok(handed)
+    }
+
+    /// The messages `start..end` of the segments (the first of which starts at `first`), of each
+    /// publisher only its newest `backlog`, counting them by publisher.
+    fn drain_counted(&mut self, first: u64, start: u64, end: u64, mut f: impl FnMut(&Entry)) -> usize {
+        let segments = &self.segments;
+        let entries = (start..end).filter_map(|seq| {
+            let at = (seq - first) as usize;
+            segments.get(at / SEGMENT)?.slots[at % SEGMENT].get()
+        });
         // Origins are small dense integers: the counts are a vector indexed by origin, zero
         // between drains (every count this drain raises, its handing-over loop lowers to zero).
-        let counting = end - start > self.backlog as u64;
-        if counting {
-            for e in entries.clone() {
-                if e.origin != self.origin {
-                    let o = e.origin as usize;
-                    if o >= self.counts.len() {
-                        self.counts.resize(o + 1, 0);
-                    }
-                    self.counts[o] += 1;
+        for e in entries.clone() {
+            if e.origin != self.origin {
+                let o = e.origin as usize;
+                if o >= self.counts.len() {
+                    self.counts.resize(o + 1, 0);
                 }
+                self.counts[o] += 1;
             }
         }
         let mut handed = 0;
@@ -302,21 +390,55 @@ impl LocalEndpoint {
             if e.origin == self.origin {
                 continue;
             }
-            if counting {
-                // Of `n` messages from this publisher, the first `n − backlog` are skipped.
-                let n = &mut self.counts[e.origin as usize];
-                if *n > self.backlog {
-                    *n -= 1;
-                    continue;
-                }
-                *n = 0;
+            // Of `n` messages from this publisher, the first `n − backlog` are skipped.
+            let n = &mut self.counts[e.origin as usize];
+            if *n > self.backlog {
+                *n -= 1;
+                continue;
             }
+            *n = 0;
             f(e);
             handed += 1;
         }
-        self.segments.clear();
-        Ok(handed)
+        handed
     }
+}
+
+/// Whether no publisher has more than `limit` of the messages `start..end` of `segments` (the
+/// first of which starts at `first`): the sum of every segment's most messages of one publisher
+/// is at most `limit`. A full segment's most is kept with it; a part of one is counted, in
+/// `counts` (all zero before and after).
+fn at_most(segments: &[Arc<Segment>], first: u64, start: u64, end: u64, limit: usize, counts: &mut Vec<usize>) -> bool {
+    let mut sum = 0;
+    for (k, seg) in segments.iter().enumerate() {
+        let at = first + (k * SEGMENT) as u64;
+        let (lo, hi) = (start.max(at), end.min(at + SEGMENT as u64));
+        if lo >= hi {
+            continue;
+        }
+        sum += if (lo, hi) == (at, at + SEGMENT as u64) {
+            seg.origins().most
+        } else {
+            let part = || (lo..hi).filter_map(|seq| seg.slots[(seq - at) as usize].get());
+            let mut most = 0;
+            for e in part() {
+                let o = e.origin as usize;
+                if o >= counts.len() {
+                    counts.resize(o + 1, 0);
+                }
+                counts[o] += 1;
+                most = most.max(counts[o]);
+            }
+            for e in part() {
+                counts[e.origin as usize] = 0;
+            }
+            most
+        };
+        if sum > limit {
+            return false;
+        }
+    }
+    true
 }
 
 impl Endpoint for LocalEndpoint {
@@ -341,11 +463,27 @@ impl Endpoint for LocalEndpoint {
     }
 
     fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
-        self.drain_entries(|e| f(e.origin, &e.bytes))
+        self.drain_entries(false, |run| {
+            if let Run::One(e) = run {
+                f(e.origin, &e.bytes)
+            }
+        })
     }
 
     fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
-        self.drain_entries(|e| f(e.origin, e.head(), &e.bytes, &e.memo))
+        self.drain_entries(false, |run| {
+            if let Run::One(e) = run {
+                f(e.origin, e.head(), &e.bytes, &e.memo)
+            }
+        })
+    }
+
+    fn drain_blocks(&mut self, f: &mut BlocksFn<'_>) -> Result<usize, TransportError> {
+        let origin = self.origin;
+        self.drain_entries(true, |run| match run {
+            Run::One(e) => f(Drained::One(e.origin, e.head(), &e.bytes, &e.memo)),
+            Run::Whole(seg) => f(Drained::Block(seg, origin)),
+        })
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {
@@ -425,6 +563,101 @@ mod tests {
             ));
         })?;
         assert_eq!(seen, vec![(b"one".to_vec(), Some(30)), (b"two".to_vec(), Some(30))]);
+        Ok(())
+    }
+
+    proptest::proptest! {
+        /// A drain by blocks hands over what a drain one by one does, in the same order and
+        /// with the same counts, backlog overflow included, and hands whole segments as blocks
+        /// when nothing in them is held back.
+        #[test]
+        fn drains_by_blocks_hand_over_what_drains_one_by_one_do(
+            steps in proptest::collection::vec((0usize..4, 0usize..80, proptest::bool::ANY), 1..40),
+        ) {
+            let net = LocalNetwork::new(Sizing {
+                agents: 4,
+                max_message: 64,
+                per_publisher_backlog: 40,
+            });
+            let mut eps = Vec::new();
+            for _ in 0..4 {
+                eps.push(net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint"));
+            }
+            // Endpoints 0 and 1 publish alike and receive alike: 0 by blocks, 1 one by one.
+            let mut n = 0u32;
+            for (who, count, drain) in steps {
+                for _ in 0..count {
+                    eps[who].publish(&n.to_le_bytes()).expect("publish");
+                    n += 1;
+                }
+                if drain {
+                    let (mut by_block, mut one_by_one) = (Vec::new(), Vec::new());
+                    let skip = eps[1].origin();
+                    // The receiver by blocks skips its own messages, as the one by one skips
+                    // the other's: both then see the other two endpoints' and each other's.
+                    let a = eps[0].drain_blocks(&mut |d| match d {
+                        Drained::One(o, head, bytes, _) => {
+                            assert_eq!(head, &bytes[..bytes.len().min(HEAD)]);
+                            by_block.push((o, bytes.to_vec()));
+                        }
+                        Drained::Block(b, own) => {
+                            for i in 0..b.len() {
+                                let (o, head, bytes, _) = b.get(i).expect("a full block");
+                                assert_eq!(head, &bytes[..bytes.len().min(HEAD)]);
+                                if o != own {
+                                    by_block.push((o, bytes.to_vec()));
+                                }
+                            }
+                        }
+                    }).expect("drain");
+                    let b = eps[1].drain_heads(&mut |o, _, bytes, _| one_by_one.push((o, bytes.to_vec()))).expect("drain");
+                    proptest::prop_assert_eq!(a, by_block.len());
+                    proptest::prop_assert_eq!(b, one_by_one.len());
+                    let strip = |v: Vec<(Origin, Vec<u8>)>, not: Origin| -> Vec<(Origin, Vec<u8>)> {
+                        v.into_iter().filter(|m| m.0 != not).collect()
+                    };
+                    proptest::prop_assert_eq!(strip(by_block, skip), strip(one_by_one, eps[0].origin()));
+                }
+            }
+        }
+    }
+
+    /// A drain by blocks hands each full segment it reads whole as one block, once the
+    /// subscriber keeps up; a lagging one that has more of a publisher than its backlog gets
+    /// them one by one, only the newest of that publisher.
+    #[test]
+    fn full_segments_are_handed_as_blocks_unless_the_backlog_overflows() -> Result<(), Box<dyn std::error::Error>> {
+        let net = LocalNetwork::new(Sizing {
+            agents: 4,
+            max_message: 64,
+            per_publisher_backlog: 400,
+        });
+        let mut p = net.endpoint(Some(Topic::Peers), None)?;
+        let mut s = net.endpoint(None, Some(Topic::Peers))?;
+        // Segment 0 in part, segments 1 and 2 whole, segment 3 in part.
+        for i in 0..(SEGMENT / 2) as u32 {
+            p.publish(&i.to_le_bytes())?;
+        }
+        s.drain(&mut |_, _| {})?;
+        for i in 0..(SEGMENT * 3) as u32 {
+            p.publish(&i.to_le_bytes())?;
+        }
+        let (mut ones, mut blocks) = (0, 0);
+        let handed = s.drain_blocks(&mut |d| match d {
+            Drained::One(..) => ones += 1,
+            Drained::Block(b, _) => blocks += b.len(),
+        })?;
+        assert_eq!((handed, ones, blocks), (SEGMENT * 3, SEGMENT, SEGMENT * 2));
+        // 500 of one publisher against a backlog of 400: one by one, the newest 400.
+        for i in 0..500u32 {
+            p.publish(&i.to_le_bytes())?;
+        }
+        let mut got = Vec::new();
+        s.drain_blocks(&mut |d| match d {
+            Drained::One(_, _, bytes, _) => got.push(u32::from_le_bytes(bytes.try_into().unwrap_or_default())),
+            Drained::Block(..) => panic!("a block despite the overflow"),
+        })?;
+        assert_eq!(got, (100..500).collect::<Vec<u32>>());
         Ok(())
     }
 

@@ -111,6 +111,41 @@ pub type Memo = std::sync::OnceLock<Box<dyn std::any::Any + Send + Sync>>;
 /// What [`Endpoint::drain_heads`] hands each message to: `(origin, head, bytes, memo)`.
 pub type HeadsFn<'a> = dyn FnMut(Origin, &[u8], &[u8], &Memo) + 'a;
 
+/// Most messages in one [`Block`].
+pub const BLOCK: usize = 128;
+
+/// A run of at most [`BLOCK`] consecutive messages of one topic, as a transport that keeps them
+/// together (the local one, in its log's segments) hands them by [`Endpoint::drain_blocks`].
+pub trait Block {
+    /// How many messages, at most [`BLOCK`].
+    fn len(&self) -> usize;
+
+    /// Whether there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Message `i` (below [`Block::len`]): `(origin, head, bytes, memo)`, as
+    /// [`Endpoint::drain_heads`] hands one.
+    fn get(&self, i: usize) -> Option<(Origin, &[u8], &[u8], &Memo)>;
+
+    /// A place beside the block for what its receivers make of all its messages together, on
+    /// the same terms as each message's [`Memo`]: a function of the messages (their bytes and
+    /// origins) and the run alone, the same whoever made it.
+    fn memo(&self) -> &Memo;
+}
+
+/// What [`Endpoint::drain_blocks`] hands over.
+pub enum Drained<'a> {
+    /// One message: `(origin, head, bytes, memo)`, as [`Endpoint::drain_heads`] hands it.
+    One(Origin, &'a [u8], &'a [u8], &'a Memo),
+    /// Every message of the block whose origin is not the second field.
+    Block(&'a dyn Block, Origin),
+}
+
+/// What [`Endpoint::drain_blocks`] hands to.
+pub type BlocksFn<'a> = dyn FnMut(Drained<'_>) + 'a;
+
 /// One side of a run's pub/sub: publishes on one topic, receives on another.
 pub trait Endpoint: Send + 'static {
     /// Publish `bytes` to every current subscriber of the publishing topic. Never blocks.
@@ -128,6 +163,17 @@ pub trait Endpoint: Send + 'static {
     /// same messages as `drain`.
     fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
         self.drain(&mut |origin, bytes| f(origin, &bytes[..bytes.len().min(HEAD)], bytes, &Memo::new()))
+    }
+
+    /// [`Endpoint::drain_heads`], handing a run of consecutive messages as one [`Block`] where
+    /// the transport keeps them together: `f(Drained::One(..))` per message, or
+    /// `f(Drained::Block(block, skip))` for every message of `block` whose origin is not `skip`
+    /// (the endpoint's own, which it never receives), in order. Handing out the same messages,
+    /// in the same order, as `drain_heads`. A receiver that decides on many messages at once
+    /// (a radio range that rules out most of a block) does so once per block, with what it keeps
+    /// in the block's [`Block::memo`], instead of once per message.
+    fn drain_blocks(&mut self, f: &mut BlocksFn<'_>) -> Result<usize, TransportError> {
+        self.drain_heads(&mut |origin, head, bytes, memo| f(Drained::One(origin, head, bytes, memo)))
     }
 
     /// Wait until a message may be ready to drain. Spurious wake-ups are allowed; waiting never
