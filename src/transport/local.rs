@@ -11,7 +11,10 @@
 //! Each log entry also holds the message's [`Memo`], handed to every subscriber with the
 //! message by [`Endpoint::drain_heads`]: what the first receiver makes of the bytes alone (the
 //! agents keep their parse of a peer message there) serves every later one, as the one copy
-//! of the bytes does.
+//! of the bytes does. A full segment is also a [`Block`], with a memo of its own:
+//! [`Endpoint::drain_blocks`] hands each full segment a drain reads whole as one block (where
+//! the backlog holds nothing of it back), so that a receiver can decide on its 128 messages at
+//! once (see [`crate::reach`]).
 //!
 //! The semantics deliberately mirror [`super::ipc::IpcNetwork`] (iceoryx2 with safe overflow), so
 //! one conformance suite holds for both:
