@@ -212,16 +212,16 @@ impl Mailbox {
     /// memo) leaves out the messages surely out of range: those are counted as dropped for
     /// range, as they would have been one by one, and only the rest are looked at.
     pub fn receive_block(&mut self, block: &dyn Block, skip: Origin, now: u64, fused: Option<&SeqSet>) {
-        let n = block.len();
-        if n > BLOCK {
-            for i in 0..n {
-                if let Some((origin, head, bytes, memo)) = block.get(i) {
-                    if origin != skip {
-                        self.receive_headed(origin, head, bytes, memo, now, fused);
-                    }
+        let one = |m: &mut Self, i: usize| {
+            if let Some((origin, head, bytes, memo)) = block.get(i) {
+                if origin != skip {
+                    m.receive_headed(origin, head, bytes, memo, now, fused);
                 }
             }
-            return;
+        };
+        let n = block.len();
+        if n > BLOCK {
+            return (0..n).for_each(|i| one(self, i));
         }
         let mut visit = if n == BLOCK { u128::MAX } else { (1u128 << n) - 1 };
         if let (Some(pos), Some(r)) = (self.here, self.link.reach_square()) {
@@ -254,11 +254,7 @@ impl Mailbox {
         while visit != 0 {
             let i = visit.trailing_zeros() as usize;
             visit &= visit - 1;
-            if let Some((origin, head, bytes, memo)) = block.get(i) {
-                if origin != skip {
-                    self.receive_headed(origin, head, bytes, memo, now, fused);
-                }
-            }
+            one(self, i);
         }
     }
 
