@@ -33,6 +33,7 @@
 //! - [`model`]: trained TD models, one versioned file per kind.
 //! - [`wire`]: every message, its bounded encoding and its validation.
 //! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
+//! - [`reach`]: which of a block of messages a receiver with a radio range can hear, at once.
 //! - [`agent`]: the agent's synchronous `step` and the async actor loop around it.
 //! - [`runtime`]: the world's lockstep loop, supervision, tasks and processes modes.
 //! - [`train`]: training TD models over episodes of real runs on fresh worlds.

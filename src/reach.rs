@@ -10,10 +10,11 @@
 //! as it would have dropped them one by one.
 //!
 //! Exactly means: a message is counted in bulk only if receiving it alone would drop it for
-//! [`DropCause::Range`] at the same tick. Every message whose header is not of this version,
-//! names no sender of the team, or a position off the grid is visited, as is any message whose
-//! sender is the receiver itself, every message of a tick after the receiver's, and every
-//! message of a tick at which a partition may cut one of the receiver's links.
+//! [`DropCause::Range`](crate::wire::DropCause::Range) at the same tick. Every message whose
+//! header is not of this version, names no sender of the team, or a position off the grid is
+//! visited, as is any message whose sender is the receiver itself, every message of a tick
+//! after the receiver's, and every message of a tick at which a partition may cut one of the
+//! receiver's links.
 
 use crate::config::Scenario;
 use crate::grid::Pos;
