@@ -21,6 +21,9 @@ use crate::grid::Pos;
 use crate::transport::{Block, Origin, BLOCK};
 use crate::wire;
 
+// A block's messages are bits of a `u128` and positions in a `u8`.
+const _: () = assert!(BLOCK <= 128);
+
 /// The index of one [`Block`]'s messages.
 #[derive(Debug)]
 pub struct BlockIndex {
