@@ -993,7 +993,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::belief::Belief;
     use crate::grid::Rect;
@@ -1014,10 +1014,19 @@ mod tests {
     }
 
     fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64) -> PeerMessage {
-        let kind = s.agents[sender as usize].kind;
+        observation_at(s, w, sender, seq, tick, Pos::new(5, 5))
+    }
+
+    /// An observation by `sender` (of the team's kinds, cycling past the team) measured at
+    /// (5, 5), with `pos` in its header.
+    pub(crate) fn observation_at(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> PeerMessage {
+        let kind = s.agents[sender as usize % s.team_size()].kind;
         let sensor = Sensor::new(&s.kinds[kind].sensor);
-        let pos = Pos::new(5, 5);
-        let m = sensor.measure(w, pos, &mut rng::stream(1, Purpose::Test, u64::from(sender), seq, 0));
+        let m = sensor.measure(
+            w,
+            Pos::new(5, 5),
+            &mut rng::stream(1, Purpose::Test, u64::from(sender), seq, 0),
+        );
         PeerMessage {
             header: Header {
                 version: wire::VERSION,

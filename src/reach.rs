@@ -55,6 +55,15 @@ fn bit(i: u8) -> u128 {
     1u128 << i
 }
 
+/// The messages listed under `key` in `list` (sorted `(key, position in the block)` pairs).
+fn with_key<K: Ord + Copy>(list: &[(K, u8)], key: K) -> u128 {
+    let from = list.partition_point(|&(k, _)| k < key);
+    list[from..]
+        .iter()
+        .take_while(|&&(k, _)| k == key)
+        .fold(0, |m, &(_, i)| m | bit(i))
+}
+
 /// The cell of a position on the grid.
 fn cell(p: Pos, shift: u32) -> u64 {
     (u64::from(p.y as u32 >> shift) << 32) | u64::from(p.x as u32 >> shift)
@@ -114,20 +123,12 @@ impl BlockIndex {
 
     /// The messages published by `origin`.
     pub fn of_origin(&self, origin: Origin) -> u128 {
-        let from = self.origins.partition_point(|&(o, _)| o < origin);
-        self.origins[from..]
-            .iter()
-            .take_while(|&&(o, _)| o == origin)
-            .fold(0, |m, &(_, i)| m | bit(i))
+        with_key(&self.origins, origin)
     }
 
     /// The indexed messages whose header names `sender`.
     pub fn of_sender(&self, sender: u32) -> u128 {
-        let from = self.senders.partition_point(|&(s, _)| s < sender);
-        self.senders[from..]
-            .iter()
-            .take_while(|&&(s, _)| s == sender)
-            .fold(0, |m, &(_, i)| m | bit(i))
+        with_key(&self.senders, sender)
     }
 
     /// The messages of `t` sent from a cell that meets the square of half-side `r` around
@@ -170,10 +171,8 @@ mod tests {
 
     use super::*;
     use crate::agent::Mailbox;
-    use crate::rng::{self, Purpose};
-    use crate::sensor::Sensor;
     use crate::transport::Memo;
-    use crate::wire::{DropCause, Header, Observation, PeerBody, PeerMessage};
+    use crate::wire::DropCause;
     use crate::world::World;
 
     /// A block of messages, noting which of them were looked at.
@@ -218,32 +217,7 @@ mod tests {
 
     /// The bytes of an observation by `sender` (of the team's kinds, cycling) with this header.
     fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> Vec<u8> {
-        let kind = s.agents[sender as usize % s.team_size()].kind;
-        let m = Sensor::new(&s.kinds[kind].sensor).measure(
-            w,
-            Pos::new(5, 5),
-            &mut rng::stream(1, Purpose::Test, u64::from(sender), seq, 0),
-        );
-        let msg = PeerMessage {
-            header: Header {
-                version: wire::VERSION,
-                sender,
-                seq,
-                tick,
-                pos,
-            },
-            body: PeerBody::Observation(
-                Observation {
-                    agent: sender,
-                    kind: kind as u16,
-                    number: seq,
-                    tick,
-                    measurement: m,
-                }
-                .into(),
-            ),
-        };
-        wire::encode(&msg).expect("encode")
+        wire::encode(&crate::agent::tests::observation_at(s, w, sender, seq, tick, pos)).expect("encode")
     }
 
     /// The origin of agent `i`'s endpoint in these tests.
