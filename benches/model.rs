@@ -450,7 +450,8 @@ fn fusion_floor() {
 /// Decoding one peer observation, as every receiver does for every peer each tick: the codec's
 /// generic decoder against the hand reader the agents use (same result, property-tested).
 fn peer_decode() {
-    use hetsearch::wire::{self, Header, Observation, PeerBody, PeerMessage};
+    use hetsearch::sensor::Observation;
+    use hetsearch::wire::{self, Header, PeerBody, PeerMessage};
     println!("\n## Decoding a peer observation (one thread, per message)\n");
     println!("| kind | bytes | codec (`wire::decode`) | hand reader (`wire::decode_peer`) | ratio |");
     println!("|---|---:|---:|---:|---:|");

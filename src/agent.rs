@@ -15,17 +15,17 @@ use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
 use crate::config::Scenario;
 use crate::consensus::{History, SeqSet};
 use crate::decompose::{Decomposer, ResponsibleMap};
+use crate::grid::Move;
 use crate::grid::{Grid, Pos};
 use crate::ownership::{Ownership, OwnershipParams};
 use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
 use crate::reach::BlockIndex;
 use crate::rng::{self, Purpose, Rng};
+use crate::sensor::Observation;
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::link::{Bandwidth, LinkModel};
 use crate::transport::{Block, Drained, Endpoint, Memo, Origin, TransportError, BLOCK};
-use crate::wire::{
-    self, Action, Control, DropCause, FinalReport, Header, MessageCounters, Move, Observation, PeerBody, PeerMessage,
-};
+use crate::wire::{self, Action, Control, DropCause, FinalReport, Header, MessageCounters, PeerBody, PeerMessage};
 use crate::world::Prior;
 
 /// Errors of an agent.

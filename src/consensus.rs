@@ -18,7 +18,7 @@ use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use std::sync::Arc;
 
-use crate::wire::Observation;
+use crate::sensor::Observation;
 
 /// A set of (agent, number) pairs: per agent, every number below a prefix, and runs of numbers
 /// above it.

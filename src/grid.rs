@@ -302,6 +302,58 @@ impl Grid<f32> {
     }
 }
 
+/// A move: one of the 8 neighbours or stay, scaled by the kind's speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct Move {
+    /// −1, 0 or 1.
+    pub dx: i8,
+    /// −1, 0 or 1.
+    pub dy: i8,
+}
+
+impl Move {
+    /// Stay in place.
+    pub const STAY: Move = Move { dx: 0, dy: 0 };
+
+    /// The nine moves, stay first.
+    pub const ALL: [Move; 9] = [
+        Move { dx: 0, dy: 0 },
+        Move { dx: 1, dy: 0 },
+        Move { dx: 1, dy: 1 },
+        Move { dx: 0, dy: 1 },
+        Move { dx: -1, dy: 1 },
+        Move { dx: -1, dy: 0 },
+        Move { dx: -1, dy: -1 },
+        Move { dx: 0, dy: -1 },
+        Move { dx: 1, dy: -1 },
+    ];
+
+    /// Where this move takes an agent of `speed` from `pos`, clipped to the grid.
+    pub fn apply(self, pos: Pos, speed: u32, width: usize, height: usize) -> Pos {
+        let s = speed as i32;
+        Pos::new(
+            (pos.x + i32::from(self.dx.signum()) * s).clamp(0, width as i32 - 1),
+            (pos.y + i32::from(self.dy.signum()) * s).clamp(0, height as i32 - 1),
+        )
+    }
+
+    /// Whether this move at `speed` from `pos` would leave the grid (and so is clipped).
+    pub fn leaves_grid(self, pos: Pos, speed: u32, width: usize, height: usize) -> bool {
+        let s = speed as i32;
+        let x = pos.x + i32::from(self.dx.signum()) * s;
+        let y = pos.y + i32::from(self.dy.signum()) * s;
+        x < 0 || y < 0 || x >= width as i32 || y >= height as i32
+    }
+
+    /// The move from `from` toward `to` (sign of the difference).
+    pub fn toward(from: Pos, to: Pos) -> Move {
+        Move {
+            dx: (to.x - from.x).signum() as i8,
+            dy: (to.y - from.y).signum() as i8,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,32 +12,35 @@
 //!
 //! # Layout
 //!
-//! Stages import only earlier stages; tokio appears only in `agent`'s loop, `transport` and
-//! `runtime`.
+//! The modules in stage order. The rule, checked by `tests/layering.rs`: a file uses only
+//! files of its own module and of modules listed before it, no two files use each other
+//! through any chain, and tokio appears only in `agent`'s actor loop, `transport`, `runtime`
+//! and the binary. Test code (inline `#[cfg(test)]` modules, `tests.rs` files) may use anything.
 //!
-//! - [`grid`]: dense grids, cell positions, windows.
-//! - [`hint`]: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
-//! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
+//! - [`grid`]: dense grids, cell positions, windows, and the action space (`Move`).
 //! - [`rng`]: named, seeded random streams — the only source of randomness.
+//! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
+//! - [`hint`]: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
 //! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].
 //! - [`kernel`]: separable Gaussian kernels and convolution.
 //! - [`world`]: the ground truth — field, uncertainty map, targets, the agents' prior.
-//! - [`sensor`]: footprints, noisy readings, detections; the only reader of the truth.
+//! - [`sensor`]: footprints, noisy readings, detections, and the observations they become.
 //! - [`belief`]: an agent's field belief (information form) and target log-odds; map error.
 //! - [`fusion`]: the map-fusion rules the report compared (mean, weighted, information).
 //! - [`gp`]: exact Gaussian-process regression, the reference for the fast predicted map.
 //! - [`decompose`]: the responsible map — which kind gains information fastest where.
 //! - [`consensus`]: the common map as a CRDT of observations; digests, repair, summaries.
 //! - [`ownership`]: tiles of the responsible map negotiated among agents of a kind.
+//! - [`model`]: trained TD models and their versioned file format, one file per kind.
 //! - [`policy`]: the `Policy` trait and the search strategies, TD learning among them.
-//! - [`model`]: trained TD models, one versioned file per kind.
 //! - [`wire`]: every message, its bounded encoding and its validation.
 //! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
 //! - [`reach`]: which of a block of messages a receiver with a radio range can hear, at once.
 //! - [`agent`]: the agent's synchronous `step` and the async actor loop around it.
 //! - [`runtime`]: the world's lockstep loop, supervision, tasks and processes modes.
+//! - [`figures`]: PNG figures like a paper's: maps, overlays, line charts.
+//! - [`report`]: `results.json`, `timeline.csv` and the run's figures.
 //! - [`train`]: training TD models over episodes of real runs on fresh worlds.
-//! - [`report`]: `results.json`, `timeline.csv` and the figures ([`figures`]).
 //! - [`experiment`]: many runs in parallel — `compare` (policies on held-out seeds) and `sweep`
 //!   (resumable parameter sweeps with scaling fits).
 

@@ -3,7 +3,7 @@
 //! A [`TdModel`] is the weight vector of the TD policy for one kind, named by the
 //! [`FEATURE_SET`] it was trained with, plus the [`TrainingMeta`] that says how it was made
 //! (episodes, the world seeds it saw, a hash of the training scenario). The bytes on disk are
-//! produced and checked by [`crate::wire::encode_model`] and [`crate::wire::decode_model`], so the
+//! produced and checked by [`encode_model`] and [`decode_model`], so the
 //! codec stays in `wire`. [`load`] reads a file and checks it against the kind it is meant for;
 //! [`save`] writes one. Scenario validation calls [`load`] for every `team[i].model` key, so the
 //! weights travel inside the validated `Scenario` (and with it to agent processes).
@@ -167,7 +167,7 @@ pub fn load(path: &Path, kind: &str) -> Result<TdModel, ModelError> {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    let m = crate::wire::decode_model(&bytes)?;
+    let m = decode_model(&bytes)?;
     m.check(kind)?;
     Ok(m)
 }
@@ -178,7 +178,7 @@ pub fn save(path: &Path, model: &TdModel) -> Result<Vec<u8>, ModelError> {
         path: path.display().to_string(),
         message: e.to_string(),
     };
-    let bytes = crate::wire::encode_model(model)?;
+    let bytes = encode_model(model)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
@@ -194,6 +194,61 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
     h
+}
+
+/// Magic bytes that open a model file.
+pub const MODEL_MAGIC: [u8; 8] = *b"HSTDMODL";
+
+/// Version of the model file layout.
+pub const MODEL_VERSION: u16 = 1;
+
+/// Largest model file, bytes.
+pub const MAX_MODEL: usize = 64 * 1024;
+
+fn model_config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_MODEL>()
+}
+
+/// Encode a TD model file: [`MODEL_MAGIC`], [`MODEL_VERSION`], then the model.
+pub fn encode_model(m: &TdModel) -> Result<Vec<u8>, ModelError> {
+    let enc = |e: bincode::error::EncodeError| ModelError::Corrupt(e.to_string());
+    let mut bytes = bincode::serde::encode_to_vec((MODEL_MAGIC, MODEL_VERSION), model_config()).map_err(enc)?;
+    bytes.extend(bincode::serde::encode_to_vec(m, model_config()).map_err(enc)?);
+    if bytes.len() > MAX_MODEL {
+        return Err(ModelError::Corrupt(format!(
+            "{} bytes; at most {MAX_MODEL}",
+            bytes.len()
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Decode a TD model file from untrusted bytes: magic and version first, so that a file of
+/// another version is named as such; then the whole rest, with no trailing bytes.
+pub fn decode_model(bytes: &[u8]) -> Result<TdModel, ModelError> {
+    if bytes.len() > MAX_MODEL {
+        return Err(ModelError::Corrupt(format!(
+            "{} bytes; at most {MAX_MODEL}",
+            bytes.len()
+        )));
+    }
+    if bytes.len() < MODEL_MAGIC.len() || bytes[..MODEL_MAGIC.len()] != MODEL_MAGIC {
+        return Err(ModelError::Magic);
+    }
+    let ((_, version), used): (([u8; 8], u16), usize) =
+        bincode::serde::decode_from_slice(bytes, model_config()).map_err(|e| ModelError::Corrupt(e.to_string()))?;
+    if version != MODEL_VERSION {
+        return Err(ModelError::Version {
+            found: version,
+            expected: MODEL_VERSION,
+        });
+    }
+    let rest = &bytes[used..];
+    match bincode::serde::decode_from_slice::<TdModel, _>(rest, model_config()) {
+        Ok((m, n)) if n == rest.len() => Ok(m),
+        Ok(_) => Err(ModelError::Corrupt("trailing bytes".into())),
+        Err(e) => Err(ModelError::Corrupt(e.to_string())),
+    }
 }
 
 #[cfg(test)]
@@ -221,11 +276,7 @@ mod tests {
         let bytes = save(&path, &m).expect("save");
         assert_eq!(&bytes[..8], b"HSTDMODL");
         assert_eq!(load(&path, "uav").expect("load"), m);
-        assert_eq!(
-            crate::wire::encode_model(&m).expect("encode"),
-            bytes,
-            "encoding is stable"
-        );
+        assert_eq!(encode_model(&m).expect("encode"), bytes, "encoding is stable");
     }
 
     /// Wrong kind, other version, bad magic, wrong feature count, truncated, trailing bytes and a
@@ -234,34 +285,31 @@ mod tests {
     fn bad_models_are_clear_errors() {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("m.bin");
-        let good = crate::wire::encode_model(&model()).expect("encode");
+        let good = encode_model(&model()).expect("encode");
         std::fs::write(&path, &good).expect("write");
         assert!(matches!(load(&path, "ugv"), Err(ModelError::WrongKind { .. })));
 
         let mut other_version = good.clone();
         other_version[8] = 9; // the version's varint follows the 8 magic bytes
         assert!(matches!(
-            crate::wire::decode_model(&other_version),
+            decode_model(&other_version),
             Err(ModelError::Version { found: 9, expected: 1 })
         ));
 
         let mut magic = good.clone();
         magic[0] = b'X';
-        assert_eq!(crate::wire::decode_model(&magic), Err(ModelError::Magic));
-        assert_eq!(crate::wire::decode_model(b"HST"), Err(ModelError::Magic));
+        assert_eq!(decode_model(&magic), Err(ModelError::Magic));
+        assert_eq!(decode_model(b"HST"), Err(ModelError::Magic));
 
         for cut in [9, good.len() / 2, good.len() - 1] {
             assert!(
-                matches!(crate::wire::decode_model(&good[..cut]), Err(ModelError::Corrupt(_))),
+                matches!(decode_model(&good[..cut]), Err(ModelError::Corrupt(_))),
                 "truncated at {cut}"
             );
         }
         let mut trailing = good.clone();
         trailing.push(0);
-        assert!(matches!(
-            crate::wire::decode_model(&trailing),
-            Err(ModelError::Corrupt(_))
-        ));
+        assert!(matches!(decode_model(&trailing), Err(ModelError::Corrupt(_))));
 
         let mut short = model();
         short.weights.pop();

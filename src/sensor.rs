@@ -158,6 +158,21 @@ impl Sensor {
     }
 }
 
+/// One agent's observation: a measurement it took, to be fused by its peers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// The agent that took it.
+    pub agent: u32,
+    /// Index of the agent's kind in the scenario.
+    pub kind: u16,
+    /// The agent's observation counter: (agent, number) identifies an observation uniquely.
+    pub number: u64,
+    /// Tick at which it was taken.
+    pub tick: u64,
+    /// The measurement.
+    pub measurement: Measurement,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

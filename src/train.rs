@@ -4,7 +4,7 @@
 //! each episode on a freshly generated world whose seed is drawn from the training range
 //! `TRAINING_SEED_BASE + seed + episode` ([`crate::model::TRAINING_SEED_BASE`] = 1,000,000, so
 //! that evaluation seeds, from 1 upward, never overlap). Every TD agent learns online during the
-//! episode and reports its final weights ([`crate::wire::Learned`]); the weights of a kind's
+//! episode and reports its final weights ([`crate::policy::Learned`]); the weights of a kind's
 //! agents are averaged (in agent order) and seed every agent of that kind in the next episode.
 //! [`write_outputs`] saves one [`TdModel`] per kind and the learning curve (CSV and PNG).
 //! The same scenario and seed give byte-identical models.

@@ -11,8 +11,13 @@
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 use crate::config::Scenario;
-use crate::grid::{Pos, Rect};
-use crate::sensor::Measurement;
+use crate::grid::{Move, Pos, Rect};
+use crate::policy::Learned;
+use crate::sensor::{Measurement, Observation};
+
+/// Bytes of a message's start that hold its header, read apart from the whole by receivers
+/// that decide on the header alone (a sender out of radio range).
+pub const HEAD: usize = 40;
 
 /// Protocol version; a message of another version is dropped.
 pub const VERSION: u8 = 4;
@@ -126,21 +131,6 @@ pub struct Header {
     pub pos: Pos,
 }
 
-/// One agent's observation: a measurement it took, to be fused by its peers.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Observation {
-    /// The agent that took it.
-    pub agent: u32,
-    /// Index of the agent's kind in the scenario.
-    pub kind: u16,
-    /// The agent's observation counter: (agent, number) identifies an observation uniquely.
-    pub number: u64,
-    /// Tick at which it was taken.
-    pub tick: u64,
-    /// The measurement.
-    pub measurement: Measurement,
-}
-
 /// What a peer message carries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum PeerBody {
@@ -182,7 +172,7 @@ pub enum PeerBody {
 mod repair_index {
     use serde::{de::Error as _, Deserialize, Deserializer, Serialize, Serializer};
 
-    use super::Observation;
+    use crate::sensor::Observation;
     use std::sync::Arc;
 
     pub fn serialize<S: Serializer>(obs: &[Arc<Observation>], s: S) -> Result<S::Ok, S::Error> {
@@ -382,58 +372,6 @@ pub enum Control {
     },
 }
 
-/// A move: one of the 8 neighbours or stay, scaled by the kind's speed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub struct Move {
-    /// −1, 0 or 1.
-    pub dx: i8,
-    /// −1, 0 or 1.
-    pub dy: i8,
-}
-
-impl Move {
-    /// Stay in place.
-    pub const STAY: Move = Move { dx: 0, dy: 0 };
-
-    /// The nine moves, stay first.
-    pub const ALL: [Move; 9] = [
-        Move { dx: 0, dy: 0 },
-        Move { dx: 1, dy: 0 },
-        Move { dx: 1, dy: 1 },
-        Move { dx: 0, dy: 1 },
-        Move { dx: -1, dy: 1 },
-        Move { dx: -1, dy: 0 },
-        Move { dx: -1, dy: -1 },
-        Move { dx: 0, dy: -1 },
-        Move { dx: 1, dy: -1 },
-    ];
-
-    /// Where this move takes an agent of `speed` from `pos`, clipped to the grid.
-    pub fn apply(self, pos: Pos, speed: u32, width: usize, height: usize) -> Pos {
-        let s = speed as i32;
-        Pos::new(
-            (pos.x + i32::from(self.dx.signum()) * s).clamp(0, width as i32 - 1),
-            (pos.y + i32::from(self.dy.signum()) * s).clamp(0, height as i32 - 1),
-        )
-    }
-
-    /// Whether this move at `speed` from `pos` would leave the grid (and so is clipped).
-    pub fn leaves_grid(self, pos: Pos, speed: u32, width: usize, height: usize) -> bool {
-        let s = speed as i32;
-        let x = pos.x + i32::from(self.dx.signum()) * s;
-        let y = pos.y + i32::from(self.dy.signum()) * s;
-        x < 0 || y < 0 || x >= width as i32 || y >= height as i32
-    }
-
-    /// The move from `from` toward `to` (sign of the difference).
-    pub fn toward(from: Pos, to: Pos) -> Move {
-        Move {
-            dx: (to.x - from.x).signum() as i8,
-            dy: (to.y - from.y).signum() as i8,
-        }
-    }
-}
-
 /// Per-agent message counters, reported at the end of a run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MessageCounters {
@@ -552,27 +490,6 @@ pub struct FinalReport {
     pub learned: Option<Learned>,
 }
 
-/// Most weights a [`Learned`] report may carry.
-pub const MAX_WEIGHTS: usize = 64;
-
-/// A learning policy's state at the end of a run, for training across episodes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Learned {
-    /// Final weights, one per feature (at most [`MAX_WEIGHTS`]).
-    pub weights: Vec<f64>,
-    /// Total reward the agent earned in the run.
-    pub reward: f64,
-    /// TD updates it made.
-    pub updates: u64,
-}
-
-impl Learned {
-    /// Whether the report is usable: bounded and finite. A bad one is ignored by the world.
-    pub fn is_valid(&self) -> bool {
-        self.weights.len() <= MAX_WEIGHTS && self.weights.iter().all(|w| w.is_finite()) && self.reward.is_finite()
-    }
-}
-
 /// Agent to world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Action {
@@ -677,62 +594,6 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DropCause> {
         Ok(_) => Err(DropCause::Malformed),
         Err(bincode::error::DecodeError::LimitExceeded) => Err(DropCause::Oversized),
         Err(_) => Err(DropCause::Malformed),
-    }
-}
-
-/// Magic bytes that open a model file.
-pub const MODEL_MAGIC: [u8; 8] = *b"HSTDMODL";
-
-/// Version of the model file layout.
-pub const MODEL_VERSION: u16 = 1;
-
-/// Largest model file, bytes.
-pub const MAX_MODEL: usize = 64 * 1024;
-
-fn model_config() -> impl bincode::config::Config {
-    bincode::config::standard().with_limit::<MAX_MODEL>()
-}
-
-/// Encode a TD model file: [`MODEL_MAGIC`], [`MODEL_VERSION`], then the model.
-pub fn encode_model(m: &crate::model::TdModel) -> Result<Vec<u8>, crate::model::ModelError> {
-    let enc = |e: bincode::error::EncodeError| crate::model::ModelError::Corrupt(e.to_string());
-    let mut bytes = bincode::serde::encode_to_vec((MODEL_MAGIC, MODEL_VERSION), model_config()).map_err(enc)?;
-    bytes.extend(bincode::serde::encode_to_vec(m, model_config()).map_err(enc)?);
-    if bytes.len() > MAX_MODEL {
-        return Err(crate::model::ModelError::Corrupt(format!(
-            "{} bytes; at most {MAX_MODEL}",
-            bytes.len()
-        )));
-    }
-    Ok(bytes)
-}
-
-/// Decode a TD model file from untrusted bytes: magic and version first, so that a file of
-/// another version is named as such; then the whole rest, with no trailing bytes.
-pub fn decode_model(bytes: &[u8]) -> Result<crate::model::TdModel, crate::model::ModelError> {
-    use crate::model::ModelError;
-    if bytes.len() > MAX_MODEL {
-        return Err(ModelError::Corrupt(format!(
-            "{} bytes; at most {MAX_MODEL}",
-            bytes.len()
-        )));
-    }
-    if bytes.len() < MODEL_MAGIC.len() || bytes[..MODEL_MAGIC.len()] != MODEL_MAGIC {
-        return Err(ModelError::Magic);
-    }
-    let ((_, version), used): (([u8; 8], u16), usize) =
-        bincode::serde::decode_from_slice(bytes, model_config()).map_err(|e| ModelError::Corrupt(e.to_string()))?;
-    if version != MODEL_VERSION {
-        return Err(ModelError::Version {
-            found: version,
-            expected: MODEL_VERSION,
-        });
-    }
-    let rest = &bytes[used..];
-    match bincode::serde::decode_from_slice::<crate::model::TdModel, _>(rest, model_config()) {
-        Ok((m, n)) if n == rest.len() => Ok(m),
-        Ok(_) => Err(ModelError::Corrupt("trailing bytes".into())),
-        Err(e) => Err(ModelError::Corrupt(e.to_string())),
     }
 }
 
@@ -847,7 +708,7 @@ pub fn receive_peer(
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
-    let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+    let head = &bytes[..bytes.len().min(HEAD)];
     accept(&Parsed::new(head, bytes), bytes, scenario, me, tick, known)
 }
 
@@ -1474,7 +1335,7 @@ mod tests {
         known: &dyn Fn(u32, u64) -> bool,
     ) -> Result<PeerMessage, DropCause> {
         let got = receive_peer(b, s, me, now, known);
-        let head = &b[..b.len().min(crate::transport::HEAD)];
+        let head = &b[..b.len().min(HEAD)];
         for other_knows in [false, true] {
             let shared = Parsed::new(head, b);
             let _ = accept(&shared, b, s, me ^ 1, now + 1, &|_, _| other_knows);
@@ -1497,7 +1358,7 @@ mod tests {
         };
         assert!(ok.is_valid());
         let long = Learned {
-            weights: vec![0.0; MAX_WEIGHTS + 1],
+            weights: vec![0.0; crate::policy::MAX_WEIGHTS + 1],
             ..ok.clone()
         };
         assert!(!long.is_valid());

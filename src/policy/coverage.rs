@@ -8,7 +8,7 @@
 
 use super::View;
 use crate::config::TargetDensity;
-use crate::wire::Move;
+use crate::grid::Move;
 
 /// tan(67.5°): beyond this ratio of its components, a heading snaps to the axis move.
 const TAN_67_5: f64 = 2.414_213_562_373_095;

@@ -39,9 +39,9 @@ use std::f64::consts::PI;
 use super::coverage::{heading_move, target_density};
 use super::{Policy, View};
 use crate::config::{ErgodicBands, ErgodicConfig, Scenario, TargetDensity};
+use crate::grid::Move;
 use crate::grid::Pos;
 use crate::rng::Rng;
-use crate::wire::Move;
 
 /// Most coefficients per axis (the config allows 2..=64).
 const MAX_K: usize = 64;

@@ -6,9 +6,9 @@
 //! then heads for the best cell. Cells it has just covered are damped until the next refresh.
 
 use super::{Policy, View};
+use crate::grid::Move;
 use crate::grid::{Pos, Rect};
 use crate::rng::Rng;
-use crate::wire::Move;
 
 /// Travel-time discount: a cell `τ` ticks away is worth half as much.
 const TAU_TICKS: f32 = 8.0;

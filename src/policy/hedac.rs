@@ -28,9 +28,9 @@ use std::collections::BTreeMap;
 use super::coverage::{heading_move, target_density};
 use super::{Policy, View};
 use crate::config::{HedacConfig, Scenario, TargetDensity};
+use crate::grid::Move;
 use crate::grid::{Pos, Rect};
 use crate::rng::Rng;
-use crate::wire::Move;
 
 /// Most Gauss–Seidel sweeps of the first (cold) solve.
 const COLD_SWEEPS_MAX: u32 = 500;

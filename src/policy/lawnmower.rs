@@ -5,9 +5,9 @@
 //! owned tiles, it sweeps its tiles first, and helps in its band once they are done.
 
 use super::{Policy, View};
+use crate::grid::Move;
 use crate::grid::Pos;
 use crate::rng::Rng;
-use crate::wire::Move;
 
 /// A boustrophedon sweep.
 #[derive(Debug, Clone, Default)]

@@ -24,12 +24,14 @@ pub use lawnmower::Lawnmower;
 pub use random::RandomWalk;
 pub use td::Td;
 
+use serde::{Deserialize, Serialize};
+
 use crate::belief::{Belief, Predicted};
 use crate::config::{PolicyKind, Scenario};
 use crate::decompose::ResponsibleMap;
+use crate::grid::Move;
 use crate::grid::Pos;
 use crate::rng::Rng;
-use crate::wire::{Learned, Move};
 
 /// What an agent knows of a peer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -197,6 +199,27 @@ pub fn build(kind: PolicyKind, scenario: &Scenario, id: u32) -> Result<Box<dyn P
         PolicyKind::Greedy => Ok(Box::new(Greedy::default())),
         PolicyKind::Lawnmower => Ok(Box::new(Lawnmower::default())),
         PolicyKind::Random => Ok(Box::new(RandomWalk)),
+    }
+}
+
+/// Most weights a [`Learned`] report may carry.
+pub const MAX_WEIGHTS: usize = 64;
+
+/// A learning policy's state at the end of a run, for training across episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Learned {
+    /// Final weights, one per feature (at most [`MAX_WEIGHTS`]).
+    pub weights: Vec<f64>,
+    /// Total reward the agent earned in the run.
+    pub reward: f64,
+    /// TD updates it made.
+    pub updates: u64,
+}
+
+impl Learned {
+    /// Whether the report is usable: bounded and finite. A bad one is ignored by the world.
+    pub fn is_valid(&self) -> bool {
+        self.weights.len() <= MAX_WEIGHTS && self.weights.iter().all(|w| w.is_finite()) && self.reward.is_finite()
     }
 }
 

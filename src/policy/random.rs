@@ -3,8 +3,8 @@
 use rand::Rng as _;
 
 use super::{Policy, View};
+use crate::grid::Move;
 use crate::rng::Rng;
-use crate::wire::Move;
 
 /// A random walk over the nine moves.
 #[derive(Debug, Clone, Copy, Default)]

@@ -15,12 +15,13 @@ use std::collections::{BTreeSet, VecDeque};
 
 use rand::Rng as _;
 
+use super::Learned;
 use super::{Feedback, Policy, View};
 use crate::config::{RewardConfig, Scenario, TdConfig, TraceKind};
+use crate::grid::Move;
 use crate::grid::{Grid, Pos, Rect};
 use crate::model::FEATURES;
 use crate::rng::Rng;
-use crate::wire::{Learned, Move};
 
 /// The feature vector of one candidate move, in [`crate::model::FEATURE_NAMES`] order.
 pub type Features = [f64; FEATURES];

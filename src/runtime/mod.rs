@@ -18,11 +18,12 @@ use tokio::sync::mpsc;
 
 use crate::belief::{map_error, Belief, FixedSensor, MapError, PredictScratch, Smoother};
 use crate::config::{FaultConfig, PriorKind, Scenario, StopRule};
+use crate::grid::Move;
 use crate::grid::{Grid, Pos, Rect};
 use crate::rng::{self, Purpose};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::{Endpoint, TransportError};
-use crate::wire::{self, Action, Control, FinalReport, MessageCounters, Move};
+use crate::wire::{self, Action, Control, FinalReport, MessageCounters};
 use crate::world::World;
 
 /// Errors of a run.

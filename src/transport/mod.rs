@@ -95,8 +95,7 @@ impl TransportError {
 /// forged sender ids.
 pub type Origin = u64;
 
-/// Bytes of a message's start that [`Endpoint::drain_heads`] hands out apart from the whole.
-pub const HEAD: usize = 40;
+pub use crate::wire::HEAD;
 
 /// A place beside a received message for what its receivers make of its bytes alone, handed
 /// with the message by [`Endpoint::drain_heads`].
