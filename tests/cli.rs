@@ -1,11 +1,9 @@
 //! The command line as a user meets it: the default run writes its report; bad input gets one
 //! clear line naming the key path and a non-zero exit.
 
-use std::process::Command;
+mod common;
 
-fn hetsearch() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hetsearch"))
-}
+use common::{assert_png, assert_user_error, hetsearch, read_json};
 
 #[test]
 fn default_run_writes_results_timeline_and_figures() {
@@ -17,8 +15,7 @@ fn default_run_writes_results_timeline_and_figures() {
         .status()
         .expect("spawn");
     assert!(status.success());
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).expect("results")).expect("json");
+    let r = read_json(&out.join("results.json"));
     for key in [
         "seed",
         "ticks",
@@ -49,19 +46,13 @@ fn default_run_writes_results_timeline_and_figures() {
         "responsible",
         "map_error",
     ] {
-        let bytes = std::fs::read(out.join(format!("{f}.png"))).expect("figure");
-        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}.png is a PNG");
+        assert_png(&out.join(format!("{f}.png")));
     }
 }
 
 fn fails_naming(args: &[&str], needles: &[&str]) {
     let out = hetsearch().args(args).output().expect("spawn");
-    assert_eq!(out.status.code(), Some(2), "{args:?} exits with 2");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
-    for n in needles {
-        assert!(err.contains(n), "{args:?}: `{err}` should name `{n}`");
-    }
+    assert_user_error(&out, &format!("{args:?}"), needles);
 }
 
 #[test]

@@ -1,15 +1,13 @@
 //! `hetsearch compare` end to end on a tiny scenario: the table's rows, the per-run CSV against
 //! single runs of the same scenario and seed, homogeneous teams, and policies this build lacks.
 
-use std::collections::BTreeMap;
+mod common;
+
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
+use common::{assert_png, assert_success, csv, hetsearch, read_json};
 use hetsearch::config::PolicyKind;
-
-fn hetsearch() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hetsearch"))
-}
 
 const TINY: [&str; 8] = [
     "--set",
@@ -33,28 +31,12 @@ fn compare(out: &Path, extra: &[&str]) -> Output {
         .expect("spawn")
 }
 
-fn csv(path: &Path) -> (BTreeMap<String, usize>, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .enumerate()
-        .map(|(i, c)| (c.to_string(), i))
-        .collect();
-    (
-        header,
-        lines.map(|l| l.split(',').map(String::from).collect()).collect(),
-    )
-}
-
 #[test]
 fn greedy_and_random_on_two_seeds_give_the_table_and_runs_of_single_runs() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("cmp");
     let o = compare(&out, &["--policies", "greedy,random"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_success(&o, "compare");
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         stdout.contains("| mixed | greedy |") && stdout.contains("| mixed | random |"),
@@ -96,9 +78,7 @@ fn greedy_and_random_on_two_seeds_give_the_table_and_runs_of_single_runs() {
             .status()
             .expect("spawn");
         assert!(status.success());
-        let res: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(single.join("results.json")).expect("results"))
-                .expect("json");
+        let res = read_json(&single.join("results.json"));
         let field = |k: &str| r[h[k]].clone();
         assert_eq!(field("ticks"), res["ticks"].to_string());
         assert_eq!(field("marked"), res["targets_marked"].to_string());
@@ -131,8 +111,7 @@ fn greedy_and_random_on_two_seeds_give_the_table_and_runs_of_single_runs() {
         let median: f64 = p[ch["ticks_median"]].parse().expect("median");
         assert_eq!(median, (ticks[0] + ticks[1]) / 2.0);
     }
-    let png = std::fs::read(out.join("ticks_to_mark_all.png")).expect("box plot");
-    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert_png(&out.join("ticks_to_mark_all.png"));
 }
 
 #[test]
@@ -146,7 +125,7 @@ fn homogeneous_teams_keep_the_team_size() {
         .arg(&out)
         .output()
         .expect("spawn");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_success(&o, "compare --teams");
     let (h, runs) = csv(&out.join("runs.csv"));
     let teams: Vec<(&str, &str, &str)> = runs
         .iter()
@@ -209,5 +188,5 @@ fn evaluation_seeds_overlapping_a_models_training_seeds_are_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("team[0].model") && err.contains("overlap"), "{err}");
     let o = run("1", "held-out");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_success(&o, "held-out seeds");
 }

@@ -1,21 +1,15 @@
 //! The common map: every observation counted exactly once, lost ones repaired, never more
 //! confident than the centralised filter.
 
-use std::sync::Arc;
+mod common;
 
-use hetsearch::config::Scenario;
-use hetsearch::runtime::{tasks, RunRecord};
+use common::RunRecord;
 
+/// A run of the default scenario, without figures and until `max_ticks`, with `set` applied.
 fn run(set: &[&str]) -> RunRecord {
-    let mut all: Vec<String> = vec!["report.figures=false".into(), "runtime.stop=\"max_ticks\"".into()];
-    all.extend(set.iter().map(|s| s.to_string()));
-    let s = Scenario::default_with(&all).expect("valid scenario");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    rt.block_on(tasks::run(Arc::new(s), &mut ())).expect("run")
+    let mut all = vec!["runtime.stop=\"max_ticks\""];
+    all.extend(set);
+    common::run(common::scenario_without_figures(&all))
 }
 
 fn common_hash(r: &RunRecord) -> u64 {

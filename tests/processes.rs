@@ -3,55 +3,31 @@
 //! Each test uses its own run id, so tests never share services; each checks that nothing of
 //! its run is left in `/dev/shm` or `/tmp/iceoryx2` afterwards.
 
-use std::path::PathBuf;
+mod common;
+
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use hetsearch::config::Scenario;
-use hetsearch::report::{Results, WALL_CLOCK_KEYS};
+use common::{
+    assert_no_files_left, dropped, exe, hetsearch, runtime, scenario_without_figures, wait_until, DropCause, Endpoint,
+    Network, RunRecord, Scenario, Topic,
+};
 use hetsearch::runtime::processes::{self, Launch};
-use hetsearch::runtime::{tasks, RunRecord};
-use hetsearch::transport::ipc::{self, IpcNetwork};
-use hetsearch::transport::{Endpoint, Network, Topic};
-use hetsearch::wire::{self, DropCause, PeerBody, PeerMessage};
-
-fn exe() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_hetsearch"))
-}
-
-fn scenario(set: &[&str]) -> Scenario {
-    let mut all: Vec<String> = vec!["report.figures=false".into()];
-    all.extend(set.iter().map(|s| s.to_string()));
-    Scenario::default_with(&all).expect("valid scenario")
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime")
-}
+use hetsearch::transport::ipc::IpcNetwork;
+use hetsearch::wire::{self, PeerBody, PeerMessage};
 
 fn run_processes(s: Scenario, launch: &Launch) -> RunRecord {
     let r = runtime()
         .block_on(processes::run(Arc::new(s), launch, &mut ()))
         .expect("processes run");
-    let left = ipc::run_files(&launch.run_id);
-    assert!(left.is_empty(), "run {} left files behind: {left:#?}", launch.run_id);
+    assert_no_files_left(&launch.run_id, "processes run");
     r
 }
 
-fn run_tasks(s: Scenario) -> RunRecord {
-    runtime().block_on(tasks::run(Arc::new(s), &mut ())).expect("tasks run")
-}
-
+/// results.json without its wall-clock keys, nor the mode: the same in tasks and processes mode.
 fn comparable(r: &RunRecord) -> serde_json::Value {
-    let mut v = serde_json::to_value(Results::from_record(r)).expect("json");
+    let mut v = common::comparable(r);
     if let Some(o) = v.as_object_mut() {
-        for k in WALL_CLOCK_KEYS {
-            o.remove(k);
-        }
         // The mode itself is the one intended difference.
         o.remove("mode");
         if let Some(c) = o.get_mut("config").and_then(|c| c.as_object_mut()) {
@@ -62,8 +38,8 @@ fn comparable(r: &RunRecord) -> serde_json::Value {
 }
 
 fn same_results_in_both_modes(set: &[&str]) {
-    let s = scenario(set);
-    let t = comparable(&run_tasks(s.clone()));
+    let s = scenario_without_figures(set);
+    let t = comparable(&common::run(s.clone()));
     let p = comparable(&run_processes(s, &Launch::new(exe())));
     assert_eq!(t, p, "tasks and processes modes give the same results.json");
 }
@@ -86,7 +62,7 @@ fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
 
 #[test]
 fn a_run_of_64_agent_processes_completes() {
-    let s = scenario(&[
+    let s = scenario_without_figures(&[
         "team[0].count=32",
         "team[1].count=32",
         "max_ticks=20",
@@ -115,7 +91,7 @@ fn a_quiet_run_of_64_agent_processes_prints_nothing() {
     let dir = tempfile::tempdir().expect("tempdir");
     let run_id = processes::fresh_run_id();
     for attempt in 0..2 {
-        let out = std::process::Command::new(exe())
+        let out = hetsearch()
             .args(["run", "--quiet", "--mode", "processes", "--run-id", &run_id, "--out"])
             .arg(dir.path().join(format!("r{attempt}")))
             .args([
@@ -142,14 +118,13 @@ fn a_quiet_run_of_64_agent_processes_prints_nothing() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert_eq!(String::from_utf8_lossy(&out.stderr), "", "stderr of a quiet run");
-        let left = ipc::run_files(&run_id);
-        assert!(left.is_empty(), "run {run_id} left files behind: {left:#?}");
+        assert_no_files_left(&run_id, "quiet run");
     }
 }
 
 #[test]
 fn killing_one_of_four_agents_mid_run() {
-    let s = scenario(&["faults=[{ kind = \"kill\", agent = 1, tick = 30 }]"]);
+    let s = scenario_without_figures(&["faults=[{ kind = \"kill\", agent = 1, tick = 30 }]"]);
     let r = run_processes(s, &Launch::new(exe()));
     let lost = r.lost[1].as_ref().expect("agent 1 reported lost");
     assert!(lost.0 >= 30 && lost.0 <= 31, "lost at tick {}", lost.0);
@@ -168,9 +143,9 @@ fn killing_one_of_four_agents_mid_run() {
 #[test]
 fn hostile_peer_is_rejected_and_changes_nothing() {
     let set = ["max_ticks=120"];
-    let control = run_processes(scenario(&set), &Launch::new(exe()));
+    let control = run_processes(scenario_without_figures(&set), &Launch::new(exe()));
     let launch = Launch::new(exe());
-    let s = scenario(&set);
+    let s = scenario_without_figures(&set);
     let rt = runtime();
     let record = rt.block_on(async {
         let run = tokio::spawn({
@@ -181,7 +156,7 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         // Join the run's services as an outsider, once the agents are talking.
         let deadline = Instant::now() + Duration::from_secs(60);
         let net = loop {
-            if let Ok(n) = IpcNetwork::new(&launch.run_id, tasks::sizing(&s)) {
+            if let Ok(n) = IpcNetwork::new(&launch.run_id, common::sizing(&s)) {
                 break n;
             }
             assert!(Instant::now() < deadline, "the run's services never appeared");
@@ -243,14 +218,14 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         drop(net);
         run.await.expect("join").expect("hostile run")
     });
-    assert!(ipc::run_files(&launch.run_id).is_empty());
+    assert_no_files_left(&launch.run_id, "hostile run");
     assert!(
         record.lost.iter().all(|l| l.is_none()),
         "no agent failed: {:?}",
         record.lost
     );
     let m = record.messages();
-    let count = |k| *m.dropped.get(&k).unwrap_or(&0);
+    let count = |k| dropped(&record, k);
     // Three agents receive each hostile message (the fourth is the replayed or forged id's
     // owner, or receives it too); at least the causes below must all have been counted.
     assert!(count(DropCause::Malformed) >= 3 * 3, "{:?}", m.dropped);
@@ -288,16 +263,8 @@ fn agents_of_run(run_id: &str) -> usize {
         .count()
 }
 
-fn wait_until(what: &str, secs: u64, mut f: impl FnMut() -> bool) {
-    let deadline = Instant::now() + Duration::from_secs(secs);
-    while !f() {
-        assert!(Instant::now() < deadline, "timed out waiting for: {what}");
-        std::thread::sleep(Duration::from_millis(25));
-    }
-}
-
 fn spawn_long_run(run_id: &str, out: &std::path::Path) -> std::process::Child {
-    std::process::Command::new(exe())
+    hetsearch()
         .args(["run", "--quiet", "--mode", "processes", "--run-id", run_id, "--out"])
         .arg(out)
         .args([
@@ -335,11 +302,7 @@ fn sigterm_and_kill_9_of_the_launcher() {
     let status = child.wait().expect("wait");
     assert!(!status.success(), "an interrupted run reports failure");
     wait_until("agents gone after SIGTERM", 30, || agents_of_run(&term_id) == 0);
-    assert!(
-        ipc::run_files(&term_id).is_empty(),
-        "SIGTERM leaves nothing: {:?}",
-        ipc::run_files(&term_id)
-    );
+    assert_no_files_left(&term_id, "SIGTERM leaves nothing");
 
     let kill_id = processes::fresh_run_id();
     let mut child = spawn_long_run(&kill_id, &dir.path().join("b"));
@@ -350,11 +313,7 @@ fn sigterm_and_kill_9_of_the_launcher() {
     wait_until("agents die with the launcher", 30, || agents_of_run(&kill_id) == 0);
     // The launcher's dead-node cleanup leaves alone files younger than 2 s (a run starting up).
     std::thread::sleep(Duration::from_millis(2500));
-    let r = run_processes(scenario(&["max_ticks=20"]), &Launch::new(exe()));
+    let r = run_processes(scenario_without_figures(&["max_ticks=20"]), &Launch::new(exe()));
     assert_eq!(r.ticks, 20, "a run after kill -9 still starts and completes");
-    assert!(
-        ipc::run_files(&kill_id).is_empty(),
-        "stale resources cleaned: {:?}",
-        ipc::run_files(&kill_id)
-    );
+    assert_no_files_left(&kill_id, "stale resources cleaned");
 }

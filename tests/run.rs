@@ -1,45 +1,18 @@
 //! Whole runs in tasks mode: the default scenario, determinism, lossy links, three kinds.
 
+mod common;
+
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use hetsearch::config::Scenario;
-use hetsearch::report::{Results, WALL_CLOCK_KEYS};
-use hetsearch::runtime::{tasks, RunRecord};
+use common::{comparable, dropped, load, run, scenario, DropCause, Endpoint, Network, RunRecord, Topic};
+use hetsearch::runtime::tasks;
 use hetsearch::transport::local::{LocalEndpoint, LocalNetwork};
-use hetsearch::transport::{BlocksFn, Drained, Endpoint, HeadsFn, Network, Origin, Topic, TransportError};
-
-fn scenario(base: Option<&str>, set: &[&str]) -> Scenario {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    match base {
-        None => Scenario::default_with(&set).expect("valid scenario"),
-        Some(p) => Scenario::load(std::path::Path::new(p), &set).expect("valid scenario"),
-    }
-}
-
-fn run(s: Scenario) -> RunRecord {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    rt.block_on(tasks::run(Arc::new(s), &mut ())).expect("run")
-}
-
-/// results.json as a JSON value without its wall-clock fields.
-fn comparable(r: &RunRecord) -> serde_json::Value {
-    let mut v = serde_json::to_value(Results::from_record(r)).expect("json");
-    if let Some(o) = v.as_object_mut() {
-        for k in WALL_CLOCK_KEYS {
-            o.remove(k);
-        }
-    }
-    v
-}
+use hetsearch::transport::{BlocksFn, Drained, HeadsFn, Origin, TransportError};
 
 #[test]
 fn default_scenario_marks_every_target() {
-    let r = run(scenario(None, &["report.figures=false"]));
+    let r = run(scenario(&["report.figures=false"]));
     assert_eq!(
         r.ticks_to_mark_all().map(|_| ()),
         Some(()),
@@ -60,28 +33,22 @@ fn default_scenario_marks_every_target() {
 
 #[test]
 fn same_seed_same_results_other_seed_other_run() {
-    let s = scenario(
-        None,
-        &[
-            "report.figures=false",
-            "comms.loss=0.2",
-            "comms.delay=2",
-            "max_ticks=120",
-        ],
-    );
+    let s = scenario(&[
+        "report.figures=false",
+        "comms.loss=0.2",
+        "comms.delay=2",
+        "max_ticks=120",
+    ]);
     let a = comparable(&run(s.clone()));
     let b = comparable(&run(s));
     assert_eq!(a, b, "same seed, same results.json but for wall-clock fields");
-    let c = comparable(&run(scenario(
-        None,
-        &[
-            "report.figures=false",
-            "comms.loss=0.2",
-            "comms.delay=2",
-            "max_ticks=120",
-            "seed=8",
-        ],
-    )));
+    let c = comparable(&run(scenario(&[
+        "report.figures=false",
+        "comms.loss=0.2",
+        "comms.delay=2",
+        "max_ticks=120",
+        "seed=8",
+    ])));
     assert_ne!(a["belief_hash"], c["belief_hash"]);
     assert_ne!(a["targets"], c["targets"]);
 }
@@ -91,18 +58,15 @@ fn same_seed_same_results_other_seed_other_run() {
 /// the same results.json and the same per-tick message counts.
 #[test]
 fn finite_range_counts_do_not_depend_on_scheduling() {
-    let s = scenario(
-        None,
-        &[
-            "report.figures=false",
-            "comms.range=12",
-            "team[0].count=6",
-            "team[1].count=6",
-            "world.start=\"spread\"",
-            "max_ticks=80",
-            "runtime.stop=\"max_ticks\"",
-        ],
-    );
+    let s = scenario(&[
+        "report.figures=false",
+        "comms.range=12",
+        "team[0].count=6",
+        "team[1].count=6",
+        "world.start=\"spread\"",
+        "max_ticks=80",
+        "runtime.stop=\"max_ticks\"",
+    ]);
     let counts = |r: &RunRecord| format!("{:?}", r.timeline);
     let first = run(s.clone());
     let (a, ta) = (comparable(&first), counts(&first));
@@ -119,7 +83,7 @@ fn finite_range_counts_do_not_depend_on_scheduling() {
 /// the tolerance is 5 std.
 #[test]
 fn lossy_links_drop_at_the_configured_rate() {
-    let r = run(scenario(Some("configs/lossy.toml"), &["report.figures=false"]));
+    let r = run(load("configs/lossy.toml", &["report.figures=false"]));
     assert!(
         r.ticks_to_mark_all().is_some(),
         "lossy run completes: {:?}",
@@ -127,8 +91,8 @@ fn lossy_links_drop_at_the_configured_rate() {
     );
     let m = r.messages();
     let offered = (m.delivered + m.dropped_total()) as f64;
-    let burst = *m.dropped.get(&hetsearch::wire::DropCause::Burst).unwrap_or(&0) as f64;
-    let loss = *m.dropped.get(&hetsearch::wire::DropCause::Loss).unwrap_or(&0) as f64;
+    let burst = dropped(&r, DropCause::Burst) as f64;
+    let loss = dropped(&r, DropCause::Loss) as f64;
     // Bernoulli loss applies to what survived the burst model.
     let rate = loss / (offered - burst);
     let tol = 5.0 * (0.25 / (offered - burst)).sqrt();
@@ -138,10 +102,7 @@ fn lossy_links_drop_at_the_configured_rate() {
 
 #[test]
 fn total_loss_means_no_peer_observation_is_fused() {
-    let r = run(scenario(
-        None,
-        &["report.figures=false", "comms.loss=1.0", "max_ticks=60"],
-    ));
+    let r = run(scenario(&["report.figures=false", "comms.loss=1.0", "max_ticks=60"]));
     let m = r.messages();
     assert_eq!(m.fused, 0);
     assert_eq!(m.delivered, 0);
@@ -153,8 +114,8 @@ fn total_loss_means_no_peer_observation_is_fused() {
 
 #[test]
 fn three_kinds_on_a_non_square_grid() {
-    let r = run(scenario(
-        Some("configs/three-kinds.toml"),
+    let r = run(load(
+        "configs/three-kinds.toml",
         &["report.figures=false", "max_ticks=300"],
     ));
     assert_eq!(r.scenario.kinds.len(), 3);
@@ -170,9 +131,7 @@ fn three_kinds_on_a_non_square_grid() {
 /// while it lasts, and the run completes after it heals.
 #[test]
 fn kill_pause_and_partition_in_tasks_mode() {
-    let r = run(scenario(
-        None,
-        &[
+    let r = run(scenario(&[
             "report.figures=false",
             "faults=[{ kind = \"kill\", agent = 3, tick = 15 }, { kind = \"pause\", agent = 2, tick = 5, ticks = 20 }, { kind = \"partition\", groups = [[0], [1, 2]], from = 0, to = 40 }]",
         ],
@@ -192,8 +151,7 @@ fn kill_pause_and_partition_in_tasks_mode() {
         "the survivors finish: {:?}",
         r.marked_at
     );
-    let m = r.messages();
-    let cut = *m.dropped.get(&hetsearch::wire::DropCause::Partition).unwrap_or(&0);
+    let cut = dropped(&r, DropCause::Partition);
     // Four directed links are cut for 40 ticks, each carrying one observation per tick and a
     // digest every 5th tick (fewer while agent 2 is paused).
     assert!(cut > 100 && cut <= 4 * 48, "partition drops: {cut}");
@@ -268,28 +226,21 @@ impl Endpoint for OneByOne {
 /// results.json and the same per-tick counts.
 #[test]
 fn receiving_by_blocks_gives_the_run_of_receiving_one_by_one() {
-    let s = Arc::new(scenario(
-        None,
-        &[
-            "report.figures=false",
-            "world.width=96",
-            "world.height=96",
-            "team[0].count=150",
-            "team[1].count=150",
-            "comms.range=10",
-            "max_ticks=12",
-            "runtime.stop=\"max_ticks\"",
-        ],
-    ));
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
+    let s = Arc::new(scenario(&[
+        "report.figures=false",
+        "world.width=96",
+        "world.height=96",
+        "team[0].count=150",
+        "team[1].count=150",
+        "comms.range=10",
+        "max_ticks=12",
+        "runtime.stop=\"max_ticks\"",
+    ]));
+    let rt = common::runtime();
     let mut runs = Vec::new();
     for one_by_one in [false, true] {
         let net = Wrapped {
-            net: LocalNetwork::new(tasks::sizing(&s)),
+            net: LocalNetwork::new(common::sizing(&s)),
             one_by_one,
             blocks: Arc::new(AtomicUsize::new(0)),
         };

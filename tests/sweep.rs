@@ -2,18 +2,16 @@
 //! recomputed from those rows, resuming without rerunning, refusing a changed sweep, and errors
 //! that name the sweep file's key path.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use common::{assert_png, assert_success, assert_user_error, csv, hetsearch, manifest_path};
 use hetsearch::experiment::sweep::SweepSpec;
 
-fn hetsearch() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_hetsearch"))
-}
-
 fn default_toml() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/default.toml")
+    manifest_path("configs/default.toml")
 }
 
 /// A sweep file: 2 team sizes × 2 grids (× `seeds` seeds) on tiny grids.
@@ -39,21 +37,6 @@ fn sweep(file: &Path, out: &Path) -> Output {
         .expect("spawn")
 }
 
-/// A CSV file as header → column index and rows (no quoted fields in these files).
-fn csv(path: &Path) -> (BTreeMap<String, usize>, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .enumerate()
-        .map(|(i, c)| (c.to_string(), i))
-        .collect();
-    let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
-    (header, rows)
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -74,7 +57,7 @@ fn tiny_sweep_rows_medians_and_fit_match_the_runs_and_a_second_invocation_reruns
     let file = write_sweep(dir.path(), 2, 150);
     let out = dir.path().join("out");
     let first = sweep(&file, &out);
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    assert_success(&first, "first sweep");
     assert!(String::from_utf8_lossy(&first.stdout).contains("8 runs planned: 0 already in"));
 
     // runs.csv: exactly the 8 (point, seed) pairs, in plan order (agents slowest, then grid, seed).
@@ -162,8 +145,7 @@ fn tiny_sweep_rows_medians_and_fit_match_the_runs_and_a_second_invocation_reruns
         "scaling_agents_grid-20.png",
         "ticks_vs_grid.png",
     ] {
-        let bytes = std::fs::read(out.join(png)).unwrap_or_else(|e| panic!("{png}: {e}"));
-        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{png}");
+        assert_png(&out.join(png));
     }
     let timelines = std::fs::read_to_string(out.join("timelines.csv")).expect("timelines");
     assert!(timelines.starts_with("point,agents,grid,tick,runs,kl_median"));
@@ -171,7 +153,7 @@ fn tiny_sweep_rows_medians_and_fit_match_the_runs_and_a_second_invocation_reruns
     // Second invocation: nothing to run, runs.csv untouched.
     let before = std::fs::read(out.join("runs.csv")).expect("runs");
     let second = sweep(&file, &out);
-    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    assert_success(&second, "second sweep");
     assert!(
         String::from_utf8_lossy(&second.stdout).contains("8 runs planned: 8 already in"),
         "{}",
@@ -200,17 +182,17 @@ fn resumed_sweep_runs_only_missing_runs_and_equals_a_fresh_one() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("resumed");
     let one = write_sweep(dir.path(), 1, 120);
-    assert!(sweep(&one, &out).status.success());
+    assert_success(&sweep(&one, &out), "one seed");
     let two = write_sweep(dir.path(), 2, 120);
     let resumed = sweep(&two, &out);
-    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert_success(&resumed, "resumed sweep");
     assert!(
         String::from_utf8_lossy(&resumed.stdout).contains("8 runs planned: 4 already in"),
         "{}",
         String::from_utf8_lossy(&resumed.stdout)
     );
     let fresh = dir.path().join("fresh");
-    assert!(sweep(&two, &fresh).status.success());
+    assert_success(&sweep(&two, &fresh), "fresh sweep");
     for f in ["runs.csv", "samples.csv", "points.csv", "timelines.csv", "fits.csv"] {
         assert_eq!(
             std::fs::read_to_string(out.join(f)).expect("resumed"),
@@ -248,19 +230,13 @@ fn sweep_errors_name_the_key_path() {
             .arg(dir.path().join("o"))
             .output()
             .expect("spawn");
-        assert_eq!(out.status.code(), Some(2), "{body}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
-        for n in needles {
-            assert!(err.contains(n), "{body}: `{err}` should name `{n}`");
-        }
+        assert_user_error(&out, body, needles);
     }
 }
 
 #[test]
 fn shipped_sweeps_are_valid() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let seed = SweepSpec::load(&root.join("configs/sweep-seed.toml")).expect("sweep-seed.toml");
+    let seed = SweepSpec::load(&manifest_path("configs/sweep-seed.toml")).expect("sweep-seed.toml");
     assert_eq!(seed.plan.points.len(), 6);
     assert_eq!(seed.plan.seeds.len(), 10);
     let mut shapes: Vec<(usize, usize)> = seed
@@ -274,7 +250,7 @@ fn shipped_sweeps_are_valid() {
         shapes,
         vec![(4, 64), (4, 128), (12, 64), (12, 128), (32, 64), (32, 128)]
     );
-    let tiny = SweepSpec::load(&root.join("configs/sweep-tiny.toml")).expect("sweep-tiny.toml");
+    let tiny = SweepSpec::load(&manifest_path("configs/sweep-tiny.toml")).expect("sweep-tiny.toml");
     assert_eq!(tiny.plan.jobs.len(), 8);
 }
 
@@ -291,7 +267,7 @@ fn inline_base_and_seed_list() {
     .expect("write");
     let out = dir.path().join("out");
     let o = sweep(&path, &out);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_success(&o, "inline sweep");
     let (h, runs) = csv(&out.join("runs.csv"));
     let keys: Vec<(&str, &str)> = runs
         .iter()

@@ -1,24 +1,15 @@
 //! TD training and TD runs end to end: reproducible models, the learning curve, the default
 //! scenario under the TD policy.
 
-use std::sync::Arc;
+mod common;
 
-use hetsearch::config::Scenario;
+use common::{runtime, scenario, Scenario};
 use hetsearch::model::{self, FEATURES, TRAINING_SEED_BASE};
 use hetsearch::policy::td::PRIOR;
-use hetsearch::runtime::tasks;
 use hetsearch::train;
 
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime")
-}
-
 fn tiny() -> Scenario {
-    let set: Vec<String> = [
+    scenario(&[
         "world.width=24",
         "world.height=24",
         "world.targets=2",
@@ -26,11 +17,7 @@ fn tiny() -> Scenario {
         "team[0].policy=\"td\"",
         "team[1].policy=\"td\"",
         "report.figures=false",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    Scenario::default_with(&set).expect("valid")
+    ])
 }
 
 /// Training twice from the same seed writes byte-identical models, and the learning curve.
@@ -68,7 +55,7 @@ fn training_is_reproducible_and_writes_the_curve() {
 /// A scenario without TD agents has nothing to train.
 #[test]
 fn training_without_td_agents_is_an_error() {
-    let s = Scenario::default_with(&[]).expect("valid");
+    let s = scenario(&[]);
     let err = runtime()
         .block_on(train::train(&s, 1, 0, &mut ()))
         .expect_err("greedy only");
@@ -79,12 +66,11 @@ fn training_without_td_agents_is_an_error() {
 /// report finite learned weights.
 #[test]
 fn td_on_the_default_scenario_marks_every_target() {
-    let set: Vec<String> = ["team[0].policy=\"td\"", "team[1].policy=\"td\"", "report.figures=false"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let s = Scenario::default_with(&set).expect("valid");
-    let r = runtime().block_on(tasks::run(Arc::new(s), &mut ())).expect("run");
+    let r = common::run(scenario(&[
+        "team[0].policy=\"td\"",
+        "team[1].policy=\"td\"",
+        "report.figures=false",
+    ]));
     assert!(r.ticks_to_mark_all().is_some(), "all marked: {:?}", r.marked_at);
     assert!(r.lost.iter().all(|l| l.is_none()));
     for f in r.finals.iter() {

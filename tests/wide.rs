@@ -5,28 +5,11 @@
 //! In a file of its own: forcing the baseline copies is process-wide, and this is the only test
 //! in its process that does.
 
-use std::sync::Arc;
+mod common;
 
-use hetsearch::config::Scenario;
-use hetsearch::report::{Results, WALL_CLOCK_KEYS};
-use hetsearch::runtime::tasks;
-
+/// results.json of a tasks-mode run of the default scenario with `set`, without wall-clock keys.
 fn comparable(set: &[&str]) -> serde_json::Value {
-    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    let s = Scenario::default_with(&set).expect("valid scenario");
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    let r = rt.block_on(tasks::run(Arc::new(s), &mut ())).expect("run");
-    let mut v = serde_json::to_value(Results::from_record(&r)).expect("json");
-    if let Some(o) = v.as_object_mut() {
-        for k in WALL_CLOCK_KEYS {
-            o.remove(k);
-        }
-    }
-    v
+    common::comparable(&common::run(common::scenario(set)))
 }
 
 #[test]
