@@ -69,7 +69,7 @@ impl KindGain {
 }
 
 /// `ln(1 + x)` for `x ≥ 0`, in plain `f32` arithmetic (no libm call: this runs for every cell
-/// and kind at every map refresh, and was the largest single cost of a refresh). Relative error
+/// and kind at every map refresh, where a libm call would dominate the refresh). Relative error
 /// below 1e-6; tiny arguments use the series directly.
 #[inline]
 pub fn ln_1p(x: f32) -> f32 {

@@ -333,8 +333,9 @@ const CHOL_BLOCK: usize = 192;
 /// lower triangle is read; `None` if it is not positive definite. Right-looking and blocked:
 /// each diagonal block is factored by [`nalgebra::linalg::Cholesky`], the panel below it solved
 /// against that factor, and the trailing matrix updated with matrix products (`gemm`), which is
-/// where the `n³/3` flops go. (nalgebra's own factorisation, unblocked, is several times slower
-/// on thousands of samples.) The returned factor's upper triangle is zero.
+/// where the `n³/3` flops go; nalgebra's own factorisation is unblocked, and slower on
+/// thousands of samples (benches/README.md, "The model"). The returned factor's upper triangle
+/// is zero.
 pub fn cholesky(mut a: DMatrix<f64>) -> Option<DMatrix<f64>> {
     let n = a.nrows();
     assert_eq!(n, a.ncols(), "cholesky: the matrix must be square");

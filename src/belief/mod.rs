@@ -325,8 +325,8 @@ impl Belief {
         self.hash_from(self.field_hash())
     }
 
-    /// [`Belief::hash`] from an already computed [`Belief::field_hash`] (the accumulators are
-    /// most of the work: a whole 256×256 belief is 1.5 MiB to hash).
+    /// [`Belief::hash`] from an already computed [`Belief::field_hash`] (hashing the
+    /// accumulators is most of the work).
     pub fn hash_from(&self, field_hash: u64) -> u64 {
         let mut h = field_hash;
         for m in &self.marked {
@@ -407,8 +407,8 @@ impl Belief {
 /// `n` zeros, written now. `vec![0; n]` maps its pages lazily to the kernel's shared zero page;
 /// a belief is read (by map refreshes) around cells before peers' footprints first write them,
 /// and each such first write is then a copy-on-write fault whose TLB flush interrupts every other
-/// core running the team: with 1,000 agents, a sixth of a run. Written zeros are ordinary
-/// first-touch faults, taken once, here.
+/// core running the team, which large teams feel (benches/README.md, "Whole runs"). Written
+/// zeros are ordinary first-touch faults, taken once, here.
 #[allow(clippy::slow_vector_initialization)] // the point: `vec![0; n]` is the lazy kind
 fn written_zeros(n: usize) -> Vec<i64> {
     let mut v = Vec::with_capacity(n);
