@@ -346,3 +346,34 @@ fn the_checker_sees_the_edges_it_must() {
         ["false:u", "true:a::b::C", "true:a::d::e", "true:a::d::f", "true:h::i"]
     );
 }
+
+#[test]
+fn no_file_is_over_1000_lines_and_none_over_600_without_a_reason() {
+    // A file over 600 lines says why near its top, in a comment holding "Over 600 lines:".
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).expect("read src/") {
+            let p = e.expect("dir entry").path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"), &mut files);
+    let mut bad = Vec::new();
+    for p in files {
+        let text = std::fs::read_to_string(&p).expect("read source");
+        let n = text.lines().count();
+        let reason = text.lines().take(30).any(|l| l.contains("Over 600 lines:"));
+        if n > 1000 || (n > 600 && !reason) {
+            bad.push(format!("{} ({n} lines)", p.display()));
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "files too long (over 600 lines need an \"Over 600 lines:\" reason at the top; none may pass 1,000):\n  {}",
+        bad.join("\n  ")
+    );
+}
