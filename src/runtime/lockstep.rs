@@ -1,0 +1,525 @@
+//! The world's lockstep loop: measure, send, wait for every live agent's action, apply.
+
+use crate::belief::{map_error, Belief, FixedSensor, MapError, PredictScratch, Smoother};
+use crate::config::{FaultConfig, PriorKind, Scenario, StopRule};
+use crate::grid::Move;
+use crate::grid::{Grid, Pos, Rect};
+use crate::rng::{self, Purpose};
+use crate::sensor::{Measurement, Sensor};
+use crate::transport::Endpoint;
+use crate::wire::{self, Action, Control, FinalReport};
+use crate::world::World;
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+use super::record::{mean_error, rms_difference, sampled_agents};
+use super::{AgentMaps, Progress, Reassignment, RunError, RunRecord, Supervisor, TimelineRow};
+
+/// One [`Action::MapRows`] message's rows.
+struct Part<'a> {
+    rows: [u32; 2],
+    mean: &'a [f32],
+    var: &'a [f32],
+    responsible: &'a [u8],
+    precision: &'a [f32],
+}
+
+/// Per-agent snapshot rows being assembled.
+#[derive(Debug, Default)]
+struct Assembly {
+    rows: usize,
+    mean: Vec<f32>,
+    var: Vec<f32>,
+    responsible: Vec<u8>,
+    precision: Vec<f32>,
+}
+
+impl Assembly {
+    fn add(&mut self, w: usize, h: usize, part: Part<'_>) {
+        let Part {
+            rows,
+            mean,
+            var,
+            responsible: resp,
+            precision: prec,
+        } = part;
+        let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+        if y0 >= y1 || y1 > h || mean.len() != (y1 - y0) * w {
+            return;
+        }
+        if self.mean.len() != w * h {
+            self.mean = vec![0.0; w * h];
+        }
+        self.mean[y0 * w..y1 * w].copy_from_slice(mean);
+        if var.len() == mean.len() {
+            self.var.resize(w * h, 0.0);
+            self.var[y0 * w..y1 * w].copy_from_slice(var);
+        }
+        if resp.len() == mean.len() {
+            self.responsible.resize(w * h, 0);
+            self.responsible[y0 * w..y1 * w].copy_from_slice(resp);
+        }
+        if prec.len() == mean.len() {
+            self.precision.resize(w * h, 0.0);
+            self.precision[y0 * w..y1 * w].copy_from_slice(prec);
+        }
+        self.rows += y1 - y0;
+    }
+}
+
+/// The world's loop. `controls[i]` publishes on agent i's control topic; `actions` subscribes to
+/// the actions topic; `deaths` yields the id of every agent whose task or process ended.
+pub async fn drive<C: Endpoint, A: Endpoint>(
+    scenario: &Scenario,
+    controls: &mut [C],
+    actions: &mut A,
+    deaths: &mut mpsc::UnboundedReceiver<u32>,
+    supervisor: &mut dyn Supervisor,
+    progress: &mut dyn Progress,
+    launched: Instant,
+) -> Result<RunRecord, RunError> {
+    let cfg = &scenario.config;
+    let n = scenario.team_size();
+    let (w, h) = (cfg.world.width, cfg.world.height);
+    let world = World::generate(&cfg.world, cfg.seed);
+    let sensors: Vec<Sensor> = scenario.kinds.iter().map(|k| Sensor::new(&k.sensor)).collect();
+    let deadline = Duration::from_millis(cfg.runtime.deadline_ms);
+    let sampled = sampled_agents(n);
+
+    let mut pos: Vec<Pos> = scenario.agents.iter().map(|a| a.start).collect();
+    let mut live: BTreeSet<u32> = (0..n as u32).collect();
+    let mut lost: Vec<Option<(u64, String)>> = vec![None; n];
+    let mut trajectories: Vec<Vec<Pos>> = pos.iter().map(|&p| vec![p]).collect();
+    let mut distance = vec![0.0f64; n];
+    let mut marked_at: Vec<Option<u64>> = vec![None; world.targets.len()];
+    let target_index: BTreeMap<Pos, usize> = world.targets.iter().enumerate().map(|(i, &p)| (p, i)).collect();
+    let mut false_marks = 0u64;
+    let mut covered = Grid::filled(w, h, false);
+    let mut covered_count = 0usize;
+    let mut timeline = Vec::new();
+    let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
+    let mut claims: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut reassignments: Vec<Reassignment> = Vec::new();
+    let mut last_error: Option<MapError> = None;
+    let mut finals: Vec<Option<FinalReport>> = vec![None; n];
+    let mut maps: BTreeMap<u32, AgentMaps> = BTreeMap::new();
+
+    // Hello: every agent is connected before tick 0, so no early message is lost.
+    let mut waiting: BTreeSet<u32> = live.clone();
+    let hello_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(10));
+    while !waiting.is_empty() {
+        actions.drain(&mut |_, bytes| {
+            if let Ok(Action::Hello { agent, .. }) = wire::decode::<Action>(bytes) {
+                waiting.remove(&agent);
+            }
+        })?;
+        if waiting.is_empty() {
+            break;
+        }
+        tokio::select! {
+            r = actions.readable() => r?,
+            Some(d) = deaths.recv() => {
+                if waiting.remove(&d) {
+                    live.remove(&d);
+                    lost[d as usize] = Some((0, "exited before the first tick".into()));
+                }
+            }
+            _ = tokio::time::sleep_until(hello_deadline) => {
+                for &a in &waiting {
+                    live.remove(&a);
+                    lost[a as usize] = Some((0, "never connected".into()));
+                }
+                waiting.clear();
+            }
+        }
+    }
+    if cfg.world.prior == PriorKind::Given {
+        let b = &cfg.belief;
+        let prior = world.prior(
+            PriorKind::Given,
+            b.prior_mean,
+            b.prior_var,
+            cfg.world.prior_noise,
+            cfg.seed,
+        );
+        let per = wire::rows_per_chunk(w, 8);
+        for &a in &live {
+            let mut y0 = 0;
+            while y0 < h {
+                let y1 = (y0 + per).min(h);
+                let msg = Control::Prior {
+                    version: wire::VERSION,
+                    rows: [y0 as u32, y1 as u32],
+                    mean: prior.mean.as_slice()[y0 * w..y1 * w].to_vec(),
+                    var: prior.var.as_slice()[y0 * w..y1 * w].to_vec(),
+                };
+                controls[a as usize].publish(&wire::encode(&msg)?)?;
+                y0 = y1;
+            }
+        }
+    }
+
+    let b = &cfg.belief;
+    let central_prior = world.prior(
+        cfg.world.prior,
+        b.prior_mean,
+        b.prior_var,
+        cfg.world.prior_noise,
+        cfg.seed,
+    );
+    let mut common = Belief::new(&central_prior, scenario.target_prior(), b.confirm);
+    let fixed: Vec<FixedSensor> = sensors.iter().map(FixedSensor::new).collect();
+    let smoother = Smoother::new(b.length_scale);
+    let mut scratch = PredictScratch::default();
+    let mut divergence: Option<f64> = None;
+    let mut agreeing: Option<usize> = None;
+
+    let start = Instant::now();
+    let startup_seconds = start.duration_since(launched).as_secs_f64();
+    let every = u64::from(cfg.report.every);
+    let mut ticks = 0u64;
+    for tick in 0..cfg.max_ticks {
+        ticks = tick + 1;
+        for f in &cfg.faults {
+            if let FaultConfig::Kill { agent, tick: t } = f {
+                if *t == tick && live.contains(&(*agent as u32)) {
+                    supervisor.kill(*agent as u32);
+                }
+            }
+        }
+        let paused = |a: u32| {
+            cfg.faults.iter().any(|f| {
+                matches!(f, FaultConfig::Pause { agent, tick: t, ticks } if *agent as u32 == a && tick >= *t && tick < t + ticks)
+            })
+        };
+        let snapshot = tick % every == 0;
+        let blind = cfg
+            .faults
+            .iter()
+            .any(|f| matches!(f, FaultConfig::Blind { from, to } if tick >= *from && tick < *to));
+        let mut waiting: BTreeSet<u32> = BTreeSet::new();
+        for &a in &live {
+            if paused(a) {
+                continue;
+            }
+            let spec = &scenario.agents[a as usize];
+            let p = pos[a as usize];
+            let m = if blind {
+                Measurement {
+                    pos: p,
+                    rect: Rect {
+                        x0: p.x,
+                        y0: p.y,
+                        x1: p.x,
+                        y1: p.y,
+                    },
+                    readings: Vec::new(),
+                    alarms: Vec::new(),
+                }
+            } else {
+                let mut r = rng::stream(cfg.seed, Purpose::Sensor, u64::from(a), tick, 0);
+                sensors[spec.kind].measure(&world, p, &mut r)
+            };
+            if !blind {
+                common.apply(&fixed[spec.kind], &m);
+            }
+            for c in m.rect.cells() {
+                if !covered[c] {
+                    covered[c] = true;
+                    covered_count += 1;
+                }
+            }
+            let msg = Control::Measure {
+                version: wire::VERSION,
+                tick,
+                measurement: m,
+                snapshot: snapshot && sampled.contains(&a),
+            };
+            controls[a as usize].publish(&wire::encode(&msg)?)?;
+            waiting.insert(a);
+        }
+        let mut moves: BTreeMap<u32, Move> = BTreeMap::new();
+        let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
+        let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();
+        let mut hashes: BTreeMap<u32, u64> = BTreeMap::new();
+        // With a given prior, the first tick also builds every agent (its belief and first
+        // maps: an agent waits for the prior first), which on a large team takes far longer
+        // than a tick: it gets the start-up allowance as well.
+        let allowance = if tick == 0 {
+            Duration::from_secs(10) + Duration::from_millis(20) * n as u32
+        } else {
+            Duration::ZERO
+        };
+        let tick_deadline = tokio::time::Instant::now() + deadline + allowance;
+        let mut dead: Vec<u32> = Vec::new();
+        loop {
+            actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+                Ok(Action::Act {
+                    agent,
+                    tick: t,
+                    mv,
+                    marks: mk,
+                    counters: c,
+                    field_hash,
+                    owned,
+                    ..
+                }) if t == tick && waiting.remove(&agent) => {
+                    claims.insert(agent, owned);
+                    moves.insert(agent, mv);
+                    marks.insert(agent, mk);
+                    counters[agent as usize] = c;
+                    if let Some(fh) = field_hash {
+                        hashes.insert(agent, fh);
+                    }
+                }
+                Ok(Action::MapRows {
+                    agent,
+                    tick: t,
+                    rows,
+                    mean,
+                    ..
+                }) if t == tick && waiting.contains(&agent) => {
+                    snaps.entry(agent).or_default().add(
+                        w,
+                        h,
+                        Part {
+                            rows,
+                            mean: &mean,
+                            var: &[],
+                            responsible: &[],
+                            precision: &[],
+                        },
+                    );
+                }
+                _ => {}
+            })?;
+            // A death is acted on only after a drain, so whatever the agent sent first counts.
+            for d in dead.drain(..) {
+                if live.remove(&d) {
+                    waiting.remove(&d);
+                    moves.remove(&d);
+                    lost[d as usize] = Some((tick, "exited".into()));
+                    tracing::warn!(agent = d, tick, "agent exited; the run goes on without it");
+                }
+            }
+            if waiting.is_empty() {
+                break;
+            }
+            tokio::select! {
+                r = actions.readable() => r?,
+                Some(d) = deaths.recv() => dead.push(d),
+                _ = tokio::time::sleep_until(tick_deadline) => {
+                    for &a in &waiting {
+                        live.remove(&a);
+                        lost[a as usize] = Some((tick, format!("missed the {} ms deadline", cfg.runtime.deadline_ms)));
+                        tracing::warn!(agent = a, tick, "agent missed its deadline; declared lost");
+                    }
+                    waiting.clear();
+                }
+            }
+        }
+        for (&a, mv) in &moves {
+            let spec = &scenario.agents[a as usize];
+            let from = pos[a as usize];
+            let to = mv.apply(from, scenario.kinds[spec.kind].speed, w, h);
+            distance[a as usize] += from.distance(to);
+            pos[a as usize] = to;
+            trajectories[a as usize].push(to);
+        }
+        for mk in marks.values() {
+            for c in mk {
+                match target_index.get(c) {
+                    Some(&i) => {
+                        if marked_at[i].is_none() {
+                            marked_at[i] = Some(tick);
+                        }
+                    }
+                    None => false_marks += 1,
+                }
+            }
+        }
+        let complete: Vec<Grid<f32>> = snaps
+            .values()
+            .filter(|s| s.rows == h)
+            .filter_map(|s| Grid::from_vec(w, h, s.mean.clone()))
+            .collect();
+        let errors: Vec<MapError> = complete.iter().map(|g| map_error(&world.field, g)).collect();
+        if !complete.is_empty() {
+            let reference = common.predict(&smoother, &mut scratch).mean;
+            divergence = complete
+                .iter()
+                .map(|g| rms_difference(g, &reference))
+                .max_by(f64::total_cmp);
+            let ch = common.field_hash();
+            agreeing = Some(hashes.values().filter(|&&x| x == ch).count());
+        }
+        if let Some(e) = mean_error(&errors) {
+            last_error = Some(e);
+        }
+        // Ownership: conflicts among live claims; lost agents' tiles still without a live owner.
+        for (a, l) in lost.iter().enumerate() {
+            if let (Some((t, _)), Some(tiles)) = (l, claims.get(&(a as u32))) {
+                if !tiles.is_empty() && !reassignments.iter().any(|r| r.agent == a as u32) {
+                    reassignments.push(Reassignment {
+                        agent: a as u32,
+                        lost_at: *t,
+                        tiles: tiles.len(),
+                        reassigned_at: None,
+                    });
+                }
+            }
+        }
+        let live_claims: Vec<(u32, Vec<u32>)> = claims
+            .iter()
+            .filter(|(a, _)| live.contains(a))
+            .map(|(&a, t)| (a, t.clone()))
+            .collect();
+        // Tiles are negotiated within a kind: a conflict is two live agents of one kind claiming
+        // the same tile.
+        let conflicts: usize = (0..scenario.kinds.len())
+            .map(|k| {
+                let of_kind: Vec<(u32, Vec<u32>)> = live_claims
+                    .iter()
+                    .filter(|(a, _)| scenario.agents[*a as usize].kind == k)
+                    .cloned()
+                    .collect();
+                crate::ownership::conflicts(&of_kind)
+            })
+            .sum();
+        let mut orphans = 0;
+        for r in reassignments.iter_mut() {
+            let tiles = claims.get(&r.agent).cloned().unwrap_or_default();
+            let left = crate::ownership::orphans(&tiles, &live_claims, &live);
+            orphans += left;
+            if left == 0 && r.reassigned_at.is_none() {
+                r.reassigned_at = Some(tick);
+            }
+        }
+        let marked = marked_at.iter().filter(|m| m.is_some()).count();
+        timeline.push(TimelineRow {
+            conflicts,
+            orphans,
+            tick,
+            kl: last_error.map(|e| e.kl),
+            rmse: last_error.map(|e| e.rmse),
+            coverage: covered_count as f64 / (w * h) as f64,
+            targets_marked: marked,
+            sent: counters.iter().map(|c| c[0]).sum(),
+            delivered: counters.iter().map(|c| c[1]).sum(),
+            dropped: counters.iter().map(|c| c[2]).sum(),
+            repair_bytes: counters.iter().map(|c| c[3]).sum(),
+            divergence,
+            agreeing,
+            live: live.len(),
+        });
+        progress.tick(tick, marked);
+        let found = marked == marked_at.len() && cfg.runtime.stop == StopRule::Found;
+        if found || live.is_empty() {
+            break;
+        }
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+
+    // Stop: collect final reports and the sampled agents' final maps.
+    for &a in &live {
+        controls[a as usize].publish(&wire::encode(&Control::Stop { version: wire::VERSION })?)?;
+    }
+    let mut waiting: BTreeSet<u32> = live.clone();
+    let mut assemblies: BTreeMap<u32, Assembly> = BTreeMap::new();
+    let stop_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(5));
+    let mut gone: Vec<u32> = Vec::new();
+    while !waiting.is_empty() {
+        actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+            Ok(Action::Final { agent, mut report, .. }) if waiting.remove(&agent) => {
+                // A learned-weights report that is unbounded or not finite is dropped, not trusted.
+                if report.learned.as_ref().is_some_and(|l| !l.is_valid()) {
+                    report.learned = None;
+                }
+                finals[agent as usize] = Some(*report);
+            }
+            Ok(Action::MapRows {
+                agent,
+                tick: u64::MAX,
+                rows,
+                mean,
+                var,
+                responsible,
+                precision,
+                ..
+            }) if waiting.contains(&agent) && sampled.contains(&agent) => {
+                assemblies.entry(agent).or_default().add(
+                    w,
+                    h,
+                    Part {
+                        rows,
+                        mean: &mean,
+                        var: &var,
+                        responsible: &responsible,
+                        precision: &precision,
+                    },
+                );
+            }
+            _ => {}
+        })?;
+        for d in gone.drain(..) {
+            waiting.remove(&d);
+        }
+        if waiting.is_empty() {
+            break;
+        }
+        tokio::select! {
+            r = actions.readable() => r?,
+            Some(d) = deaths.recv() => gone.push(d),
+            _ = tokio::time::sleep_until(stop_deadline) => {
+                tracing::warn!(agents = ?waiting, "no final report before the deadline");
+                break;
+            }
+        }
+    }
+    for (a, s) in assemblies {
+        if let (true, Some(mean), Some(var), Some(responsible), Some(precision)) = (
+            s.rows == h,
+            Grid::from_vec(w, h, s.mean),
+            Grid::from_vec(w, h, s.var),
+            Grid::from_vec(w, h, s.responsible),
+            Grid::from_vec(w, h, s.precision),
+        ) {
+            maps.insert(
+                a,
+                AgentMaps {
+                    mean,
+                    var,
+                    responsible,
+                    precision,
+                },
+            );
+        }
+    }
+    let final_error = if maps.is_empty() {
+        last_error
+    } else {
+        let errs: Vec<MapError> = maps.values().map(|m| map_error(&world.field, &m.mean)).collect();
+        mean_error(&errs)
+    };
+    Ok(RunRecord {
+        scenario: scenario.clone(),
+        world,
+        ticks,
+        marked_at,
+        false_marks,
+        trajectories,
+        distance,
+        lost,
+        timeline,
+        finals,
+        maps,
+        final_error,
+        covered,
+        common,
+        claims,
+        reassignments,
+        wall_seconds,
+        startup_seconds,
+    })
+}
