@@ -43,29 +43,86 @@
 //! - [`train`]: training TD models over episodes of real runs on fresh worlds.
 //! - [`experiment`]: many runs in parallel — `compare` (policies on held-out seeds) and `sweep`
 //!   (resumable parameter sweeps with scaling fits).
+//!
+//! # The API
+//!
+//! A library user loads a scenario ([`Scenario::load`] or [`Scenario::from_toml`]), runs it
+//! ([`run_tasks`] in one process, [`run_processes`] with agents as OS processes) and reads the
+//! [`RunRecord`] or its [`Results`]; writes a search strategy by implementing [`Policy`] over the
+//! agent's own [`View`]; plugs in a transport by implementing [`Endpoint`] and [`Network`]; trains
+//! TD models ([`train`]) and compares policies or sweeps parameters ([`experiment`]). The modules
+//! below the API (the stages' insides: sensor models, consensus, the wire format, ...) are
+//! hidden from these docs and may change at any time; the crate's own binary, benches and
+//! tests reach them.
 
-pub mod agent;
-pub mod belief;
+// The API: modules whose items a library user builds on.
 pub mod config;
-pub mod consensus;
-pub mod decompose;
 pub mod experiment;
-pub mod figures;
-pub mod fusion;
-pub mod gp;
 pub mod grid;
-pub mod hint;
-pub mod kernel;
-pub mod le_block;
 pub mod model;
-pub mod ownership;
 pub mod policy;
-pub mod reach;
 pub mod report;
-pub mod rng;
 pub mod runtime;
-pub mod sensor;
 pub mod train;
 pub mod transport;
+
+// The stages' insides, public only for the crate's binary, benches and tests.
+#[doc(hidden)]
+pub mod agent;
+#[doc(hidden)]
+pub mod belief;
+#[doc(hidden)]
+pub mod consensus;
+#[doc(hidden)]
+pub mod decompose;
+#[doc(hidden)]
+pub mod figures;
+#[doc(hidden)]
+pub mod fusion;
+#[doc(hidden)]
+pub mod gp;
+#[doc(hidden)]
+pub mod hint;
+#[doc(hidden)]
+pub mod kernel;
+#[doc(hidden)]
+pub mod le_block;
+#[doc(hidden)]
+pub mod ownership;
+#[doc(hidden)]
+pub mod reach;
+#[doc(hidden)]
+pub mod rng;
+#[doc(hidden)]
+pub mod sensor;
+#[doc(hidden)]
 pub mod wire;
+#[doc(hidden)]
 pub mod world;
+
+/// A validated scenario: the config, the agent kinds and the team, as every stage trusts it.
+pub use config::Scenario;
+/// A config error: one line naming the key path and the allowed range.
+pub use config::ConfigError;
+/// The policies a config can name.
+pub use config::PolicyKind;
+/// What an agent's belief holds: its field (information form) and target log-odds.
+pub use belief::{Belief, Predicted};
+/// Which kind gains information fastest where.
+pub use decompose::ResponsibleMap;
+/// Cells, grids and the action space.
+pub use grid::{Grid, Move, Pos};
+/// A search strategy, what it sees, and what it learns from.
+pub use policy::{Feedback, PeerState, PeerTable, Policy, View};
+/// A trained TD model of one agent kind.
+pub use model::TdModel;
+/// The outcome of a run: the world's record, and its `results.json` summary.
+pub use report::Results;
+/// The outcome of a run, as the world recorded it.
+pub use runtime::{RunError, RunRecord};
+/// Run a scenario with agents as tokio tasks in this process.
+pub use runtime::tasks::run as run_tasks;
+/// Run a scenario with agents as OS processes over iceoryx2.
+pub use runtime::processes::run as run_processes;
+/// A transport: endpoints opened on a run's topics.
+pub use transport::{Endpoint, Network, Topic, TransportError};
