@@ -447,14 +447,14 @@ fn fusion_floor() {
     }
 }
 
-/// Decoding one peer observation, as every receiver does for every peer each tick: the codec's
-/// generic decoder against the hand reader the agents use (same result, property-tested).
+/// Encoding and decoding one peer observation, as its sender and every receiver do each tick,
+/// with the crate's own peer layout (`wire::encode_peer`, `wire::decode_peer`).
 fn peer_decode() {
     use hetsearch::sensor::Observation;
     use hetsearch::wire::{self, Header, PeerBody, PeerMessage};
-    println!("\n## Decoding a peer observation (one thread, per message)\n");
-    println!("| kind | bytes | codec (`wire::decode`) | hand reader (`wire::decode_peer`) | ratio |");
-    println!("|---|---:|---:|---:|---:|");
+    println!("\n## Encoding and decoding a peer observation (one thread, per message)\n");
+    println!("| kind | bytes | encode (`wire::encode_peer`) | decode (`wire::decode_peer`) |");
+    println!("|---|---:|---:|---:|");
     let w = world(64, 3);
     let mut rng = rng::stream(5, Purpose::Test, 1, 0, 0);
     for name in ["uav", "ugv"] {
@@ -479,27 +479,26 @@ fn peer_decode() {
                 .into(),
             ),
         };
-        let Ok(bytes) = wire::encode(&msg) else { return };
+        let Ok(bytes) = wire::encode_peer(&msg) else { return };
         let reps = 200_000;
-        let time = |f: &dyn Fn(&[u8]) -> bool| {
+        let time = |f: &dyn Fn() -> bool| {
             let mut v = Vec::new();
             for _ in 0..5 {
                 let t0 = Instant::now();
                 for _ in 0..reps {
-                    black_box(f(black_box(&bytes)));
+                    black_box(f());
                 }
                 v.push(t0.elapsed() / reps);
             }
             median(v)
         };
-        let codec = time(&|b| wire::decode::<PeerMessage>(b).is_ok());
-        let hand = time(&|b| wire::decode_peer(b).is_ok());
+        let encode = time(&|| wire::encode_peer(black_box(&msg)).is_ok());
+        let decode = time(&|| wire::decode_peer(black_box(&bytes)).is_ok());
         println!(
-            "| {name} | {} | {} ns | {} ns | {:.1}× |",
+            "| {name} | {} | {} ns | {} ns |",
             bytes.len(),
-            codec.as_nanos(),
-            hand.as_nanos(),
-            codec.as_secs_f64() / hand.as_secs_f64()
+            encode.as_nanos(),
+            decode.as_nanos()
         );
     }
 }

@@ -936,7 +936,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = a.step(tick, &measurement, &inbox);
                     for msg in &out.outbox {
-                        let bytes = wire::encode(msg)?;
+                        let bytes = wire::encode_peer(msg)?;
                         a.mailbox.counters.sent += 1;
                         a.mailbox.counters.sent_bytes += bytes.len() as u64;
                         if !matches!(msg.body, PeerBody::Observation(_)) {
@@ -1056,7 +1056,7 @@ pub(crate) mod tests {
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
         let mut control = Agent::new(s.clone(), 0, &p).expect("agent");
         let good = observation(&s, &w, 1, 0, 0);
-        let good_bytes = wire::encode(&good).expect("encode");
+        let good_bytes = wire::encode_peer(&good).expect("encode");
         for ag in [&mut a, &mut control] {
             ag.mailbox.receive(7, &good_bytes, 1);
         }
@@ -1064,18 +1064,18 @@ pub(crate) mod tests {
         a.mailbox.receive(9, b"\x00\xffnot a message", 1);
         a.mailbox.receive(7, &good_bytes[..good_bytes.len() / 2], 1);
         let mut forged = observation(&s, &w, 2, 0, 0);
-        a.mailbox.receive(7, &wire::encode(&forged).expect("encode"), 1); // id 2 from id 1's origin? no: first sight of 2
+        a.mailbox.receive(7, &wire::encode_peer(&forged).expect("encode"), 1); // id 2 from id 1's origin? no: first sight of 2
         forged.header.seq = 1;
-        a.mailbox.receive(99, &wire::encode(&forged).expect("encode"), 1); // id 2 from another origin
+        a.mailbox.receive(99, &wire::encode_peer(&forged).expect("encode"), 1); // id 2 from another origin
         let mut unknown = observation(&s, &w, 1, 1, 0);
         unknown.header.sender = 42;
-        a.mailbox.receive(7, &wire::encode(&unknown).expect("encode"), 1);
+        a.mailbox.receive(7, &wire::encode_peer(&unknown).expect("encode"), 1);
         let mut nan = observation(&s, &w, 1, 2, 0);
         let PeerBody::Observation(o) = &mut nan.body else {
             panic!("an observation")
         };
         Arc::make_mut(o).measurement.readings[0] = f32::NAN;
-        a.mailbox.receive(7, &wire::encode(&nan).expect("encode"), 1);
+        a.mailbox.receive(7, &wire::encode_peer(&nan).expect("encode"), 1);
         let mut outside = observation(&s, &w, 1, 3, 0);
         let PeerBody::Observation(o) = &mut outside.body else {
             panic!("an observation")
@@ -1086,11 +1086,11 @@ pub(crate) mod tests {
             x1: 40,
             y1: 40,
         };
-        a.mailbox.receive(7, &wire::encode(&outside).expect("encode"), 1);
+        a.mailbox.receive(7, &wire::encode_peer(&outside).expect("encode"), 1);
         a.mailbox.receive(7, &good_bytes, 1); // replay
         let mut future = observation(&s, &w, 1, 4, 9);
         future.header.tick = 9;
-        a.mailbox.receive(7, &wire::encode(&future).expect("encode"), 1);
+        a.mailbox.receive(7, &wire::encode_peer(&future).expect("encode"), 1);
 
         let c = &a.mailbox.counters;
         let count = |k| *c.dropped.get(&k).unwrap_or(&0);
@@ -1131,14 +1131,15 @@ pub(crate) mod tests {
             m
         };
         // Far: 40 cells away. Its body is cut off: only the header is read.
-        let far = wire::encode(&at(45, 0)).expect("encode");
+        let far = wire::encode_peer(&at(45, 0)).expect("encode");
         a.mailbox.receive(7, &far[..24], 1);
         // Just beyond the range but within one move: kept until delivery.
         let near_x = 5 + 10 + speed as i32;
         assert!(f64::from(near_x - 5) <= 10.0 + speed * std::f64::consts::SQRT_2);
-        a.mailbox.receive(7, &wire::encode(&at(near_x, 1)).expect("encode"), 1);
+        a.mailbox
+            .receive(7, &wire::encode_peer(&at(near_x, 1)).expect("encode"), 1);
         // In range.
-        a.mailbox.receive(7, &wire::encode(&at(8, 2)).expect("encode"), 1);
+        a.mailbox.receive(7, &wire::encode_peer(&at(8, 2)).expect("encode"), 1);
         let c = &a.mailbox.counters;
         assert_eq!(c.dropped.get(&DropCause::Range), Some(&1));
         assert_eq!(c.dropped.get(&DropCause::Malformed), None);
@@ -1149,7 +1150,8 @@ pub(crate) mod tests {
         // ... but in range from a receiver that moved towards it.
         let mut b2 = Agent::new(s.clone(), 0, &p).expect("agent");
         b2.mailbox.at(here);
-        b2.mailbox.receive(7, &wire::encode(&at(near_x, 1)).expect("encode"), 1);
+        b2.mailbox
+            .receive(7, &wire::encode_peer(&at(near_x, 1)).expect("encode"), 1);
         let inbox = b2.mailbox.deliver(1, Pos::new(5 + speed as i32, 5));
         assert_eq!(inbox.len(), 1);
     }
@@ -1235,7 +1237,7 @@ pub(crate) mod tests {
         };
         for (covers, kept) in [(5, false), (3, false), (6, true)] {
             let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
-            let bytes = wire::encode(&summary(0, covers, h)).expect("encode");
+            let bytes = wire::encode_peer(&summary(0, covers, h)).expect("encode");
             let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
             a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
             let inbox = a.mailbox.deliver(1, Pos::new(3, 3));
@@ -1258,7 +1260,7 @@ pub(crate) mod tests {
         }
         // Malformed: rows that do not match the row range. Dropped, even though it is "known".
         let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
-        let bytes = wire::encode(&summary(1, 5, h - 1)).expect("encode");
+        let bytes = wire::encode_peer(&summary(1, 5, h - 1)).expect("encode");
         let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
         a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
         assert!(a.mailbox.deliver(1, Pos::new(3, 3)).is_empty());

@@ -217,7 +217,7 @@ mod tests {
 
     /// The bytes of an observation by `sender` (of the team's kinds, cycling) with this header.
     fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> Vec<u8> {
-        wire::encode(&crate::agent::tests::observation_at(s, w, sender, seq, tick, pos)).expect("encode")
+        wire::encode_peer(&crate::agent::tests::observation_at(s, w, sender, seq, tick, pos)).expect("encode")
     }
 
     /// The origin of agent `i`'s endpoint in these tests.

@@ -168,7 +168,7 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
             assert!(Instant::now() < deadline, "no peer traffic seen");
             let _ = tokio::time::timeout(Duration::from_millis(200), ep.readable()).await;
             ep.drain(&mut |_, b| {
-                if let Ok(m) = wire::decode::<PeerMessage>(b) {
+                if let Ok(m) = wire::decode_peer(b) {
                     if matches!(m.body, PeerBody::Observation(_)) {
                         captured = Some(m);
                     }
@@ -177,7 +177,7 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
             .expect("drain");
         }
         let real = captured.expect("a real message");
-        let bytes = wire::encode(&real).expect("encode");
+        let bytes = wire::encode_peer(&real).expect("encode");
         let mut hostile: Vec<Vec<u8>> = vec![
             b"random bytes, not a message".to_vec(),
             (0..200u32).map(|i| (i * 37 % 251) as u8).collect(),
@@ -192,24 +192,24 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
             panic!("an observation")
         };
         std::sync::Arc::make_mut(o).agent = forged.header.sender;
-        hostile.push(wire::encode(&forged).expect("encode"));
+        hostile.push(wire::encode_peer(&forged).expect("encode"));
         let mut unknown = real.clone();
         unknown.header.sender = 77;
-        hostile.push(wire::encode(&unknown).expect("encode"));
+        hostile.push(wire::encode_peer(&unknown).expect("encode"));
         let mut nan = real.clone();
         nan.header.seq = 2_000_000;
         let PeerBody::Observation(o) = &mut nan.body else {
             panic!("an observation")
         };
         std::sync::Arc::make_mut(o).measurement.readings[0] = f32::NAN;
-        hostile.push(wire::encode(&nan).expect("encode"));
+        hostile.push(wire::encode_peer(&nan).expect("encode"));
         let mut outside = real.clone();
         outside.header.seq = 3_000_000;
         let PeerBody::Observation(o) = &mut outside.body else {
             panic!("an observation")
         };
         std::sync::Arc::make_mut(o).measurement.pos.x = 10_000;
-        hostile.push(wire::encode(&outside).expect("encode"));
+        hostile.push(wire::encode_peer(&outside).expect("encode"));
         for h in &hostile {
             // The oversized one is refused by the transport itself; the rest go out.
             let _ = ep.publish(h);

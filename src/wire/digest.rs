@@ -5,8 +5,6 @@
 //! received. The functions here read such blocks: one agent's prefix ([`search`]), and whether
 //! a block is valid for a team ([`records_valid`], [`records_check`]).
 
-use serde::{Deserialize, Serialize};
-
 /// Bytes per [`VersionVector`] record: a `u32` agent, then a `u64` prefix.
 pub(super) const RECORD: usize = 12;
 
@@ -71,38 +69,6 @@ impl VersionVector {
 impl std::fmt::Debug for VersionVector {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         f.debug_list().entries(self.iter()).finish()
-    }
-}
-
-impl Serialize for VersionVector {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_bytes(&self.bytes)
-    }
-}
-
-impl<'de> Deserialize<'de> for VersionVector {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        struct Records;
-        impl<'de> serde::de::Visitor<'de> for Records {
-            type Value = VersionVector;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                write!(f, "a block of {RECORD}-byte version-vector records")
-            }
-            fn visit_bytes<E: serde::de::Error>(self, b: &[u8]) -> Result<VersionVector, E> {
-                if !b.len().is_multiple_of(RECORD) {
-                    return Err(E::invalid_length(b.len(), &self));
-                }
-                Ok(VersionVector { bytes: b.to_vec() })
-            }
-            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<VersionVector, A::Error> {
-                let mut b = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
-                while let Some(x) = seq.next_element::<u8>()? {
-                    b.push(x);
-                }
-                self.visit_bytes(&b)
-            }
-        }
-        d.deserialize_bytes(Records)
     }
 }
 

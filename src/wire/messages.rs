@@ -1,8 +1,8 @@
 //! The messages of a run: peer messages between agents, control and actions with the world.
 //!
-//! A [`PeerMessage`] is a [`Header`] and a [`PeerBody`]. [`Control`] (world to agent) and
-//! [`Action`] (agent to world, ending with a [`FinalReport`]) are few a tick. All travel through
-//! bincode ([`encode`](super::encode)).
+//! A [`PeerMessage`] is a [`Header`] and a [`PeerBody`]; it travels in the crate's own layout
+//! (`wire/peer.rs`). [`Control`] (world to agent) and [`Action`] (agent to world, ending with a
+//! [`FinalReport`]) are few a tick and travel through bincode ([`encode`](super::encode)).
 
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -18,7 +18,7 @@ use crate::sensor::{Measurement, Observation};
 pub const MAX_REPAIR: usize = 64;
 
 /// The header every peer message carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Header {
     /// Must equal [`VERSION`](super::VERSION).
     pub version: u8,
@@ -33,7 +33,7 @@ pub struct Header {
 }
 
 /// What a peer message carries.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum PeerBody {
     /// A fresh observation.
     ///
@@ -47,9 +47,9 @@ pub enum PeerBody {
     Digest(VersionVector),
     /// The sender's own observations, retransmitted because a digest showed them missing.
     ///
-    /// On the wire it opens with their numbers (`repair_index`), so that a receiver that has
+    /// On the wire it opens with their numbers (the repair index), so that a receiver that has
     /// them all reads no further.
-    Repair(#[serde(with = "repair_index")] Vec<Arc<Observation>>),
+    Repair(Vec<Arc<Observation>>),
     /// The sender's bids for region ownership.
     Bids(BidVector),
     /// A conservative summary of the sender's own observations that fell out of its history.
@@ -70,39 +70,8 @@ pub enum PeerBody {
     },
 }
 
-/// A repair's wire form: the numbers of its observations, then the observations.
-///
-/// A repair answers one peer's gap, but every receiver in range takes it in, and most have every
-/// observation it carries already: with the numbers first, such a receiver stops after a few
-/// bytes instead of walking the whole message ([`receive_peer`](super::receive_peer)). A repair
-/// whose numbers are not its observations' numbers, in order, does not decode.
-mod repair_index {
-    use serde::{de::Error as _, Deserialize, Deserializer, Serialize, Serializer};
-
-    use crate::sensor::Observation;
-    use std::sync::Arc;
-
-    pub fn serialize<S: Serializer>(obs: &[Arc<Observation>], s: S) -> Result<S::Ok, S::Error> {
-        let numbers: Vec<u64> = obs.iter().map(|o| o.number).collect();
-        (numbers, obs).serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Arc<Observation>>, D::Error> {
-        let (numbers, obs) = <(Vec<u64>, Vec<Arc<Observation>>)>::deserialize(d)?;
-        if !super::index_matches(&numbers, obs.iter().map(|o| o.number)) {
-            return Err(D::Error::custom("a repair's numbers are not its observations'"));
-        }
-        Ok(obs)
-    }
-}
-
-/// Whether a repair's index lists exactly these observation numbers, in order.
-pub(super) fn index_matches(index: &[u64], numbers: impl ExactSizeIterator<Item = u64>) -> bool {
-    index.len() == numbers.len() && index.iter().copied().eq(numbers)
-}
-
 /// A message from one agent to the others.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PeerMessage {
     /// The header.
     pub header: Header,

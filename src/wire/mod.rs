@@ -6,9 +6,10 @@
 //! final report). Every message carries [`VERSION`], and none is written or read past
 //! [`MAX_MESSAGE`] bytes.
 //!
-//! Peer messages are the hot ones, read by every receiver each tick: [`decode_peer`] reads the
-//! common ones by hand, with the codec's result for every input. Every message is encoded by
-//! bincode ([`encode`]).
+//! Peer messages are the hot ones, read by every receiver each tick, so their layout is this
+//! crate's own (`peer.rs` documents it field by field): [`encode_peer`] and [`decode_peer`] are
+//! its one encoder and its one decoder. The cold messages (control, actions) go through bincode:
+//! [`encode`] and [`decode`].
 //!
 //! Who checks what: decoding checks the bytes (bounded, whole, never a panic on hostile input);
 //! [`validate_peer`] then checks what they say against what only the receiver knows (a known
@@ -22,7 +23,7 @@
 //! - `messages.rs`: the message types.
 //! - `digest.rs`: [`VersionVector`], a digest's records kept in their wire form.
 //! - `counters.rs`: [`DropCause`], [`DropCounts`] and [`MessageCounters`].
-//! - `peer.rs`: the hand reader of peer messages.
+//! - `peer.rs`: the peer message's layout, its encoder and its decoder.
 //! - `validate.rs`: the checks of a decoded peer message against its receiver.
 //! - `parse.rs`: how a receiver takes a peer message in: header, shared parse, checks.
 
@@ -42,7 +43,7 @@ pub use counters::{DropCause, DropCounts, MessageCounters};
 pub use digest::VersionVector;
 pub use messages::{Action, Control, FinalReport, Header, PeerBody, PeerMessage, MAX_REPAIR};
 pub use parse::{accept, peek_header, receive_peer, versioned_header, Parsed};
-pub use peer::{decode_peer, HEAD};
+pub use peer::{decode_peer, encode_peer, HEAD};
 pub use validate::{validate_observation, validate_peer, MAX_READING};
 
 /// Protocol version; a message of another version is dropped.
@@ -74,7 +75,9 @@ fn config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<MAX_MESSAGE>()
 }
 
-/// Encode a message, bounded by [`MAX_MESSAGE`].
+/// Encode a cold message ([`Control`], [`Action`]) with bincode, bounded by [`MAX_MESSAGE`].
+///
+/// Peer messages have their own encoder, [`encode_peer`].
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, WireError> {
     let bytes = bincode::serde::encode_to_vec(msg, config()).map_err(|e| WireError::Encode(e.to_string()))?;
     if bytes.len() > MAX_MESSAGE {
@@ -83,12 +86,14 @@ pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, WireError> {
     Ok(bytes)
 }
 
-/// Decode a message from untrusted bytes: bounded, whole (no trailing bytes), never panics.
+/// Decode a cold message from untrusted bytes: bounded, whole (no trailing bytes), never panics.
+///
+/// Peer messages have their own decoder, [`decode_peer`].
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DropCause> {
     if bytes.len() > MAX_MESSAGE {
         return Err(DropCause::Oversized);
     }
-    // Borrowing decode: byte blocks (footprint readings) are read in place, not copied first.
+    // Borrowing decode: byte blocks (map rows) are read in place, not copied first.
     match bincode::serde::borrow_decode_from_slice::<T, _>(bytes, config()) {
         Ok((v, used)) if used == bytes.len() => Ok(v),
         Ok(_) => Err(DropCause::Malformed),

@@ -10,8 +10,8 @@ use std::sync::{Arc, OnceLock};
 
 use super::counters::DropCause;
 use super::digest::{records_valid, search, VersionVector};
-use super::messages::{index_matches, Header, PeerBody, PeerMessage, MAX_REPAIR};
-use super::peer::{decode_peer, Reader, DIGEST, HEAD, REPAIR};
+use super::messages::{Header, PeerBody, PeerMessage, MAX_REPAIR};
+use super::peer::{decode_peer, index_matches, Reader, DIGEST, HEAD, REPAIR};
 use super::validate::{validate_body, validate_facts, validate_header, validate_peer, ObsFacts};
 use super::{MAX_MESSAGE, VERSION};
 use crate::config::Scenario;

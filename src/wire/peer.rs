@@ -1,19 +1,60 @@
-//! Peer messages read by hand, in the codec's layout, as the codec reads them.
+//! The peer message's layout, which this crate owns, with its one encoder and one decoder.
 //!
-//! Every agent decodes every peer's observation each tick. An observation's body, a digest's
-//! (one byte block) and a repair's (a list of observations) are read by the [`Reader`] here, in
-//! the codec's layout and with its limit accounting; any other body, and any header the reader
-//! refuses, goes to the codec ([`decode`](super::decode)). Property tests check the reader
-//! against the codec on valid, truncated, overwritten and lengthened messages.
+//! [`encode_peer`] writes it and [`decode_peer`] reads it. Every agent reads every peer's messages each tick, so this one format is read by hand, by the
+//! [`Reader`] here and nothing else. Its bytes are those bincode 2's standard configuration gave
+//! these types through serde up to wire version 4, so message sizes, and with them bandwidth and
+//! byte counts, are what they were.
+//!
+//! # Primitives
+//!
+//! - `u8`: one byte.
+//! - unsigned varint (`u16`, `u32`, `u64`, lengths): a value up to 250 is that one byte; a larger
+//!   one is a tag byte and the value little-endian, 251 and 2 bytes, 252 and 4, 253 and 8. The
+//!   encoder writes the shortest form. The decoder takes a longer one too, but not a tag wider
+//!   than the type (252 or 253 for a `u16`, 253 for a `u32`), nor 254 or 255.
+//! - signed varint (`i32`, `i64`): zigzag-mapped (0, −1, 1, −2, … to 0, 1, 2, 3, …), then the
+//!   unsigned varint of the same width.
+//! - `f32`: 4 bytes, little-endian, any bit pattern (NaNs kept).
+//! - length: an unsigned varint of a `u64`, the number of items that follow.
+//! - byte block: a length, then that many bytes.
+//!
+//! # The message
+//!
+//! | part | fields, in order |
+//! |---|---|
+//! | header | version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32` |
+//! | variant | `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary |
+//! | 0 observation | one observation |
+//! | 1 digest | a byte block of 12-byte records (agent `u32`, prefix `u64`, both little-endian, not varints), a whole number of them |
+//! | 2 repair | the repair index: a length and that many `u64`, the observations' numbers; then a length and that many observations |
+//! | 3 bids | agent `u32`; kind `u16`; tick `u64`; a length and that many pairs of tile `u32` and bid `f32` |
+//! | 4 summary | covers `u64`; rows\[0\], rows\[1\] `u32`; then prec, info and evidence, each a length and that many `i64` |
+//! | observation | agent `u32`; kind `u16`; number `u64`; tick `u64`; pos.x, pos.y `i32`; rect x0, y0, x1, y1 `i32`; readings, a byte block of little-endian `f32`s (a multiple of 4 bytes); alarms, a length and that many `u32` |
+//!
+//! Readings and digest records are blocks so that they read at the speed of a copy. The repair
+//! index comes first so that a receiver that has every observation a repair carries stops after
+//! a few bytes ([`receive_peer`](super::receive_peer)); it must list the observations' numbers,
+//! in order.
+//!
+//! # Limits
+//!
+//! A message of more than [`MAX_MESSAGE`] bytes is [`DropCause::Oversized`], whatever it holds:
+//! that is checked first, and [`encode_peer`] refuses to write one. Any other failure is
+//! [`DropCause::Malformed`]: bytes running out, a tag too wide for its type, an unknown variant,
+//! a partial record or reading, a repair index that does not match, bytes left after the body,
+//! and a length whose items cannot fit in the bytes left (every item takes at least one byte),
+//! which is refused before anything is allocated for it, so no allocation outgrows the message.
+//! The decoder never panics.
 
 use std::sync::Arc;
 
 use super::counters::DropCause;
 use super::digest::{VersionVector, RECORD};
-use super::messages::{index_matches, Header, PeerBody, PeerMessage, MAX_REPAIR};
-use super::{decode, MAX_MESSAGE};
+use super::messages::{Header, PeerBody, PeerMessage, MAX_REPAIR};
+use super::{WireError, MAX_MESSAGE};
 use crate::grid::{Pos, Rect};
 use crate::le_block::LeItem;
+use crate::ownership::BidVector;
 use crate::sensor::{Measurement, Observation};
 
 /// Bytes of a message's start that hold its header and its body's variant.
@@ -32,23 +73,115 @@ pub(super) const OBSERVATION: u32 = 0;
 pub(super) const DIGEST: u32 = 1;
 /// The variant of a repair body.
 pub(super) const REPAIR: u32 = 2;
+/// The variant of a bids body.
+pub(super) const BIDS: u32 = 3;
+/// The variant of a summary body.
+pub(super) const SUMMARY: u32 = 4;
 
-/// Decode a peer message from untrusted bytes: [`decode`]`::<PeerMessage>`, faster.
+/// The largest value a varint writes as itself, in one byte.
+const SINGLE_BYTE_MAX: u64 = 250;
+/// The tag of a varint written in 2 bytes, the widest a `u16` takes.
+const U16: u8 = 251;
+/// The tag of a varint written in 4 bytes, the widest a `u32` takes.
+const U32: u8 = 252;
+/// The tag of a varint written in 8 bytes, the widest a `u64` (or a length) takes.
+const U64: u8 = 253;
+
+/// The fewest bytes an observation takes: four fields, six coordinates, two lengths.
+const LEAST_OBSERVATION: usize = 12;
+/// The fewest bytes a bid takes: a one-byte tile and a 4-byte `f32`.
+const LEAST_BID: usize = 5;
+
+/// Encode a peer message in the layout above, bounded by [`MAX_MESSAGE`].
+pub fn encode_peer(msg: &PeerMessage) -> Result<Vec<u8>, WireError> {
+    let mut w = Writer(Vec::with_capacity(capacity(&msg.body)));
+    w.header(&msg.header);
+    match &msg.body {
+        PeerBody::Observation(o) => {
+            w.varint(OBSERVATION.into());
+            w.observation(o);
+        }
+        PeerBody::Digest(v) => {
+            w.varint(DIGEST.into());
+            w.block(v.records());
+        }
+        PeerBody::Repair(obs) => {
+            w.varint(REPAIR.into());
+            w.len(obs.len());
+            for o in obs {
+                w.varint(o.number);
+            }
+            w.len(obs.len());
+            for o in obs {
+                w.observation(o);
+            }
+        }
+        PeerBody::Bids(b) => {
+            w.varint(BIDS.into());
+            w.varint(b.agent.into());
+            w.varint(b.kind.into());
+            w.varint(b.tick);
+            w.len(b.bids.len());
+            for &(tile, bid) in &b.bids {
+                w.varint(tile.into());
+                w.0.extend_from_slice(&bid.to_le_bytes());
+            }
+        }
+        PeerBody::Summary {
+            covers,
+            rows,
+            prec,
+            info,
+            evidence,
+        } => {
+            w.varint(SUMMARY.into());
+            w.varint(*covers);
+            w.varint(rows[0].into());
+            w.varint(rows[1].into());
+            for v in [prec, info, evidence] {
+                w.len(v.len());
+                for &x in v {
+                    w.varint(zigzag64(x));
+                }
+            }
+        }
+    }
+    if w.0.len() > MAX_MESSAGE {
+        return Err(WireError::TooLarge);
+    }
+    Ok(w.0)
+}
+
+/// Bytes enough for a message with this body, so that encoding allocates once.
 ///
-/// The result is the same for every input. Observations, digests and repairs are read by the
-/// [`Reader`]; anything else by the codec.
+/// No varint takes more than 9 bytes.
+fn capacity(body: &PeerBody) -> usize {
+    let obs = |o: &Observation| 80 + 4 * o.measurement.readings.len() + 5 * o.measurement.alarms.len();
+    HEAD + match body {
+        PeerBody::Observation(o) => obs(o),
+        PeerBody::Digest(v) => 9 + v.records().len(),
+        PeerBody::Repair(all) => 18 + all.iter().map(|o| 9 + obs(o)).sum::<usize>(),
+        PeerBody::Bids(b) => 40 + 9 * b.bids.len(),
+        PeerBody::Summary {
+            prec, info, evidence, ..
+        } => 60 + 10 * (prec.len() + info.len() + evidence.len()),
+    }
+}
+
+/// Decode a peer message from untrusted bytes: bounded, whole (no trailing bytes), never panics.
+///
+/// Its causes are [`DropCause::Oversized`] and [`DropCause::Malformed`] (see the limits
+/// above); what the message says is checked by [`validate_peer`](super::validate_peer).
 pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     if bytes.len() > MAX_MESSAGE {
         return Err(DropCause::Oversized);
     }
     let mut r = Reader::new(bytes);
-    let Ok(header) = r.header() else {
-        return decode(bytes);
-    };
-    let body = match r.variant() {
-        Ok(OBSERVATION) => PeerBody::Observation(r.observation()?.into()),
-        Ok(DIGEST) => PeerBody::Digest(VersionVector::from_records(r.version_vector_block()?.to_vec())),
-        Ok(REPAIR) => {
+    let header = r.header()?;
+    let body = match r.variant()? {
+        OBSERVATION => PeerBody::Observation(r.observation()?.into()),
+        DIGEST => PeerBody::Digest(VersionVector::from_records(r.version_vector_block()?.to_vec())),
+        REPAIR => {
             let index = r.repair_index()?;
             let n = r.observations_len()?;
             let mut obs: Vec<Arc<Observation>> = Vec::with_capacity(n.min(MAX_REPAIR + 1));
@@ -60,43 +193,98 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
             }
             PeerBody::Repair(obs)
         }
-        _ => return decode(bytes),
+        BIDS => PeerBody::Bids(r.bids()?),
+        SUMMARY => r.summary()?,
+        _ => return Err(DropCause::Malformed),
     };
     r.finish()?;
     Ok(PeerMessage { header, body })
 }
 
-/// A reader of the codec's layout.
-///
-/// That is bincode's standard configuration: a `u8` as one byte, unsigned integers as varints
-/// (below 251 one byte, else a tag 251/252/253 and 2/4/8 little-endian bytes, a tag too wide for
-/// the type refused), signed ones zigzagged first, an `f32` as 4 bytes, a sequence or byte block
-/// as its `u64` length and then its items.
-///
-/// It keeps the codec's limit accounting too: before each primitive the codec claims the
-/// primitive's in-memory size (not the bytes it reads; a byte block claims its length), and a
-/// claim past [`MAX_MESSAGE`] in all is [`DropCause::Oversized`], while running out of bytes or a
-/// bad tag is [`DropCause::Malformed`].
+/// Whether a repair's index lists exactly these observation numbers, in order.
+pub(super) fn index_matches(index: &[u64], numbers: impl ExactSizeIterator<Item = u64>) -> bool {
+    index.len() == numbers.len() && index.iter().copied().eq(numbers)
+}
+
+/// A peer message being written in the layout above.
+struct Writer(Vec<u8>);
+
+impl Writer {
+    /// An unsigned varint, in its shortest form.
+    #[inline]
+    fn varint(&mut self, v: u64) {
+        if v <= SINGLE_BYTE_MAX {
+            self.0.push(v as u8);
+        } else if let Ok(v) = u16::try_from(v) {
+            self.0.push(U16);
+            self.0.extend_from_slice(&v.to_le_bytes());
+        } else if let Ok(v) = u32::try_from(v) {
+            self.0.push(U32);
+            self.0.extend_from_slice(&v.to_le_bytes());
+        } else {
+            self.0.push(U64);
+            self.0.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    /// A signed `i32` varint.
+    #[inline]
+    fn i32(&mut self, v: i32) {
+        self.varint(zigzag32(v).into());
+    }
+
+    /// A length.
+    fn len(&mut self, n: usize) {
+        self.varint(n as u64);
+    }
+
+    /// A byte block.
+    fn block(&mut self, b: &[u8]) {
+        self.len(b.len());
+        self.0.extend_from_slice(b);
+    }
+
+    fn pos(&mut self, p: Pos) {
+        self.i32(p.x);
+        self.i32(p.y);
+    }
+
+    fn header(&mut self, h: &Header) {
+        self.0.push(h.version);
+        self.varint(h.sender.into());
+        self.varint(h.seq);
+        self.varint(h.tick);
+        self.pos(h.pos);
+    }
+
+    fn observation(&mut self, o: &Observation) {
+        let m = &o.measurement;
+        self.varint(o.agent.into());
+        self.varint(o.kind.into());
+        self.varint(o.number);
+        self.varint(o.tick);
+        self.pos(m.pos);
+        for c in [m.rect.x0, m.rect.y0, m.rect.x1, m.rect.y1] {
+            self.i32(c);
+        }
+        self.len(4 * m.readings.len());
+        f32::put_all(&m.readings, &mut self.0);
+        self.len(m.alarms.len());
+        for &a in &m.alarms {
+            self.varint(a.into());
+        }
+    }
+}
+
+/// A reader of the layout above, over the bytes not yet read.
 pub(super) struct Reader<'a> {
     rest: &'a [u8],
-    claimed: usize,
 }
 
 impl<'a> Reader<'a> {
     /// A reader at the start of `bytes`.
     pub(super) fn new(bytes: &'a [u8]) -> Self {
-        Self {
-            rest: bytes,
-            claimed: 0,
-        }
-    }
-
-    fn claim(&mut self, n: usize) -> Result<(), DropCause> {
-        self.claimed = self.claimed.checked_add(n).ok_or(DropCause::Oversized)?;
-        if self.claimed > MAX_MESSAGE {
-            return Err(DropCause::Oversized);
-        }
-        Ok(())
+        Self { rest: bytes }
     }
 
     #[inline]
@@ -106,43 +294,46 @@ impl<'a> Reader<'a> {
         Ok(*head)
     }
 
-    /// A varint whose widest form for the type is `max_tag` (251: 2 bytes, 252: 4, 253: 8).
+    /// An unsigned varint whose widest form for its type has the tag `widest`.
     #[inline]
-    fn varint(&mut self, max_tag: u8) -> Result<u64, DropCause> {
+    fn varint(&mut self, widest: u8) -> Result<u64, DropCause> {
         let [tag] = self.take::<1>()?;
         match tag {
             0..=250 => Ok(u64::from(tag)),
-            251 if max_tag >= 251 => self.take::<2>().map(|b| u64::from(u16::from_le_bytes(b))),
-            252 if max_tag >= 252 => self.take::<4>().map(|b| u64::from(u32::from_le_bytes(b))),
-            253 if max_tag >= 253 => self.take::<8>().map(u64::from_le_bytes),
+            U16 => self.take::<2>().map(|b| u64::from(u16::from_le_bytes(b))),
+            U32 if widest >= U32 => self.take::<4>().map(|b| u64::from(u32::from_le_bytes(b))),
+            U64 if widest >= U64 => self.take::<8>().map(u64::from_le_bytes),
             _ => Err(DropCause::Malformed),
         }
     }
 
     fn u16(&mut self) -> Result<u16, DropCause> {
-        self.claim(2)?;
-        Ok(self.varint(251)? as u16)
+        Ok(self.varint(U16)? as u16)
     }
 
     fn u32(&mut self) -> Result<u32, DropCause> {
-        self.claim(4)?;
-        Ok(self.varint(252)? as u32)
+        Ok(self.varint(U32)? as u32)
     }
 
     fn u64(&mut self) -> Result<u64, DropCause> {
-        self.claim(8)?;
-        self.varint(253)
+        self.varint(U64)
     }
 
     fn i32(&mut self) -> Result<i32, DropCause> {
-        self.claim(4)?;
-        Ok(unzigzag32(self.varint(252)? as u32))
+        Ok(unzigzag32(self.varint(U32)? as u32))
     }
 
-    /// A length, as the codec reads one (a `usize`).
-    fn len(&mut self) -> Result<usize, DropCause> {
-        self.claim(std::mem::size_of::<usize>())?;
-        usize::try_from(self.varint(253)?).map_err(|_| DropCause::Malformed)
+    fn i64(&mut self) -> Result<i64, DropCause> {
+        Ok(unzigzag64(self.varint(U64)?))
+    }
+
+    /// A length of items of at least `least` bytes each, which must fit in the bytes left.
+    fn len(&mut self, least: usize) -> Result<usize, DropCause> {
+        let n = self.varint(U64)?;
+        if n > (self.rest.len() / least) as u64 {
+            return Err(DropCause::Malformed);
+        }
+        Ok(n as usize)
     }
 
     fn pos(&mut self) -> Result<Pos, DropCause> {
@@ -151,23 +342,19 @@ impl<'a> Reader<'a> {
 
     /// The header, which a reader reads first.
     ///
-    /// Its fields claim 29 bytes in all (a `u8`, a `u32`, two `u64`s, two `i32`s), which a
-    /// fresh reader's limit always has room for: they are claimed at once, which gives the
-    /// outcome of claiming them one by one, and the varints are read without a claim each
-    /// (every receiver reads every message's header).
+    /// Every receiver reads every message's header (most drop the message on it), so it is
+    /// inlined into its callers.
     #[inline(always)]
     pub(super) fn header(&mut self) -> Result<Header, DropCause> {
-        debug_assert_eq!(self.claimed, 0, "the header is read first");
-        self.claim(29)?;
         let [version] = self.take::<1>()?;
         Ok(Header {
             version,
-            sender: self.varint(252)? as u32,
-            seq: self.varint(253)?,
-            tick: self.varint(253)?,
+            sender: self.varint(U32)? as u32,
+            seq: self.varint(U64)?,
+            tick: self.varint(U64)?,
             pos: Pos::new(
-                unzigzag32(self.varint(252)? as u32),
-                unzigzag32(self.varint(252)? as u32),
+                unzigzag32(self.varint(U32)? as u32),
+                unzigzag32(self.varint(U32)? as u32),
             ),
         })
     }
@@ -177,13 +364,9 @@ impl<'a> Reader<'a> {
         self.u32()
     }
 
-    /// A byte block: its length, claimed, then its bytes.
+    /// A byte block.
     fn block(&mut self) -> Result<&'a [u8], DropCause> {
-        let n = self.len()?;
-        self.claim(n)?;
-        if n > self.rest.len() {
-            return Err(DropCause::Malformed);
-        }
+        let n = self.len(1)?;
         let (block, rest) = self.rest.split_at(n);
         self.rest = rest;
         Ok(block)
@@ -211,15 +394,13 @@ impl<'a> Reader<'a> {
             x1: self.i32()?,
             y1: self.i32()?,
         };
-        // The readings: one byte block (`le_block`) of whole `f32`s.
         let readings = self.block()?;
         if !readings.len().is_multiple_of(4) {
             return Err(DropCause::Malformed);
         }
         let readings = f32::get_all(readings);
-        // The alarms: a sequence of `u32`, each claimed as it is read.
-        let n = self.len()?;
-        let mut alarms = Vec::with_capacity(n.min(self.rest.len()));
+        let n = self.len(1)?;
+        let mut alarms = Vec::with_capacity(n);
         for _ in 0..n {
             alarms.push(self.u32()?);
         }
@@ -237,10 +418,10 @@ impl<'a> Reader<'a> {
         })
     }
 
-    /// A repair's index: the numbers of its observations, each claimed as it is read.
+    /// A repair's index: the numbers of the observations it carries.
     pub(super) fn repair_index(&mut self) -> Result<Vec<u64>, DropCause> {
-        let n = self.len()?;
-        let mut index = Vec::with_capacity(n.min(MAX_REPAIR + 1).min(self.rest.len()));
+        let n = self.len(1)?;
+        let mut index = Vec::with_capacity(n.min(MAX_REPAIR + 1));
         for _ in 0..n {
             index.push(self.u64()?);
         }
@@ -249,7 +430,48 @@ impl<'a> Reader<'a> {
 
     /// The number of observations a repair carries, which follow.
     pub(super) fn observations_len(&mut self) -> Result<usize, DropCause> {
-        self.len()
+        self.len(LEAST_OBSERVATION)
+    }
+
+    /// A bids body.
+    fn bids(&mut self) -> Result<BidVector, DropCause> {
+        let agent = self.u32()?;
+        let kind = self.u16()?;
+        let tick = self.u64()?;
+        let n = self.len(LEAST_BID)?;
+        let mut bids = Vec::with_capacity(n);
+        for _ in 0..n {
+            let tile = self.u32()?;
+            let bid = f32::from_le_bytes(self.take::<4>()?);
+            bids.push((tile, bid));
+        }
+        Ok(BidVector {
+            agent,
+            kind,
+            tick,
+            bids,
+        })
+    }
+
+    /// A summary body.
+    fn summary(&mut self) -> Result<PeerBody, DropCause> {
+        let covers = self.u64()?;
+        let rows = [self.u32()?, self.u32()?];
+        let mut column = || -> Result<Vec<i64>, DropCause> {
+            let n = self.len(1)?;
+            let mut v = Vec::with_capacity(n);
+            for _ in 0..n {
+                v.push(self.i64()?);
+            }
+            Ok(v)
+        };
+        Ok(PeerBody::Summary {
+            covers,
+            rows,
+            prec: column()?,
+            info: column()?,
+            evidence: column()?,
+        })
     }
 
     /// That the whole message has been read: bytes left after the body are malformed.
@@ -262,8 +484,26 @@ impl<'a> Reader<'a> {
     }
 }
 
-/// The `i32` a zigzag-encoded `u32` stands for (the codec's signed varints).
+/// The zigzag form of an `i32`: 0, −1, 1, −2, … as 0, 1, 2, 3, ….
+#[inline(always)]
+fn zigzag32(v: i32) -> u32 {
+    ((v << 1) ^ (v >> 31)) as u32
+}
+
+/// The zigzag form of an `i64`.
+#[inline(always)]
+fn zigzag64(v: i64) -> u64 {
+    ((v << 1) ^ (v >> 63)) as u64
+}
+
+/// The `i32` a zigzag-encoded `u32` stands for.
 #[inline(always)]
 fn unzigzag32(z: u32) -> i32 {
     ((z >> 1) as i32) ^ -((z & 1) as i32)
+}
+
+/// The `i64` a zigzag-encoded `u64` stands for.
+#[inline(always)]
+fn unzigzag64(z: u64) -> i64 {
+    ((z >> 1) as i64) ^ -((z & 1) as i64)
 }

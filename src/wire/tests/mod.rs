@@ -15,10 +15,21 @@ fn fail(e: impl std::fmt::Display) -> proptest::test_runner::TestCaseError {
     proptest::test_runner::TestCaseError::fail(e.to_string())
 }
 
+/// A header from agent `sender` at tick 1 and position (5, 6), of this protocol's version.
+fn header(sender: u32) -> Header {
+    Header {
+        version: VERSION,
+        sender,
+        seq: 3,
+        tick: 1,
+        pos: Pos::new(5, 6),
+    }
+}
+
 /// The bytes of a header alone.
 fn header_bytes(h: Header) -> Result<Vec<u8>, WireError> {
     // An empty digest ends in its variant and its block's length, a byte each.
-    let mut b = encode(&PeerMessage {
+    let mut b = encode_peer(&PeerMessage {
         header: h,
         body: PeerBody::Digest(VersionVector::default()),
     })?;

@@ -3,6 +3,7 @@
 //! The same outcome, but for what a receiver would throw away.
 
 use super::*;
+use crate::wire::peer::Reader;
 use crate::wire::validate::validate_header;
 
 proptest::proptest! {
@@ -53,7 +54,7 @@ proptest::proptest! {
         } else {
             PeerBody::Digest(VersionVector::from_pairs(&pairs))
         };
-        let bytes = encode(&PeerMessage { header, body }).map_err(fail)?;
+        let bytes = encode_peer(&PeerMessage { header, body }).map_err(fail)?;
         let mut changed = bytes.clone();
         let i = at % changed.len();
         changed[i] = byte;
@@ -152,15 +153,16 @@ proptest::proptest! {
         }
         let header = Header { version: VERSION, sender, seq: 3, tick: 1, pos: Pos::new(5, 6) };
         let known = |a: u32, n: u64| (known_mask >> ((n + u64::from(a)) % 8)) & 1 == 1;
-        let bytes = encode(&PeerMessage { header, body: PeerBody::Repair(obs.into_iter().map(Into::into).collect()) }).map_err(fail)?;
+        let bytes = encode_peer(&PeerMessage { header, body: PeerBody::Repair(obs.into_iter().map(Into::into).collect()) }).map_err(fail)?;
         let mut changed = bytes.clone();
         let i = at % changed.len();
         changed[i] = byte;
         let cases = [bytes.clone(), bytes[..bytes.len() / 2].to_vec(), bytes[..bytes.len() - 1].to_vec(), changed];
         for b in &cases {
-            // The index, read by the codec: a receiver that has every observation it lists
-            // checks the header and reads no further.
-            if let Ok(((h, 2, index), _)) = bincode::serde::borrow_decode_from_slice::<(Header, u32, Vec<u64>), _>(b, config()) {
+            // The index, read on its own: a receiver that has every observation it lists checks
+            // the header and reads no further.
+            let mut r = Reader::new(b);
+            if let (Ok(h), Ok(2), Ok(index)) = (r.header(), r.variant(), r.repair_index()) {
                 if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&n| known(h.sender, n)) {
                     let want = validate_header(&h, &s, me, now).map(|()| PeerMessage { header: h, body: PeerBody::Repair(Vec::new()) });
                     proptest::prop_assert_eq!(take_in(b, &s, me, now, &known), want);
@@ -199,7 +201,7 @@ fn a_summary_is_checked_after_its_header_for_every_receiver() -> Result<(), Box<
         };
         let mut prec = vec![1i64; 2 * w];
         prec[0] = first;
-        encode(&PeerMessage {
+        encode_peer(&PeerMessage {
             header,
             body: PeerBody::Summary {
                 covers: 4,
@@ -231,7 +233,7 @@ fn a_summary_is_checked_after_its_header_for_every_receiver() -> Result<(), Box<
 
 /// A repair's index must list its observations' numbers in order.
 ///
-/// One that lists others does not decode, by the codec or by hand. A receiver that has every observation the index
+/// One that lists others does not decode. A receiver that has every observation the index
 /// lists reads no further, so the same repair is an empty one for it.
 #[test]
 fn a_repair_index_must_match_its_observations() -> Result<(), Box<dyn std::error::Error>> {
@@ -247,7 +249,7 @@ fn a_repair_index_must_match_its_observations() -> Result<(), Box<dyn std::error
         tick: 1,
         pos: Pos::new(5, 6),
     };
-    let bytes = encode(&PeerMessage {
+    let bytes = encode_peer(&PeerMessage {
         header,
         body: PeerBody::Repair(obs.clone()),
     })?;
@@ -265,7 +267,6 @@ fn a_repair_index_must_match_its_observations() -> Result<(), Box<dyn std::error
     assert!(bytes.starts_with(&prefix));
     let mut forged = bytes.clone();
     forged[prefix.len() - 1] = 5;
-    assert_eq!(decode::<PeerMessage>(&forged).err(), Some(DropCause::Malformed));
     assert_eq!(decode_peer(&forged).err(), Some(DropCause::Malformed));
     assert_eq!(take_in(&forged, &s, me, now, &none).err(), Some(DropCause::Malformed));
     let all = |_: u32, _: u64| true;
