@@ -62,6 +62,7 @@ pub mod report;
 pub mod rng;
 pub mod runtime;
 pub mod sensor;
+pub mod stats;
 pub mod train;
 pub mod transport;
 pub mod wire;

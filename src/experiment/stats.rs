@@ -1,35 +1,14 @@
 //! Small, exact statistics for experiment summaries: order statistics, least squares and the
 //! Student t quantile.
 //!
-//! [`percentile`] interpolates linearly between order statistics (the "type 7" rule of R and
-//! NumPy's default), so [`median`] of an even-sized sample is the mean of the middle two.
-//! [`ols`] fits `y = a + b·x` and returns the slope's standard error; [`power_law`] does the same
-//! on log–log axes, where the slope is the scaling exponent, with a confidence interval from
-//! [`t_quantile`]. The t quantile inverts the t distribution's CDF, computed from the regularised
-//! incomplete beta function, by bisection: accurate to about 1e-10, with no table and no
-//! dependency.
+//! [`percentile`] and [`median`] are the crate's order statistics ([`crate::stats`]), re-exported
+//! here beside the rest. [`ols`] fits `y = a + b·x` and returns the slope's standard error;
+//! [`power_law`] does the same on log–log axes, where the slope is the scaling exponent, with a
+//! confidence interval from [`t_quantile`]. The t quantile inverts the t distribution's CDF,
+//! computed from the regularised incomplete beta function, by bisection: accurate to about 1e-10,
+//! with no table and no dependency.
 
-/// The `p`-quantile (`p` in 0..=1) of `values`, by linear interpolation between order statistics;
-/// `None` for an empty sample or a `p` outside 0..=1. Non-finite values are ignored.
-pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
-    if !(0.0..=1.0).contains(&p) {
-        return None;
-    }
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let h = p * (v.len() - 1) as f64;
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(v.len() - 1);
-    Some(v[lo] + (h - lo as f64) * (v[hi] - v[lo]))
-}
-
-/// The median of `values` (non-finite values ignored); `None` for an empty sample.
-pub fn median(values: &[f64]) -> Option<f64> {
-    percentile(values, 0.5)
-}
+pub use crate::stats::{median, percentile};
 
 /// An ordinary least-squares line `y = intercept + slope·x`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -304,24 +283,6 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
-    }
-
-    #[test]
-    fn median_and_percentiles_interpolate_between_order_statistics() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
-        assert_eq!(median(&[]), None);
-        assert_eq!(median(&[f64::NAN, 5.0]), Some(5.0));
-        let v = [10.0, 20.0, 30.0, 40.0, 50.0];
-        assert_eq!(percentile(&v, 0.0), Some(10.0));
-        assert_eq!(percentile(&v, 1.0), Some(50.0));
-        assert_eq!(percentile(&v, 0.25), Some(20.0));
-        // h = 0.9 · 4 = 3.6: 40 + 0.6 · 10.
-        assert!(close(percentile(&v, 0.9).unwrap_or(0.0), 46.0, 1e-12));
-        // h = 0.1 · 3 = 0.3 on [1, 2, 3, 4].
-        assert!(close(percentile(&[4.0, 3.0, 2.0, 1.0], 0.1).unwrap_or(0.0), 1.3, 1e-12));
-        assert_eq!(percentile(&v, 1.5), None);
-        assert_eq!(percentile(&[7.0], 0.9), Some(7.0));
     }
 
     #[test]

@@ -13,6 +13,7 @@ use super::canvas::{
 use super::color::{category_color, tint};
 use super::ticks::{extent, fmt_num, AxisSpec};
 use super::{FigureError, Series};
+use crate::stats::percentile_of_sorted;
 
 /// Canvas size of every chart.
 pub(super) const CHART_SIZE: (u32, u32) = (800, 480);
@@ -39,8 +40,8 @@ pub fn line_chart(
 /// Box plot of named groups (e.g. ticks to mark all per policy): median, quartiles, whiskers
 /// and outliers as dots.
 ///
-/// Tukey's convention: the box spans the first to third quartile (linear interpolation between
-/// order statistics), the thick line is the median, whiskers reach the most extreme values within
+/// Tukey's convention: the box spans the first to third quartile (by the interpolation rule of
+/// [`crate::stats::percentile`]), the thick line is the median, whiskers reach the most extreme values within
 /// 1.5 IQR of the box, values beyond are outliers (hollow dots). Each group's name and sample
 /// count are written under it; non-finite values are ignored; a group with no value reads
 /// "no data".
@@ -270,13 +271,8 @@ impl BoxStats {
             return None;
         }
         v.sort_by(f64::total_cmp);
-        let q = |p: f64| {
-            let pos = p * (v.len() - 1) as f64;
-            let (i, f) = (pos.floor() as usize, pos.fract());
-            let next = v[(i + 1).min(v.len() - 1)];
-            v[i] + (next - v[i]) * f
-        };
-        let (q1, median, q3) = (q(0.25), q(0.5), q(0.75));
+        let q = |p: f64| percentile_of_sorted(&v, p);
+        let (q1, median, q3) = (q(0.25)?, q(0.5)?, q(0.75)?);
         let iqr = q3 - q1;
         let (lo_fence, hi_fence) = (q1 - 1.5 * iqr, q3 + 1.5 * iqr);
         let inside = || v.iter().copied().filter(|&x| x >= lo_fence && x <= hi_fence);
