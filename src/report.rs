@@ -6,7 +6,6 @@
 //! where beliefs are compared with the truth.
 
 use std::collections::BTreeMap;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -14,7 +13,7 @@ use serde::Serialize;
 use crate::config::{RuntimeMode, ScenarioConfig};
 use crate::figures::{self, Palette, Series, TargetMark, Track};
 use crate::grid::{Grid, Pos};
-use crate::runtime::RunRecord;
+use crate::runtime::{RunRecord, TimelineRow};
 use crate::wire::DropCause;
 
 /// Errors writing a report.
@@ -308,36 +307,71 @@ pub fn write(dir: &Path, record: &RunRecord) -> Result<Results, ReportError> {
     Ok(results)
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map_or(String::new(), |x| format!("{x:.6}"))
+/// Serialise a number with six decimals, as `timeline.csv` writes fractions and map errors.
+fn six_decimals<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&format_args!("{v:.6}"))
 }
 
+/// [`six_decimals`], or an empty field for none.
+fn six_decimals_opt<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(v) => six_decimals(v, s),
+        None => s.serialize_none(),
+    }
+}
+
+/// One line of `timeline.csv`: a [`TimelineRow`], its columns named after the fields.
+#[derive(Serialize)]
+struct TimelineLine {
+    tick: u64,
+    #[serde(serialize_with = "six_decimals_opt")]
+    kl: Option<f64>,
+    #[serde(serialize_with = "six_decimals_opt")]
+    rmse: Option<f64>,
+    #[serde(serialize_with = "six_decimals")]
+    coverage: f64,
+    targets_marked: usize,
+    sent: u64,
+    delivered: u64,
+    dropped: u64,
+    repair_bytes: u64,
+    #[serde(serialize_with = "six_decimals_opt")]
+    divergence: Option<f64>,
+    agreeing: Option<usize>,
+    conflicts: usize,
+    orphans: usize,
+    live: usize,
+}
+
+impl From<&TimelineRow> for TimelineLine {
+    fn from(t: &TimelineRow) -> Self {
+        TimelineLine {
+            tick: t.tick,
+            kl: t.kl,
+            rmse: t.rmse,
+            coverage: t.coverage,
+            targets_marked: t.targets_marked,
+            sent: t.sent,
+            delivered: t.delivered,
+            dropped: t.dropped,
+            repair_bytes: t.repair_bytes,
+            divergence: t.divergence,
+            agreeing: t.agreeing,
+            conflicts: t.conflicts,
+            orphans: t.orphans,
+            live: t.live,
+        }
+    }
+}
+
+/// Write `timeline.csv`: a header from [`TimelineLine`]'s fields, then a line per tick.
 fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
     let f = std::fs::File::create(path).map_err(io_err(path))?;
-    let mut out = std::io::BufWriter::new(f);
-    let mut body = String::from(
-        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,conflicts,orphans,live\n",
-    );
+    let mut out = csv::Writer::from_writer(f);
     for t in &r.timeline {
-        body.push_str(&format!(
-            "{},{},{},{:.6},{},{},{},{},{},{},{},{},{},{}\n",
-            t.tick,
-            opt(t.kl),
-            opt(t.rmse),
-            t.coverage,
-            t.targets_marked,
-            t.sent,
-            t.delivered,
-            t.dropped,
-            t.repair_bytes,
-            opt(t.divergence),
-            t.agreeing.map_or(String::new(), |a| a.to_string()),
-            t.conflicts,
-            t.orphans,
-            t.live
-        ));
+        out.serialize(TimelineLine::from(t))
+            .map_err(|e| io_err(path)(e.into()))?;
     }
-    out.write_all(body.as_bytes()).map_err(io_err(path))?;
     out.flush().map_err(io_err(path))
 }
 

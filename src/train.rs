@@ -54,8 +54,8 @@ pub enum TrainError {
     },
 }
 
-/// One episode of the learning curve.
-#[derive(Debug, Clone, PartialEq)]
+/// One episode of the learning curve; serialised, it is a line of `learning_curve.csv`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EpisodeRow {
     /// Episode number, from 0.
     pub episode: u64,
@@ -65,12 +65,19 @@ pub struct EpisodeRow {
     pub ticks: u64,
     /// Whether every target was marked.
     pub all_marked: bool,
-    /// Total reward of the TD agents in the episode.
+    /// Total reward of the TD agents in the episode (six decimals in the CSV).
+    #[serde(serialize_with = "six_decimals")]
     pub reward: f64,
     /// Targets marked.
+    #[serde(rename = "targets_marked")]
     pub marked: usize,
     /// Targets in the world.
     pub targets: usize,
+}
+
+/// Serialise a number with six decimals.
+fn six_decimals<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&format_args!("{v:.6}"))
 }
 
 /// What a training run produced.
@@ -235,16 +242,13 @@ pub fn write_outputs(out: &Path, outcome: &TrainOutcome) -> Result<Vec<PathBuf>,
         model::save(&path, m)?;
         files.push(path);
     }
-    let csv = out.join("learning_curve.csv");
-    let mut text = String::from("episode,world_seed,ticks,all_marked,reward,targets_marked,targets\n");
+    let curve = out.join("learning_curve.csv");
+    let mut writer = csv::Writer::from_path(&curve).map_err(|e| io(&curve, &e))?;
     for r in &outcome.curve {
-        text.push_str(&format!(
-            "{},{},{},{},{:.6},{},{}\n",
-            r.episode, r.world_seed, r.ticks, r.all_marked, r.reward, r.marked, r.targets
-        ));
+        writer.serialize(r).map_err(|e| io(&curve, &e))?;
     }
-    std::fs::write(&csv, text).map_err(|e| io(&csv, &e))?;
-    files.push(csv);
+    writer.flush().map_err(|e| io(&curve, &e))?;
+    files.push(curve);
     let png = out.join("learning_curve.png");
     let ticks: Vec<(f64, f64)> = outcome
         .curve

@@ -33,20 +33,24 @@ fn compare(out: &Path, extra: &[&str]) -> Output {
         .expect("spawn")
 }
 
+/// A CSV file as header → column index and rows.
 fn csv(path: &Path) -> (BTreeMap<String, usize>, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
+    let mut reader = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header = reader
+        .headers()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .iter()
         .enumerate()
         .map(|(i, c)| (c.to_string(), i))
         .collect();
-    (
-        header,
-        lines.map(|l| l.split(',').map(String::from).collect()).collect(),
-    )
+    let rows = reader
+        .records()
+        .map(|r| match r {
+            Ok(r) => r.iter().map(String::from).collect(),
+            Err(e) => panic!("{}: {e}", path.display()),
+        })
+        .collect();
+    (header, rows)
 }
 
 #[test]

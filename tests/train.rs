@@ -44,11 +44,15 @@ fn training_is_reproducible_and_writes_the_curve() {
         let outcome = rt.block_on(train::train(&s, 2, 5, &mut ())).expect("train");
         let files = train::write_outputs(dir.path(), &outcome).expect("write");
         assert_eq!(files.len(), 4, "{files:?}");
-        let csv = std::fs::read_to_string(dir.path().join("learning_curve.csv")).expect("csv");
-        let lines: Vec<&str> = csv.lines().collect();
-        assert_eq!(lines.len(), 3, "{csv}");
-        assert!(lines[0].starts_with("episode,world_seed,ticks"));
-        assert!(lines[1].starts_with(&format!("0,{},", TRAINING_SEED_BASE + 5)), "{csv}");
+        let mut curve = csv::Reader::from_path(dir.path().join("learning_curve.csv")).expect("csv");
+        let header: Vec<String> = curve.headers().expect("header").iter().map(String::from).collect();
+        assert_eq!(header[..3], ["episode", "world_seed", "ticks"]);
+        let rows: Vec<csv::StringRecord> = curve.records().collect::<Result<_, _>>().expect("rows");
+        assert_eq!(rows.len(), 2, "{rows:?}");
+        assert_eq!(
+            (&rows[0][0], &rows[0][1]),
+            ("0", (TRAINING_SEED_BASE + 5).to_string().as_str())
+        );
         assert!(dir.path().join("learning_curve.png").metadata().expect("png").len() > 1000);
         let uav = model::load(&dir.path().join("uav.bin"), "uav").expect("uav model");
         assert_eq!(uav.meta.episodes, 2);

@@ -14,7 +14,7 @@ use std::sync::Arc;
 
 use super::metrics::{metric_columns, RunMetrics, Sample, SAMPLE_COLUMNS};
 use super::pool::{self, PoolProgress};
-use super::store::{self, csv_line, Appender};
+use super::store::{self, Appender, Record};
 use super::ExperimentError;
 use crate::config::Scenario;
 
@@ -126,22 +126,24 @@ impl Plan {
         h
     }
 
-    fn run_line(&self, job: &Job, m: &RunMetrics) -> String {
+    /// A job's record in `runs.csv`.
+    fn run_record(&self, job: &Job, m: &RunMetrics) -> Record {
         let p = &self.points[job.point];
         let mut f = vec![p.id.clone(), job.seed.to_string(), job.hash.clone()];
         f.extend(p.labels.iter().cloned());
         f.extend(m.fields());
-        csv_line(&f)
+        f
     }
 
-    fn sample_lines(&self, job: &Job, samples: &[Sample]) -> String {
+    /// A job's records in `samples.csv`, one per sample.
+    fn sample_records(&self, job: &Job, samples: &[Sample]) -> Vec<Record> {
         let id = &self.points[job.point].id;
         samples
             .iter()
             .map(|s| {
                 let mut f = vec![id.clone(), job.seed.to_string()];
                 f.extend(s.fields());
-                csv_line(&f)
+                f
             })
             .collect()
     }
@@ -278,10 +280,9 @@ pub fn execute(
     ));
     // Samples of runs being redone are stale; they are written again with the run.
     let mut samples_out = {
-        let kept: Vec<String> = results
+        let kept = results
             .iter()
-            .map(|(&i, r)| plan.sample_lines(&plan.jobs[i], &r.samples))
-            .collect();
+            .flat_map(|(&i, r)| plan.sample_records(&plan.jobs[i], &r.samples));
         store::rewrite(&samples_path, &samples_header, kept)?;
         Appender::open(&samples_path, &samples_header)?
     };
@@ -303,8 +304,8 @@ pub fn execute(
             match outcome {
                 Ok(r) => {
                     // Samples first: a run in runs.csv always has its samples.
-                    samples_out.append(&plan.sample_lines(job, &r.samples))?;
-                    runs_out.append(&plan.run_line(job, &r.metrics))?;
+                    samples_out.append(&plan.sample_records(job, &r.samples))?;
+                    runs_out.append(&[plan.run_record(job, &r.metrics)])?;
                     results.insert(i, r);
                 }
                 Err(e) => failures.push((i, e.message)),
@@ -323,14 +324,14 @@ pub fn execute(
     store::rewrite(
         &runs_path,
         &runs_header,
-        results.iter().map(|(&i, r)| plan.run_line(&plan.jobs[i], &r.metrics)),
+        results.iter().map(|(&i, r)| plan.run_record(&plan.jobs[i], &r.metrics)),
     )?;
     store::rewrite(
         &samples_path,
         &samples_header,
         results
             .iter()
-            .map(|(&i, r)| plan.sample_lines(&plan.jobs[i], &r.samples)),
+            .flat_map(|(&i, r)| plan.sample_records(&plan.jobs[i], &r.samples)),
     )?;
     Ok(Outcome {
         results,
@@ -371,4 +372,61 @@ pub fn base_dir(path: &Path) -> &Path {
     path.parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point whose id and label hold commas, quotes and line breaks is written to `runs.csv`
+    /// and read back as the same run on resume (a reader splitting on lines would see a
+    /// different point, or a row too short, and refuse the folder as stale).
+    #[test]
+    fn a_field_with_a_line_break_and_a_comma_round_trips_through_runs_csv() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let id = "odd, \"id\"\nsecond line".to_string();
+        let label = "a,b\nc".to_string();
+        let points = vec![Point {
+            id: id.clone(),
+            labels: vec![label.clone()],
+        }];
+        let plan = Plan::new(vec!["label".into()], points, vec![3], vec![10], |_, seed| {
+            let mut set: Vec<String> = [
+                "world.width=16",
+                "world.height=16",
+                "world.targets=2",
+                "max_ticks=40",
+                "team[0].count=1",
+                "team[1].count=1",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+            set.extend(RUN_OVERRIDES.iter().map(|s| s.to_string()));
+            set.push(format!("seed={seed}"));
+            Scenario::default_with(&set).map_err(|error| ExperimentError::Config {
+                origin: "test".into(),
+                error,
+            })
+        })
+        .expect("plan");
+        let run = |resume: bool| {
+            let opts = ExecOptions {
+                out: dir.path().to_path_buf(),
+                jobs: 1,
+                resume,
+            };
+            execute(&plan, &opts, &mut (), &mut |_| {}).expect("execute")
+        };
+        let first = run(false);
+        assert_eq!((first.ran, first.reused), (1, 0));
+        let again = run(true);
+        assert_eq!((again.ran, again.reused), (0, 1), "the run is found again");
+        assert_eq!(again.results, first.results, "with the same metrics and samples");
+        let rows = store::read_table(&dir.path().join("runs.csv"), &plan.runs_header())
+            .expect("read")
+            .expect("runs.csv exists");
+        assert_eq!(rows.len(), 1);
+        assert_eq!((&rows[0][0], &rows[0][3]), (&id, &label));
+    }
 }

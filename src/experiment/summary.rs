@@ -11,7 +11,7 @@ use std::path::Path;
 use super::metrics::{RunMetrics, Sample};
 use super::plan::{Outcome, Plan, RunResult};
 use super::stats::{median, percentile};
-use super::store::{self, csv_line};
+use super::store;
 use super::ExperimentError;
 use crate::figures::{self, Series};
 
@@ -262,7 +262,7 @@ pub fn write_points(path: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
             let mut f = vec![p.id.clone()];
             f.extend(p.labels.iter().cloned());
             f.extend(s.fields());
-            csv_line(&f)
+            f
         }),
     )
 }
@@ -284,16 +284,16 @@ pub fn write_timelines(
     let mut header = vec!["point".to_string()];
     header.extend(plan.label_columns());
     header.extend(TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
-    let mut lines = Vec::new();
+    let mut rows = Vec::new();
     for (p, t) in plan.points.iter().zip(&timelines) {
         for row in t {
             let mut f = vec![p.id.clone()];
             f.extend(p.labels.iter().cloned());
             f.extend(row.fields());
-            lines.push(csv_line(&f));
+            rows.push(f);
         }
     }
-    store::rewrite(&dir.join("timelines.csv"), &header, lines)?;
+    store::rewrite(&dir.join("timelines.csv"), &header, rows)?;
     let points: Vec<Vec<(f64, f64)>> = timelines
         .iter()
         .map(|t| t.iter().filter_map(|r| r.kl.map(|k| (r.tick as f64, k))).collect())

@@ -33,7 +33,7 @@ use serde::Deserialize;
 use super::plan::{self, ExecOptions, Plan, Point, RunResult, RUN_OVERRIDES};
 use super::pool::Bar;
 use super::stats::{self, LineFit};
-use super::store::{self, csv_line};
+use super::store;
 use super::summary::{self, show, PointStats};
 use super::ExperimentError;
 use crate::config::{ConfigError, Scenario};
@@ -579,7 +579,7 @@ fn scaling_fits(
                 .map(|(_, (_, c))| c.clone()),
         );
         header.extend(FIT_COLUMNS.iter().map(|s| s.to_string()));
-        let mut lines = Vec::new();
+        let mut rows = Vec::new();
         for (f, g) in fits.iter().zip(&groups) {
             let mut row = vec![f.group.clone()];
             let labels = &plan.points[g.first].labels;
@@ -597,9 +597,9 @@ fn scaling_fits(
             row.push(summary::num(f.ci.map(|c| c.1)));
             row.push(summary::num(f.fit.map(|x| x.intercept.exp())));
             row.push(summary::num(f.fit.and_then(|x| x.slope_se)));
-            lines.push(csv_line(&row));
+            rows.push(row);
         }
-        store::rewrite(&out.join("fits.csv"), &header, lines)?;
+        store::rewrite(&out.join("fits.csv"), &header, rows)?;
     }
     Ok(fits)
 }
