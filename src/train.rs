@@ -117,9 +117,11 @@ pub fn config_hash(s: &Scenario) -> u64 {
     model::fnv1a(serde_json::to_string(&c).unwrap_or_default().as_bytes())
 }
 
-/// Train the TD kinds of `base` for `episodes` episodes from training seed `seed`. Must be
-/// called within a tokio runtime. Starts from the scenario's models where it has them, else
-/// from the hand prior.
+/// Train the TD kinds of `base` for `episodes` episodes from training seed `seed`.
+///
+/// An async fn: its episodes run on the caller's runtime (the binary's, or one from
+/// [`crate::runtime::block_on`]). Starts from the scenario's models where it has them, else from
+/// the hand prior.
 pub async fn train(
     base: &Scenario,
     episodes: u64,

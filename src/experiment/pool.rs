@@ -1,9 +1,9 @@
 //! The job pool: independent runs in parallel, at most `workers` at a time.
 //!
 //! [`run_jobs`] starts `workers` OS threads that take jobs in plan order from a shared counter.
-//! Each job runs in tasks mode on its own single-threaded tokio runtime, built for that run and
-//! dropped after it, so runs share no state and a run's result depends only on its scenario and
-//! seed — never on which thread ran it or what ran beside it. The worker turns the
+//! Each job runs in tasks mode on its own single-threaded runtime ([`runtime::block_on`]), built
+//! for that run and dropped after it, so runs share no state and a run's result depends only on
+//! its scenario and seed — never on which thread ran it or what ran beside it. The worker turns the
 //! [`RunRecord`] into the caller's summary (so that the large record never crosses threads) and
 //! sends it to the calling thread, which hands each result to a callback as it arrives (in
 //! completion order; callers sort by job index). A run that fails or panics is a
@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
 
 use crate::config::Scenario;
-use crate::runtime::{tasks, RunRecord};
+use crate::runtime::{self, tasks, RunRecord};
 
 /// Why a job produced no result.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -95,15 +95,11 @@ impl PoolProgress for Bar {
     }
 }
 
-/// Run one scenario to the end in tasks mode on a fresh single-threaded tokio runtime.
+/// Run one scenario to the end in tasks mode on a fresh single-threaded runtime
+/// ([`runtime::block_on`]).
 pub fn run_one(scenario: Arc<Scenario>) -> Result<RunRecord, JobFailure> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(|e| JobFailure {
-            message: format!("cannot start the tokio runtime: {e}"),
-        })?;
-    rt.block_on(tasks::run(scenario, &mut ()))
+    runtime::block_on(tasks::run(scenario, &mut ()))
+        .and_then(std::convert::identity)
         .map_err(|e| JobFailure { message: e.to_string() })
 }
 

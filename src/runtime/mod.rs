@@ -186,6 +186,20 @@ fn mean_error(errors: &[MapError]) -> Option<MapError> {
     })
 }
 
+/// Run `future` to completion on a fresh current-thread tokio runtime, timers and I/O enabled.
+///
+/// This is how synchronous code (the experiment pool's workers, training driven from a plain
+/// thread) runs a scenario without naming tokio itself. Each call builds its own runtime and
+/// drops it on return, so no task, timer or channel outlives the future or is shared between
+/// calls. The error is [`RunError::Launch`] when the runtime cannot be built.
+pub fn block_on<F: std::future::Future>(future: F) -> Result<F::Output, RunError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| RunError::Launch(format!("cannot start the tokio runtime: {e}")))?;
+    Ok(rt.block_on(future))
+}
+
 /// Root-mean-square difference of two grids of the same shape.
 pub fn rms_difference(a: &Grid<f32>, b: &Grid<f32>) -> f64 {
     let n = a.len().max(1) as f64;
