@@ -5,7 +5,7 @@
 //! each a full, validated scenario — so a policy this build lacks fails up front with the config's
 //! own error (`team[0].policy: policy `...` is not available in this build; ...`). The runs are
 //! world seeds `seed_base..seed_base + seeds`; training uses seeds from
-//! [`super::TRAINING_SEED_BASE`] up, so the two never meet.
+//! [`TRAINING_SEED_BASE`] up, so the two never meet.
 //!
 //! Teams: `mixed` is the config's team; any kind name (`uav`, `ugv`, ...) replaces the team by
 //! the same total number of agents, all of that kind, keeping the config's policy for it unless
@@ -17,12 +17,15 @@
 
 use std::path::{Path, PathBuf};
 
+use super::error::ExperimentError;
+use super::outputs::{self, figure};
 use super::plan::{self, ExecOptions, Plan, Point, RUN_OVERRIDES};
-use super::pool::Bar;
-use super::summary::{self, show, PointStats};
-use super::{ExperimentError, TRAINING_SEED_BASE};
+use super::pool::{self, Bar};
+use super::store;
+use super::summary::{show, PointStats};
 use crate::config::{PolicyKind, Scenario, DEFAULT_SCENARIO};
 use crate::figures;
+use crate::model::TRAINING_SEED_BASE;
 
 /// Options of `hetsearch compare`, as parsed from the command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -147,7 +150,7 @@ impl CompareSpec {
             budgets,
             set: a.set.clone(),
             out,
-            jobs: a.jobs.unwrap_or_else(super::default_jobs),
+            jobs: a.jobs.unwrap_or_else(pool::default_jobs),
         };
         Ok(spec)
     }
@@ -318,11 +321,11 @@ pub fn run(spec: &CompareSpec, quiet: bool, say: &mut dyn FnMut(&str)) -> Result
     };
     let mut bar = Bar::new(quiet);
     let outcome = plan::execute(&plan, &opts, &mut bar, say)?;
-    let per_point = summary::by_point(&plan, &outcome);
-    let stats = summary::point_stats(&plan, &per_point);
+    let per_point = outputs::by_point(&plan, &outcome);
+    let stats = outputs::point_stats(&plan, &per_point);
     let dir = &spec.out;
-    summary::write_points(&dir.join("compare.csv"), &plan, &stats)?;
-    summary::write_timelines(dir, &plan, &per_point)?;
+    outputs::write_points(&dir.join("compare.csv"), &plan, &stats)?;
+    outputs::write_timelines(dir, &plan, &per_point)?;
     let groups: Vec<(String, Vec<f64>)> = plan
         .points
         .iter()
@@ -336,7 +339,7 @@ pub fn run(spec: &CompareSpec, quiet: bool, say: &mut dyn FnMut(&str)) -> Result
             (name, runs.iter().map(|r| r.metrics.ticks_or_max() as f64).collect())
         })
         .collect();
-    summary::figure(
+    figure(
         "ticks_to_mark_all.png",
         figures::box_plot(
             &dir.join("ticks_to_mark_all.png"),
@@ -358,7 +361,7 @@ pub fn run(spec: &CompareSpec, quiet: bool, say: &mut dyn FnMut(&str)) -> Result
         spec.seeds.len(),
         plan.budgets,
     );
-    super::store::write_atomic(&dir.join("compare.md"), md.as_bytes())?;
+    store::write_atomic(&dir.join("compare.md"), md.as_bytes())?;
     Ok(CompareReport {
         plan,
         stats,

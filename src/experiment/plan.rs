@@ -12,10 +12,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use super::error::ExperimentError;
 use super::metrics::{metric_columns, RunMetrics, Sample, SAMPLE_COLUMNS};
 use super::pool::{self, PoolProgress};
 use super::store::{self, Appender, Record};
-use super::ExperimentError;
+use super::summary::{PointStats, FIT_COLUMNS, TIMELINE_COLUMNS};
 use crate::config::Scenario;
 
 /// One scenario of an experiment.
@@ -96,9 +97,9 @@ impl Plan {
     pub fn label_columns(&self) -> Vec<String> {
         let mut reserved: Vec<String> = ["point", "seed", "config_hash", "group"].map(String::from).to_vec();
         reserved.extend(metric_columns(&self.budgets));
-        reserved.extend(super::summary::PointStats::columns(&self.budgets));
-        reserved.extend(super::summary::TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
-        reserved.extend(super::sweep::FIT_COLUMNS.iter().map(|s| s.to_string()));
+        reserved.extend(PointStats::columns(&self.budgets));
+        reserved.extend(TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
+        reserved.extend(FIT_COLUMNS.iter().map(|s| s.to_string()));
         self.label_names
             .iter()
             .map(|n| {

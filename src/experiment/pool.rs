@@ -95,6 +95,11 @@ impl PoolProgress for Bar {
     }
 }
 
+/// The default number of parallel runs: one per core.
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// Run one scenario to the end in tasks mode on a fresh single-threaded runtime
 /// ([`runtime::block_on`]).
 pub fn run_one(scenario: Arc<Scenario>) -> Result<RunRecord, JobFailure> {

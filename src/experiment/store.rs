@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::ExperimentError;
+use super::error::ExperimentError;
 
 /// One CSV record: its fields, in column order.
 pub type Record = Vec<String>;

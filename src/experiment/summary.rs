@@ -1,19 +1,15 @@
-//! Aggregates over the seeds of each point: [`PointStats`] (medians and percentiles of the run
-//! metrics) and [`timeline`] (the median map error over time), with their CSV forms.
+//! Aggregates over runs: [`PointStats`] (medians and percentiles of a point's run metrics),
+//! [`timeline`] (the median map error over time) and [`ScalingFit`] (a sweep's power law of ticks
+//! against agents), with their CSV columns and fields. [`super::outputs`] writes them.
 //!
 //! Ticks to mark all targets are aggregated over `ticks_to_mark_all_or_max`, so a censored run
 //! (not every target marked) counts as `max_ticks`; a percentile that such a run enters is a
 //! lower bound, flagged by [`PointStats::ticks_median_censored`] and shown as `≥` in tables.
 
 use std::collections::BTreeSet;
-use std::path::Path;
 
 use super::metrics::{RunMetrics, Sample};
-use super::plan::{Outcome, Plan, RunResult};
-use super::stats::{median, percentile};
-use super::store;
-use super::ExperimentError;
-use crate::figures::{self, Series};
+use super::stats::{median, percentile, LineFit};
 
 /// Aggregates of one point's runs.
 #[derive(Debug, Clone, PartialEq)]
@@ -226,109 +222,45 @@ impl TimelinePoint {
     }
 }
 
-// ---------------------------------------------------------------------------------------------
-// Files shared by every experiment
-// ---------------------------------------------------------------------------------------------
+/// The columns of `fits.csv` after the group and its axes' labels: [`ScalingFit::fields`].
+pub const FIT_COLUMNS: [&str; 7] = [
+    "runs",
+    "censored",
+    "exponent",
+    "ci95_low",
+    "ci95_high",
+    "prefactor",
+    "exponent_se",
+];
 
-/// Each point's results, in plan order (failed runs left out).
-pub fn by_point<'a>(plan: &Plan, outcome: &'a Outcome) -> Vec<Vec<&'a RunResult>> {
-    let mut per: Vec<Vec<&RunResult>> = vec![Vec::new(); plan.points.len()];
-    for (&i, r) in &outcome.results {
-        per[plan.jobs[i].point].push(r);
+/// A power-law fit of ticks to mark all against the number of agents, for one group of points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScalingFit {
+    /// The other axes' values, `name=value, ...` (empty for a sweep over agents alone).
+    pub group: String,
+    /// Runs fitted.
+    pub runs: usize,
+    /// Of which censored (not every target marked; at max_ticks).
+    pub censored: usize,
+    /// The fit on (ln agents, ln ticks): slope = exponent, intercept = ln a.
+    pub fit: Option<LineFit>,
+    /// 95% confidence interval of the exponent.
+    pub ci: Option<(f64, f64)>,
+}
+
+impl ScalingFit {
+    /// The CSV fields, in the order of [`FIT_COLUMNS`] (empty for a missing value).
+    pub fn fields(&self) -> Vec<String> {
+        vec![
+            self.runs.to_string(),
+            self.censored.to_string(),
+            num(self.fit.map(|x| x.slope)),
+            num(self.ci.map(|c| c.0)),
+            num(self.ci.map(|c| c.1)),
+            num(self.fit.map(|x| x.intercept.exp())),
+            num(self.fit.and_then(|x| x.slope_se)),
+        ]
     }
-    per
-}
-
-/// Aggregate every point.
-pub fn point_stats(plan: &Plan, per_point: &[Vec<&RunResult>]) -> Vec<PointStats> {
-    per_point
-        .iter()
-        .map(|runs| {
-            let m: Vec<&RunMetrics> = runs.iter().map(|r| &r.metrics).collect();
-            PointStats::of(&m, plan.budgets.len())
-        })
-        .collect()
-}
-
-/// Write per-point aggregates: `point`, the labels, then [`PointStats::columns`].
-pub fn write_points(path: &Path, plan: &Plan, stats: &[PointStats]) -> Result<(), ExperimentError> {
-    let mut header = vec!["point".to_string()];
-    header.extend(plan.label_columns());
-    header.extend(PointStats::columns(&plan.budgets));
-    store::rewrite(
-        path,
-        &header,
-        plan.points.iter().zip(stats).map(|(p, s)| {
-            let mut f = vec![p.id.clone()];
-            f.extend(p.labels.iter().cloned());
-            f.extend(s.fields());
-            f
-        }),
-    )
-}
-
-/// Every point's median timeline, written as one long CSV (`point`, the labels, then
-/// [`TIMELINE_COLUMNS`]) and drawn as the median map error over time, one line per point.
-pub fn write_timelines(
-    dir: &Path,
-    plan: &Plan,
-    per_point: &[Vec<&RunResult>],
-) -> Result<Vec<Vec<TimelinePoint>>, ExperimentError> {
-    let timelines: Vec<Vec<TimelinePoint>> = per_point
-        .iter()
-        .map(|runs| {
-            let s: Vec<&[Sample]> = runs.iter().map(|r| r.samples.as_slice()).collect();
-            timeline(&s)
-        })
-        .collect();
-    let mut header = vec!["point".to_string()];
-    header.extend(plan.label_columns());
-    header.extend(TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
-    let mut rows = Vec::new();
-    for (p, t) in plan.points.iter().zip(&timelines) {
-        for row in t {
-            let mut f = vec![p.id.clone()];
-            f.extend(p.labels.iter().cloned());
-            f.extend(row.fields());
-            rows.push(f);
-        }
-    }
-    store::rewrite(&dir.join("timelines.csv"), &header, rows)?;
-    let points: Vec<Vec<(f64, f64)>> = timelines
-        .iter()
-        .map(|t| t.iter().filter_map(|r| r.kl.map(|k| (r.tick as f64, k))).collect())
-        .collect();
-    let series: Vec<Series> = plan
-        .points
-        .iter()
-        .zip(&points)
-        .enumerate()
-        .map(|(i, (p, pts))| Series {
-            label: p.id.clone(),
-            color: figures::category_color(i),
-            points: pts,
-        })
-        .collect();
-    figure(
-        "map_error.png",
-        figures::line_chart(
-            &dir.join("map_error.png"),
-            "Map error over time (median over seeds)",
-            "tick",
-            "KL (nats)",
-            &series,
-            false,
-        ),
-    )?;
-    Ok(timelines)
-}
-
-/// Name a figure's error.
-pub fn figure(name: &str, r: Result<(), figures::FigureError>) -> Result<(), ExperimentError> {
-    r.map_err(|source| ExperimentError::Figure {
-        name: name.to_string(),
-        source,
-    })
 }
 
 #[cfg(test)]

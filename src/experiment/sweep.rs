@@ -30,14 +30,16 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use super::error::ExperimentError;
+use super::outputs::{self, figure};
 use super::plan::{self, ExecOptions, Plan, Point, RunResult, RUN_OVERRIDES};
 use super::pool::Bar;
-use super::stats::{self, LineFit};
+use super::stats;
 use super::store;
-use super::summary::{self, show, PointStats};
-use super::ExperimentError;
+use super::summary::{show, PointStats, ScalingFit, FIT_COLUMNS};
 use crate::config::{ConfigError, Scenario};
 use crate::figures::{self, Series};
+use crate::model::TRAINING_SEED_BASE;
 
 /// Options of `hetsearch sweep`, as parsed from the command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -393,32 +395,6 @@ impl SweepSpec {
     }
 }
 
-/// The columns of `fits.csv` after the group and its axes' labels.
-pub const FIT_COLUMNS: [&str; 7] = [
-    "runs",
-    "censored",
-    "exponent",
-    "ci95_low",
-    "ci95_high",
-    "prefactor",
-    "exponent_se",
-];
-
-/// A power-law fit of ticks to mark all against the number of agents, for one group of points.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ScalingFit {
-    /// The other axes' values, `name=value, ...` (empty for a sweep over agents alone).
-    pub group: String,
-    /// Runs fitted.
-    pub runs: usize,
-    /// Of which censored (not every target marked; at max_ticks).
-    pub censored: usize,
-    /// The fit on (ln agents, ln ticks): slope = exponent, intercept = ln a.
-    pub fit: Option<LineFit>,
-    /// 95% confidence interval of the exponent.
-    pub ci: Option<(f64, f64)>,
-}
-
 /// What [`run`] produced.
 #[derive(Debug, Clone)]
 pub struct SweepReport {
@@ -442,10 +418,10 @@ pub fn run(
     say: &mut dyn FnMut(&str),
 ) -> Result<SweepReport, ExperimentError> {
     let plan = &spec.plan;
-    if plan.seeds.iter().any(|&s| s >= super::TRAINING_SEED_BASE) {
+    if plan.seeds.iter().any(|&s| s >= TRAINING_SEED_BASE) {
         say(&format!(
             "warning: some seeds are {} or more, which training uses; results are not held out",
-            super::TRAINING_SEED_BASE
+            TRAINING_SEED_BASE
         ));
     }
     let opts = ExecOptions {
@@ -455,10 +431,10 @@ pub fn run(
     };
     let mut bar = Bar::new(quiet);
     let outcome = plan::execute(plan, &opts, &mut bar, say)?;
-    let per_point = summary::by_point(plan, &outcome);
-    let stats = summary::point_stats(plan, &per_point);
-    summary::write_points(&out.join("points.csv"), plan, &stats)?;
-    summary::write_timelines(out, plan, &per_point)?;
+    let per_point = outputs::by_point(plan, &outcome);
+    let stats = outputs::point_stats(plan, &per_point);
+    outputs::write_points(&out.join("points.csv"), plan, &stats)?;
+    outputs::write_timelines(out, plan, &per_point)?;
 
     let mut figures_written = vec!["map_error.png".to_string()];
     let fits = scaling_fits(spec, out, &per_point, &mut figures_written)?;
@@ -548,7 +524,7 @@ fn scaling_fits(
             } else {
                 format!("Ticks to mark all vs agents ({g})")
             };
-            summary::figure(
+            figure(
                 &name,
                 figures::loglog_fit(
                     &out.join(&name),
@@ -590,13 +566,7 @@ fn scaling_fits(
                     .filter(|(i, _)| *i != ai)
                     .map(|(_, l)| l.clone()),
             );
-            row.push(f.runs.to_string());
-            row.push(f.censored.to_string());
-            row.push(summary::num(f.fit.map(|x| x.slope)));
-            row.push(summary::num(f.ci.map(|c| c.0)));
-            row.push(summary::num(f.ci.map(|c| c.1)));
-            row.push(summary::num(f.fit.map(|x| x.intercept.exp())));
-            row.push(summary::num(f.fit.and_then(|x| x.slope_se)));
+            row.extend(f.fields());
             rows.push(row);
         }
         store::rewrite(&out.join("fits.csv"), &header, rows)?;
@@ -646,7 +616,7 @@ fn axis_plots(
             })
             .collect();
         let name = format!("ticks_vs_{}.png", plan::safe_id(&axis.name));
-        summary::figure(
+        figure(
             &name,
             figures::line_chart(
                 &out.join(&name),
