@@ -179,8 +179,9 @@ pub struct Results {
     pub config: ScenarioConfig,
 }
 
-/// Keys of `results.json` that depend on the wall clock; everything else is a function of the
-/// scenario and seed.
+/// Keys of `results.json` that depend on the wall clock.
+///
+/// Everything else is a function of the scenario and seed.
 pub const WALL_CLOCK_KEYS: [&str; 3] = ["wall_seconds", "ticks_per_second", "startup_seconds"];
 
 impl Results {

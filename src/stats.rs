@@ -5,7 +5,8 @@
 //! [`percentile_of_sorted`] is the same rule on a sample already sorted, for callers that need
 //! several quantiles of one sample (a box plot's quartiles) or the sorted values themselves.
 
-/// The `p`-quantile (`p` in 0..=1) of `values`, by linear interpolation between order statistics;
+/// The `p`-quantile (`p` in 0..=1) of `values`, interpolated between order statistics.
+///
 /// `None` for an empty sample or a `p` outside 0..=1. Non-finite values are ignored.
 pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
     if !(0.0..=1.0).contains(&p) {
@@ -21,8 +22,9 @@ pub fn median(values: &[f64]) -> Option<f64> {
     percentile(values, 0.5)
 }
 
-/// The `p`-quantile of `sorted`, finite values in ascending order, by the rule of
-/// [`percentile`]; `None` for an empty sample or a `p` outside 0..=1.
+/// The `p`-quantile of `sorted`, finite values in ascending order, by [`percentile`]'s rule.
+///
+/// `None` for an empty sample or a `p` outside 0..=1.
 pub fn percentile_of_sorted(sorted: &[f64], p: f64) -> Option<f64> {
     debug_assert!(
         sorted.windows(2).all(|w| w[0] <= w[1]) && sorted.iter().all(|x| x.is_finite()),

@@ -106,8 +106,9 @@ pub fn seed_range(seed: u64, episodes: u64) -> Option<[u64; 2]> {
     Some([first, last])
 }
 
-/// A fingerprint of the training scenario: its config's JSON with the seed and model paths left
-/// out, hashed with FNV-1a.
+/// A fingerprint of the training scenario: FNV-1a over its config's JSON.
+///
+/// The seed and the model paths are left out.
 pub fn config_hash(s: &Scenario) -> u64 {
     let mut c = s.config.clone();
     c.seed = 0;

@@ -42,8 +42,9 @@ pub struct CompareArgs {
     /// First seed; runs use seeds B..B+N. Training uses seeds from 1,000,000 up.
     #[arg(long, default_value_t = 1)]
     pub seed_base: u64,
-    /// Teams: `mixed` (the config's team) and/or a kind name (`uav`, `ugv`): as many agents as
-    /// the config's team, all of that kind.
+    /// Teams to run: `mixed` (the config's team) and/or kind names such as `uav` or `ugv`.
+    ///
+    /// A kind name stands for as many agents as the config's team, all of that kind.
     #[arg(long, value_delimiter = ',', default_value = "mixed")]
     pub teams: Vec<String>,
     /// Tick budgets at which targets marked and map error are reported.
@@ -229,8 +230,10 @@ impl CompareSpec {
     }
 }
 
-/// The team entries of a point: the config's team (`mixed`) or a homogeneous team of `kind`
-/// with the same total count; `policy` replaces every entry's policy when given.
+/// The team entries of a point: the config's team, or a homogeneous team of `team`'s kind.
+///
+/// `mixed` keeps the config's team; a kind name gives one entry of that kind with the same total
+/// count. `policy` replaces every entry's policy when given.
 fn team_entries(base: &Scenario, team: &str, policy: Option<PolicyKind>) -> Vec<crate::config::TeamConfig> {
     let entries = &base.config.team;
     let mut out: Vec<crate::config::TeamConfig> = if team == "mixed" {

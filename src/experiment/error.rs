@@ -8,8 +8,9 @@ use crate::config::ConfigError;
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
-    /// A scenario, a sweep file or a command-line value is invalid; `origin` says which file or
-    /// option, the error names the key path.
+    /// A scenario, a sweep file or a command-line value is invalid.
+    ///
+    /// `origin` says which file or option; the error names the key path.
     #[error("{origin}: {error}")]
     Config {
         /// The file or option the error is about.

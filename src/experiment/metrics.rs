@@ -30,8 +30,9 @@ pub struct RunMetrics {
     /// Targets marked within each budget of ticks (the plan's budgets, in order). A run that
     /// ended before a budget counts what it had marked at its end.
     pub marked_at: Vec<usize>,
-    /// Map error (KL, nats) of the latest sample within each budget; a run that ended before a
-    /// budget gives its final map error.
+    /// Map error (KL, nats) of the latest sample within each budget.
+    ///
+    /// A run that ended before a budget gives its final map error.
     pub kl_at: Vec<Option<f64>>,
     /// Final KL of the sampled agents' predicted maps to the truth (mean), nats.
     pub kl_final: Option<f64>,
@@ -227,8 +228,10 @@ impl RunMetrics {
 }
 
 impl Sample {
-    /// The samples of a run: every tick at which the map error was sampled
-    /// (`tick % report.every == 0`), and the last tick, which carries the final maps' error.
+    /// The samples of a run: every tick whose map error was sampled, and the last tick.
+    ///
+    /// Sampled ticks are those with `tick % report.every == 0`; the last tick carries the final
+    /// maps' error.
     pub fn from_record(r: &RunRecord) -> Vec<Sample> {
         let every = u64::from(r.scenario.config.report.every.max(1));
         let last = r.timeline.len().saturating_sub(1);

@@ -40,8 +40,9 @@ use std::process::ExitCode;
 pub use error::ExperimentError;
 pub use pool::default_jobs;
 
-/// The first world seed that training uses (`hetsearch train`; defined with the models):
-/// evaluation seeds (`--seed-base`, default 1) are expected to stay below it, so that held-out
+/// The first world seed that training uses (`hetsearch train`; defined with the models).
+///
+/// Evaluation seeds (`--seed-base`, default 1) are expected to stay below it, so that held-out
 /// seeds and training seeds are disjoint.
 pub use crate::model::TRAINING_SEED_BASE;
 
@@ -62,8 +63,7 @@ pub fn compare_main(args: &compare::CompareArgs) -> ExitCode {
     finish(result)
 }
 
-/// `hetsearch sweep`: run or resume the sweep, print the fits; errors as one line and an exit
-/// code.
+/// `hetsearch sweep`: run or resume the sweep, print the fits; errors as one line and a code.
 pub fn sweep_main(args: &sweep::SweepArgs) -> ExitCode {
     let result = sweep::SweepSpec::load(&args.sweep).and_then(|spec| {
         if args.jobs == Some(0) {

@@ -1,6 +1,7 @@
-//! The files every experiment writes from its outcome: per-point aggregates (`points.csv` or
-//! `compare.csv`), median timelines (`timelines.csv`) and the median map error over time
-//! (`map_error.png`).
+//! The files every experiment writes from its outcome: per-point aggregates and timelines.
+//!
+//! They are the per-point aggregates (`points.csv` or `compare.csv`), the median timelines
+//! (`timelines.csv`) and the median map error over time (`map_error.png`).
 //!
 //! [`by_point`] groups an [`Outcome`]'s results by point in plan order, [`point_stats`]
 //! aggregates each group into a [`PointStats`], and the writers put `point`, the plan's label
@@ -52,8 +53,10 @@ pub fn write_points(path: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     )
 }
 
-/// Every point's median timeline, written as one long CSV (`point`, the labels, then
-/// [`TIMELINE_COLUMNS`]) and drawn as the median map error over time, one line per point.
+/// Write every point's median timeline to `timelines.csv` and draw it in `map_error.png`.
+///
+/// The CSV is one long table (`point`, the labels, then [`TIMELINE_COLUMNS`]); the figure is the
+/// median map error over time, one line per point.
 pub fn write_timelines(
     dir: &Path,
     plan: &Plan,

@@ -56,13 +56,15 @@ pub struct Plan {
     pub jobs: Vec<Job>,
 }
 
-/// Overrides that every experiment run gets: tasks mode on one worker thread (the pool gives
-/// each run its own single-threaded runtime), and no per-run figures.
+/// Overrides that every experiment run gets: tasks mode on one thread, and no per-run figures.
+///
+/// One thread because the pool gives each run its own single-threaded runtime.
 pub const RUN_OVERRIDES: [&str; 3] = ["runtime.mode=\"tasks\"", "runtime.threads=1", "report.figures=false"];
 
 impl Plan {
-    /// Build the plan: `scenario(point, seed)` gives each job's validated scenario (its errors
-    /// are returned as they are).
+    /// Build the plan, `scenario(point, seed)` giving each job's validated scenario.
+    ///
+    /// The closure's errors are returned as they are.
     pub fn new(
         label_names: Vec<String>,
         points: Vec<Point>,
@@ -92,8 +94,10 @@ impl Plan {
         })
     }
 
-    /// The label columns' names in CSV headers: a label's name, or `axis.<name>` where the name
-    /// is also one of the experiment's own columns (an axis over `max_ticks`, say).
+    /// The label columns' names in CSV headers.
+    ///
+    /// A column is the label's name, or `axis.<name>` where the name is also one of the
+    /// experiment's own columns (an axis over `max_ticks`, say).
     pub fn label_columns(&self) -> Vec<String> {
         let mut reserved: Vec<String> = ["point", "seed", "config_hash", "group"].map(String::from).to_vec();
         reserved.extend(metric_columns(&self.budgets));
@@ -194,9 +198,10 @@ pub struct Outcome {
     pub failures: Vec<(usize, String)>,
 }
 
-/// Run the plan's missing jobs, append their rows as they finish, and rewrite `runs.csv` and
-/// `samples.csv` in plan order. `announce` gets one line saying how many runs are planned, done
-/// and to run, before any run starts.
+/// Run the plan's missing jobs, appending their rows as they finish, then sort the files.
+///
+/// `runs.csv` and `samples.csv` are rewritten in plan order at the end. `announce` gets one line
+/// saying how many runs are planned, done and to run, before any run starts.
 pub fn execute(
     plan: &Plan,
     opts: &ExecOptions,
@@ -379,9 +384,10 @@ pub fn base_dir(path: &Path) -> &Path {
 mod tests {
     use super::*;
 
-    /// A point whose id and label hold commas, quotes and line breaks is written to `runs.csv`
-    /// and read back as the same run on resume (a reader splitting on lines would see a
-    /// different point, or a row too short, and refuse the folder as stale).
+    /// An id and a label with commas, quotes and line breaks survive `runs.csv` and a resume.
+    ///
+    /// A reader splitting on lines would see a different point, or a row too short, and refuse
+    /// the folder as stale.
     #[test]
     fn a_field_with_a_line_break_and_a_comma_round_trips_through_runs_csv() {
         let dir = tempfile::tempdir().expect("tempdir");

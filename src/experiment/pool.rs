@@ -3,9 +3,9 @@
 //! [`run_jobs`] starts `workers` OS threads that take jobs in plan order from a shared counter.
 //! Each job runs in tasks mode on its own single-threaded runtime ([`runtime::block_on`]), built
 //! for that run and dropped after it, so runs share no state and a run's result depends only on
-//! its scenario and seed — never on which thread ran it or what ran beside it. The worker turns the
-//! [`RunRecord`] into the caller's summary (so that the large record never crosses threads) and
-//! sends it to the calling thread, which hands each result to a callback as it arrives (in
+//! its scenario and seed — never on which thread ran it or what ran beside it. The worker turns
+//! the [`RunRecord`] into the caller's summary (so that the large record never crosses threads)
+//! and sends it to the calling thread, which hands each result to a callback as it arrives (in
 //! completion order; callers sort by job index). A run that fails or panics is a
 //! [`JobFailure`], not a crash of the pool.
 //!
@@ -100,18 +100,20 @@ pub fn default_jobs() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// Run one scenario to the end in tasks mode on a fresh single-threaded runtime
-/// ([`runtime::block_on`]).
+/// Run one scenario to the end in tasks mode on a fresh single-threaded runtime.
+///
+/// The runtime is [`runtime::block_on`]'s, built for this run and dropped after it.
 pub fn run_one(scenario: Arc<Scenario>) -> Result<RunRecord, JobFailure> {
     runtime::block_on(tasks::run(scenario, &mut ()))
         .and_then(std::convert::identity)
         .map_err(|e| JobFailure { message: e.to_string() })
 }
 
-/// Run every scenario of `jobs`, at most `workers` at a time (at least 1), summarising each
-/// record with `summarise` on the worker, and calling `on_done(index, result)` on this thread as
-/// each job ends. Returns when every job has ended or `on_done` returned an error (the jobs still
-/// running are then finished and discarded).
+/// Run every scenario of `jobs`, at most `workers` at a time (at least 1).
+///
+/// Each record is summarised with `summarise` on the worker, and `on_done(index, result)` is
+/// called on this thread as each job ends. Returns when every job has ended or `on_done`
+/// returned an error (the jobs still running are then finished and discarded).
 pub fn run_jobs<T, E, S, D>(
     jobs: &[Arc<Scenario>],
     workers: usize,

@@ -1,5 +1,4 @@
-//! Small, exact statistics for experiment summaries: order statistics, least squares and the
-//! Student t quantile.
+//! Statistics for experiment summaries: order statistics, least squares, the t quantile.
 //!
 //! [`percentile`] and [`median`] are the crate's order statistics ([`crate::stats`]), re-exported
 //! here beside the rest. [`ols`] fits `y = a + b·x` and returns the slope's standard error;
@@ -17,8 +16,9 @@ pub struct LineFit {
     pub slope: f64,
     /// The intercept `a`.
     pub intercept: f64,
-    /// Standard error of the slope; `None` with fewer than 3 points (no residual degrees of
-    /// freedom).
+    /// Standard error of the slope; `None` with fewer than 3 points.
+    ///
+    /// Two points leave no residual degrees of freedom.
     pub slope_se: Option<f64>,
     /// Number of points fitted.
     pub n: usize,
@@ -34,8 +34,9 @@ impl LineFit {
     }
 }
 
-/// Least-squares fit of `y = a + b·x` over the pairs with both coordinates finite; `None` with
-/// fewer than 2 such points or when every x is the same.
+/// Least-squares fit of `y = a + b·x` over the pairs with both coordinates finite.
+///
+/// `None` with fewer than 2 such points or when every x is the same.
 pub fn ols(points: &[(f64, f64)]) -> Option<LineFit> {
     let p: Vec<(f64, f64)> = points
         .iter()
@@ -68,9 +69,10 @@ pub fn ols(points: &[(f64, f64)]) -> Option<LineFit> {
     })
 }
 
-/// A power law `y = a·x^b` fitted by least squares on `(ln x, ln y)`, over the points with both
-/// coordinates positive and finite. The returned line's slope is the exponent `b` and its
-/// intercept `ln a`.
+/// A power law `y = a·x^b` fitted by least squares on `(ln x, ln y)`.
+///
+/// Only points with both coordinates positive and finite count. The returned line's slope is
+/// the exponent `b` and its intercept `ln a`.
 pub fn power_law(points: &[(f64, f64)]) -> Option<LineFit> {
     let logs: Vec<(f64, f64)> = points
         .iter()
@@ -80,9 +82,10 @@ pub fn power_law(points: &[(f64, f64)]) -> Option<LineFit> {
     ols(&logs)
 }
 
-/// The `p`-quantile of Student's t distribution with `df` degrees of freedom (`df > 0`, may be
-/// fractional; `f64::INFINITY` gives the standard normal). `None` for `p` outside (0, 1) or a
-/// `df` that is not positive.
+/// The `p`-quantile of Student's t distribution with `df` degrees of freedom.
+///
+/// `df` must be positive and may be fractional; `f64::INFINITY` gives the standard normal.
+/// `None` for `p` outside (0, 1) or a `df` that is not positive.
 pub fn t_quantile(p: f64, df: f64) -> Option<f64> {
     if !(p > 0.0 && p < 1.0) || df.is_nan() || df <= 0.0 {
         return None;
@@ -216,8 +219,10 @@ fn ln_gamma(x: f64) -> f64 {
     0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
 }
 
-/// The regularised incomplete beta function I_x(a, b), by its continued fraction (modified
-/// Lentz), using the symmetry I_x(a, b) = 1 − I_{1−x}(b, a) where that converges faster.
+/// The regularised incomplete beta function I_x(a, b), by its continued fraction.
+///
+/// The fraction is evaluated by the modified Lentz method, using the symmetry
+/// I_x(a, b) = 1 − I_{1−x}(b, a) where that converges faster.
 fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;

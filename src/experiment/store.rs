@@ -1,8 +1,10 @@
-//! The experiment's files on disk: the append-only `runs.csv` and `samples.csv`, the tables
-//! rewritten whole, and their final sorted rewrite.
+//! The experiment's CSV files on disk: appended as runs finish, rewritten whole, read back.
 //!
-//! Every table is CSV written and read by the `csv` crate: one record per line, fields quoted
-//! only where they hold a comma, a quote or a line break. An [`Appender`] adds the records of
+//! `runs.csv` and `samples.csv` are appended to, then rewritten sorted; other tables are
+//! rewritten whole.
+//!
+//! Every table is CSV written and read by the `csv` crate: a record per line (a quoted field may
+//! span lines), fields quoted only where they hold a comma, a quote or a line break. An [`Appender`] adds the records of
 //! one finished run and flushes them at once, so a crash or Ctrl-C loses at most the runs in
 //! flight; a record cut short by a crash is dropped when the file is opened again.
 //! [`read_table`] reads a file back, checking its header; [`rewrite`] replaces a file atomically
@@ -15,10 +17,11 @@ use super::error::ExperimentError;
 /// One CSV record: its fields, in column order.
 pub type Record = Vec<String>;
 
-/// The length of the complete records at the start of `bytes`: up to and including the last
-/// line break outside quotes. A record cut short by a crash (no line break yet, or one inside a
-/// quoted field) lies beyond it. A quote toggles between quoted and not (a doubled quote inside
-/// a quoted field toggles twice), so this needs no parser.
+/// The length of the complete records at the start of `bytes`, up to the last unquoted break.
+///
+/// A record cut short by a crash (no line break yet, or one inside a quoted field) lies beyond
+/// it. A quote toggles between quoted and not (a doubled quote inside a quoted field toggles
+/// twice), so this needs no parser.
 fn complete_len(bytes: &[u8]) -> usize {
     let mut quoted = false;
     let mut end = 0;

@@ -1,6 +1,7 @@
-//! Aggregates over runs: [`PointStats`] (medians and percentiles of a point's run metrics),
-//! [`timeline`] (the median map error over time) and [`ScalingFit`] (a sweep's power law of ticks
-//! against agents), with their CSV columns and fields. [`super::outputs`] writes them.
+//! Aggregates over runs, with their CSV columns and fields; [`super::outputs`] writes them.
+//!
+//! [`PointStats`] holds medians and percentiles of a point's run metrics, [`timeline`] the median
+//! map error over time, and [`ScalingFit`] a sweep's power law of ticks against agents.
 //!
 //! Ticks to mark all targets are aggregated over `ticks_to_mark_all_or_max`, so a censored run
 //! (not every target marked) counts as `max_ticks`; a percentile that such a run enters is a
@@ -48,8 +49,7 @@ pub struct PointStats {
     pub dropped: Option<f64>,
 }
 
-/// Whether the `p`-percentile of `n` values, the top `censored` of which are censored, uses a
-/// censored value.
+/// Whether the `p`-percentile of `n` values uses one of the top `censored`, the censored ones.
 fn uses_censored(n: usize, censored: usize, p: f64) -> bool {
     if n == 0 || censored == 0 {
         return false;

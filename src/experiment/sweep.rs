@@ -366,8 +366,9 @@ impl SweepSpec {
         })
     }
 
-    /// The default output folder: `runs/sweep-<file name>`, the same on every invocation so that
-    /// a second one resumes the first.
+    /// The default output folder: `runs/sweep-<file name>`.
+    ///
+    /// It is the same on every invocation, so that a second one resumes the first.
     pub fn default_out(&self) -> PathBuf {
         let stem = self
             .path
@@ -381,8 +382,9 @@ impl SweepSpec {
         self.axes.iter().position(|a| a.name == name)
     }
 
-    /// Per point, the label of every axis but `skip`, joined: the group a point belongs to when
-    /// plotting along axis `skip`.
+    /// The group `point` belongs to when plotting along axis `skip`.
+    ///
+    /// It is the label of every axis but `skip`, joined.
     fn group_of(&self, point: &Point, skip: usize) -> String {
         self.axes
             .iter()
@@ -469,8 +471,9 @@ struct Group {
     first: usize,
 }
 
-/// With an `agents` axis: one power-law fit per combination of the other axes, its figure, and
-/// `fits.csv`.
+/// The scaling fits, their figures and `fits.csv`, when the sweep has an `agents` axis.
+///
+/// One power-law fit per combination of the other axes.
 fn scaling_fits(
     spec: &SweepSpec,
     out: &Path,
@@ -574,8 +577,9 @@ fn scaling_fits(
     Ok(fits)
 }
 
-/// For every other numeric axis: median ticks to mark all against it, one line per combination
-/// of the other axes.
+/// A figure of median ticks to mark all against each numeric axis other than `agents`.
+///
+/// One line per combination of the other axes.
 fn axis_plots(
     spec: &SweepSpec,
     out: &Path,

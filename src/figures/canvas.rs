@@ -1,6 +1,8 @@
-//! The drawing surface: the embedded font, a bitmap backend with evenly spaced text, the
-//! plotters coordinate with explicit ticks, rendering to a buffer or a PNG file, and text
-//! helpers (widths, cutting to fit, titles, notes).
+//! The drawing surface: font, backend, coordinates, rendering and text helpers.
+//!
+//! The embedded font, a bitmap backend with evenly spaced text, the plotters coordinate with
+//! explicit ticks, rendering to a buffer or a PNG file, and text helpers (widths, cutting to fit,
+//! titles, notes).
 
 use std::path::Path;
 use std::sync::OnceLock;
@@ -28,8 +30,9 @@ fn embedded_font() -> Option<&'static FontRef<'static>> {
         .as_ref()
 }
 
-/// Register the embedded font with plotters (its fallback text path and font lookups), once per
-/// process, and check that it parses.
+/// Register the embedded font with plotters once per process, and check that it parses.
+///
+/// Plotters uses it for its fallback text path and its font lookups.
 pub(super) fn ensure_font() -> Result<(), FigureError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
@@ -40,10 +43,11 @@ pub(super) fn ensure_font() -> Result<(), FigureError> {
     }
 }
 
-/// Lay out one line of `text` at pixel height `size` with the embedded font: calls `pixel(x, y,
-/// coverage)` for every covered pixel, relative to the top-left of the text box (baseline at the
-/// font's ascent), and returns the box size. Unlike plotters 0.3.7's ab_glyph path this keeps
-/// each glyph's side bearing and sub-pixel position, so letters are evenly spaced.
+/// Lay out one line of `text` at pixel height `size` with the embedded font; returns its box.
+///
+/// Calls `pixel(x, y, coverage)` for every covered pixel, relative to the top-left of the text
+/// box (baseline at the font's ascent). Unlike plotters 0.3.7's ab_glyph path this keeps each
+/// glyph's side bearing and sub-pixel position, so letters are evenly spaced.
 fn layout_text(text: &str, size: f64, mut pixel: impl FnMut(i32, i32, f32)) -> (i32, i32) {
     let Some(font) = embedded_font() else {
         return (0, 0);
@@ -70,8 +74,10 @@ fn layout_text(text: &str, size: f64, mut pixel: impl FnMut(i32, i32, f32)) -> (
     (caret.ceil() as i32, (scaled.ascent() - scaled.descent()).ceil() as i32)
 }
 
-/// Plotters' bitmap backend with text drawn by [`layout_text`]; everything else is passed
-/// through (keeping the bitmap backend's fast lines, rectangles and blits).
+/// Plotters' bitmap backend with text drawn by [`layout_text`].
+///
+/// Everything else is passed through, keeping the bitmap backend's fast lines, rectangles and
+/// blits.
 pub(super) struct FigBackend<'a> {
     inner: BitMapBackend<'a>,
 }
@@ -201,9 +207,10 @@ impl DrawingBackend for FigBackend<'_> {
 pub(super) type Area<'a> = DrawingArea<FigBackend<'a>, Shift>;
 pub(super) type Chart<'a, 'b> = ChartContext<'a, FigBackend<'b>, Cartesian2d<Axis, Axis>>;
 
-/// A linear plotters coordinate over `lo..hi` with explicit tick positions (`major` get labels
-/// and bold grid lines, `minor` light grid lines). Log axes are drawn as linear axes over
-/// `log10` of the values.
+/// A linear plotters coordinate over `lo..hi` with explicit tick positions.
+///
+/// `major` ticks get labels and bold grid lines, `minor` ones light grid lines. Log axes are
+/// drawn as linear axes over `log10` of the values.
 #[derive(Debug, Clone)]
 pub(super) struct Axis {
     pub(super) lo: f64,
@@ -314,8 +321,9 @@ pub(super) fn fit_text(text: &str, max_w: u32, size: f64) -> String {
     String::new()
 }
 
-/// The figure title, centred in the band `[0, band_h)` at the top; shrinks, then truncates, a
-/// title too wide for the canvas.
+/// Draw the figure title, centred in the band `[0, band_h)` at the top.
+///
+/// A title too wide for the canvas is shrunk, then cut.
 pub(super) fn draw_title(root: &Area, title: &str, band_h: i32) -> Result<(), FigureError> {
     let (w, _) = root.dim_in_pixel();
     let max_w = w.saturating_sub(24);

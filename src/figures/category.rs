@@ -1,5 +1,6 @@
-//! Category maps: a class per cell (a responsible kind, an owning agent) in light tints, and
-//! the legend naming each class.
+//! Category maps: a class per cell in light tints, and the legend naming each class.
+//!
+//! A class is, say, the kind responsible for a cell or the agent owning its tile.
 
 use std::path::Path;
 

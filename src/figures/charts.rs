@@ -1,6 +1,7 @@
-//! Charts on 800×480 px: line charts, Tukey box plots and log–log scaling plots, over a shared
-//! frame (title band, label areas sized to the tick labels, light grid) and a legend placed in
-//! the emptiest corner.
+//! Charts on 800×480 px: line charts, Tukey box plots and log–log scaling plots.
+//!
+//! They share a frame (title band, label areas sized to the tick labels, light grid) and a
+//! legend placed in the emptiest corner.
 
 use std::path::Path;
 
@@ -41,10 +42,10 @@ pub fn line_chart(
 /// and outliers as dots.
 ///
 /// Tukey's convention: the box spans the first to third quartile (by the interpolation rule of
-/// [`crate::stats::percentile`]), the thick line is the median, whiskers reach the most extreme values within
-/// 1.5 IQR of the box, values beyond are outliers (hollow dots). Each group's name and sample
-/// count are written under it; non-finite values are ignored; a group with no value reads
-/// "no data".
+/// [`crate::stats::percentile`]), the thick line is the median, whiskers reach the most extreme
+/// values within 1.5 IQR of the box, values beyond are outliers (hollow dots). Each group's name
+/// and sample count are written under it; non-finite values are ignored; a group with no value
+/// reads "no data".
 pub fn box_plot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f64>)]) -> Result<(), FigureError> {
     ensure_font()?;
     render_to_file(path, CHART_SIZE, |root| draw_box_plot(root, title, y_label, groups))
@@ -74,8 +75,9 @@ const TICK_FONT: f64 = 13.0;
 const DESC_FONT: f64 = 15.0;
 const LEGEND_FONT: f64 = 13.0;
 
-/// Build a chart below the title band with label areas sized to the tick labels, draw its light
-/// grid, axes, tick labels, axis descriptions and frame.
+/// Build a chart below the title band and draw its grid, axes, labels and frame.
+///
+/// The label areas are sized to the tick labels; the grid is light.
 #[allow(clippy::too_many_arguments)]
 fn chart_frame<'a, 'b>(
     root: &'a Area<'b>,

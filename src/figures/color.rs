@@ -1,11 +1,15 @@
-//! Colours: the continuous palettes (viridis, magma) as lookup tables, the categorical colours
-//! of kinds, agents and classes, tints, and the fixed greys of missing values.
+//! Colours: continuous palettes, categorical colours, tints and the greys of missing values.
+//!
+//! Viridis and magma are lookup tables; the categorical colours are those of kinds, agents and
+//! classes.
 
 use super::Palette;
 
-/// A categorical colour for index `i`: the Okabe–Ito colour-blind-safe palette (blue, orange,
-/// bluish green, vermillion, sky blue, reddish purple, yellow, black), then six more muted
-/// colours, then hues spaced by the golden angle. Used for kinds, agents and classes.
+/// A categorical colour for index `i`, for kinds, agents and classes.
+///
+/// The first eight are the Okabe–Ito colour-blind-safe palette (blue, orange, bluish green,
+/// vermillion, sky blue, reddish purple, yellow, black), then six more muted colours, then hues
+/// spaced by the golden angle.
 pub fn category_color(i: usize) -> (u8, u8, u8) {
     const BASE: [(u8, u8, u8); 14] = [
         (0, 114, 178),

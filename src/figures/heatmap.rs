@@ -14,9 +14,11 @@ use super::ticks::{extent, fmt_num, AxisSpec};
 use super::{FigureError, Palette, TargetMark, Track};
 use crate::grid::Grid;
 
-/// A heat map of `grid` (cell (0,0) at the bottom-left, like a paper's map), with a colour bar
-/// for continuous palettes, optional tracks (polylines in their colour, a dot at the start and
-/// end) and target marks (found = filled circle, missed = hollow cross).
+/// A heat map of `grid`, cell (0,0) at the bottom-left like a paper's map.
+///
+/// Continuous palettes get a colour bar. Optional tracks are drawn as polylines in their colour
+/// with a dot at the start and end, target marks as a filled circle (found) or a hollow cross
+/// (missed).
 ///
 /// Cells are square; a non-square grid keeps its aspect and the canvas is sized to it. The colour
 /// range is the finite minimum to maximum; NaN cells are grey (and the colour bar gets a NaN
@@ -104,8 +106,9 @@ impl HeatPlan {
         (BAR_W + 10 + label_w + 4).clamp(64, 200)
     }
 
-    /// Colour of a value: palette position from the finite range (a flat grid takes the middle,
-    /// infinities the ends), grey for NaN.
+    /// Colour of a value: its palette position in the finite range, grey for NaN.
+    ///
+    /// A flat grid takes the middle of the palette, infinities its ends.
     fn color(&self, v: f32) -> [u8; 3] {
         if v.is_nan() {
             return NAN_GREY;
@@ -147,8 +150,9 @@ pub(super) fn draw_heatmap(
     Ok(())
 }
 
-/// The colour bar in the side panel: a gradient with ticks on its right, a flat bar for a
-/// constant grid, and a NaN swatch below when there are NaN cells.
+/// Draw the colour bar in the side panel: a gradient with ticks on its right.
+///
+/// A constant grid gets a flat bar; NaN cells add a NaN swatch below.
 fn draw_colorbar(root: &Area, layout: &MapLayout, plan: &HeatPlan) -> Result<(), FigureError> {
     let bx = layout.side_x;
     let by = layout.plot_origin.1;

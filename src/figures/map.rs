@@ -1,5 +1,7 @@
-//! What every map shares: the pixel layout (square cells, a side panel), the cell-coordinate
-//! chart and its axes, the raster of cells, and the overlays (tracks, targets, their legend).
+//! What every map shares: layout, cell chart, raster and overlays.
+//!
+//! The pixel layout has square cells and a side panel; the cell-coordinate chart draws the axes;
+//! the raster fills the cells; the overlays are tracks, targets and their legend.
 
 use plotters::drawing::DrawingAreaErrorKind;
 use plotters::prelude::*;
@@ -40,9 +42,10 @@ const MAP_MIN_SIDE: u32 = 24;
 /// Smallest height of a colour bar.
 pub(super) const MAP_MIN_BAR_H: u32 = 120;
 
-/// Lay out a map of a `w × h` grid with a side panel `side_w` px wide that needs at least
-/// `side_min_h` px of height: square cells, integer cell sizes when they fill most of the box,
-/// otherwise fractional.
+/// Lay out a map of a `w × h` grid with square cells and a side panel.
+///
+/// The panel is `side_w` px wide and needs at least `side_min_h` px of height. Cells have an
+/// integer size when that fills most of the box, a fractional one otherwise.
 pub(super) fn map_layout(w: usize, h: usize, side_w: u32, side_min_h: u32) -> MapLayout {
     let (w, h) = (w.max(1) as f64, h.max(1) as f64);
     let mut s = (MAP_BOX / w).min(MAP_BOX / h);
@@ -63,8 +66,9 @@ pub(super) fn map_layout(w: usize, h: usize, side_w: u32, side_min_h: u32) -> Ma
     }
 }
 
-/// Build the cell-coordinate chart whose plotting area is exactly the layout's plot rectangle
-/// and draw its axes (ticks and labels, no grid lines).
+/// Build the cell-coordinate chart on the layout's plot rectangle and draw its axes.
+///
+/// The axes get ticks and labels, no grid lines.
 pub(super) fn map_chart<'a, 'b>(
     root: &'a Area<'b>,
     layout: &MapLayout,

@@ -1,11 +1,10 @@
-//! Paper-style PNG figures: heat maps, categorical maps, line charts, box plots and log–log
-//! scaling plots.
+//! Paper-style PNG figures: heat maps, category maps, line charts, box plots, scaling plots.
 //!
 //! Every function here renders one figure into a PNG file (the format follows the file
 //! extension; use `.png`) and returns a [`FigureError`] instead of panicking on bad input or a
 //! failed write. The parent folder of the output path is created when missing.
 //!
-//! * [`heatmap`]: a per-cell quantity (belief, information, log-odds, ground truth) on its grid,
+//! * [`heatmap()`]: a per-cell quantity (belief, information, log-odds, ground truth) on its grid,
 //!   cell `(0, 0)` at the bottom-left like a paper's map, square cells, a colour bar, and
 //!   optional agent [`Track`]s and [`TargetMark`]s drawn on top.
 //! * [`category_map`]: class indices per cell (which kind is responsible for a cell, which agent
@@ -15,7 +14,7 @@
 //!   outliers as dots).
 //! * [`loglog_fit`]: points on log–log axes with a fitted power law `y = a·x^b`.
 //!
-//! Maps are about 640 px on a side ([`heatmap`] and [`category_map`] size the canvas to the
+//! Maps are about 640 px on a side ([`heatmap()`] and [`category_map`] size the canvas to the
 //! grid's aspect), charts are 800×480 px.
 //!
 //! Text is drawn with DejaVu Sans, embedded in the library (`assets/fonts/DejaVuSans.ttf`, licence
@@ -36,7 +35,7 @@
 //! - `color`: the viridis and magma tables, [`category_color`], tints and greys.
 //! - `ticks`: axis ticks and number formatting.
 //! - `map`: what every map shares — layout, cell chart, raster, tracks and targets.
-//! - `heatmap`: [`heatmap`] and its colour bar.
+//! - `heatmap`: [`heatmap()`] and its colour bar.
 //! - `category`: [`category_map`] and its class legend.
 //! - `charts`: [`line_chart`], [`box_plot`] and [`loglog_fit`] over a shared frame.
 
@@ -82,15 +81,17 @@ pub struct TargetMark {
     pub found: bool,
 }
 
-/// How [`heatmap`] colours values.
+/// How [`heatmap()`] colours values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Palette {
     /// Perceptually uniform blue–green–yellow (matplotlib's viridis), with a colour bar.
     Viridis,
     /// Perceptually uniform black–purple–orange–cream (matplotlib's magma), with a colour bar.
     Magma,
-    /// Values are class indices (rounded to the nearest integer, negative or NaN = none), coloured
-    /// with [`category_color`] and named `0`, `1`, … in a legend; see [`category_map`] for names.
+    /// Values are class indices, coloured with [`category_color`] and named in a legend.
+    ///
+    /// Values are rounded to the nearest integer; negative or NaN means none. The legend names
+    /// classes `0`, `1`, …; see [`category_map`] for names of your own.
     Categorical,
 }
 

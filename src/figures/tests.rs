@@ -1,5 +1,6 @@
-//! Tests of the figures: PNG sizes, pixel colours at known cells, layouts, edge cases that must
-//! render rather than panic, ticks, text fitting and box statistics.
+//! Tests of the figures: sizes, pixels, layouts, edge cases, ticks, text and box statistics.
+//!
+//! Pixel colours are read at known cells; edge cases must render rather than panic.
 
 use std::path::Path;
 

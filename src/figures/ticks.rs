@@ -1,5 +1,7 @@
-//! Axis ticks and number formatting: [`AxisSpec`] picks 1-2-5 ticks on linear axes and decades
-//! (or mantissas) on logarithmic ones, and labels them in few digits.
+//! Axis ticks and number formatting.
+//!
+//! [`AxisSpec`] picks 1-2-5 ticks on linear axes and decades (or mantissas) on logarithmic ones,
+//! and labels them in few digits.
 
 use super::canvas::{text_width, Axis};
 
@@ -40,8 +42,9 @@ impl AxisSpec {
         }
     }
 
-    /// A logarithmic axis over values `[lo, hi]` (`0 < lo < hi`): decades, or 1-2-5 / 1…9
-    /// mantissas when the range spans too few decades.
+    /// A logarithmic axis over values `[lo, hi]` (`0 < lo < hi`), with ticks at decades.
+    ///
+    /// A range of too few decades gets 1-2-5 or 1…9 mantissas instead.
     pub(super) fn log(lo: f64, hi: f64) -> Self {
         let (lo, hi) = if lo.is_finite() && hi.is_finite() && lo > 0.0 && hi > lo {
             (lo, hi)
@@ -92,8 +95,9 @@ impl AxisSpec {
         }
     }
 
-    /// An axis over data values `[min, max]`, padded by `pad` of the span on each side, for a
-    /// linear or log axis; handles a zero span and no data.
+    /// A linear or log axis over data values `[min, max]`, padded by `pad` of the span per side.
+    ///
+    /// A zero span and no data get a range of their own.
     pub(super) fn for_data(extent: Option<(f64, f64)>, pad: f64, log: bool, target: usize) -> Self {
         if log {
             let (lo, hi) = match extent {
@@ -179,8 +183,9 @@ fn nice_step(raw: f64) -> f64 {
     nice * mag
 }
 
-/// A tick label on a linear axis with step `step`: as many decimals as the step needs,
-/// scientific notation for very large or small magnitudes.
+/// A tick label on a linear axis with step `step`, with as many decimals as the step needs.
+///
+/// Very large or small magnitudes are written in scientific notation.
 pub(super) fn fmt_tick(v: f64, step: f64) -> String {
     if v.abs() < step * 1e-6 {
         return "0".to_string();

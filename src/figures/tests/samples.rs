@@ -22,7 +22,8 @@ impl Lcg {
     }
 }
 
-/// Renders one of every figure into `/tmp/figs-sample/` for a person to look at:
+/// Renders one of every figure into `/tmp/figs-sample/` for a person to look at.
+///
 /// `cargo test --lib figures::tests::samples::render_samples -- --ignored`.
 #[test]
 #[ignore]
@@ -350,6 +351,8 @@ fn render_samples() {
     .expect("loglog narrow");
 }
 
+/// Times the 256 × 256 heat map, written to a PNG file and drawn only.
+///
 /// `cargo test --release --lib figures::tests::samples::time_256 -- --ignored --nocapture`
 #[test]
 #[ignore]
