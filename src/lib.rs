@@ -19,6 +19,7 @@
 //!
 //! - [`grid`]: dense grids, cell positions, windows, and the action space (`Move`).
 //! - [`rng`]: named, seeded random streams — the only source of randomness.
+//! - [`stats`]: medians and percentiles, one rule for every figure and table.
 //! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
 //! - [`hint`]: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
 //! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].
@@ -93,6 +94,8 @@ pub mod ownership;
 pub mod reach;
 #[doc(hidden)]
 pub mod rng;
+#[doc(hidden)]
+pub mod stats;
 #[doc(hidden)]
 pub mod sensor;
 #[doc(hidden)]

@@ -12,10 +12,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use super::error::ExperimentError;
 use super::metrics::{metric_columns, RunMetrics, Sample, SAMPLE_COLUMNS};
 use super::pool::{self, PoolProgress};
-use super::store::{self, csv_line, Appender};
-use super::ExperimentError;
+use super::store::{self, Appender, Record};
+use super::summary::{PointStats, FIT_COLUMNS, TIMELINE_COLUMNS};
 use crate::config::Scenario;
 
 /// One scenario of an experiment.
@@ -55,13 +56,15 @@ pub struct Plan {
     pub jobs: Vec<Job>,
 }
 
-/// Overrides that every experiment run gets: tasks mode on one worker thread (the pool gives
-/// each run its own single-threaded runtime), and no per-run figures.
+/// Overrides that every experiment run gets: tasks mode on one thread, and no per-run figures.
+///
+/// One thread because the pool gives each run its own single-threaded runtime.
 pub const RUN_OVERRIDES: [&str; 3] = ["runtime.mode=\"tasks\"", "runtime.threads=1", "report.figures=false"];
 
 impl Plan {
-    /// Build the plan: `scenario(point, seed)` gives each job's validated scenario (its errors
-    /// are returned as they are).
+    /// Build the plan, `scenario(point, seed)` giving each job's validated scenario.
+    ///
+    /// The closure's errors are returned as they are.
     pub fn new(
         label_names: Vec<String>,
         points: Vec<Point>,
@@ -91,14 +94,16 @@ impl Plan {
         })
     }
 
-    /// The label columns' names in CSV headers: a label's name, or `axis.<name>` where the name
-    /// is also one of the experiment's own columns (an axis over `max_ticks`, say).
+    /// The label columns' names in CSV headers.
+    ///
+    /// A column is the label's name, or `axis.<name>` where the name is also one of the
+    /// experiment's own columns (an axis over `max_ticks`, say).
     pub fn label_columns(&self) -> Vec<String> {
         let mut reserved: Vec<String> = ["point", "seed", "config_hash", "group"].map(String::from).to_vec();
         reserved.extend(metric_columns(&self.budgets));
-        reserved.extend(super::summary::PointStats::columns(&self.budgets));
-        reserved.extend(super::summary::TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
-        reserved.extend(super::sweep::FIT_COLUMNS.iter().map(|s| s.to_string()));
+        reserved.extend(PointStats::columns(&self.budgets));
+        reserved.extend(TIMELINE_COLUMNS.iter().map(|s| s.to_string()));
+        reserved.extend(FIT_COLUMNS.iter().map(|s| s.to_string()));
         self.label_names
             .iter()
             .map(|n| {
@@ -126,22 +131,24 @@ impl Plan {
         h
     }
 
-    fn run_line(&self, job: &Job, m: &RunMetrics) -> String {
+    /// A job's record in `runs.csv`.
+    fn run_record(&self, job: &Job, m: &RunMetrics) -> Record {
         let p = &self.points[job.point];
         let mut f = vec![p.id.clone(), job.seed.to_string(), job.hash.clone()];
         f.extend(p.labels.iter().cloned());
         f.extend(m.fields());
-        csv_line(&f)
+        f
     }
 
-    fn sample_lines(&self, job: &Job, samples: &[Sample]) -> String {
+    /// A job's records in `samples.csv`, one per sample.
+    fn sample_records(&self, job: &Job, samples: &[Sample]) -> Vec<Record> {
         let id = &self.points[job.point].id;
         samples
             .iter()
             .map(|s| {
                 let mut f = vec![id.clone(), job.seed.to_string()];
                 f.extend(s.fields());
-                csv_line(&f)
+                f
             })
             .collect()
     }
@@ -191,9 +198,10 @@ pub struct Outcome {
     pub failures: Vec<(usize, String)>,
 }
 
-/// Run the plan's missing jobs, append their rows as they finish, and rewrite `runs.csv` and
-/// `samples.csv` in plan order. `announce` gets one line saying how many runs are planned, done
-/// and to run, before any run starts.
+/// Run the plan's missing jobs, appending their rows as they finish, then sort the files.
+///
+/// `runs.csv` and `samples.csv` are rewritten in plan order at the end. `announce` gets one line
+/// saying how many runs are planned, done and to run, before any run starts.
 pub fn execute(
     plan: &Plan,
     opts: &ExecOptions,
@@ -278,10 +286,9 @@ pub fn execute(
     ));
     // Samples of runs being redone are stale; they are written again with the run.
     let mut samples_out = {
-        let kept: Vec<String> = results
+        let kept = results
             .iter()
-            .map(|(&i, r)| plan.sample_lines(&plan.jobs[i], &r.samples))
-            .collect();
+            .flat_map(|(&i, r)| plan.sample_records(&plan.jobs[i], &r.samples));
         store::rewrite(&samples_path, &samples_header, kept)?;
         Appender::open(&samples_path, &samples_header)?
     };
@@ -303,8 +310,8 @@ pub fn execute(
             match outcome {
                 Ok(r) => {
                     // Samples first: a run in runs.csv always has its samples.
-                    samples_out.append(&plan.sample_lines(job, &r.samples))?;
-                    runs_out.append(&plan.run_line(job, &r.metrics))?;
+                    samples_out.append(&plan.sample_records(job, &r.samples))?;
+                    runs_out.append(&[plan.run_record(job, &r.metrics)])?;
                     results.insert(i, r);
                 }
                 Err(e) => failures.push((i, e.message)),
@@ -323,14 +330,14 @@ pub fn execute(
     store::rewrite(
         &runs_path,
         &runs_header,
-        results.iter().map(|(&i, r)| plan.run_line(&plan.jobs[i], &r.metrics)),
+        results.iter().map(|(&i, r)| plan.run_record(&plan.jobs[i], &r.metrics)),
     )?;
     store::rewrite(
         &samples_path,
         &samples_header,
         results
             .iter()
-            .map(|(&i, r)| plan.sample_lines(&plan.jobs[i], &r.samples)),
+            .flat_map(|(&i, r)| plan.sample_records(&plan.jobs[i], &r.samples)),
     )?;
     Ok(Outcome {
         results,
@@ -371,4 +378,62 @@ pub fn base_dir(path: &Path) -> &Path {
     path.parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An id and a label with commas, quotes and line breaks survive `runs.csv` and a resume.
+    ///
+    /// A reader splitting on lines would see a different point, or a row too short, and refuse
+    /// the folder as stale.
+    #[test]
+    fn a_field_with_a_line_break_and_a_comma_round_trips_through_runs_csv() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let id = "odd, \"id\"\nsecond line".to_string();
+        let label = "a,b\nc".to_string();
+        let points = vec![Point {
+            id: id.clone(),
+            labels: vec![label.clone()],
+        }];
+        let plan = Plan::new(vec!["label".into()], points, vec![3], vec![10], |_, seed| {
+            let mut set: Vec<String> = [
+                "world.width=16",
+                "world.height=16",
+                "world.targets=2",
+                "max_ticks=40",
+                "team[0].count=1",
+                "team[1].count=1",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+            set.extend(RUN_OVERRIDES.iter().map(|s| s.to_string()));
+            set.push(format!("seed={seed}"));
+            Scenario::default_with(&set).map_err(|error| ExperimentError::Config {
+                origin: "test".into(),
+                error,
+            })
+        })
+        .expect("plan");
+        let run = |resume: bool| {
+            let opts = ExecOptions {
+                out: dir.path().to_path_buf(),
+                jobs: 1,
+                resume,
+            };
+            execute(&plan, &opts, &mut (), &mut |_| {}).expect("execute")
+        };
+        let first = run(false);
+        assert_eq!((first.ran, first.reused), (1, 0));
+        let again = run(true);
+        assert_eq!((again.ran, again.reused), (0, 1), "the run is found again");
+        assert_eq!(again.results, first.results, "with the same metrics and samples");
+        let rows = store::read_table(&dir.path().join("runs.csv"), &plan.runs_header())
+            .expect("read")
+            .expect("runs.csv exists");
+        assert_eq!(rows.len(), 1);
+        assert_eq!((&rows[0][0], &rows[0][3]), (&id, &label));
+    }
 }

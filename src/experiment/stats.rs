@@ -1,35 +1,13 @@
-//! Small, exact statistics for experiment summaries: order statistics, least squares and the
-//! Student t quantile.
+//! Statistics for experiment summaries: order statistics, least squares, the t quantile.
 //!
-//! [`percentile`] interpolates linearly between order statistics (the "type 7" rule of R and
-//! NumPy's default), so [`median`] of an even-sized sample is the mean of the middle two.
-//! [`ols`] fits `y = a + b·x` and returns the slope's standard error; [`power_law`] does the same
-//! on log–log axes, where the slope is the scaling exponent, with a confidence interval from
-//! [`t_quantile`]. The t quantile inverts the t distribution's CDF, computed from the regularised
-//! incomplete beta function, by bisection: accurate to about 1e-10, with no table and no
-//! dependency.
+//! [`percentile`] and [`median`] are the crate's order statistics ([`crate::stats`]), re-exported
+//! here beside the rest. [`ols`] fits `y = a + b·x` and returns the slope's standard error;
+//! [`power_law`] does the same on log–log axes, where the slope is the scaling exponent, with a
+//! confidence interval from [`t_quantile`]. The t quantile inverts the t distribution's CDF,
+//! computed from the regularised incomplete beta function, by bisection: accurate to about 1e-10,
+//! with no table and no dependency.
 
-/// The `p`-quantile (`p` in 0..=1) of `values`, by linear interpolation between order statistics;
-/// `None` for an empty sample or a `p` outside 0..=1. Non-finite values are ignored.
-pub fn percentile(values: &[f64], p: f64) -> Option<f64> {
-    if !(0.0..=1.0).contains(&p) {
-        return None;
-    }
-    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let h = p * (v.len() - 1) as f64;
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(v.len() - 1);
-    Some(v[lo] + (h - lo as f64) * (v[hi] - v[lo]))
-}
-
-/// The median of `values` (non-finite values ignored); `None` for an empty sample.
-pub fn median(values: &[f64]) -> Option<f64> {
-    percentile(values, 0.5)
-}
+pub use crate::stats::{median, percentile};
 
 /// An ordinary least-squares line `y = intercept + slope·x`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,8 +16,9 @@ pub struct LineFit {
     pub slope: f64,
     /// The intercept `a`.
     pub intercept: f64,
-    /// Standard error of the slope; `None` with fewer than 3 points (no residual degrees of
-    /// freedom).
+    /// Standard error of the slope; `None` with fewer than 3 points.
+    ///
+    /// Two points leave no residual degrees of freedom.
     pub slope_se: Option<f64>,
     /// Number of points fitted.
     pub n: usize,
@@ -55,8 +34,9 @@ impl LineFit {
     }
 }
 
-/// Least-squares fit of `y = a + b·x` over the pairs with both coordinates finite; `None` with
-/// fewer than 2 such points or when every x is the same.
+/// Least-squares fit of `y = a + b·x` over the pairs with both coordinates finite.
+///
+/// `None` with fewer than 2 such points or when every x is the same.
 pub fn ols(points: &[(f64, f64)]) -> Option<LineFit> {
     let p: Vec<(f64, f64)> = points
         .iter()
@@ -89,9 +69,10 @@ pub fn ols(points: &[(f64, f64)]) -> Option<LineFit> {
     })
 }
 
-/// A power law `y = a·x^b` fitted by least squares on `(ln x, ln y)`, over the points with both
-/// coordinates positive and finite. The returned line's slope is the exponent `b` and its
-/// intercept `ln a`.
+/// A power law `y = a·x^b` fitted by least squares on `(ln x, ln y)`.
+///
+/// Only points with both coordinates positive and finite count. The returned line's slope is
+/// the exponent `b` and its intercept `ln a`.
 pub fn power_law(points: &[(f64, f64)]) -> Option<LineFit> {
     let logs: Vec<(f64, f64)> = points
         .iter()
@@ -101,9 +82,10 @@ pub fn power_law(points: &[(f64, f64)]) -> Option<LineFit> {
     ols(&logs)
 }
 
-/// The `p`-quantile of Student's t distribution with `df` degrees of freedom (`df > 0`, may be
-/// fractional; `f64::INFINITY` gives the standard normal). `None` for `p` outside (0, 1) or a
-/// `df` that is not positive.
+/// The `p`-quantile of Student's t distribution with `df` degrees of freedom.
+///
+/// `df` must be positive and may be fractional; `f64::INFINITY` gives the standard normal.
+/// `None` for `p` outside (0, 1) or a `df` that is not positive.
 pub fn t_quantile(p: f64, df: f64) -> Option<f64> {
     if !(p > 0.0 && p < 1.0) || df.is_nan() || df <= 0.0 {
         return None;
@@ -237,8 +219,10 @@ fn ln_gamma(x: f64) -> f64 {
     0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
 }
 
-/// The regularised incomplete beta function I_x(a, b), by its continued fraction (modified
-/// Lentz), using the symmetry I_x(a, b) = 1 − I_{1−x}(b, a) where that converges faster.
+/// The regularised incomplete beta function I_x(a, b), by its continued fraction.
+///
+/// The fraction is evaluated by the modified Lentz method, using the symmetry
+/// I_x(a, b) = 1 − I_{1−x}(b, a) where that converges faster.
 fn inc_beta(a: f64, b: f64, x: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;
@@ -304,24 +288,6 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
-    }
-
-    #[test]
-    fn median_and_percentiles_interpolate_between_order_statistics() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
-        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
-        assert_eq!(median(&[]), None);
-        assert_eq!(median(&[f64::NAN, 5.0]), Some(5.0));
-        let v = [10.0, 20.0, 30.0, 40.0, 50.0];
-        assert_eq!(percentile(&v, 0.0), Some(10.0));
-        assert_eq!(percentile(&v, 1.0), Some(50.0));
-        assert_eq!(percentile(&v, 0.25), Some(20.0));
-        // h = 0.9 · 4 = 3.6: 40 + 0.6 · 10.
-        assert!(close(percentile(&v, 0.9).unwrap_or(0.0), 46.0, 1e-12));
-        // h = 0.1 · 3 = 0.3 on [1, 2, 3, 4].
-        assert!(close(percentile(&[4.0, 3.0, 2.0, 1.0], 0.1).unwrap_or(0.0), 1.3, 1e-12));
-        assert_eq!(percentile(&v, 1.5), None);
-        assert_eq!(percentile(&[7.0], 0.9), Some(7.0));
     }
 
     #[test]
