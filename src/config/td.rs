@@ -6,7 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{check_open_low, check_prob, check_range, ConfigError};
+use super::check::{check_open_low, check_prob, check_range};
+use super::ConfigError;
 
 /// TD(λ) learning parameters (SARSA(λ) with linear move values).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -1,0 +1,31 @@
+//! The `[report]` section: what a run's report records.
+
+use serde::{Deserialize, Serialize};
+
+use super::check::check_range;
+use super::ConfigError;
+
+/// What the report records.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReportConfig {
+    /// Ticks between map-error samples (sampled agents send a snapshot of their map). Default 20;
+    /// 1..=100,000.
+    pub every: u32,
+    /// Write PNG figures. Default true.
+    pub figures: bool,
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        Self {
+            every: 20,
+            figures: true,
+        }
+    }
+}
+
+/// Check every `[report]` value.
+pub(super) fn validate_report(r: &ReportConfig) -> Result<(), ConfigError> {
+    check_range("report.every", f64::from(r.every), 1.0, 1e5, "1..=100000")
+}

@@ -1,0 +1,204 @@
+//! Tests of parsing, validation and overrides.
+
+use super::*;
+
+const BASE: &str = r#"
+seed = 3
+[world]
+width = 32
+height = 24
+[[team]]
+kind = "uav"
+count = 2
+[[team]]
+kind = "ugv"
+count = 1
+"#;
+
+fn parse(extra: &[&str]) -> Result<Scenario, ConfigError> {
+    let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    Scenario::from_toml(BASE, Path::new("/nonexistent"), &o)
+}
+
+#[test]
+fn base_parses_and_expands_team() {
+    let s = parse(&[]).expect("valid");
+    assert_eq!(s.team_size(), 3);
+    assert_eq!(s.kinds.len(), 2);
+    assert_eq!(s.kind_of(2).name, "ugv");
+    assert!(s.agents.iter().all(|a| a.start.x < 32 && a.start.y < 24));
+}
+
+#[test]
+fn default_scenario_is_valid() {
+    let s = Scenario::default_with(&[]).expect("default");
+    assert!(s.team_size() >= 4);
+}
+
+/// Every bad config names its key path.
+#[test]
+fn bad_configs_name_their_key_path() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["world.baseline=1.5"], "world.baseline"),
+        (&["world.width=2"], "world.width"),
+        (&["world.gaussians=[5, 2]"], "world.gaussians"),
+        (&["world.sigma=[0.1, 0.05]"], "world.sigma"),
+        (&["world.correlation=1.2"], "world.correlation"),
+        (&["world.targets=0"], "world.targets"),
+        (&["world.prior=\"maybe\""], "world.prior"),
+        (&["world.colour=3"], "world.colour"),
+        (&["team[1].count=0"], "team[1].count"),
+        (&["team[0].kind=\"hovercraft\""], "team[0].kind"),
+        (&["team[0].policy=\"psychic\""], "team[0].policy"),
+        (&["comms.loss=-0.1"], "comms.loss"),
+        (&["comms.loss=\"lots\""], "comms.loss"),
+        (
+            &["comms.burst={ enter = 0.1, leave = 2.0, loss = 0.5 }"],
+            "comms.burst.leave",
+        ),
+        (&["runtime.mode=\"threads\""], "runtime.mode"),
+        (&["belief.confirm=1.0"], "belief.confirm"),
+        (&["decompose.tile=0"], "decompose.tile"),
+        (&["ergodic.coefficients=1"], "ergodic.coefficients"),
+        (&["ergodic.bands=\"some\""], "ergodic.bands"),
+        (&["ergodic.leak=1.5"], "ergodic.leak"),
+        (&["ergodic.modes=3"], "ergodic.modes"),
+        (&["hedac.alpha=0"], "hedac.alpha"),
+        (&["hedac.iterations=0"], "hedac.iterations"),
+        (&["hedac.resolution=4"], "hedac.resolution"),
+        (&["hedac.target=\"truth\""], "hedac.target"),
+        (&["max_ticks=0"], "max_ticks"),
+        (&["speed=3"], "speed"),
+        (
+            &["faults=[{ kind = \"kill\", agent = 9, tick = 3 }]"],
+            "faults[0].agent",
+        ),
+        (&["td.alpha=0"], "td.alpha"),
+        (&["td.gamma=1.0"], "td.gamma"),
+        (&["td.lambda=1.5"], "td.lambda"),
+        (&["td.epsilon=0.05", "td.epsilon_min=0.1"], "td.epsilon_min"),
+        (&["td.epsilon_decay=0"], "td.epsilon_decay"),
+        (&["td.trace=\"dutch\""], "td.trace"),
+        (&["td.reward.step=-1"], "td.reward.step"),
+        (&["td.reward.bonus=1"], "td.reward.bonus"),
+        (&["td.beta=1"], "td.beta"),
+        (
+            &["team[0].policy=\"td\"", "team[0].model=\"missing.bin\""],
+            "team[0].model",
+        ),
+        (&["team[0].model=\"uav.bin\""], "team[0].model"),
+    ];
+    for (overrides, path) in cases {
+        let err = parse(overrides).expect_err(&format!("{overrides:?} should fail"));
+        assert!(
+            err.path.starts_with(path),
+            "{overrides:?}: expected path {path}, got `{err}`"
+        );
+    }
+}
+
+/// The coverage policies are available; an unavailable one (if this build lacks any) gets an
+/// error that lists them among the available ones.
+/// `world.start = "spread"` puts every agent on its own cell of a lattice over the whole
+/// map (here 1,000 agents on 256×128); the default deploys them along the bottom edge.
+#[test]
+fn spread_start_puts_agents_on_distinct_cells_over_the_map() {
+    let s = Scenario::default_with(&[
+        "world.width=256".into(),
+        "world.height=128".into(),
+        "team[0].count=500".into(),
+        "team[1].count=500".into(),
+        "world.start=\"spread\"".into(),
+    ])
+    .expect("scenario");
+    let cells: std::collections::BTreeSet<(i32, i32)> = s.agents.iter().map(|a| (a.start.x, a.start.y)).collect();
+    assert_eq!(cells.len(), 1000, "distinct cells");
+    assert!(s
+        .agents
+        .iter()
+        .all(|a| (0..256).contains(&a.start.x) && (0..128).contains(&a.start.y)));
+    let ys: std::collections::BTreeSet<i32> = s.agents.iter().map(|a| a.start.y).collect();
+    assert!(
+        ys.len() > 10 && *ys.iter().next_back().unwrap_or(&0) > 100,
+        "rows over the map: {ys:?}"
+    );
+    let edge = Scenario::default_with(&[]).expect("scenario");
+    assert!(edge.agents.iter().all(|a| a.start.y == 0));
+}
+
+#[test]
+fn coverage_policies_are_available() {
+    let s = parse(&[
+        "team[0].policy=\"ergodic\"",
+        "team[1].policy=\"hedac\"",
+        "ergodic.coefficients=12",
+    ])
+    .expect("ergodic and hedac are available");
+    assert_eq!(s.agents[0].policy, PolicyKind::Ergodic);
+    assert_eq!(s.config.ergodic.coefficients, 12);
+    assert_eq!(s.config.hedac, HedacConfig::default());
+    if let Some(missing) = PolicyKind::ALL.into_iter().find(|p| !p.is_available()) {
+        let err = parse(&[&format!("team[0].policy=\"{}\"", missing.name())]).expect_err("unavailable");
+        assert_eq!(err.path, "team[0].policy");
+        assert!(err.message.contains("ergodic, hedac, greedy"), "{err}");
+    }
+}
+
+#[test]
+fn range_errors_state_the_allowed_range() {
+    let err = parse(&["comms.loss=2"]).expect_err("out of range");
+    assert_eq!(err.path, "comms.loss");
+    assert!(err.message.contains("0..=1"), "{err}");
+}
+
+#[test]
+fn bad_kind_file_names_kind_key() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(dir.path().join("agents")).expect("mkdir");
+    std::fs::write(
+        dir.path().join("agents/blimp.toml"),
+        "name = \"blimp\"\nspeed = 0\n[sensor]\nradius = 2\nspread = 1.0\nnoise = 0.1\ndetect = 0.9\nfalse_alarm = 0.01\n",
+    )
+    .expect("write");
+    let text = BASE.replace("kind = \"ugv\"", "kind = \"blimp\"");
+    let err = Scenario::from_toml(&text, dir.path(), &[]).expect_err("speed 0");
+    assert!(err.path.starts_with("team[1].kind"), "{err}");
+    assert!(err.path.contains("speed"), "{err}");
+}
+
+/// A model file is resolved against the config's folder, loaded into the scenario, and
+/// refused when it is for another kind.
+#[test]
+fn team_model_is_loaded_and_checked_against_the_kind() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let weights = vec![0.5; crate::model::FEATURES];
+    let m = TdModel::new("uav", weights.clone(), crate::model::TrainingMeta::default());
+    crate::model::save(&dir.path().join("models/uav.bin"), &m).expect("save");
+    let text = BASE.replace(
+        "kind = \"uav\"\ncount = 2",
+        "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
+    );
+    let s = Scenario::from_toml(&text, dir.path(), &[]).expect("valid");
+    assert_eq!(s.models.len(), 2);
+    assert_eq!(s.models[0].as_ref().map(|m| &m.weights), Some(&weights));
+    assert_eq!(s.models[1], None);
+    let json = serde_json::to_string(&s).expect("json");
+    let back: Scenario = serde_json::from_str(&json).expect("back");
+    assert_eq!(back, s, "the weights travel with the scenario");
+
+    let wrong = text.replace(
+        "kind = \"ugv\"\ncount = 1",
+        "kind = \"ugv\"\ncount = 1\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
+    );
+    let err = Scenario::from_toml(&wrong, dir.path(), &[]).expect_err("a uav model for ugvs");
+    assert_eq!(err.path, "team[1].model");
+    assert!(err.message.contains("kind `uav`, not `ugv`"), "{err}");
+}
+
+#[test]
+fn overrides_apply_to_nested_keys() {
+    let s = parse(&["comms.loss=0.25", "team[0].count=5", "runtime.mode=processes"]).expect("ok");
+    assert_eq!(s.config.comms.loss, 0.25);
+    assert_eq!(s.team_size(), 6);
+    assert_eq!(s.config.runtime.mode, RuntimeMode::Processes);
+}
