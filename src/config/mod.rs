@@ -209,11 +209,14 @@ fn deserialize_with_path<T: serde::de::DeserializeOwned>(v: toml::Value) -> Resu
         let path = e.path().to_string();
         let inner = e.into_inner().to_string();
         let msg = one_line(&inner);
-        // For an unknown key, the path is the table that holds it; name the key itself.
+        // An unknown key's path usually ends with the key already (`comms.los`); inside an
+        // internally tagged table (`[[faults]]`) it stops at the table (`faults[0]`).
         if let Some(rest) = msg.strip_prefix("unknown field `") {
             if let Some((key, tail)) = rest.split_once('`') {
                 let full = if path == "." || path.is_empty() {
                     key.to_string()
+                } else if path == key || path.ends_with(&format!(".{key}")) {
+                    path
                 } else {
                     format!("{path}.{key}")
                 };

@@ -97,6 +97,56 @@ fn bad_configs_name_their_key_path() {
     }
 }
 
+/// An unknown key is named once, whatever table holds it: a regression test for paths that
+/// repeated the key's last segment (`comms.los.los`, `world.foo.foo`).
+#[test]
+fn unknown_keys_are_named_once() {
+    let team = "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncount = 1\n";
+    let cases = [
+        (format!("[comms]\nlos = 0.1\n{team}"), "comms.los"),
+        (format!("[world.foo]\nx = 1\n{team}"), "world.foo"),
+        (format!("speed = 3\n{team}"), "speed"),
+        (format!("[td.reward]\nbonus = 1\n{team}"), "td.reward.bonus"),
+        (
+            "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncuont = 1\n".to_string(),
+            "team[1].cuont",
+        ),
+        (
+            format!("{team}[[faults]]\nkind = \"kill\"\nagent = 0\ntick = 1\nwhen = 2\n"),
+            "faults[0].when",
+        ),
+        (format!("[comms]\ncomms = 1\n{team}"), "comms.comms"),
+    ];
+    for (text, path) in &cases {
+        let err = Scenario::from_toml(text, Path::new("/nonexistent"), &[]).expect_err(path);
+        assert_eq!(err.path, *path, "{err}");
+        assert!(err.message.starts_with("unknown key, expected "), "{err}");
+    }
+    let exact = [
+        (
+            format!("[comms]\nlos = 0.1\n{team}"),
+            "comms.los: unknown key, expected one of `loss`, `delay`, `jitter`, `range`, `bandwidth`, `burst` in `comms`",
+        ),
+        (
+            format!("[world.foo]\nx = 1\n{team}"),
+            "world.foo: unknown key, expected one of `width`, `height`, `gaussians`, `sigma`, `correlation`, \
+             `baseline`, `targets`, `prior`, `prior_noise`, `start` in `world`",
+        ),
+        (
+            "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncuont = 1\n".to_string(),
+            "team[1].cuont: unknown key, expected one of `kind`, `count`, `policy`, `model` in `team`",
+        ),
+    ];
+    for (text, message) in &exact {
+        let err = Scenario::from_toml(text, Path::new("/nonexistent"), &[]).expect_err(message);
+        assert_eq!(err.to_string(), *message);
+    }
+    let kind =
+        "name = \"x\"\nspeed = 1\n[sensor]\nradius = 1\nspread = 1.0\nnoise = 0.1\ndetect = 0.5\nfalse_alarm = 0.0\n";
+    let err = parse_kind(&format!("{kind}lens = 2\n")).expect_err("unknown sensor key");
+    assert_eq!(err.path, "sensor.lens", "{err}");
+}
+
 /// The coverage policies are available; an unavailable one (if this build lacks any) gets an
 /// error that lists them among the available ones.
 /// `world.start = "spread"` puts every agent on its own cell of a lattice over the whole
