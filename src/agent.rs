@@ -17,6 +17,7 @@ use crate::consensus::{History, SeqSet};
 use crate::decompose::{Decomposer, ResponsibleMap};
 use crate::grid::Move;
 use crate::grid::{Grid, Pos};
+use crate::model::TdModel;
 use crate::ownership::{Ownership, OwnershipParams};
 use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
 use crate::reach::BlockIndex;
@@ -411,8 +412,9 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// Agent `id` of `scenario`, starting from `prior`.
-    pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior) -> Result<Agent, AgentError> {
+    /// Agent `id` of `scenario`, starting from `prior`; a TD agent's weights start from `model`,
+    /// its team entry's (see `model::load_entry`), or the hand prior without one.
+    pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior, model: Option<&TdModel>) -> Result<Agent, AgentError> {
         let spec = &scenario.agents[id as usize];
         let cfg = &scenario.config;
         let belief = Belief::new(prior, scenario.target_prior(), cfg.belief.confirm);
@@ -441,7 +443,7 @@ impl Agent {
             predicted,
             responsible,
             last_refresh: None,
-            policy: policy::build(spec.policy, &scenario, id)?,
+            policy: policy::build(spec.policy, &scenario, id, model)?,
             rng: rng::stream(cfg.seed, Purpose::Policy, u64::from(id), 0, 0),
             rank,
             seq: 0,
@@ -820,8 +822,8 @@ fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
 /// Send the agent's predicted map (and with `full`, variance and responsible map) in row chunks.
 /// Agent `id`, built from `prior`, whose grids are then let go: the belief holds what it needs of
 /// them, and they are not kept for the agent's lifetime (half a MiB each at 256×256).
-fn build(scenario: &Arc<Scenario>, id: u32, prior: &mut Prior) -> Result<Agent, AgentError> {
-    let agent = Agent::new(scenario.clone(), id, prior)?;
+fn build(scenario: &Arc<Scenario>, id: u32, model: Option<&TdModel>, prior: &mut Prior) -> Result<Agent, AgentError> {
+    let agent = Agent::new(scenario.clone(), id, prior, model)?;
     *prior = Prior {
         mean: Grid::filled(0, 0, 0.0),
         var: Grid::filled(0, 0, 0.0),
@@ -869,10 +871,11 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
 ///
 /// `control` subscribes to this agent's control topic and publishes on the actions topic;
 /// `peers` publishes and subscribes on the peer topic. With `prior = "given"` the world first
-/// sends the a-priori map in row chunks.
+/// sends the a-priori map in row chunks. A TD agent starts from `model`, its team entry's.
 pub async fn run_agent<C: Endpoint, P: Endpoint>(
     scenario: Arc<Scenario>,
     id: u32,
+    model: Option<TdModel>,
     mut control: C,
     mut peers: P,
 ) -> Result<(), AgentError> {
@@ -887,7 +890,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
         // Nothing more to wait for: the agent is built before it says hello, so that its
         // allocation is start-up, not its first tick (a 1,000-agent team at 256×256 writes
         // 1.5 GiB of beliefs).
-        agent = Some(build(&scenario, id, &mut prior)?);
+        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
     }
     control.publish(&wire::encode(&Action::Hello {
         version: wire::VERSION,
@@ -919,7 +922,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     ..
                 } => {
                     if agent.is_none() {
-                        agent = Some(build(&scenario, id, &mut prior)?);
+                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
                     }
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
@@ -963,7 +966,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                 }
                 Control::Stop { .. } => {
                     if agent.is_none() {
-                        agent = Some(build(&scenario, id, &mut prior)?);
+                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
                     }
                     if let Some(a) = agent.as_mut() {
                         // What peers sent at the last tick is in by now (they publish before they
@@ -1053,8 +1056,8 @@ pub(crate) mod tests {
     #[test]
     fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
         let (s, w, p) = setup();
-        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
-        let mut control = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
+        let mut control = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let good = observation(&s, &w, 1, 0, 0);
         let good_bytes = wire::encode(&good).expect("encode");
         for ag in [&mut a, &mut control] {
@@ -1121,7 +1124,7 @@ pub(crate) mod tests {
     #[test]
     fn out_of_reach_messages_are_dropped_on_their_header() {
         let (s, w, p) = setup_with(&["world.width=48", "world.height=48", "comms.range=10"]);
-        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let speed = f64::from(s.kind_of(0).speed);
         let here = Pos::new(5, 5);
         a.mailbox.at(here);
@@ -1147,7 +1150,7 @@ pub(crate) mod tests {
         assert_eq!(inbox.iter().map(|m| m.header.seq).collect::<Vec<_>>(), vec![2]);
         assert_eq!(a.mailbox.counters.dropped.get(&DropCause::Range), Some(&2));
         // ... but in range from a receiver that moved towards it.
-        let mut b2 = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut b2 = Agent::new(s.clone(), 0, &p, None).expect("agent");
         b2.mailbox.at(here);
         b2.mailbox.receive(7, &wire::encode(&at(near_x, 1)).expect("encode"), 1);
         let inbox = b2.mailbox.deliver(1, Pos::new(5 + speed as i32, 5));
@@ -1158,8 +1161,8 @@ pub(crate) mod tests {
     #[test]
     fn step_is_deterministic() {
         let (s, w, p) = setup();
-        let mut a = Agent::new(s.clone(), 2, &p).expect("agent");
-        let mut b = Agent::new(s.clone(), 2, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 2, &p, None).expect("agent");
+        let mut b = Agent::new(s.clone(), 2, &p, None).expect("agent");
         let sensor = Sensor::new(&s.kinds[1].sensor);
         let mut pos = Pos::new(10, 0);
         for t in 0..30 {
@@ -1188,7 +1191,7 @@ pub(crate) mod tests {
             "td.reward.step=0",
             "td.reward.info=1",
         ]);
-        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let sensor = Sensor::new(&s.kinds[a.kind].sensor);
         let mut pos = Pos::new(12, 12);
         for t in 0..6u64 {
@@ -1234,7 +1237,7 @@ pub(crate) mod tests {
             _ => usize::MAX,
         };
         for (covers, kept) in [(5, false), (3, false), (6, true)] {
-            let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+            let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
             let bytes = wire::encode(&summary(0, covers, h)).expect("encode");
             let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
             a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
@@ -1257,7 +1260,7 @@ pub(crate) mod tests {
             assert_eq!(a.belief().field_hash() != before, kept, "covers {covers}: absorbed");
         }
         // Malformed: rows that do not match the row range. Dropped, even though it is "known".
-        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let bytes = wire::encode(&summary(1, 5, h - 1)).expect("encode");
         let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
         a.mailbox.receive_headed(7, head, &bytes, &Memo::new(), 1, Some(&fused));
@@ -1335,7 +1338,7 @@ pub(crate) mod tests {
     #[test]
     fn maps_refreshed_by_region_equal_whole_recomputes() {
         let (s, w, p) = setup();
-        let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+        let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let sensor = Sensor::new(&s.kinds[a.kind].sensor);
         // An agent's map keeps its own kind's rates only.
         let decomposer = Decomposer::new(&s.kinds, &s.config.decompose).keeping(a.kind);
@@ -1375,7 +1378,7 @@ pub(crate) mod tests {
             picks in proptest::collection::vec((1u32..4, 0u64..12, proptest::bool::ANY), 1..60),
         ) {
             let (s, w, p) = setup();
-            let mut a = Agent::new(s.clone(), 0, &p).expect("agent");
+            let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
             let blind = Measurement { pos: Pos::new(0, 0), rect: Rect { x0: 0, y0: 0, x1: 0, y1: 0 }, readings: vec![], alarms: vec![] };
             let mut central = Belief::new(&p, s.target_prior(), s.config.belief.confirm);
             let sensors: Vec<FixedSensor> = s.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect();

@@ -5,12 +5,15 @@
 //! (episodes, the world seeds it saw, a hash of the training scenario). The bytes on disk are
 //! produced and checked by [`encode_model`] and [`decode_model`], so the
 //! codec stays in `wire`. [`load`] reads a file and checks it against the kind it is meant for;
-//! [`save`] writes one. Scenario validation calls [`load`] for every `team[i].model` key, so the
-//! weights travel inside the validated `Scenario` (and with it to agent processes).
+//! [`save`] writes one. [`load_team`] loads a validated scenario's `team[i].model` files (config
+//! only resolves their paths), and [`load_entry`] one entry's, as an agent process does for its
+//! own; their error, [`TeamModelError`], names the key as a config error would.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+
+use crate::config::{ConfigError, Scenario};
 
 /// Identifier of the feature vector the TD policy computes per candidate move. A model trained on
 /// another feature set cannot be used.
@@ -172,6 +175,63 @@ pub fn load(path: &Path, kind: &str) -> Result<TdModel, ModelError> {
     Ok(m)
 }
 
+/// A team entry's model file that cannot be used: the entry, the file as its `model` key names
+/// it, and why.
+///
+/// It prints as the config error it is (`team[0].model: models/uav.bin: ...`, one line), and
+/// converts into a [`ConfigError`] for callers that report those.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("team[{entry}].model: {}: {source}", file.display())]
+pub struct TeamModelError {
+    /// Index of the team entry.
+    pub entry: usize,
+    /// The file, as the entry's `model` key names it.
+    pub file: PathBuf,
+    /// What is wrong with it.
+    #[source]
+    pub source: ModelError,
+}
+
+impl From<TeamModelError> for ConfigError {
+    fn from(e: TeamModelError) -> Self {
+        ConfigError {
+            path: format!("team[{}].model", e.entry),
+            message: format!("{}: {}", e.file.display(), e.source),
+        }
+    }
+}
+
+/// The TD model of every team entry of a validated scenario, `None` where an entry names none.
+///
+/// Each file is read from the path validation resolved ([`Scenario::model_files`]) and checked
+/// against the entry's kind.
+pub fn load_team(scenario: &Scenario) -> Result<Vec<Option<TdModel>>, TeamModelError> {
+    (0..scenario.config.team.len())
+        .map(|entry| load_entry(scenario, entry))
+        .collect()
+}
+
+/// The TD model of team entry `entry` of a validated scenario, if the entry names one.
+pub fn load_entry(scenario: &Scenario, entry: usize) -> Result<Option<TdModel>, TeamModelError> {
+    let Some(Some(path)) = scenario.model_files.get(entry) else {
+        return Ok(None);
+    };
+    let file = scenario
+        .config
+        .team
+        .get(entry)
+        .and_then(|t| t.model.clone())
+        .unwrap_or_else(|| path.clone());
+    let kind = scenario
+        .agents
+        .iter()
+        .find(|a| a.team == entry)
+        .map_or("", |a| scenario.kinds[a.kind].name.as_str());
+    load(path, kind)
+        .map(Some)
+        .map_err(|source| TeamModelError { entry, file, source })
+}
+
 /// Write a model file (creating its folder), returning the bytes written.
 pub fn save(path: &Path, model: &TdModel) -> Result<Vec<u8>, ModelError> {
     let io = |e: std::io::Error| ModelError::Io {
@@ -329,6 +389,61 @@ mod tests {
             load(&dir.path().join("none.bin"), "uav"),
             Err(ModelError::Io { .. })
         ));
+    }
+
+    const TEAM: &str = "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncount = 1\n";
+
+    /// A team's model files are read from the folder the config resolved them against, and one
+    /// for another kind is refused, naming the entry's key.
+    #[test]
+    fn team_model_is_loaded_and_checked_against_the_kind() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let weights = vec![0.5; FEATURES];
+        let m = TdModel::new("uav", weights.clone(), TrainingMeta::default());
+        save(&dir.path().join("models/uav.bin"), &m).expect("save");
+        let text = TEAM.replace(
+            "kind = \"uav\"\ncount = 2",
+            "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
+        );
+        let s = Scenario::from_toml(&text, dir.path(), &[]).expect("valid");
+        let models = load_team(&s).expect("loads");
+        assert_eq!(models.len(), 2);
+        assert_eq!(models[0].as_ref().map(|m| &m.weights), Some(&weights));
+        assert_eq!(models[1], None);
+        assert_eq!(load_entry(&s, 0).expect("entry 0"), models[0]);
+
+        let wrong = text.replace(
+            "kind = \"ugv\"\ncount = 1",
+            "kind = \"ugv\"\ncount = 1\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
+        );
+        let s = Scenario::from_toml(&wrong, dir.path(), &[]).expect("the config is valid");
+        let err = ConfigError::from(load_team(&s).expect_err("a uav model for ugvs"));
+        assert_eq!(err.path, "team[1].model");
+        assert!(err.message.contains("kind `uav`, not `ugv`"), "{err}");
+    }
+
+    /// A missing model file is an error on one line that names the key, the file as written and
+    /// the problem, printed as the config error it is.
+    #[test]
+    fn missing_team_model_names_its_key_and_file() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let text = TEAM.replace(
+            "kind = \"uav\"\ncount = 2",
+            "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"missing.bin\"",
+        );
+        let s = Scenario::from_toml(&text, dir.path(), &[]).expect("the config is valid");
+        let err = load_team(&s).expect_err("no such file");
+        assert!(matches!(err.source, ModelError::Io { .. }), "{err}");
+        let line = err.to_string();
+        let resolved = dir.path().join("missing.bin");
+        assert!(
+            line.starts_with(&format!("team[0].model: missing.bin: {}: ", resolved.display())),
+            "{line}"
+        );
+        assert_eq!(line.lines().count(), 1, "{line}");
+        let config = ConfigError::from(err);
+        assert_eq!(config.path, "team[0].model");
+        assert_eq!(config.to_string(), line, "prints as the config error");
     }
 
     #[test]

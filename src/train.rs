@@ -1,6 +1,6 @@
 //! Training TD models: episodes of real runs on fresh worlds, weights carried across episodes.
 //!
-//! [`train`] runs a scenario `episodes` times in tasks mode ([`crate::runtime::tasks::run`]),
+//! [`train`] runs a scenario `episodes` times in tasks mode ([`crate::runtime::tasks::run_with_models`]),
 //! each episode on a freshly generated world whose seed is drawn from the training range
 //! `TRAINING_SEED_BASE + seed + episode` ([`crate::model::TRAINING_SEED_BASE`] = 1,000,000, so
 //! that evaluation seeds, from 1 upward, never overlap). Every TD agent learns online during the
@@ -44,6 +44,9 @@ pub enum TrainError {
     /// A model could not be written.
     #[error(transparent)]
     Model(#[from] model::ModelError),
+    /// A team entry's starting model file cannot be used.
+    #[error(transparent)]
+    TeamModel(#[from] model::TeamModelError),
     /// The learning curve could not be written.
     #[error("{path}: {message}")]
     Io {
@@ -125,6 +128,7 @@ pub async fn train(
     let seeds = seed_range(seed, episodes).ok_or(TrainError::SeedOverflow(seed))?;
     // Per TD kind (by index): current weights, and the metadata they started from.
     let mut weights: BTreeMap<usize, (Vec<f64>, TrainingMeta)> = BTreeMap::new();
+    let start_models = model::load_team(base)?;
     for (t, entry) in base.config.team.iter().enumerate() {
         if entry.policy != PolicyKind::Td {
             continue;
@@ -132,7 +136,7 @@ pub async fn train(
         let Some(kind) = base.agents.iter().find(|a| a.team == t).map(|a| a.kind) else {
             continue;
         };
-        let start = base.models.get(t).and_then(Option::as_ref);
+        let start = start_models.get(t).and_then(Option::as_ref);
         weights.entry(kind).or_insert_with(|| match start {
             Some(m) => (m.weights.clone(), m.meta.clone()),
             None => (PRIOR.to_vec(), TrainingMeta::default()),
@@ -149,7 +153,7 @@ pub async fn train(
         let mut s = base.clone();
         s.config.seed = world_seed;
         s.config.report.figures = false;
-        s.models = s
+        let models: Vec<Option<TdModel>> = s
             .config
             .team
             .iter()
@@ -160,7 +164,7 @@ pub async fn train(
                 Some(TdModel::new(&s.kinds[kind].name, w.clone(), TrainingMeta::default()))
             })
             .collect();
-        let record = tasks::run(Arc::new(s), &mut ())
+        let record = tasks::run_with_models(Arc::new(s), &models, &mut ())
             .await
             .map_err(|source| TrainError::Run { episode, source })?;
         let mut reward = 0.0;

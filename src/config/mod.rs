@@ -6,12 +6,11 @@
 //! its allowed range and returns a [`Scenario`] that the rest of the crate trusts. Every error is a
 //! [`ConfigError`] naming the key path (`team[1].count`, `comms.loss`) and what is allowed.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use crate::grid::Pos;
-use crate::model::TdModel;
 
 mod belief;
 mod check;
@@ -146,9 +145,13 @@ pub struct Scenario {
     pub kinds: Vec<KindConfig>,
     /// Every agent.
     pub agents: Vec<AgentSpec>,
-    /// Per team entry, the TD model loaded from its `model` key (or set by training).
-    #[serde(default)]
-    pub models: Vec<Option<TdModel>>,
+    /// Per team entry, its `model` file resolved against the config's folder; `None` without one.
+    ///
+    /// Validation checks only that the entry may have one; reading the file is a later stage's
+    /// job (`model::load_team`). Serialised under the key `models`, which the scenario hashes of
+    /// existing sweeps (`runs.csv`'s `config_hash`) include.
+    #[serde(default, rename = "models")]
+    pub model_files: Vec<Option<PathBuf>>,
 }
 
 impl Scenario {

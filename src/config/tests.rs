@@ -82,10 +82,6 @@ fn bad_configs_name_their_key_path() {
         (&["td.reward.step=-1"], "td.reward.step"),
         (&["td.reward.bonus=1"], "td.reward.bonus"),
         (&["td.beta=1"], "td.beta"),
-        (
-            &["team[0].policy=\"td\"", "team[0].model=\"missing.bin\""],
-            "team[0].model",
-        ),
         (&["team[0].model=\"uav.bin\""], "team[0].model"),
     ];
     for (overrides, path) in cases {
@@ -216,33 +212,27 @@ fn bad_kind_file_names_kind_key() {
     assert!(err.path.contains("speed"), "{err}");
 }
 
-/// A model file is resolved against the config's folder, loaded into the scenario, and
-/// refused when it is for another kind.
+/// A model file is resolved against the config's folder and not read: a file that does not exist
+/// is no config error (reading and checking it is `model::load_team`'s, tested in `model`).
 #[test]
-fn team_model_is_loaded_and_checked_against_the_kind() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let weights = vec![0.5; crate::model::FEATURES];
-    let m = TdModel::new("uav", weights.clone(), crate::model::TrainingMeta::default());
-    crate::model::save(&dir.path().join("models/uav.bin"), &m).expect("save");
+fn team_model_path_is_resolved_against_the_config_folder() {
     let text = BASE.replace(
         "kind = \"uav\"\ncount = 2",
-        "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
+        "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"models/missing.bin\"",
     );
-    let s = Scenario::from_toml(&text, dir.path(), &[]).expect("valid");
-    assert_eq!(s.models.len(), 2);
-    assert_eq!(s.models[0].as_ref().map(|m| &m.weights), Some(&weights));
-    assert_eq!(s.models[1], None);
+    let s = Scenario::from_toml(&text, Path::new("/configs"), &[]).expect("valid");
+    assert_eq!(
+        s.model_files,
+        vec![Some(PathBuf::from("/configs/models/missing.bin")), None]
+    );
+    assert_eq!(
+        s.config.team[0].model,
+        Some(PathBuf::from("models/missing.bin")),
+        "as written"
+    );
     let json = serde_json::to_string(&s).expect("json");
     let back: Scenario = serde_json::from_str(&json).expect("back");
-    assert_eq!(back, s, "the weights travel with the scenario");
-
-    let wrong = text.replace(
-        "kind = \"ugv\"\ncount = 1",
-        "kind = \"ugv\"\ncount = 1\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
-    );
-    let err = Scenario::from_toml(&wrong, dir.path(), &[]).expect_err("a uav model for ugvs");
-    assert_eq!(err.path, "team[1].model");
-    assert!(err.message.contains("kind `uav`, not `ugv`"), "{err}");
+    assert_eq!(back, s, "the model files travel with the scenario");
 }
 
 #[test]

@@ -38,7 +38,7 @@ impl Scenario {
         }
         let mut kinds: Vec<KindConfig> = Vec::new();
         let mut agents = Vec::new();
-        let mut models = Vec::new();
+        let mut model_files = Vec::new();
         for (t, entry) in config.team.iter().enumerate() {
             let path = format!("team[{t}]");
             check_range(&format!("{path}.count"), entry.count as f64, 1.0, 4096.0, "1..=4096")?;
@@ -84,13 +84,7 @@ impl Scenario {
                     "a model file applies only to policy = \"td\"",
                 ));
             }
-            models.push(match &entry.model {
-                Some(file) => Some(
-                    crate::model::load(&base.join(file), &kinds[k].name)
-                        .map_err(|e| ConfigError::new(format!("{path}.model"), format!("{}: {e}", file.display())))?,
-                ),
-                None => None,
-            });
+            model_files.push(entry.model.as_ref().map(|file| base.join(file)));
             for _ in 0..entry.count {
                 agents.push(AgentSpec {
                     id: agents.len() as u32,
@@ -117,7 +111,7 @@ impl Scenario {
             config,
             kinds,
             agents,
-            models,
+            model_files,
         })
     }
 }

@@ -23,6 +23,7 @@ use super::summary::{self, show, PointStats};
 use super::{ExperimentError, TRAINING_SEED_BASE};
 use crate::config::{PolicyKind, Scenario, DEFAULT_SCENARIO};
 use crate::figures;
+use crate::model;
 
 /// Options of `hetsearch compare`, as parsed from the command line.
 #[derive(Debug, Clone, clap::Args)]
@@ -175,6 +176,7 @@ impl CompareSpec {
             move |error| ExperimentError::Config { origin, error }
         };
         let base_scenario = Scenario::from_toml(&text, &base, &self.set).map_err(config_error(""))?;
+        model::load_team(&base_scenario).map_err(|e| config_error("")(e.into()))?;
         let policies: Vec<Option<PolicyKind>> = if self.policies.is_empty() {
             vec![None]
         } else {
@@ -293,10 +295,18 @@ pub struct CompareReport {
 /// in [`CompareReport::failed`].
 pub fn run(spec: &CompareSpec, quiet: bool, say: &mut dyn FnMut(&str)) -> Result<CompareReport, ExperimentError> {
     let plan = spec.plan()?;
-    // A model trained on any of these worlds would be evaluated on its own training data.
-    if let (Some(&lo), Some(&hi)) = (spec.seeds.iter().min(), spec.seeds.iter().max()) {
-        for job in &plan.jobs {
-            for (i, m) in job.scenario.models.iter().enumerate() {
+    // Every job's models: a file that cannot be used is the config's error, and a model trained
+    // on any of these worlds would be evaluated on its own training data.
+    for job in &plan.jobs {
+        let models = model::load_team(&job.scenario).map_err(|e| {
+            let labels = &plan.points[job.point].labels;
+            ExperimentError::Config {
+                origin: format!("{} (team {}, policy {})", spec.origin(), labels[0], labels[1]),
+                error: e.into(),
+            }
+        })?;
+        if let (Some(&lo), Some(&hi)) = (spec.seeds.iter().min(), spec.seeds.iter().max()) {
+            for (i, m) in models.iter().enumerate() {
                 if let Some(m) = m.as_ref().filter(|m| m.meta.overlaps(lo, hi)) {
                     return Err(ExperimentError::Stale(format!(
                         "team[{i}].model: the `{}` model was trained on world seeds {}..={}, which overlap the evaluation seeds {lo}..={hi}; choose another --seed-base",

@@ -246,10 +246,15 @@ impl SweepSpec {
                 ))
             }
         };
-        let base = Scenario::from_toml(&base_text, &base_dir, &[]).map_err(|e| nested(path, "base", e))?;
+        // A scenario as its runs will see it: validated, with model files that can be used.
+        let scenario = |set: &[String]| -> Result<Scenario, ConfigError> {
+            let s = Scenario::from_toml(&base_text, &base_dir, set)?;
+            crate::model::load_team(&s)?;
+            Ok(s)
+        };
+        let base = scenario(&[]).map_err(|e| nested(path, "base", e))?;
         for i in 0..file.set.len() {
-            Scenario::from_toml(&base_text, &base_dir, &file.set[..=i])
-                .map_err(|e| nested(path, &format!("set[{i}]"), e))?;
+            scenario(&file.set[..=i]).map_err(|e| nested(path, &format!("set[{i}]"), e))?;
         }
         let team_entries = base.config.team.len();
         let seeds: Vec<u64> = match &file.seeds {
@@ -298,8 +303,7 @@ impl SweepSpec {
             for (i, o) in axis.overrides.iter().enumerate() {
                 let mut all = file.set.clone();
                 all.extend(o.iter().cloned());
-                Scenario::from_toml(&base_text, &base_dir, &all)
-                    .map_err(|e| nested(path, &format!("axes.{name}[{i}]"), e))?;
+                scenario(&all).map_err(|e| nested(path, &format!("axes.{name}[{i}]"), e))?;
             }
             axes.push(axis);
         }
@@ -347,8 +351,7 @@ impl SweepSpec {
                 }
                 o.extend(RUN_OVERRIDES.iter().map(|s| s.to_string()));
                 o.push(format!("seed={seed}"));
-                Scenario::from_toml(&base_text, &base_dir, &o)
-                    .map_err(|e| err(path, "axes", format!("point {}: {}: {}", ids[p], e.path, e.message)))
+                scenario(&o).map_err(|e| err(path, "axes", format!("point {}: {}: {}", ids[p], e.path, e.message)))
             },
         )?;
         let title = file.title.clone().unwrap_or_else(|| {

@@ -31,6 +31,7 @@ use crate::config::{PolicyKind, Scenario};
 use crate::decompose::ResponsibleMap;
 use crate::grid::Move;
 use crate::grid::Pos;
+use crate::model::TdModel;
 use crate::rng::Rng;
 
 /// What an agent knows of a peer.
@@ -190,10 +191,17 @@ pub const AVAILABLE: [PolicyKind; 6] = [
     PolicyKind::Random,
 ];
 
-/// Build the policy for agent `id` of a scenario.
-pub fn build(kind: PolicyKind, scenario: &Scenario, id: u32) -> Result<Box<dyn Policy>, PolicyError> {
+/// Build the policy for agent `id` of a scenario; `model` is its team entry's TD model, if any.
+///
+/// Only `td` uses `model` (the weights it starts from); the other policies ignore it.
+pub fn build(
+    kind: PolicyKind,
+    scenario: &Scenario,
+    id: u32,
+    model: Option<&TdModel>,
+) -> Result<Box<dyn Policy>, PolicyError> {
     match kind {
-        PolicyKind::Td => Ok(Box::new(Td::for_agent(scenario, id))),
+        PolicyKind::Td => Ok(Box::new(Td::for_agent(scenario, model))),
         PolicyKind::Ergodic => Ok(Box::new(Ergodic::for_agent(scenario, id))),
         PolicyKind::Hedac => Ok(Box::new(Hedac::for_agent(scenario, id))),
         PolicyKind::Greedy => Ok(Box::new(Greedy::default())),

@@ -20,7 +20,7 @@ use super::{Feedback, Policy, View};
 use crate::config::{RewardConfig, Scenario, TdConfig, TraceKind};
 use crate::grid::Move;
 use crate::grid::{Grid, Pos, Rect};
-use crate::model::FEATURES;
+use crate::model::{TdModel, FEATURES};
 use crate::rng::Rng;
 
 /// The feature vector of one candidate move, in [`crate::model::FEATURE_NAMES`] order.
@@ -165,15 +165,10 @@ impl Td {
         }
     }
 
-    /// The policy of agent `id`: its team entry's model weights, or [`PRIOR`].
-    pub fn for_agent(scenario: &Scenario, id: u32) -> Td {
-        let team = scenario.agents.get(id as usize).map_or(0, |a| a.team);
-        let weights = scenario
-            .models
-            .get(team)
-            .and_then(Option::as_ref)
-            .map_or(PRIOR.to_vec(), |m| m.weights.clone());
-        Td::new(&scenario.config.td, &weights)
+    /// The policy of an agent of `scenario` whose team entry's model is `model`: its weights, or
+    /// [`PRIOR`] without one.
+    pub fn for_agent(scenario: &Scenario, model: Option<&TdModel>) -> Td {
+        Td::new(&scenario.config.td, model.map_or(&PRIOR[..], |m| m.weights.as_slice()))
     }
 
     /// The current weights.

@@ -35,6 +35,9 @@ pub enum RunError {
     /// A control message could not be encoded.
     #[error(transparent)]
     Wire(#[from] wire::WireError),
+    /// A team entry's model file cannot be used.
+    #[error(transparent)]
+    Model(#[from] crate::model::TeamModelError),
     /// Launching agents failed.
     #[error("launch: {0}")]
     Launch(String),

@@ -19,6 +19,7 @@ use tokio::sync::mpsc;
 use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
 use crate::agent::run_agent;
 use crate::config::Scenario;
+use crate::model;
 use crate::transport::ipc::{self, IpcNetwork};
 use crate::transport::{Network, Topic};
 
@@ -85,6 +86,9 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     // Install the handlers before anything is created, so that a signal arriving at any point
     // of the launch still leads to a clean stop rather than the default abrupt exit.
     let mut shutdown = Shutdown::install()?;
+    // Each agent process reads its own model file; a file that cannot be used fails the run
+    // here, before any agent is spawned.
+    model::load_team(&scenario)?;
     ipc::cleanup_dead_nodes();
     ipc::remove_dead_runs();
     let n = scenario.team_size();
@@ -207,10 +211,11 @@ pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(),
             scenario.team_size()
         )));
     }
+    let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;
     let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
     let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-    run_agent(scenario, id, control, peers)
+    run_agent(scenario, id, model, control, peers)
         .await
         .map_err(|e| RunError::Launch(format!("agent {id}: {e}")))
 }

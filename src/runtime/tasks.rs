@@ -10,6 +10,7 @@ use tokio::task::JoinHandle;
 use super::{drive, Progress, RunError, RunRecord, Supervisor};
 use crate::agent::run_agent;
 use crate::config::Scenario;
+use crate::model::{self, TdModel};
 use crate::transport::local::LocalNetwork;
 use crate::transport::{Network, Sizing, Topic};
 use crate::wire;
@@ -36,10 +37,22 @@ impl Supervisor for TaskSupervisor {
     }
 }
 
-/// Run a scenario with agents as tokio tasks. Must be called within a tokio runtime.
+/// Run a scenario with agents as tokio tasks, TD agents starting from their team entries' model
+/// files. Must be called within a tokio runtime.
 pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
     let net = LocalNetwork::new(sizing(&scenario));
     run_on(scenario, net, progress).await
+}
+
+/// [`run`] with the team's models given instead of read from their files: one per team entry,
+/// as [`model::load_team`] returns them (training runs its episodes on weights in memory).
+pub async fn run_with_models(
+    scenario: Arc<Scenario>,
+    models: &[Option<TdModel>],
+    progress: &mut dyn Progress,
+) -> Result<RunRecord, RunError> {
+    let net = LocalNetwork::new(sizing(&scenario));
+    launch(scenario, models, net, progress).await
 }
 
 /// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`] (the
@@ -47,6 +60,17 @@ pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result
 /// blocks, to compare).
 pub async fn run_on<N: Network>(
     scenario: Arc<Scenario>,
+    net: N,
+    progress: &mut dyn Progress,
+) -> Result<RunRecord, RunError> {
+    let models = model::load_team(&scenario)?;
+    launch(scenario, &models, net, progress).await
+}
+
+/// Spawn the agents over `net`, each TD agent with its team entry's model, and drive the run.
+async fn launch<N: Network>(
+    scenario: Arc<Scenario>,
+    models: &[Option<TdModel>],
     net: N,
     progress: &mut dyn Progress,
 ) -> Result<RunRecord, RunError> {
@@ -63,12 +87,13 @@ pub async fn run_on<N: Network>(
         let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(i)))?;
         let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
         let sc = scenario.clone();
+        let model = models.get(scenario.agents[i as usize].team).cloned().flatten();
         let tx = death_tx.clone();
         let task = tokio::spawn(async move {
             // Dropped when the task ends, however it ends (returned, failed, aborted): the world
             // learns of the death at once instead of waiting for a deadline.
             let _notice = DeathNotice { id: i, tx };
-            if let Err(e) = run_agent(sc, i, control, peers).await {
+            if let Err(e) = run_agent(sc, i, model, control, peers).await {
                 tracing::warn!(agent = i, error = %e, "agent stopped");
             }
         });
