@@ -190,6 +190,30 @@ fn coverage_policies_are_available() {
     }
 }
 
+/// Serde (configs, reports) and strum (names, parsing, the list) derive the same name for each
+/// policy, and the messages' lists are built from the registry.
+#[test]
+fn policy_names_derive_from_the_variants() {
+    for &p in PolicyKind::ALL {
+        assert_eq!(serde_json::to_string(&p).expect("json"), format!("\"{}\"", p.name()));
+        assert_eq!(PolicyKind::parse(p.name()), Some(p));
+    }
+    assert_eq!(PolicyKind::names(), "td, ergodic, hedac, greedy, lawnmower, random");
+    assert_eq!(
+        PolicyKind::available_names(),
+        PolicyKind::names(),
+        "every policy is built in"
+    );
+    assert_eq!(PolicyKind::parse("psychic"), None);
+    assert_eq!(PolicyKind::parse("TD"), None, "names are exact");
+    let err = parse(&["team[0].policy=\"psychic\""]).expect_err("unknown policy");
+    assert_eq!(
+        err.to_string(),
+        "team[0].policy: unknown variant `psychic`, expected one of `td`, `ergodic`, `hedac`, `greedy`, \
+         `lawnmower`, `random`"
+    );
+}
+
 #[test]
 fn range_errors_state_the_allowed_range() {
     let err = parse(&["comms.loss=2"]).expect_err("out of range");
