@@ -1,8 +1,9 @@
 //! The `hetsearch` command line: parse arguments, then hand over to the library.
 
-/// jemalloc instead of the system allocator: with agents on several worker threads, glibc's
-/// malloc serialised them on its arena locks (a message is allocated on the thread that sends it
-/// and freed on the one that drops it last), and that lock traffic was a tenth of a large run.
+/// The allocator: jemalloc instead of the system's.
+///
+/// With agents on several worker threads, glibc's malloc serialises them on its arena locks (a
+/// message is allocated on the thread that sends it and freed on the one that drops it last).
 #[global_allocator]
 static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 
