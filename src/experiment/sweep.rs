@@ -1,3 +1,4 @@
+// Over 600 lines: reading a sweep file, running it and writing sweep.md all turn on one SweepSpec.
 //! `hetsearch sweep`: the cartesian product of a sweep file's axes, times seeds, resumable.
 //!
 //! A sweep file names a base scenario (`base = "path.toml"`, relative to the sweep file, or an
