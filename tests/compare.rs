@@ -155,7 +155,7 @@ fn homogeneous_teams_keep_the_team_size() {
 #[test]
 fn a_policy_this_build_lacks_is_the_configs_error() {
     let dir = tempfile::tempdir().expect("tempdir");
-    for p in PolicyKind::ALL.into_iter().filter(|p| !p.is_available()) {
+    for p in PolicyKind::ALL.iter().filter(|p| !p.is_available()) {
         let o = compare(&dir.path().join("x"), &["--policies", &format!("greedy,{}", p.name())]);
         assert_eq!(o.status.code(), Some(2), "{}", p.name());
         let err = String::from_utf8_lossy(&o.stderr);

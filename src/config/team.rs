@@ -28,9 +28,29 @@ fn d_policy() -> PolicyKind {
     PolicyKind::Greedy
 }
 
-/// The search policies, by name.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, PartialOrd, Ord, Hash)]
+/// The search policies: the one list every policy name derives from.
+///
+/// A policy's name is its variant's, in lowercase (`td`, `ergodic`, ...): serde reads and writes
+/// it in configs and reports, strum gives [`PolicyKind::name`], [`PolicyKind::parse`] and
+/// [`PolicyKind::ALL`], and every message that lists the policies builds the list from `ALL`.
+/// Adding a policy is a variant here and its arm in `policy::build`.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Serialize,
+    Deserialize,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    strum::IntoStaticStr,
+    strum::EnumString,
+    strum::VariantArray,
+)]
 #[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
 pub enum PolicyKind {
     /// Temporal-difference learning over move features.
     Td,
@@ -47,43 +67,39 @@ pub enum PolicyKind {
 }
 
 impl PolicyKind {
-    /// Every policy, in a fixed order.
-    pub const ALL: [PolicyKind; 6] = [
-        PolicyKind::Td,
-        PolicyKind::Ergodic,
-        PolicyKind::Hedac,
-        PolicyKind::Greedy,
-        PolicyKind::Lawnmower,
-        PolicyKind::Random,
-    ];
+    /// Every policy, in declaration order.
+    pub const ALL: &'static [PolicyKind] = <PolicyKind as strum::VariantArray>::VARIANTS;
 
-    /// The name used in configs.
+    /// The name used in configs, e.g. `td`.
     pub fn name(self) -> &'static str {
-        match self {
-            PolicyKind::Td => "td",
-            PolicyKind::Ergodic => "ergodic",
-            PolicyKind::Hedac => "hedac",
-            PolicyKind::Greedy => "greedy",
-            PolicyKind::Lawnmower => "lawnmower",
-            PolicyKind::Random => "random",
-        }
+        self.into()
     }
 
     /// Whether this build provides the policy.
+    ///
+    /// Every policy is compiled in; one behind a cargo feature would answer with its `cfg!`
+    /// here, and a config choosing it would get an error listing the available ones.
     pub fn is_available(self) -> bool {
-        matches!(
-            self,
-            PolicyKind::Td
-                | PolicyKind::Ergodic
-                | PolicyKind::Hedac
-                | PolicyKind::Greedy
-                | PolicyKind::Lawnmower
-                | PolicyKind::Random
-        )
+        true
     }
 
-    /// Parse a config name.
-    pub fn parse(s: &str) -> Option<PolicyKind> {
-        Self::ALL.into_iter().find(|p| p.name() == s)
+    /// The policy a config name stands for, if any.
+    pub fn parse(name: &str) -> Option<PolicyKind> {
+        name.parse().ok()
+    }
+
+    /// The names of every policy, comma-separated, for messages: `td, ergodic, ...`.
+    pub fn names() -> String {
+        Self::joined(|_| true)
+    }
+
+    /// The names of the policies this build provides, comma-separated, for messages.
+    pub fn available_names() -> String {
+        Self::joined(Self::is_available)
+    }
+
+    fn joined(keep: impl Fn(PolicyKind) -> bool) -> String {
+        let names: Vec<&str> = Self::ALL.iter().copied().filter(|&p| keep(p)).map(Self::name).collect();
+        names.join(", ")
     }
 }

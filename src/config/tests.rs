@@ -183,11 +183,35 @@ fn coverage_policies_are_available() {
     assert_eq!(s.agents[0].policy, PolicyKind::Ergodic);
     assert_eq!(s.config.ergodic.coefficients, 12);
     assert_eq!(s.config.hedac, HedacConfig::default());
-    if let Some(missing) = PolicyKind::ALL.into_iter().find(|p| !p.is_available()) {
+    if let Some(missing) = PolicyKind::ALL.iter().find(|p| !p.is_available()) {
         let err = parse(&[&format!("team[0].policy=\"{}\"", missing.name())]).expect_err("unavailable");
         assert_eq!(err.path, "team[0].policy");
         assert!(err.message.contains("ergodic, hedac, greedy"), "{err}");
     }
+}
+
+/// Serde (configs, reports) and strum (names, parsing, the list) derive the same name for each
+/// policy, and the messages' lists are built from the registry.
+#[test]
+fn policy_names_derive_from_the_variants() {
+    for &p in PolicyKind::ALL {
+        assert_eq!(serde_json::to_string(&p).expect("json"), format!("\"{}\"", p.name()));
+        assert_eq!(PolicyKind::parse(p.name()), Some(p));
+    }
+    assert_eq!(PolicyKind::names(), "td, ergodic, hedac, greedy, lawnmower, random");
+    assert_eq!(
+        PolicyKind::available_names(),
+        PolicyKind::names(),
+        "every policy is built in"
+    );
+    assert_eq!(PolicyKind::parse("psychic"), None);
+    assert_eq!(PolicyKind::parse("TD"), None, "names are exact");
+    let err = parse(&["team[0].policy=\"psychic\""]).expect_err("unknown policy");
+    assert_eq!(
+        err.to_string(),
+        "team[0].policy: unknown variant `psychic`, expected one of `td`, `ergodic`, `hedac`, `greedy`, \
+         `lawnmower`, `random` in `team.policy`"
+    );
 }
 
 #[test]

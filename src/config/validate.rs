@@ -69,12 +69,7 @@ impl Scenario {
                     format!(
                         "policy `{}` is not available in this build; available: {}",
                         entry.policy.name(),
-                        PolicyKind::ALL
-                            .iter()
-                            .filter(|p| p.is_available())
-                            .map(|p| p.name())
-                            .collect::<Vec<_>>()
-                            .join(", ")
+                        PolicyKind::available_names()
                     ),
                 ));
             }

@@ -94,10 +94,7 @@ impl CompareSpec {
             let p = PolicyKind::parse(name).ok_or_else(|| {
                 option_error(
                     "--policies",
-                    format!(
-                        "unknown policy `{name}`; known: {}",
-                        PolicyKind::ALL.map(PolicyKind::name).join(", ")
-                    ),
+                    format!("unknown policy `{name}`; known: {}", PolicyKind::names()),
                 )
             })?;
             if !policies.contains(&p) {

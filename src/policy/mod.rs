@@ -176,20 +176,10 @@ pub trait Policy: Send {
 /// Errors building a policy.
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
-    /// The policy is not available.
-    #[error("policy `{0}` is not available; available: td, ergodic, hedac, greedy, lawnmower, random")]
+    /// The policy is not available in this build.
+    #[error("policy `{0}` is not available; available: {available}", available = PolicyKind::available_names())]
     Unavailable(&'static str),
 }
-
-/// Policies this build provides.
-pub const AVAILABLE: [PolicyKind; 6] = [
-    PolicyKind::Td,
-    PolicyKind::Ergodic,
-    PolicyKind::Hedac,
-    PolicyKind::Greedy,
-    PolicyKind::Lawnmower,
-    PolicyKind::Random,
-];
 
 /// Build the policy for agent `id` of a scenario; `model` is its team entry's TD model, if any.
 ///
