@@ -15,8 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, Scenario};
 
-/// Identifier of the feature vector the TD policy computes per candidate move. A model trained on
-/// another feature set cannot be used.
+/// Identifier of the feature vector the TD policy computes per candidate move.
+///
+/// A model trained on another feature set cannot be used.
 pub const FEATURE_SET: &str = "td-moves-v1";
 
 /// The features of one candidate move, in weight order (see `policy::td` for their definitions).
@@ -39,8 +40,10 @@ pub const FEATURE_NAMES: [&str; FEATURES] = [
 /// Number of features, and of weights in a model.
 pub const FEATURES: usize = 13;
 
-/// World seeds used for training start here; evaluation (e.g. `compare`) uses seeds below it,
-/// from 1 upward, so a trained model never saw an evaluation world.
+/// The first world seed training uses; evaluation uses seeds below it.
+///
+/// Evaluation (e.g. `compare`) counts from 1 upward, so a trained model never saw an evaluation
+/// world.
 pub const TRAINING_SEED_BASE: u64 = 1_000_000;
 
 /// How a model was trained.
@@ -57,8 +60,9 @@ pub struct TrainingMeta {
 }
 
 impl TrainingMeta {
-    /// Whether any training world seed falls in the inclusive range `lo..=hi` — a comparison on
-    /// those seeds would evaluate the model on worlds it was trained on.
+    /// Whether any training world seed falls in the inclusive range `lo..=hi`.
+    ///
+    /// A comparison on those seeds would evaluate the model on worlds it was trained on.
     pub fn overlaps(&self, lo: u64, hi: u64) -> bool {
         self.episodes > 0 && self.seeds[0] <= hi && lo <= self.seeds[1]
     }
@@ -175,11 +179,11 @@ pub fn load(path: &Path, kind: &str) -> Result<TdModel, ModelError> {
     Ok(m)
 }
 
-/// A team entry's model file that cannot be used: the entry, the file as its `model` key names
-/// it, and why.
+/// A team entry's model file that cannot be used.
 ///
-/// It prints as the config error it is (`team[0].model: models/uav.bin: ...`, one line), and
-/// converts into a [`ConfigError`] for callers that report those.
+/// It holds the entry, the file as its `model` key names it, and why. It prints as the config
+/// error it is (`team[0].model: models/uav.bin: ...`, one line), and converts into a
+/// [`ConfigError`] for callers that report those.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("team[{entry}].model: {}: {source}", file.display())]
 pub struct TeamModelError {
@@ -283,8 +287,10 @@ pub fn encode_model(m: &TdModel) -> Result<Vec<u8>, ModelError> {
     Ok(bytes)
 }
 
-/// Decode a TD model file from untrusted bytes: magic and version first, so that a file of
-/// another version is named as such; then the whole rest, with no trailing bytes.
+/// Decode a TD model file from untrusted bytes.
+///
+/// Magic and version come first, so that a file of another version is named as such; then the
+/// whole rest, with no trailing bytes.
 pub fn decode_model(bytes: &[u8]) -> Result<TdModel, ModelError> {
     if bytes.len() > MAX_MODEL {
         return Err(ModelError::Corrupt(format!(
@@ -339,8 +345,10 @@ mod tests {
         assert_eq!(encode_model(&m).expect("encode"), bytes, "encoding is stable");
     }
 
+    /// Every way a model file can be bad gives its own clear error.
+    ///
     /// Wrong kind, other version, bad magic, wrong feature count, truncated, trailing bytes and a
-    /// missing file each give their own clear error.
+    /// missing file.
     #[test]
     fn bad_models_are_clear_errors() {
         let dir = tempfile::tempdir().expect("tempdir");
@@ -393,8 +401,9 @@ mod tests {
 
     const TEAM: &str = "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncount = 1\n";
 
-    /// A team's model files are read from the folder the config resolved them against, and one
-    /// for another kind is refused, naming the entry's key.
+    /// A team's model files are read from where the config resolved them, and checked by kind.
+    ///
+    /// One for another kind is refused, naming the entry's key.
     #[test]
     fn team_model_is_loaded_and_checked_against_the_kind() {
         let dir = tempfile::tempdir().expect("tempdir");
@@ -422,8 +431,9 @@ mod tests {
         assert!(err.message.contains("kind `uav`, not `ugv`"), "{err}");
     }
 
-    /// A missing model file is an error on one line that names the key, the file as written and
-    /// the problem, printed as the config error it is.
+    /// A missing model file is one line naming the key, the file as written and the problem.
+    ///
+    /// It prints as the config error it is.
     #[test]
     fn missing_team_model_names_its_key_and_file() {
         let dir = tempfile::tempdir().expect("tempdir");

@@ -10,17 +10,19 @@ use super::check::{check_open_low, check_prob, check_range};
 use super::world::WorldConfig;
 use super::ConfigError;
 
-/// Belief model parameters.
+/// Belief model parameters (`[belief]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct BeliefConfig {
-    /// Posterior probability at which a target is marked. Default 0.99; 0.5..1.
+    /// Posterior probability at which a target is marked. Default 0.99; 0.5..1 (1 excluded).
     pub confirm: f64,
     /// Prior probability that a cell holds a target; 0 = targets / cells. Default 0; 0..0.5.
     pub target_prior: f64,
-    /// Prior mean of the field with `prior = "empty"`. Default 0.5; 0..=1.
+    /// Prior mean of the field with `prior = "empty"`, in field units. Default 0.5; 0..=1.
     pub prior_mean: f64,
-    /// Prior variance of the field with `prior = "empty"`. Default 1/12 (a uniform on [0, 1]); >0..=10.
+    /// Prior variance of the field with `prior = "empty"`, in field units squared.
+    ///
+    /// Default 1/12 (a uniform on [0, 1]); >0..=10.
     pub prior_var: f64,
     /// Length scale of the predicted map's smoothing kernel, cells. Default 2.0; 0.3..=64.
     pub length_scale: f64,
@@ -38,19 +40,20 @@ impl Default for BeliefConfig {
     }
 }
 
-/// Responsible-map parameters.
+/// Responsible-map parameters (`[decompose]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct DecomposeConfig {
     /// Tile edge, cells. Default 8; 1..=256.
     pub tile: usize,
-    /// Ticks between recomputations of an agent's predicted and responsible maps. Default 10;
-    /// 1..=10,000. (Over 20 seeds of the default scenario, 10 finds the targets as fast as 5 at
-    /// about 1.3× the ticks per second; see benches/README.md.) Agent `i` refreshes at the
-    /// ticks `≡ i (mod every)`, so a team's refreshes spread evenly over the ticks.
+    /// Ticks between recomputations of an agent's predicted and responsible maps.
+    ///
+    /// Default 10; 1..=10,000. Agent `i` refreshes at the ticks `≡ i (mod every)`, so a team's
+    /// refreshes spread evenly over the ticks.
     pub every: u32,
-    /// γ: information is weighted by the predicted field raised to this power, so that
-    /// likely areas are worth more. Default 2; 0..=8.
+    /// γ, the exponent of the predicted field that weighs information. Unitless. Default 2; 0..=8.
+    ///
+    /// Likely areas are worth more the larger it is.
     pub focus: f64,
 }
 

@@ -18,11 +18,11 @@ pub struct CommsConfig {
     pub delay: u32,
     /// Extra delay, ticks, uniform in 0..=jitter. Default 0; 0..=1000.
     pub jitter: u32,
-    /// Radio range, cells (Euclidean, sender to receiver); 0 = unlimited. Default 0.
+    /// Radio range, cells (Euclidean, sender to receiver); 0 = unlimited. Default 0; 0..=100,000.
     pub range: u32,
     /// Bytes a receiver accepts per tick; 0 = unlimited. Default 0.
     pub bandwidth: u64,
-    /// Gilbert–Elliott burst loss, per directed link.
+    /// Gilbert–Elliott burst loss, per directed link. Default none (no burst loss).
     pub burst: Option<BurstConfig>,
 }
 
@@ -39,15 +39,15 @@ impl Default for CommsConfig {
     }
 }
 
-/// Gilbert–Elliott two-state burst loss.
+/// Gilbert–Elliott two-state burst loss (`comms.burst`); every key is required.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct BurstConfig {
-    /// P(good → bad) per message. 0..=1.
+    /// P(good → bad), probability per message. Required; 0..=1.
     pub enter: f64,
-    /// P(bad → good) per message. 0..=1.
+    /// P(bad → good), probability per message. Required; 0..=1.
     pub leave: f64,
-    /// Loss probability in the bad state. 0..=1.
+    /// Probability that a message is lost in the bad state. Required; 0..=1.
     pub loss: f64,
 }
 

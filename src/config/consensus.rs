@@ -9,26 +9,27 @@ use serde::{Deserialize, Serialize};
 use super::check::{check_open_low, check_range};
 use super::ConfigError;
 
-/// Consensus parameters: repair of the common map, and region ownership negotiation.
+/// Consensus parameters (`[consensus]`): repair of the common map.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ConsensusConfig {
-    /// Repair lost observations: gossip digests and retransmit from a bounded history. Default true.
+    /// Repair lost observations by digests and retransmission from a bounded history. Default true.
     pub repair: bool,
     /// Ticks between an agent's digests. Default 5; 1..=10,000.
     pub digest_every: u32,
-    /// Own observations each agent keeps for retransmission. Default 512; 0..=100,000.
+    /// Own observations each agent keeps for retransmission, a count. Default 512; 0..=100,000.
     pub history: usize,
     /// Observations an agent retransmits per tick, at most. Default 16; 1..=1,000.
     pub budget: usize,
     /// Ticks before the same observation may be retransmitted again. Default 8; 1..=10,000.
     pub resend_after: u64,
-    /// Where a peer lacks observations that fell out of the history, send a conservative
-    /// summary (covariance intersection) of them instead. Default true.
+    /// Send a conservative summary of observations that fell out of the history. Default true.
+    ///
+    /// Where a peer lacks such observations, it gets their covariance intersection instead.
     pub summary: bool,
 }
 
-/// Region ownership: tiles of the responsible map negotiated among agents of the right kind.
+/// Region ownership (`[ownership]`): tiles of the responsible map negotiated within each kind.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OwnershipConfig {
@@ -38,11 +39,17 @@ pub struct OwnershipConfig {
     pub bid_every: u32,
     /// Most tiles an agent bids on (its best ones). Default 64; 1..=4096.
     pub max_bids: usize,
-    /// Most tiles one agent may own; 0 = tiles bid on / agents bidding, rounded up. Default 0; 0..=4096.
+    /// Most tiles one agent may own; 0 = tiles bid on / agents bidding, rounded up.
+    ///
+    /// Default 0; 0..=4096.
     pub bundle: usize,
-    /// Ticks after which a silent peer's claims lapse and its tiles are re-negotiated. Default 30; 1..=1,000,000.
+    /// Ticks after which a silent peer's claims lapse and its tiles are re-negotiated.
+    ///
+    /// Default 30; 1..=1,000,000.
     pub ttl: u64,
-    /// Travel-time horizon, ticks: a tile this far away bids half its value. Default 50; >0..=1,000,000.
+    /// Travel-time horizon, ticks: a tile this far away bids half its value.
+    ///
+    /// Default 50; >0..=1,000,000.
     pub horizon: f64,
 }
 

@@ -9,13 +9,16 @@ use serde::{Deserialize, Serialize};
 use super::check::{check_open_low, check_prob, check_range};
 use super::ConfigError;
 
-/// What the coverage policies (`ergodic`, `hedac`) spread their effort over: a density built from
-/// the agent's own maps, normalised to sum 1, recomputed whenever the maps are refreshed.
+/// What the coverage policies (`ergodic`, `hedac`) spread their effort over.
+///
+/// A density built from the agent's own maps, normalised to sum 1, recomputed whenever the maps
+/// are refreshed.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum TargetDensity {
-    /// The agent's own kind's information-gain rate (field information weighted by the predicted
-    /// field, plus target-detection information), from its responsible map.
+    /// The agent's own kind's information-gain rate, from its responsible map.
+    ///
+    /// Field information weighted by the predicted field, plus target-detection information.
     Gain,
     /// Predicted mean × predicted variance: likely and still uncertain.
     Uncertainty,
@@ -25,8 +28,9 @@ pub enum TargetDensity {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum ErgodicBands {
-    /// Each kind works on the wavenumbers its footprint resolves and a broader kind of the team
-    /// does not (Sartoretti, Rao & Choset); the rest is damped by `leak`.
+    /// Each kind works on the wavenumbers its footprint resolves and no broader kind's does.
+    ///
+    /// After Sartoretti, Rao & Choset; the rest of the spectrum is damped by `leak`.
     Kind,
     /// Every agent works on every coefficient (plain Mathew & Mezić).
     All,
@@ -36,16 +40,19 @@ pub enum ErgodicBands {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ErgodicConfig {
-    /// Cosine coefficients per axis, K (K×K in all; at most the grid side along each axis).
-    /// Default 20; 2..=64.
+    /// Cosine coefficients per axis, K: K×K in all, at most the grid side along each axis.
+    ///
+    /// A count. Default 20; 2..=64.
     pub coefficients: usize,
-    /// Frequency bands: `kind` (by footprint) or `all`. Default `all`: over seeds 1..=12 of the
-    /// default scenario (both teams ergodic), `all` marked every target in 193 ticks on average,
-    /// `kind` in 248 (leak 0.1) to 209 (leak 0.8); see benches/README.md, "Policies".
+    /// Frequency bands: `kind` (by footprint) or `all`. Default `all`.
+    ///
+    /// benches/README.md ("Policies") compares the two.
     pub bands: ErgodicBands,
-    /// Weight of the coefficients outside an agent's band, with `bands = "kind"`. Default 0.1; 0..=1.
+    /// Weight of the coefficients outside an agent's band, with `bands = "kind"`. Unitless.
+    ///
+    /// Default 0.1; 0..=1.
     pub leak: f64,
-    /// The target distribution. Default `gain`.
+    /// The target distribution: `gain` or `uncertainty`. Default `gain`.
     pub target: TargetDensity,
 }
 
@@ -64,17 +71,19 @@ impl Default for ErgodicConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HedacConfig {
-    /// α in (α − Δ)u = s, per cell²: the potential of a source falls off over about 1/√α cells.
-    /// Default 0.05 (about 4.5 cells: over seeds 1..=12 of the default scenario it marked every
-    /// target in 207 ticks on average, against 318 with 0.01 and 218 with 0.1); >0..=100.
+    /// α in (α − Δ)u = s, per cell²: a source's potential falls off over about 1/√α cells.
+    ///
+    /// Default 0.05 (about 4.5 cells); >0..=100.
     pub alpha: f64,
-    /// Gauss–Seidel sweeps per tick, warm-started from the last tick's potential. Default 4;
-    /// 1..=1000.
+    /// Gauss–Seidel sweeps per tick, warm-started from the last tick's potential.
+    ///
+    /// Default 4; 1..=1000.
     pub iterations: u32,
-    /// Longest side of the grid the potential is solved on, cells; larger worlds are binned
-    /// into square blocks to fit. Default 64; 8..=4096.
+    /// Longest side of the grid the potential is solved on, cells. Default 64; 8..=4096.
+    ///
+    /// Larger worlds are binned into square blocks to fit.
     pub resolution: usize,
-    /// The target distribution. Default `gain`.
+    /// The target distribution: `gain` or `uncertainty`. Default `gain`.
     pub target: TargetDensity,
 }
 

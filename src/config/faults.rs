@@ -8,41 +8,42 @@ use serde::{Deserialize, Serialize};
 use super::check::check_range;
 use super::ConfigError;
 
-/// A fault injected on purpose.
+/// A fault injected on purpose (one `[[faults]]` entry); every key is required.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, tag = "kind", rename_all = "lowercase")]
 pub enum FaultConfig {
     /// Kill agent `agent` at tick `tick` (SIGKILL in processes mode, task abort in tasks mode).
     Kill {
-        /// Agent index, 0-based in team order.
+        /// Agent index, 0-based in team order. Required; 0..team size.
         agent: usize,
-        /// Tick at which it dies.
+        /// Tick at which it dies. Required; 0..=max_ticks.
         tick: u64,
     },
     /// Agent `agent` stops answering for `ticks` ticks from `tick`.
     Pause {
-        /// Agent index.
+        /// Agent index, 0-based in team order. Required; 0..team size.
         agent: usize,
-        /// First silent tick.
+        /// First silent tick. Required; 0..=max_ticks.
         tick: u64,
-        /// Number of silent ticks.
+        /// Number of silent ticks. Required; 1..=max_ticks.
         ticks: u64,
     },
-    /// Every sensor is off from `from` to `to` (exclusive): agents move and talk but measure
-    /// nothing — a quiet phase for consensus.
+    /// Every sensor is off from tick `from` to `to` (exclusive): a quiet phase for consensus.
+    ///
+    /// Agents still move and talk, but measure nothing.
     Blind {
-        /// First blind tick.
+        /// First blind tick. Required.
         from: u64,
-        /// First tick with sensing back.
+        /// First tick with sensing back. Required; greater than `from`.
         to: u64,
     },
-    /// Cut every link between `groups[0]` and `groups[1]` from `from` to `to` (exclusive).
+    /// Cut every link between `groups[0]` and `groups[1]` from tick `from` to `to` (exclusive).
     Partition {
-        /// Two disjoint groups of agent indices.
+        /// Two disjoint, non-empty groups of agent indices (0-based, team order). Required.
         groups: [Vec<usize>; 2],
-        /// First tick of the cut.
+        /// First tick of the cut. Required.
         from: u64,
-        /// First tick after it heals.
+        /// First tick after it heals. Required; greater than `from`.
         to: u64,
     },
 }

@@ -17,36 +17,37 @@ pub const BUILTIN_KINDS: &[(&str, &str)] = &[
     ("beam", include_str!("../../agents/beam.toml")),
 ];
 
-/// An agent kind file (`agents/<name>.toml`).
+/// An agent kind file (`agents/<name>.toml`); every key is required.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct KindConfig {
-    /// The kind's name, unique in a team.
+    /// The kind's name, unique in a team: non-empty, `[A-Za-z0-9_-]`. Required.
     pub name: String,
-    /// Cells per tick (Chebyshev). 1..=64.
+    /// Speed, cells per tick (Chebyshev). Required; 1..=64.
     pub speed: u32,
-    /// The sensor.
+    /// The sensor (`[sensor]`). Required.
     pub sensor: SensorConfig,
 }
 
-/// A kind's sensor.
+/// A kind's sensor (`[sensor]` of a kind file); every key is required.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SensorConfig {
-    /// Footprint half-width `r`, cells. 0..=64.
+    /// Footprint half-width `r`, cells. Required; 0..=64.
     pub radius: u32,
-    /// Footprint Gaussian std `s`, cells. >0..=64.
+    /// Footprint Gaussian std `s`, cells. Required; >0..=64.
     pub spread: f64,
-    /// Reading noise std `σ0` at the footprint centre. >0..=10.
+    /// Reading noise std `σ0` at the footprint centre, in field units. Required; >0..=10.
     pub noise: f64,
-    /// Detection probability `pd` at the centre. >0..=1.
+    /// Detection probability `pd` at the footprint centre. Required; >0..=1.
     pub detect: f64,
-    /// False-alarm probability `pfa` per cell. 0..<detect.
+    /// False-alarm probability `pfa`, per cell and look. Required; 0..detect (detect excluded).
     pub false_alarm: f64,
 }
 
-/// Load a kind by built-in name, `agents/<name>.toml` under `base` or the working directory, or a
-/// path. A file on disk wins over the built-in of the same name, so users can edit `agents/`.
+/// Load a kind by built-in name, by `agents/<name>.toml` (near `base` or here), or by path.
+///
+/// A file on disk wins over the built-in of the same name, so users can edit `agents/`.
 pub fn load_kind(spec: &str, base: &Path) -> Result<KindConfig, ConfigError> {
     let looks_like_path = spec.ends_with(".toml") || spec.contains('/');
     let mut candidates: Vec<PathBuf> = Vec::new();

@@ -1,10 +1,21 @@
 //! Scenario and agent-kind configuration: parse, then validate once.
 //!
-//! A scenario file (`configs/*.toml`) deserialises into [`ScenarioConfig`] with unknown keys
-//! rejected; agent kinds (`agents/*.toml`) into [`KindConfig`]. [`Scenario::from_toml`] applies
-//! `--set key=value` overrides, resolves each team entry's kind file, checks every value against
-//! its allowed range and returns a [`Scenario`] that the rest of the crate trusts. Every error is a
-//! [`ConfigError`] naming the key path (`team[1].count`, `comms.loss`) and what is allowed.
+//! A scenario file (`configs/*.toml`) deserialises into [`ScenarioConfig`], one struct per
+//! section, with unknown keys rejected; agent kinds (`agents/*.toml`) into [`KindConfig`].
+//! [`Scenario::from_toml`] applies `--set key=value` overrides ([`apply_override`]), then
+//! [`Scenario::validate`] checks every value against its allowed range, resolves each team
+//! entry's kind file, expands the team into agents and returns a [`Scenario`] that the rest of the
+//! crate trusts. Every error is a [`ConfigError`] naming the key path (`team[1].count`,
+//! `comms.loss`) and what is allowed.
+//!
+//! A team entry's `model` file is only located here (relative to the config's folder) and allowed
+//! or refused (only `policy = "td"` takes one); reading it is a later stage's job
+//! (`model::load_team`), so this module reads no files but configs and kinds.
+//!
+//! The files: one per group of sections, holding their structs, defaults and range checks
+//! (`world`, `team`, `comms`, `consensus`, `runtime`, `report`, `faults`, `belief`, `coverage`,
+//! `td`); `kinds` (agent kind files), `check` (the shared range checks), `validate` (the
+//! validation pass) and `overrides` (the `--set` parser).
 
 use std::path::{Path, PathBuf};
 
@@ -64,52 +75,52 @@ impl ConfigError {
     }
 }
 
-/// A scenario file. Every field documents its unit and default.
+/// A scenario file, as written; each section's struct documents its keys' units and defaults.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
-    /// The run seed; every random draw derives from it. Default 7.
+    /// The run seed; every random draw derives from it. Default 7; any u64.
     #[serde(default = "d_seed")]
     pub seed: u64,
-    /// Upper bound on the run length, in ticks. Default 3000; 1..=10,000,000.
+    /// Upper bound on the run length, ticks. Default 3000; 1..=10,000,000.
     #[serde(default = "d_max_ticks")]
     pub max_ticks: u64,
-    /// The world to search.
+    /// The world to search (`[world]`). Default: [`WorldConfig::default`].
     #[serde(default)]
     pub world: WorldConfig,
-    /// The team: one entry per group of agents of one kind and policy.
+    /// The team (`[[team]]`): one entry per group of agents of one kind and policy. Required.
     pub team: Vec<TeamConfig>,
-    /// The link model between agents.
+    /// The link model between agents (`[comms]`). Default: lossless, no delay, no limits.
     #[serde(default)]
     pub comms: CommsConfig,
-    /// How agents run.
+    /// How agents run (`[runtime]`). Default: [`RuntimeConfig::default`].
     #[serde(default)]
     pub runtime: RuntimeConfig,
-    /// Belief model parameters.
+    /// Belief model parameters (`[belief]`). Default: [`BeliefConfig::default`].
     #[serde(default)]
     pub belief: BeliefConfig,
-    /// Responsible-map parameters.
+    /// Responsible-map parameters (`[decompose]`). Default: [`DecomposeConfig::default`].
     #[serde(default)]
     pub decompose: DecomposeConfig,
-    /// What the report records.
+    /// What the report records (`[report]`). Default: [`ReportConfig::default`].
     #[serde(default)]
     pub report: ReportConfig,
-    /// Consensus: common-map repair.
+    /// Common-map repair (`[consensus]`). Default: [`ConsensusConfig::default`].
     #[serde(default)]
     pub consensus: ConsensusConfig,
-    /// Region ownership negotiation.
+    /// Region ownership negotiation (`[ownership]`). Default: off.
     #[serde(default)]
     pub ownership: OwnershipConfig,
-    /// Faults injected on purpose.
+    /// Faults injected on purpose (`[[faults]]`). Default: none.
     #[serde(default)]
     pub faults: Vec<FaultConfig>,
-    /// The TD policy's learning parameters and reward weights.
+    /// The TD policy's learning parameters and reward weights (`[td]`). Default: [`TdConfig::default`].
     #[serde(default)]
     pub td: TdConfig,
-    /// Parameters of the `ergodic` policy.
+    /// Parameters of the `ergodic` policy (`[ergodic]`). Default: [`ErgodicConfig::default`].
     #[serde(default)]
     pub ergodic: ErgodicConfig,
-    /// Parameters of the `hedac` policy.
+    /// Parameters of the `hedac` policy (`[hedac]`). Default: [`HedacConfig::default`].
     #[serde(default)]
     pub hedac: HedacConfig,
 }
@@ -148,16 +159,17 @@ pub struct Scenario {
     /// Per team entry, its `model` file resolved against the config's folder; `None` without one.
     ///
     /// Validation checks only that the entry may have one; reading the file is a later stage's
-    /// job (`model::load_team`). Serialised under the key `models`, which the scenario hashes of
-    /// existing sweeps (`runs.csv`'s `config_hash`) include.
+    /// job (`model::load_team`). Serialised under the key `models`: sweeps hash a scenario's JSON
+    /// (`runs.csv`'s `config_hash`), and another key would make every stored run stale.
     #[serde(default, rename = "models")]
     pub model_files: Vec<Option<PathBuf>>,
 }
 
 impl Scenario {
-    /// Parse and validate a scenario from TOML text. `base` is the directory that relative kind
-    /// paths resolve against; `overrides` are `key=value` strings (`comms.loss=0.3`,
-    /// `team[0].count=4`) applied before validation.
+    /// Parse and validate a scenario from TOML text, with overrides applied first.
+    ///
+    /// `base` is the directory that relative kind and model paths resolve against; `overrides`
+    /// are `key=value` strings (`comms.loss=0.3`, `team[0].count=4`).
     pub fn from_toml(text: &str, base: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
         let mut value: toml::Value =
             toml::from_str(text).map_err(|e| ConfigError::new("<file>", one_line(&e.to_string())))?;

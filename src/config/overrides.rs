@@ -4,9 +4,10 @@ use std::collections::BTreeMap;
 
 use super::ConfigError;
 
-/// Apply one `key.path=value` override to a parsed TOML tree. Paths use `.` for tables and
-/// `[i]` for array entries (`team[1].count`). The value is parsed as TOML (`0.3`, `true`,
-/// `[1, 2]`, `"text"`); a bare word is taken as a string.
+/// Apply one `key.path=value` override to a parsed TOML tree.
+///
+/// Paths use `.` for tables and `[i]` for array entries (`team[1].count`). The value is parsed
+/// as TOML (`0.3`, `true`, `[1, 2]`, `"text"`); a bare word is taken as a string.
 pub fn apply_override(root: &mut toml::Value, o: &str) -> Result<(), ConfigError> {
     let (key, raw) = o
         .split_once('=')

@@ -5,12 +5,13 @@ use serde::{Deserialize, Serialize};
 use super::check::check_range;
 use super::ConfigError;
 
-/// What the report records.
+/// What the report records (`[report]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReportConfig {
-    /// Ticks between map-error samples (sampled agents send a snapshot of their map). Default 20;
-    /// 1..=100,000.
+    /// Ticks between map-error samples. Default 20; 1..=100,000.
+    ///
+    /// At each sample the sampled agents send a snapshot of their map.
     pub every: u32,
     /// Write PNG figures. Default true.
     pub figures: bool,

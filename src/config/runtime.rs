@@ -12,24 +12,28 @@ use super::ConfigError;
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RuntimeConfig {
-    /// `tasks` (tokio tasks in one process) or `processes` (one OS process per agent).
+    /// Where agents run: `tasks` (tokio tasks in one process) or `processes`. Default `tasks`.
     pub mode: RuntimeMode,
     /// How long the world waits for an agent's move before declaring it lost, milliseconds.
+    ///
     /// Default 5000; 1..=600,000.
     pub deadline_ms: u64,
-    /// Threads for tasks mode. `1` runs the world and every agent on the calling thread (a
-    /// current-thread tokio runtime); `n ≥ 2` a pool of `n` worker threads; `0` (the default)
-    /// picks: the current thread for teams of up to [`SINGLE_THREAD_TEAM`] agents, where the
-    /// lockstep hand-offs between threads cost more than a second core gains, else one worker
-    /// per core. 0..=1024. (In processes mode the launcher runs only the world, on one thread.)
+    /// Worker threads for tasks mode; 0 picks. Default 0; 0..=1024.
+    ///
+    /// `1` runs the world and every agent on the calling thread (a current-thread tokio
+    /// runtime); `n ≥ 2` a pool of `n` worker threads; `0` the current thread for teams of up to
+    /// [`SINGLE_THREAD_TEAM`] agents, where the lockstep hand-offs between threads cost more than
+    /// a second core gains, else one worker per core. (In processes mode the launcher runs only
+    /// the world, on one thread.)
     pub threads: usize,
     /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
     pub stop: StopRule,
 }
 
-/// Largest team `runtime.threads = 0` runs on one thread. Measured on 2 cores (64×64, greedy):
-/// at 4 agents one thread gives ~1.35× the ticks per second of a 2-worker pool, at 8 ~1.25×,
-/// at 16 they are even, at 32 the pool gives ~1.3× (benches/README.md, "Whole runs").
+/// Largest team, in agents, that `runtime.threads = 0` runs on one thread.
+///
+/// Below it one thread beats a pool, above it the pool wins; benches/README.md ("Whole runs")
+/// keeps the measurements this threshold comes from.
 pub const SINGLE_THREAD_TEAM: usize = 12;
 
 /// When a run ends.

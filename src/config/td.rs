@@ -9,30 +9,31 @@ use serde::{Deserialize, Serialize};
 use super::check::{check_open_low, check_prob, check_range};
 use super::ConfigError;
 
-/// TD(λ) learning parameters (SARSA(λ) with linear move values).
+/// TD(λ) learning parameters (`[td]`): SARSA(λ) with linear move values.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TdConfig {
-    /// α: step size of each weight update (features are in [0, 1]). Default 0.001 (0.005 drifted
-    /// away from the hand prior on the default scenario's training seeds; see benches/README.md);
-    /// >0..=1.
+    /// α: step size of each weight update, per unit of TD error. Default 0.001; >0..=1.
+    ///
+    /// Features are in [0, 1]; benches/README.md ("Training") records why the default is small.
     pub alpha: f64,
-    /// γ: discount per tick. Default 0.95; 0..<1.
+    /// γ: discount per tick. Default 0.95; 0..1 (1 excluded).
     pub gamma: f64,
     /// λ: eligibility-trace decay per tick. Default 0.8; 0..=1.
     pub lambda: f64,
     /// ε: probability of a uniformly random move at tick 0. Default 0.1; 0..=1.
     pub epsilon: f64,
-    /// ε is multiplied by this every tick the agent acts. Default 0.999; >0..=1.
+    /// Factor ε is multiplied by every tick the agent acts. Default 0.999; >0..=1.
     pub epsilon_decay: f64,
-    /// ε never decays below this. Default 0.01; 0..=epsilon.
+    /// Floor ε never decays below, a probability. Default 0.01; 0..=epsilon.
     pub epsilon_min: f64,
     /// Eligibility traces: `accumulating` (e ← γλe + φ) or `replacing` (e ← max(γλe, φ)).
+    ///
     /// Default `accumulating`.
     pub trace: TraceKind,
     /// Learn online during the run. Default true; false runs the model's weights frozen.
     pub learn: bool,
-    /// Reward weights.
+    /// Reward weights (`[td.reward]`). Default: [`RewardConfig::default`].
     pub reward: RewardConfig,
 }
 
@@ -62,21 +63,29 @@ pub enum TraceKind {
     Replacing,
 }
 
-/// Weights of the reward terms; the reward of a tick is
-/// `region·r + info·g + confirm·c − boundary·b − step`.
+/// Weights of the reward terms (`[td.reward]`), each unitless.
+///
+/// The reward of a tick is `region·r + info·g + confirm·c − boundary·b − step`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
-    /// Per tick in a cell its kind is responsible for (+1, and +1 more in a tile it owns) or
-    /// another kind's (−1). Default 0.05; 0..=1000.
+    /// Weight of the region term `r`, per tick. Default 0.05; 0..=1000.
+    ///
+    /// `r` is +1 in a cell its kind is responsible for (+1 more in a tile it owns) and −1 in
+    /// another kind's.
     pub region: f64,
-    /// Per nat of information its own measurement gained (field and target beliefs), divided by
-    /// its footprint's cell count. Default 2; 0..=1000.
+    /// Weight of the information term `g`, per nat per footprint cell. Default 2; 0..=1000.
+    ///
+    /// `g` is the information its own measurement gained (field and target beliefs), divided by
+    /// its footprint's cell count.
     pub info: f64,
-    /// Per target its own measurement confirmed. Default 20; 0..=1000. (Against info = 10 and
-    /// confirm = 5, these found targets faster on validation seeds; see benches/README.md.)
+    /// Weight of the confirmation term `c`, per target its own measurement confirmed.
+    ///
+    /// Default 20; 0..=1000.
     pub confirm: f64,
-    /// Per move that tried to leave the grid. Default 0.5; 0..=1000.
+    /// Weight of the boundary term `b`, per move that tried to leave the grid.
+    ///
+    /// Default 0.5; 0..=1000.
     pub boundary: f64,
     /// Cost of every tick. Default 0.01; 0..=1000.
     pub step: f64,

@@ -1,7 +1,7 @@
 //! The `[[team]]` entries and the search policies they choose from.
 //!
-//! A [`TeamConfig`] is one group of agents of one kind and policy; [`PolicyKind`] names the
-//! policies.
+//! A [`TeamConfig`] is one group of agents of one kind and policy; [`PolicyKind`] is the registry
+//! of policies, whose names derive from its variants.
 
 use std::path::PathBuf;
 
@@ -11,15 +11,19 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TeamConfig {
-    /// A built-in kind (`uav`, `ugv`, `beam`), a name under `agents/`, or a path to a kind file.
+    /// The agents' kind: a built-in (`uav`, `ugv`, `beam`), a name under `agents/`, or a path.
+    ///
+    /// Required; [`super::load_kind`] says where it is looked for.
     pub kind: String,
-    /// Number of agents. 1..=4096.
+    /// Number of agents in the group. Required; 1..=4096, and at most 4096 in the whole team.
     pub count: usize,
-    /// Search policy. Default `greedy`.
+    /// The agents' search policy. Default `greedy`.
     #[serde(default = "d_policy")]
     pub policy: PolicyKind,
-    /// A trained model file for the `td` policy (`hetsearch train` writes them), relative to
-    /// the config file's folder. Default none: the policy starts from a hand-written prior.
+    /// A trained model file for the `td` policy, relative to the config file's folder.
+    ///
+    /// `hetsearch train` writes them; only `policy = "td"` takes one. Default none: the policy
+    /// starts from a hand-written prior.
     #[serde(default)]
     pub model: Option<PathBuf>,
 }

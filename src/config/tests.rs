@@ -93,8 +93,10 @@ fn bad_configs_name_their_key_path() {
     }
 }
 
-/// An unknown key is named once, whatever table holds it: a regression test for paths that
-/// repeated the key's last segment (`comms.los.los`, `world.foo.foo`).
+/// An unknown key is named once, whatever table holds it.
+///
+/// A regression test for paths that repeated the key's last segment (`comms.los.los`,
+/// `world.foo.foo`).
 #[test]
 fn unknown_keys_are_named_once() {
     let team = "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncount = 1\n";
@@ -143,10 +145,9 @@ fn unknown_keys_are_named_once() {
     assert_eq!(err.path, "sensor.lens", "{err}");
 }
 
-/// The coverage policies are available; an unavailable one (if this build lacks any) gets an
-/// error that lists them among the available ones.
-/// `world.start = "spread"` puts every agent on its own cell of a lattice over the whole
-/// map (here 1,000 agents on 256×128); the default deploys them along the bottom edge.
+/// `world.start = "spread"` puts every agent on its own cell of a lattice over the whole map.
+///
+/// Here 1,000 agents on 256×128; the default deploys them along the bottom edge.
 #[test]
 fn spread_start_puts_agents_on_distinct_cells_over_the_map() {
     let s = Scenario::default_with(&[
@@ -172,6 +173,9 @@ fn spread_start_puts_agents_on_distinct_cells_over_the_map() {
     assert!(edge.agents.iter().all(|a| a.start.y == 0));
 }
 
+/// The coverage policies are available, with their sections' defaults.
+///
+/// An unavailable policy (if this build lacks any) gets an error that lists the available ones.
 #[test]
 fn coverage_policies_are_available() {
     let s = parse(&[
@@ -190,8 +194,9 @@ fn coverage_policies_are_available() {
     }
 }
 
-/// Serde (configs, reports) and strum (names, parsing, the list) derive the same name for each
-/// policy, and the messages' lists are built from the registry.
+/// Serde and strum derive the same name for each policy, and messages list them from the registry.
+///
+/// Serde reads and writes configs and reports; strum gives the names, parsing and the list.
 #[test]
 fn policy_names_derive_from_the_variants() {
     for &p in PolicyKind::ALL {
@@ -236,8 +241,10 @@ fn bad_kind_file_names_kind_key() {
     assert!(err.path.contains("speed"), "{err}");
 }
 
-/// A model file is resolved against the config's folder and not read: a file that does not exist
-/// is no config error (reading and checking it is `model::load_team`'s, tested in `model`).
+/// A model file is resolved against the config's folder and not read.
+///
+/// A file that does not exist is no config error: reading and checking it is
+/// `model::load_team`'s, tested in `model`.
 #[test]
 fn team_model_path_is_resolved_against_the_config_folder() {
     let text = BASE.replace(

@@ -118,8 +118,9 @@ fn start_position(i: usize, n: usize, width: usize, height: usize) -> Pos {
     Pos::new(x as i32, row.min(height - 1) as i32)
 }
 
-/// Agents start on an even lattice of `cols × rows ≥ n` cells over the map (cell centres of a
-/// grid as square as the map allows), in row-major order.
+/// Agents start on an even lattice of `cols × rows ≥ n` cells over the map, in row-major order.
+///
+/// The lattice's cells are the cell centres of a grid as square as the map allows.
 fn spread_position(i: usize, n: usize, width: usize, height: usize) -> Pos {
     let n = n.max(1);
     let cols = ((n as f64 * width as f64 / height as f64).sqrt().ceil() as usize).clamp(1, n);

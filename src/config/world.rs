@@ -16,24 +16,30 @@ pub struct WorldConfig {
     pub width: usize,
     /// Grid height, cells. Default 64; 4..=4096.
     pub height: usize,
-    /// Number of Gaussians `m`, drawn uniformly from this inclusive range. Default [16, 32].
+    /// Number of Gaussians `m` in the field, drawn uniformly from this inclusive range.
+    ///
+    /// A count. Default [16, 32]; `[lo, hi]` with 1 <= lo <= hi <= 1024.
     pub gaussians: [u32; 2],
-    /// Range of each Gaussian's standard deviations, as a fraction of the width. Default [0.03, 0.12].
+    /// Range of each Gaussian's standard deviations, as a fraction of the width.
+    ///
+    /// Default [0.03, 0.12]; `[lo, hi]` with 0 < lo <= hi <= 2.
     pub sigma: [f64; 2],
-    /// Upper bound on |ρ|, the correlation of each Gaussian. Default 0.7; 0..0.99.
+    /// Upper bound on |ρ|, the correlation of each Gaussian. Unitless. Default 0.7; 0..=0.99.
     pub correlation: f64,
-    /// η: every cell's field value is at least this. Default 0.1; 0..1.
+    /// η, the field's floor: every cell's value is at least this. Default 0.1; 0..1 (1 excluded).
     pub baseline: f64,
-    /// Number of static targets. Default 6; 1..=cells.
+    /// Number of static targets. Default 6; 1..=width·height.
     pub targets: usize,
     /// The agents' starting belief: `empty` or `given`. Default `empty`.
     pub prior: PriorKind,
-    /// With `prior = "given"`: std of the a-priori map's noise where the uncertainty map is 1.
-    /// Default 0.3; 0..=1.
+    /// Std of the a-priori map's noise where the uncertainty map is 1, with `prior = "given"`.
+    ///
+    /// In field units (the field is in [0, 1]). Default 0.3; 0..=1.
     pub prior_noise: f64,
-    /// Where the agents start: `edge` (spread along the bottom edge, as a team deployed from
-    /// one side) or `spread` (on an even lattice over the whole map, as a team dropped across
-    /// the area). Default `edge`.
+    /// Where the agents start: `edge` or `spread`. Default `edge`.
+    ///
+    /// `edge` spreads them along the bottom edge, as a team deployed from one side; `spread` puts
+    /// them on an even lattice over the whole map, as a team dropped across the area.
     pub start: StartKind,
 }
 

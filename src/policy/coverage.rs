@@ -1,5 +1,7 @@
-//! What the coverage policies (`ergodic`, `hedac`) share: the target density they spread effort
-//! over, and the mapping of a continuous heading onto the nine grid moves.
+//! What the coverage policies (`ergodic`, `hedac`) share: target densities and heading moves.
+//!
+//! They share the target density they spread effort over, and the mapping of a continuous
+//! heading onto the nine grid moves.
 //!
 //! [`target_density`] builds the density from the agent's own maps only — its responsible map's
 //! gain rate for its kind, or its predicted mean × variance ([`TargetDensity`]) — normalised to
@@ -54,8 +56,9 @@ pub fn target_density(view: &View<'_>, which: TargetDensity, out: &mut Vec<f64>)
     }
 }
 
-/// The king move nearest in angle to the heading `(hx, hy)` (`x` along columns, `y` along rows);
-/// `None` for a zero or non-finite heading.
+/// The king move nearest in angle to the heading `(hx, hy)`; `None` for a zero or non-finite one.
+///
+/// `x` runs along columns, `y` along rows.
 pub fn heading_move(hx: f64, hy: f64) -> Option<Move> {
     if !(hx.is_finite() && hy.is_finite()) || (hx == 0.0 && hy == 0.0) {
         return None;

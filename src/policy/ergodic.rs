@@ -1,7 +1,8 @@
-//! Ergodic search: spectral multiscale coverage (Mathew & Mezić, "Metrics for ergodicity and
-//! design of ergodic dynamics for multi-agent systems", Physica D 240, 2011), with the
-//! heterogeneous frequency bands of Sartoretti, Rao & Choset ("Spectral-based distributed ergodic
-//! coverage for heterogeneous multi-agent search").
+//! Ergodic search: spectral multiscale coverage, with heterogeneous frequency bands.
+//!
+//! After Mathew & Mezić, "Metrics for ergodicity and design of ergodic dynamics for multi-agent
+//! systems" (Physica D 240, 2011), with the heterogeneous frequency bands of Sartoretti, Rao &
+//! Choset ("Spectral-based distributed ergodic coverage for heterogeneous multi-agent search").
 //!
 //! A trajectory is *ergodic* with respect to a distribution φ when the time it spends in every
 //! region is proportional to that region's mass. On the grid, mapped to the unit square with cell
@@ -62,8 +63,9 @@ impl Band {
         hi: f64::INFINITY,
     };
 
-    /// The band of a kind with footprint half-width `radius` in a team whose kinds have the
-    /// half-widths `team` (the kind's own included): from the next broader footprint's limit to
+    /// The band of a kind with footprint half-width `radius` in a team of half-widths `team`.
+    ///
+    /// `team` includes the kind's own. The band runs from the next broader footprint's limit to
     /// its own, `1/(2r + 1)`; the broadest kind starts at 0, the narrowest has no upper edge.
     pub fn for_kind(radius: u32, team: &[u32]) -> Band {
         let width = |r: u32| 2.0 * f64::from(r) + 1.0;
@@ -181,7 +183,8 @@ impl Ergodic {
         Self::new(cfg, w.width, w.height, band)
     }
 
-    /// Project a target density (row-major over the grid, summing to 1) onto the basis:
+    /// Project a target density (row-major over the grid, summing to 1) onto the basis.
+    ///
     /// `φ_k = Σ_y b_{k2}(y) Σ_x a_{k1}(x) φ(x, y)`, rows first.
     pub fn set_target(&mut self, density: &[f64]) {
         let (w, h, kx, ky) = (self.width, self.height, self.kx, self.ky);
@@ -273,9 +276,11 @@ impl Ergodic {
     }
 }
 
-/// Per-cell tables along one axis of `n` cells for `k` coefficients, indexed `[cell·k + k1]`:
-/// the normalised cosine (`h = 1` for `k1 = 0`, `1/√2` otherwise, which makes the basis
-/// orthonormal over cell centres) and its derivative per cell.
+/// Per-cell tables of the normalised cosine and its derivative, along one axis.
+///
+/// The axis has `n` cells, the tables `k` coefficients per cell, indexed `[cell·k + k1]`. The
+/// cosine is normalised by `h = 1` for `k1 = 0`, `1/√2` otherwise, which makes the basis
+/// orthonormal over cell centres; the derivative is per cell.
 fn axis_tables(n: usize, k: usize) -> (Vec<f64>, Vec<f64>) {
     let mut f = Vec::with_capacity(n * k);
     let mut df = Vec::with_capacity(n * k);

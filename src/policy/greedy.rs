@@ -64,8 +64,10 @@ impl Visited {
 }
 
 thread_local! {
-    /// Per-cell weights of a goal pick: rebuilt from scratch at every pick, so one buffer per
-    /// thread serves every agent the thread runs.
+    /// Per-cell weights of a goal pick, one buffer per thread.
+    ///
+    /// They are rebuilt from scratch at every pick, so one buffer serves every agent the thread
+    /// runs.
     static WEIGHTS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -198,8 +200,9 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        /// The bit set holds exactly the cells inserted since it was last cleared, on grids of
-        /// any shape (the last word only partly used or not).
+        /// The bit set holds exactly the cells inserted since it was last cleared.
+        ///
+        /// On grids of any shape: the last word only partly used or not.
         #[test]
         fn visited_is_the_set_of_inserted_cells(
             w in 1usize..80,

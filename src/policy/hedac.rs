@@ -1,6 +1,7 @@
-//! HEDAC: heat-equation-driven area coverage (Ivić, Crnković & Mezić, "Ergodicity-based
-//! cooperative multiagent area coverage via a potential field", IEEE Transactions on Cybernetics
-//! 47(8), 2017).
+//! HEDAC: heat-equation-driven area coverage.
+//!
+//! After Ivić, Crnković & Mezić, "Ergodicity-based cooperative multiagent area coverage via a
+//! potential field" (IEEE Transactions on Cybernetics 47(8), 2017).
 //!
 //! The agent's target density `m` (its own belief, see [`TargetDensity`]) sums to 1. The coverage
 //! density `c` accumulates, for every trajectory sample the agent knows of — its own position each
@@ -90,8 +91,10 @@ pub struct Hedac {
     source: Vec<f64>,
     /// `1/(neighbours + α·b²)` per coarse cell: the Gauss–Seidel diagonal, borders included.
     inv_diag: Vec<f64>,
-    /// The potential on the coarse grid padded by one ghost cell on every side; ghosts stay 0
-    /// and `inv_diag` counts only real neighbours, which makes the borders zero-flux.
+    /// The potential on the coarse grid, padded by one ghost cell on every side.
+    ///
+    /// Ghosts stay 0 and `inv_diag` counts only real neighbours, which makes the borders
+    /// zero-flux.
     potential: Vec<f64>,
     peers_seen: BTreeMap<u32, u64>,
     has_target: bool,
@@ -101,8 +104,9 @@ pub struct Hedac {
 }
 
 impl Hedac {
-    /// A HEDAC policy on a `width × height` grid for an agent of kind `own_kind`, with the
-    /// footprints of every kind of the team (indexed like the kinds).
+    /// A HEDAC policy on a `width × height` grid for an agent of kind `own_kind`.
+    ///
+    /// `footprints` are those of every kind of the team, indexed like the kinds.
     pub fn new(cfg: &HedacConfig, width: usize, height: usize, own_kind: usize, footprints: &[Footprint]) -> Self {
         let side = width.max(height).max(1);
         let block = side.div_ceil(cfg.resolution.max(1)).max(1);
@@ -178,8 +182,10 @@ impl Hedac {
         self.has_target = true;
     }
 
-    /// Deposit one coverage sample: the footprint of kind `kind` at `pos`, normalised to 1 over
-    /// the part inside the grid. Unknown kinds use the agent's own footprint.
+    /// Deposit one coverage sample: the footprint of kind `kind` at `pos`.
+    ///
+    /// The footprint is normalised to 1 over its part inside the grid. Unknown kinds use the
+    /// agent's own footprint.
     pub fn observe(&mut self, kind: usize, pos: Pos) {
         let Some(k) = self.kernels.get(kind).or_else(|| self.kernels.get(self.own_kind)) else {
             return;

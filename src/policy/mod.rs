@@ -45,9 +45,10 @@ pub struct PeerState {
     pub kind: usize,
 }
 
-/// Peers' last known states, a slot per agent id: every message updates its sender's, so a
-/// large team's tick does one index per message here instead of a tree search. Iterates in id
-/// order.
+/// Peers' last known states, a slot per agent id, iterated in id order.
+///
+/// Every message updates its sender's, so a large team's tick does one index per message here
+/// instead of a tree search.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct PeerTable {
     slots: Vec<Option<PeerState>>,
@@ -135,13 +136,15 @@ pub struct View<'a> {
     pub peers: &'a PeerTable,
 }
 
-/// What the agent observed of its own last tick, computed from its own state only: the raw
-/// material of a learning policy's reward.
+/// What the agent observed of its own last tick: the raw material of a learning policy's reward.
+///
+/// Computed from the agent's own state only.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Feedback {
-    /// Information its own measurement this tick added to its belief, nats: the field belief's
-    /// entropy reduction over the footprint plus the target belief's. Computed only for a policy
-    /// whose [`Policy::wants_information`] is true; 0 otherwise.
+    /// Information its own measurement this tick added to its belief, nats.
+    ///
+    /// The field belief's entropy reduction over the footprint plus the target belief's. Computed
+    /// only for a policy whose [`Policy::wants_information`] is true; 0 otherwise.
     pub info_gain: f64,
     /// Cells of its footprint (0 when sensing was off).
     pub footprint: usize,
@@ -156,13 +159,15 @@ pub trait Policy: Send {
     /// Choose this tick's move.
     fn select(&mut self, view: &View<'_>, rng: &mut Rng) -> Move;
 
-    /// What the last move led to (for learning policies), before this tick's `select`. Default:
-    /// ignored.
+    /// What the last move led to, for learning policies; called before this tick's `select`.
+    ///
+    /// Default: ignored.
     fn learn(&mut self, _feedback: &Feedback, _view: &View<'_>) {}
 
-    /// Whether [`Policy::learn`] uses [`Feedback::info_gain`]. The information gained is
-    /// computed per footprint cell every tick (logarithms and exponentials), so the agent skips it
-    /// (leaves it 0) for a policy that does not. Default: no.
+    /// Whether [`Policy::learn`] uses [`Feedback::info_gain`]. Default: no.
+    ///
+    /// The information gained is computed per footprint cell every tick (logarithms and
+    /// exponentials), so the agent skips it (leaves it 0) for a policy that does not.
     fn wants_information(&self) -> bool {
         false
     }

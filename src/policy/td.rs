@@ -43,9 +43,10 @@ mod f {
     pub const TRAIL: usize = 12;
 }
 
-/// The hand-written starting weights when no model is given: go where the own kind gains
-/// information fast and targets are likely, stay in its own region, avoid peers, the border and
-/// its own trail.
+/// The hand-written starting weights when no model is given.
+///
+/// Go where the own kind gains information fast and targets are likely, stay in its own region,
+/// avoid peers, the border and its own trail.
 pub const PRIOR: Features = [0.0, 1.0, 1.0, 2.0, 0.3, 0.5, 0.5, 2.0, -0.5, -0.2, -0.2, -1.0, -1.0];
 
 /// Look-ahead samples along a move's direction, each one speed further than the last.
@@ -94,9 +95,11 @@ impl LinearSarsa {
         self.w.iter().zip(phi).map(|(w, x)| w * x).sum()
     }
 
-    /// One transition: from the move with features `phi`, reward `r`, to the next chosen move
+    /// Learn from one transition and return its TD error δ.
+    ///
+    /// The transition goes from the move with features `phi`, reward `r`, to the next chosen move
     /// with features `next` (`None` at the end of an episode). Decays the trace by γλ and takes
-    /// in `phi`, computes `δ = r + γ·w·next − w·phi` and moves `w` by `α·δ·e`. Returns δ.
+    /// in `phi`, computes `δ = r + γ·w·next − w·phi` and moves `w` by `α·δ·e`.
     pub fn update(&mut self, phi: &[f64], r: f64, next: Option<&[f64]>) -> f64 {
         let decay = self.gamma * self.lambda;
         for (e, &x) in self.e.iter_mut().zip(phi) {
@@ -165,8 +168,9 @@ impl Td {
         }
     }
 
-    /// The policy of an agent of `scenario` whose team entry's model is `model`: its weights, or
-    /// [`PRIOR`] without one.
+    /// The policy of an agent whose team entry's model is `model`, with `scenario`'s parameters.
+    ///
+    /// The weights start from the model's, or from [`PRIOR`] without one.
     pub fn for_agent(scenario: &Scenario, model: Option<&TdModel>) -> Td {
         Td::new(&scenario.config.td, model.map_or(&PRIOR[..], |m| m.weights.as_slice()))
     }
@@ -294,8 +298,10 @@ impl Td {
         out
     }
 
-    /// This tick's ε, then decay it for the next one. A running product rather than `powf`, so
-    /// that the schedule is plain arithmetic and the same on every machine.
+    /// This tick's ε, decayed for the next one.
+    ///
+    /// A running product rather than `powf`, so that the schedule is plain arithmetic and the
+    /// same on every machine.
     fn next_epsilon(&mut self) -> f64 {
         let now = self.epsilon.max(self.epsilon_min);
         self.epsilon = now * self.epsilon_decay;
@@ -303,16 +309,17 @@ impl Td {
     }
 }
 
-/// The octant (0..8, counter-clockwise from +x in grid coordinates) of direction `(dx, dy)`, or
-/// `None` for staying.
+/// The octant of direction `(dx, dy)`, 0..8 counter-clockwise from +x; `None` for staying.
 fn sector_of(dx: i32, dy: i32) -> Option<usize> {
     Move::ALL[1..]
         .iter()
         .position(|m| i32::from(m.dx) == dx && i32::from(m.dy) == dy)
 }
 
-/// Per direction (the 8 moves after stay), the travel-discounted mean gain rate of the cells
-/// in that direction's octant and its two neighbours (a 135° wedge), normalised by `max`.
+/// Per direction, the travel-discounted mean gain rate of the cells in its wedge, over `max`.
+///
+/// The directions are the 8 moves after stay; a direction's wedge is its octant and the two
+/// neighbouring ones (135°).
 fn sector_rates(view: &View<'_>, rate: &Grid<f32>, max: f64) -> [f64; 8] {
     let (w, h) = (view.width, view.height);
     let stride = if w * h > 64 * 64 { 2 } else { 1 };
@@ -419,7 +426,8 @@ mod tests {
         }
     }
 
-    /// Two SARSA(λ) steps with accumulating traces, worked by hand:
+    /// Two SARSA(λ) steps with accumulating traces match a hand computation.
+    ///
     /// α = 0.5, γ = 0.9, λ = 0.5, w = [0, 0].
     /// Step 1: φ = [1, 0], r = 1, φ' = [0, 1]: e = [1, 0]; δ = 1 + 0.9·0 − 0 = 1;
     ///   w = [0.5, 0].
@@ -438,8 +446,8 @@ mod tests {
         close(&s.w, &[0.60125, 0.225]);
     }
 
-    /// Replacing traces cap a revisited feature at 1 instead of accumulating past it; a terminal
-    /// step bootstraps nothing.
+    /// Replacing traces cap a revisited feature at 1; a terminal step bootstraps nothing.
+    ///
     /// α = 0.1, γ = 0.5, λ = 1, w = [1]. Step 1: φ = [1], r = 0, φ' = [1]: e = [1];
     /// δ = 0.5 − 1 = −0.5; w = 0.95. Step 2 (terminal): e = max(0.5, 1) = 1 (accumulating: 1.5);
     /// δ = 2 − 0.95 = 1.05; w = 0.95 + 0.105 = 1.055.
