@@ -1,0 +1,186 @@
+//! The actor loop of one agent: a thin async shell that moves bytes between the transport and
+//! the agent's synchronous core.
+
+use std::sync::Arc;
+
+use super::{Agent, AgentError};
+use crate::config::Scenario;
+use crate::grid::Grid;
+use crate::transport::{Drained, Endpoint};
+use crate::wire::{self, Action, Control, PeerBody};
+use crate::world::Prior;
+
+/// Agent `id`, built from `prior`, whose grids are then let go: the belief holds what it needs of
+/// them, and they are not kept for the agent's lifetime (half a MiB each at 256×256).
+fn build(scenario: &Arc<Scenario>, id: u32, prior: &mut Prior) -> Result<Agent, AgentError> {
+    let agent = Agent::new(scenario.clone(), id, prior)?;
+    *prior = Prior {
+        mean: Grid::filled(0, 0, 0.0),
+        var: Grid::filled(0, 0, 0.0),
+    };
+    Ok(agent)
+}
+
+/// Send the agent's predicted map (and with `full`, variance and responsible map) in row chunks.
+fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) -> Result<(), AgentError> {
+    let w = a.belief().width();
+    let h = a.belief().height();
+    let per = wire::rows_per_chunk(w, if full { 13 } else { 4 });
+    let precision = if full {
+        a.belief().reading_precision().into_vec()
+    } else {
+        Vec::new()
+    };
+    let part = |v: &[f32], span: std::ops::Range<usize>| if full { v[span].to_vec() } else { Vec::new() };
+    let mut y0 = 0;
+    while y0 < h {
+        let y1 = (y0 + per).min(h);
+        let span = y0 * w..y1 * w;
+        let msg = Action::MapRows {
+            version: wire::VERSION,
+            agent: a.id(),
+            tick,
+            rows: [y0 as u32, y1 as u32],
+            mean: a.predicted().mean.as_slice()[span.clone()].to_vec(),
+            var: part(a.predicted().var.as_slice(), span.clone()),
+            responsible: if full {
+                a.responsible().cells.as_slice()[span.clone()].to_vec()
+            } else {
+                Vec::new()
+            },
+            precision: part(&precision, span),
+        };
+        control.publish(&wire::encode(&msg)?)?;
+        y0 = y1;
+    }
+    Ok(())
+}
+
+/// The actor loop of one agent: wait for the world's control messages; on each measurement,
+/// drain the peers' messages, step, publish the observation, then the action. Returns when the
+/// world says stop (after sending the final report) or goes away.
+///
+/// `control` subscribes to this agent's control topic and publishes on the actions topic;
+/// `peers` publishes and subscribes on the peer topic. With `prior = "given"` the world first
+/// sends the a-priori map in row chunks.
+pub async fn run_agent<C: Endpoint, P: Endpoint>(
+    scenario: Arc<Scenario>,
+    id: u32,
+    mut control: C,
+    mut peers: P,
+) -> Result<(), AgentError> {
+    let (w, h) = (scenario.config.world.width, scenario.config.world.height);
+    let b = &scenario.config.belief;
+    let mut prior = Prior {
+        mean: Grid::filled(w, h, b.prior_mean as f32),
+        var: Grid::filled(w, h, b.prior_var as f32),
+    };
+    let mut agent: Option<Agent> = None;
+    if scenario.config.world.prior != crate::config::PriorKind::Given {
+        // Nothing more to wait for: the agent is built before it says hello, so that its
+        // allocation is start-up, not its first tick (a 1,000-agent team at 256×256 writes
+        // 1.5 GiB of beliefs).
+        agent = Some(build(&scenario, id, &mut prior)?);
+    }
+    control.publish(&wire::encode(&Action::Hello {
+        version: wire::VERSION,
+        agent: id,
+    })?)?;
+    let mut queue: Vec<Control> = Vec::new();
+    let mut last_tick = 0u64;
+    loop {
+        control.readable().await?;
+        control.drain(&mut |_, bytes| {
+            // The control topic has one publisher, the world; anything undecodable is ignored.
+            if let Ok(c) = wire::decode::<Control>(bytes) {
+                queue.push(c);
+            }
+        })?;
+        for c in queue.drain(..) {
+            match c {
+                Control::Prior { rows, mean, var, .. } => {
+                    let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+                    if y0 < y1 && y1 <= h && mean.len() == (y1 - y0) * w && var.len() == mean.len() {
+                        prior.mean.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&mean);
+                        prior.var.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&var);
+                    }
+                }
+                Control::Measure {
+                    tick,
+                    measurement,
+                    snapshot,
+                    ..
+                } => {
+                    if agent.is_none() {
+                        agent = Some(build(&scenario, id, &mut prior)?);
+                    }
+                    let Some(a) = agent.as_mut() else { continue };
+                    last_tick = tick;
+                    a.mailbox.at(measurement.pos);
+                    {
+                        let (mailbox, fused) = a.mailbox_and_fused();
+                        peers.drain_blocks(&mut |d| match d {
+                            Drained::One(origin, head, bytes, memo) => {
+                                mailbox.receive_headed(origin, head, bytes, memo, tick, Some(fused))
+                            }
+                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, tick, Some(fused)),
+                        })?;
+                    }
+                    let inbox = a.mailbox.deliver(tick, measurement.pos);
+                    let out = a.step(tick, &measurement, &inbox);
+                    for msg in &out.outbox {
+                        let bytes = wire::encode(msg)?;
+                        a.mailbox.counters.sent += 1;
+                        a.mailbox.counters.sent_bytes += bytes.len() as u64;
+                        if !matches!(msg.body, PeerBody::Observation(_)) {
+                            a.mailbox.counters.repair_bytes += bytes.len() as u64;
+                        }
+                        peers.publish(&bytes)?;
+                    }
+                    if snapshot {
+                        a.refresh_predicted();
+                        publish_maps(&mut control, a, tick, false)?;
+                    }
+                    let c = &a.mailbox.counters;
+                    let act = Action::Act {
+                        version: wire::VERSION,
+                        agent: id,
+                        tick,
+                        mv: out.mv,
+                        marks: out.marks,
+                        counters: [c.sent, c.delivered, c.dropped_total(), c.repair_bytes],
+                        field_hash: snapshot.then(|| a.belief().field_hash()),
+                        owned: a.owned_tile_indices(),
+                    };
+                    control.publish(&wire::encode(&act)?)?;
+                }
+                Control::Stop { .. } => {
+                    if agent.is_none() {
+                        agent = Some(build(&scenario, id, &mut prior)?);
+                    }
+                    if let Some(a) = agent.as_mut() {
+                        // What peers sent at the last tick is in by now (they publish before they
+                        // act, and the world stops after their acts): take it in and count its
+                        // drops, so the final counts do not depend on who drained first.
+                        let mailbox = &mut a.mailbox;
+                        peers.drain_blocks(&mut |d| match d {
+                            Drained::One(origin, head, bytes, memo) => {
+                                mailbox.receive_headed(origin, head, bytes, memo, last_tick, None)
+                            }
+                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, last_tick, None),
+                        })?;
+                        a.mailbox.count_early(u64::MAX);
+                        let report = Box::new(a.final_report());
+                        publish_maps(&mut control, a, u64::MAX, true)?;
+                        control.publish(&wire::encode(&Action::Final {
+                            version: wire::VERSION,
+                            agent: id,
+                            report,
+                        })?)?;
+                    }
+                    return Ok(());
+                }
+            }
+        }
+    }
+}

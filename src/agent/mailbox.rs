@@ -1,0 +1,331 @@
+//! The receive side of an agent: a [`Mailbox`] takes in what the peers sent, as bytes, and
+//! delivers it, as checked messages, at the tick the link model says.
+//!
+//! Every received byte string is decoded, validated and bound to the publisher it came from,
+//! then the link model (loss, burst loss, delay, jitter, range, partitions, bandwidth) decides
+//! whether and when it is delivered; duplicates are dropped; every outcome is counted.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::config::Scenario;
+use crate::consensus::SeqSet;
+use crate::grid::Pos;
+use crate::reach::BlockIndex;
+use crate::transport::link::{Bandwidth, LinkModel};
+use crate::transport::{Block, Memo, Origin, BLOCK};
+use crate::wire::{self, DropCause, MessageCounters, PeerBody, PeerMessage};
+
+/// Receive-side state: validation, origin binding, link model, delay queue, deduplication.
+#[derive(Debug)]
+pub struct Mailbox {
+    me: u32,
+    scenario: Arc<Scenario>,
+    link: LinkModel,
+    bandwidth: Bandwidth,
+    /// Validated messages not yet admitted (their send tick is not yet past).
+    pending: Vec<Option<(PeerMessage, u64)>>,
+    /// Admitted messages waiting for their delivery tick, keyed (tick, sender, seq).
+    delayed: BTreeMap<(u64, u32, u64), (PeerMessage, u64)>,
+    /// The publisher each sender id was first heard from, indexed by sender (validated to be a
+    /// team index).
+    origins: Vec<Option<Origin>>,
+    /// The (sender, seq) pairs delivered or dropped as duplicates so far.
+    seen: SeqSet,
+    /// Counters.
+    pub counters: MessageCounters,
+    /// The receiver's position as of its latest measurement, once known (see [`Mailbox::at`]).
+    here: Option<Pos>,
+    /// Messages dropped on receipt that were sent at the receiving tick or later, with that
+    /// tick: counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
+    /// tick do not depend on whether a peer published before or after this agent drained. Each
+    /// is (tick, cause, how many).
+    early: Vec<(u64, DropCause, u64)>,
+}
+
+impl Mailbox {
+    /// The mailbox of agent `me`.
+    pub fn new(scenario: Arc<Scenario>, me: u32) -> Self {
+        let c = &scenario.config;
+        // How far the receiver can move before a message received now is admitted.
+        let slack = f64::from(scenario.kind_of(me).speed) * std::f64::consts::SQRT_2;
+        Self {
+            me,
+            link: LinkModel::new(c.seed, me, &c.comms, &c.faults).with_slack(slack),
+            bandwidth: Bandwidth::new(c.comms.bandwidth),
+            scenario,
+            pending: Vec::new(),
+            delayed: BTreeMap::new(),
+            origins: Vec::new(),
+            seen: SeqSet::new(),
+            counters: MessageCounters::default(),
+            here: None,
+            early: Vec::new(),
+        }
+    }
+
+    /// Tell the mailbox where its agent is (each tick, before receiving). A message received
+    /// at tick `t` is admitted at `t` or at the next delivery, after at most one move, so with
+    /// a finite range a message out of range by more than one move is dropped on receipt.
+    pub fn at(&mut self, pos: Pos) {
+        self.here = (self.scenario.config.comms.range > 0).then_some(pos);
+    }
+
+    /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
+    pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
+        let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
+        self.receive_headed(origin, head, bytes, &Memo::new(), now, None);
+    }
+
+    /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart and the message's `memo` (as
+    /// [`crate::transport::Endpoint::drain_heads`] hands them), and what the agent has fused, if
+    /// given: a message dropped on its header is read no further than `head`; one in range is
+    /// taken from its [`wire::Parsed`] form, which the first receiver of the same copy of the
+    /// bytes leaves in `memo` for the others (so its observations are shared, not copied); a repair's
+    /// observations the agent has are checked but not kept (see [`wire::receive_peer`]); and a
+    /// summary of observations the agent has all fused is checked but its rows are not kept,
+    /// so it is delivered as an empty summary. A summary carries every map row its observations
+    /// touched (up to a whole map of accumulators), broadcast to every peer in range when one of
+    /// them lacks what fell out of the sender's history: in a large range-limited team most
+    /// receivers have it all, and each held its own copy of every summary for a tick.
+    pub fn receive_headed(
+        &mut self,
+        origin: Origin,
+        head: &[u8],
+        bytes: &[u8],
+        memo: &Memo,
+        now: u64,
+        fused: Option<&SeqSet>,
+    ) {
+        if let Some(pos) = self.here {
+            // Large teams with a finite radio range: most messages are out of reach, and are
+            // dropped on their header alone, before their body is decoded. The header is read
+            // from the transport's copy of the message's start (beside its neighbours', in the
+            // local transport's log), not from the shared parse below, which only receivers in
+            // range touch.
+            let h = match wire::peek_header(head, bytes, &self.scenario, self.me, now) {
+                Ok(h) => h,
+                Err(cause) => return self.counters.drop_one(cause),
+            };
+            if let Some(cause) = self.link.out_of_reach(h.sender, h.tick, h.pos, pos) {
+                return self.drop_sent(h.tick, cause, 1, now);
+            }
+        }
+        // What the bytes alone say, as another receiver of the same copy may have read it
+        // already (see `wire::Parsed`); only this module puts anything in a peer message's memo.
+        let own;
+        let parsed = match memo
+            .get_or_init(|| Box::new(wire::Parsed::new(head, bytes)))
+            .downcast_ref::<wire::Parsed>()
+        {
+            Some(p) => p,
+            None => {
+                own = wire::Parsed::new(head, bytes);
+                &own
+            }
+        };
+        let known = |agent, number| fused.is_some_and(|f| f.contains(agent, number));
+        let mut msg = match wire::accept(parsed, bytes, &self.scenario, self.me, now, &known) {
+            Ok(m) => m,
+            Err(cause) => return self.counters.drop_one(cause),
+        };
+        let sender = msg.header.sender;
+        let s = sender as usize;
+        if s >= self.origins.len() {
+            self.origins.resize(s + 1, None);
+        }
+        match self.origins[s] {
+            Some(o) if o != origin => return self.counters.drop_one(DropCause::Forged),
+            Some(_) => {}
+            None => self.origins[s] = Some(origin),
+        }
+        let own = match &msg.body {
+            PeerBody::Observation(o) => o.agent == sender,
+            PeerBody::Repair(obs) => obs.iter().all(|o| o.agent == sender),
+            PeerBody::Bids(b) => b.agent == sender,
+            PeerBody::Digest(_) | PeerBody::Summary { .. } => true,
+        };
+        if !own {
+            return self.counters.drop_one(DropCause::Forged);
+        }
+        if let (
+            PeerBody::Summary {
+                covers,
+                prec,
+                info,
+                evidence,
+                ..
+            },
+            Some(f),
+        ) = (&mut msg.body, fused)
+        {
+            if f.prefix(sender) >= *covers {
+                (*prec, *info, *evidence) = Default::default();
+            }
+        }
+        self.pending.push(Some((msg, bytes.len() as u64)));
+    }
+
+    /// Count `n` drops on receipt at tick `now` of messages sent at `tick`: at once if `tick` is
+    /// past, else once it is.
+    fn drop_sent(&mut self, tick: u64, cause: DropCause, n: u64, now: u64) {
+        if tick >= now {
+            self.early.push((tick, cause, n));
+        } else {
+            self.counters.dropped.add(cause, n);
+        }
+    }
+
+    /// Take in a block of messages at tick `now`, as [`Mailbox::receive_headed`] would each of
+    /// them whose origin is not `skip`, in order, with what the agent has fused.
+    ///
+    /// With a radio range, the block's [`BlockIndex`] (made by its first receiver, kept in its
+    /// memo) leaves out the messages surely out of range: those are counted as dropped for
+    /// range, as they would have been one by one, and only the rest are looked at.
+    pub fn receive_block(&mut self, block: &dyn Block, skip: Origin, now: u64, fused: Option<&SeqSet>) {
+        let one = |m: &mut Self, i: usize| {
+            if let Some((origin, head, bytes, memo)) = block.get(i) {
+                if origin != skip {
+                    m.receive_headed(origin, head, bytes, memo, now, fused);
+                }
+            }
+        };
+        let n = block.len();
+        if n > BLOCK {
+            return (0..n).for_each(|i| one(self, i));
+        }
+        let mut visit = if n == BLOCK { u128::MAX } else { (1u128 << n) - 1 };
+        if let (Some(pos), Some(r)) = (self.here, self.link.reach_square()) {
+            let scenario = &self.scenario;
+            let index = block
+                .memo()
+                .get_or_init(|| Box::new(BlockIndex::new(block, scenario)))
+                .downcast_ref::<BlockIndex>();
+            if let Some(index) = index {
+                let own = index.of_origin(skip);
+                // One by one: what the index left out, what names this receiver as its sender,
+                // and (not at all) its own.
+                let single = index.loose | index.of_sender(self.me) | own;
+                visit = single;
+                for t in &index.ticks {
+                    if t.tick > now || self.link.cut_at(t.tick) {
+                        visit |= t.all;
+                        continue;
+                    }
+                    let near = index.near(t, pos, r);
+                    visit |= near;
+                    let far = t.all & !near & !single;
+                    if far != 0 {
+                        self.drop_sent(t.tick, DropCause::Range, u64::from(far.count_ones()), now);
+                    }
+                }
+                visit &= !own;
+            }
+        }
+        while visit != 0 {
+            let i = visit.trailing_zeros() as usize;
+            visit &= visit - 1;
+            one(self, i);
+        }
+    }
+
+    /// Count the drops on receipt of messages sent before tick `before`.
+    pub fn count_early(&mut self, before: u64) {
+        let counters = &mut self.counters;
+        self.early.retain(|&(t, cause, n)| {
+            if t < before {
+                counters.dropped.add(cause, n);
+            }
+            t >= before
+        });
+    }
+
+    fn is_duplicate(&mut self, sender: u32, seq: u64) -> bool {
+        !self.seen.insert(sender, seq)
+    }
+
+    /// The messages delivered at tick `now` to a receiver at `my_pos`, in (sender, seq) order.
+    ///
+    /// Only messages sent before `now` are admitted, each exactly at the tick after it was sent,
+    /// so the outcome does not depend on how early a fast peer's next message arrived.
+    pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
+        self.count_early(now);
+        // The messages sent before `now`, in (sender, seq) order. Indices are sorted, not the
+        // messages: each message moves once, into the delay queue or the output (with a team's
+        // worth of messages a tick, moving them through sorts and merges was a cost of its own).
+        // Sorted by (sender, seq, arrival): the arrival index keeps duplicates in the order they
+        // came, so the first to arrive is the one delivered.
+        let mut order: Vec<(u32, u64, u32)> = self
+            .pending
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let (m, _) = p.as_ref()?;
+                (m.header.tick < now).then_some((m.header.sender, m.header.seq, i as u32))
+            })
+            .collect();
+        order.sort_unstable();
+        let key = |m: &PeerMessage| (m.header.sender, m.header.seq);
+        // Delivery order is (tick due, sender, seq): first what fell due at earlier ticks, then
+        // what is due now, the delay queue's and this batch's merged. What this batch delays
+        // falls due after `now`, so the queue's due part can be taken first.
+        let mut due_now: Vec<(PeerMessage, u64)> = Vec::new();
+        let mut out = Vec::with_capacity(order.len());
+        while let Some(entry) = self.delayed.first_entry() {
+            match entry.key().0 {
+                t if t < now => {
+                    let m = entry.remove();
+                    self.hand_over(now, m, &mut out);
+                }
+                t if t == now => due_now.push(entry.remove()),
+                _ => break,
+            }
+        }
+        let mut due_now = due_now.into_iter().peekable();
+        const AHEAD: usize = 8;
+        for &(sender, _, _) in order.iter().take(AHEAD) {
+            self.seen.prefetch(sender);
+        }
+        for (k, &(_, _, i)) in order.iter().enumerate() {
+            if let Some(&(sender, _, _)) = order.get(k + AHEAD) {
+                self.seen.prefetch(sender);
+            }
+            let Some((m, len)) = self.pending[i as usize].take() else {
+                continue;
+            };
+            let h = m.header;
+            if self.is_duplicate(h.sender, h.seq) {
+                self.counters.drop_one(DropCause::Duplicate);
+                continue;
+            }
+            match self.link.admit(h.sender, h.seq, h.tick, h.pos, my_pos) {
+                Ok(at) if at <= now => {
+                    while let Some(d) = due_now.next_if(|d| key(&d.0) <= key(&m)) {
+                        self.hand_over(now, d, &mut out);
+                    }
+                    self.hand_over(now, (m, len), &mut out);
+                }
+                Ok(at) => {
+                    self.delayed.insert((at, h.sender, h.seq), (m, len));
+                }
+                Err(cause) => self.counters.drop_one(cause),
+            }
+        }
+        for d in due_now {
+            self.hand_over(now, d, &mut out);
+        }
+        self.pending.retain(Option::is_some);
+        out
+    }
+
+    /// Deliver one message now, within the bandwidth.
+    fn hand_over(&mut self, now: u64, (m, len): (PeerMessage, u64), out: &mut Vec<PeerMessage>) {
+        if self.bandwidth.take(now, len) {
+            self.counters.delivered += 1;
+            self.counters.delivered_bytes += len;
+            out.push(m);
+        } else {
+            self.counters.drop_one(DropCause::Bandwidth);
+        }
+    }
+}

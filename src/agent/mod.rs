@@ -1,0 +1,42 @@
+//! The agent: a synchronous, deterministic core and a thin async loop that moves bytes.
+//!
+//! - [`step`](Agent::step) — the core: an [`Agent`] fuses its own measurement and what peers
+//!   sent, refreshes its predicted and responsible maps, asks its policy for a move, and emits
+//!   its observation for the peers, from its own state only (`step.rs`).
+//! - [`Mailbox`] — the receive side in front of it: every received byte string is decoded,
+//!   validated and bound to the publisher it came from, then the link model decides whether and
+//!   when it is delivered; duplicates are dropped; every outcome is counted (`mailbox.rs`).
+//! - [`run_agent`] — the actor loop over a transport's endpoints, the only async code here; it
+//!   runs in tasks or in processes alike (`actor.rs`).
+
+mod actor;
+mod mailbox;
+mod step;
+
+pub use actor::run_agent;
+pub use mailbox::Mailbox;
+pub use step::{Agent, StepOutput};
+
+use crate::policy;
+use crate::transport::TransportError;
+use crate::wire;
+
+/// Errors of an agent.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// Its policy could not be built.
+    #[error(transparent)]
+    Policy(#[from] policy::PolicyError),
+    /// Its transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A message of its own could not be encoded.
+    #[error(transparent)]
+    Wire(#[from] wire::WireError),
+    /// The world closed before the run ended.
+    #[error("the world went away")]
+    WorldGone,
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

@@ -1,0 +1,480 @@
+//! The agent's synchronous, deterministic core: [`Agent::step`] wires the stages for one tick
+//! from its own state only.
+
+use std::sync::Arc;
+
+use super::{AgentError, Mailbox};
+use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
+use crate::config::Scenario;
+use crate::consensus::{History, SeqSet};
+use crate::decompose::{Decomposer, ResponsibleMap};
+use crate::grid::{Grid, Move, Pos};
+use crate::ownership::{Ownership, OwnershipParams};
+use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
+use crate::rng::{self, Purpose, Rng};
+use crate::sensor::{Measurement, Observation, Sensor};
+use crate::wire::{self, FinalReport, Header, PeerBody, PeerMessage};
+use crate::world::Prior;
+
+/// What one step produces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    /// Messages for the peers.
+    pub outbox: Vec<PeerMessage>,
+    /// The move.
+    pub mv: Move,
+    /// Cells newly confirmed as targets.
+    pub marks: Vec<Pos>,
+}
+
+thread_local! {
+    /// Working buffers of the predicted map. They hold nothing between refreshes, so one set per
+    /// thread serves every agent the thread runs.
+    static PREDICT_SCRATCH: std::cell::RefCell<PredictScratch> = std::cell::RefCell::new(PredictScratch::default());
+}
+
+/// An agent: its kind, belief, maps, policy and message state.
+pub struct Agent {
+    id: u32,
+    pub(super) kind: usize,
+    scenario: Arc<Scenario>,
+    sensors: Vec<FixedSensor>,
+    belief: Belief,
+    pub(super) smoother: Smoother,
+    decomposer: Decomposer,
+    predicted: Predicted,
+    responsible: ResponsibleMap,
+    last_refresh: Option<u64>,
+    policy: Box<dyn Policy>,
+    rng: Rng,
+    rank: (usize, usize),
+    seq: u64,
+    observations: u64,
+    /// Every observation fused, by (agent, number): the belief is a function of this set.
+    fused: SeqSet,
+    history: History,
+    peers: PeerTable,
+    owned_tiles: Vec<Pos>,
+    ownership: Option<Ownership>,
+    /// Fixed-point sum of own observations that fell out of the history, for summaries.
+    evicted: Option<Belief>,
+    summary_wanted: bool,
+    summary_sent: Option<u64>,
+    pending_bids: Option<crate::ownership::BidVector>,
+    /// Where it was and which move it chose last tick (for the border feedback).
+    last_move: Option<(Pos, Move)>,
+    /// The receive side.
+    pub mailbox: Mailbox,
+}
+
+impl Agent {
+    /// Agent `id` of `scenario`, starting from `prior`.
+    pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior) -> Result<Agent, AgentError> {
+        let spec = &scenario.agents[id as usize];
+        let cfg = &scenario.config;
+        let belief = Belief::new(prior, scenario.target_prior(), cfg.belief.confirm);
+        let smoother = Smoother::new(cfg.belief.length_scale);
+        let predicted = PREDICT_SCRATCH.with_borrow_mut(|s| belief.predict(&smoother, s));
+        let decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose).keeping(spec.kind);
+        let responsible = decomposer.decompose(&predicted, &belief);
+        let same: Vec<u32> = scenario
+            .agents
+            .iter()
+            .filter(|a| a.kind == spec.kind)
+            .map(|a| a.id)
+            .collect();
+        let rank = (same.iter().position(|&a| a == id).unwrap_or(0), same.len());
+        Ok(Agent {
+            id,
+            kind: spec.kind,
+            sensors: scenario
+                .kinds
+                .iter()
+                .map(|k| FixedSensor::new(&Sensor::new(&k.sensor)))
+                .collect(),
+            belief,
+            smoother,
+            decomposer,
+            predicted,
+            responsible,
+            last_refresh: None,
+            policy: policy::build(spec.policy, &scenario, id)?,
+            rng: rng::stream(cfg.seed, Purpose::Policy, u64::from(id), 0, 0),
+            rank,
+            seq: 0,
+            observations: 0,
+            fused: SeqSet::new(),
+            history: History::new(if cfg.consensus.repair { cfg.consensus.history } else { 0 }),
+            peers: PeerTable::new(),
+            owned_tiles: Vec::new(),
+            ownership: cfg
+                .ownership
+                .enabled
+                .then(|| Ownership::new(id, spec.kind, OwnershipParams::from(&cfg.ownership))),
+            pending_bids: None,
+            last_move: None,
+            evicted: None,
+            summary_wanted: false,
+            summary_sent: None,
+            mailbox: Mailbox::new(scenario.clone(), id),
+            scenario,
+        })
+    }
+
+    /// This agent's id.
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// Its belief.
+    pub fn belief(&self) -> &Belief {
+        &self.belief
+    }
+
+    /// Its latest predicted map.
+    pub fn predicted(&self) -> &Predicted {
+        &self.predicted
+    }
+
+    /// Its latest responsible map.
+    pub fn responsible(&self) -> &ResponsibleMap {
+        &self.responsible
+    }
+
+    /// One tick: fuse the own measurement and the delivered peer messages, answer digests,
+    /// refresh the maps when due, choose a move, and emit the observation (and digests and
+    /// repairs) for the peers. An empty measurement (sensing off) is neither fused nor sent.
+    pub fn step(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> StepOutput {
+        let mut marks = Vec::new();
+        let sensing = !m.rect.is_empty();
+        let spec = &self.scenario.kinds[self.kind];
+        let mut feedback = Feedback {
+            bumped: self
+                .last_move
+                .is_some_and(|(p, mv)| mv.leaves_grid(p, spec.speed, self.belief.width(), self.belief.height())),
+            ..Feedback::default()
+        };
+        let own = Arc::new(Observation {
+            agent: self.id,
+            kind: self.kind as u16,
+            number: self.observations,
+            tick,
+            measurement: m.clone(),
+        });
+        if sensing {
+            self.fused.insert(self.id, own.number);
+            let before = self
+                .policy
+                .wants_information()
+                .then(|| footprint_state(&self.belief, m.rect));
+            let confirmed = self.belief.apply(&self.sensors[self.kind], m);
+            if let Some(before) = before {
+                feedback.info_gain = information_gained(&before, &footprint_state(&self.belief, m.rect));
+            }
+            feedback.footprint = m.rect.area();
+            feedback.confirmed = confirmed.len();
+            marks.extend(confirmed);
+        }
+        let scenario = self.scenario.clone();
+        let cs = &scenario.config.consensus;
+        let mut bids_changed = false;
+        for (k, msg) in inbox.iter().enumerate() {
+            // The next footprint's accumulators are fetched while this one is fused.
+            if let Some(PeerBody::Observation(next)) = inbox.get(k + 1).map(|m| &m.body) {
+                self.belief.prefetch(next.measurement.rect);
+            }
+            if let Some(later) = inbox.get(k + 4) {
+                self.fused.prefetch(later.header.sender);
+            }
+            let h = msg.header;
+            let kind = scenario.agents[h.sender as usize].kind;
+            self.peers.insert(
+                h.sender,
+                PeerState {
+                    pos: h.pos,
+                    tick: h.tick,
+                    kind,
+                },
+            );
+            match &msg.body {
+                PeerBody::Observation(o) => marks.extend(self.fuse(o)),
+                PeerBody::Repair(obs) => {
+                    for o in obs {
+                        marks.extend(self.fuse(o));
+                    }
+                }
+                PeerBody::Bids(b) => {
+                    if let Some(o) = self.ownership.as_mut() {
+                        bids_changed |= o.observe(b, tick);
+                    }
+                }
+                PeerBody::Digest(v) => {
+                    if cs.repair {
+                        let prefix = v.get(self.id).unwrap_or(0);
+                        let lost = self.history.request(prefix, cs.budget);
+                        self.summary_wanted |= lost > 0 && cs.summary;
+                    }
+                }
+                PeerBody::Summary {
+                    covers,
+                    rows,
+                    prec,
+                    info,
+                    evidence,
+                } => {
+                    if cs.summary {
+                        self.belief.absorb_summary(rows[0] as usize, prec, info, evidence);
+                        if rows[1] as usize == self.belief.height() {
+                            self.fused.insert_prefix(h.sender, *covers);
+                        }
+                    }
+                }
+            }
+        }
+        // Agents refresh in turn (agent `i` at ticks ≡ i mod `every`), so that a large team's
+        // refreshes spread over the ticks instead of all landing on one.
+        let every = u64::from(self.scenario.config.decompose.every);
+        let phase = u64::from(self.id) % every;
+        let refreshed = self.last_refresh.is_none_or(|t| tick > t && tick % every == phase);
+        if refreshed {
+            self.refresh_maps();
+            self.last_refresh = Some(tick);
+        }
+        let spec = &scenario.kinds[self.kind];
+        let mut bids_out = None;
+        if let Some(o) = self.ownership.as_mut() {
+            let oc = &scenario.config.ownership;
+            // Bids computed last tick take effect now, when the peers hear of them too, so that
+            // with lossless links every agent auctions over the same bids at the same tick.
+            if let Some(b) = self.pending_bids.take() {
+                o.set_own(b);
+                bids_changed = true;
+            }
+            let expired = o.expire(tick);
+            if tick % u64::from(oc.bid_every) == u64::from(self.id) % u64::from(oc.bid_every) {
+                let b = crate::ownership::compute_bids(
+                    self.id,
+                    self.kind,
+                    m.pos,
+                    spec.speed,
+                    &self.responsible,
+                    &o.params().clone(),
+                    tick,
+                );
+                o.set_tiles_width(self.responsible.tiles.width());
+                self.pending_bids = Some(b.clone());
+                bids_out = Some(b);
+            }
+            if bids_changed || !expired.is_empty() {
+                o.assign();
+                self.owned_tiles = o.owned();
+            }
+        }
+        let view = View {
+            id: self.id,
+            tick,
+            pos: m.pos,
+            kind: self.kind,
+            speed: spec.speed,
+            radius: spec.sensor.radius as i32,
+            rank: self.rank,
+            width: self.belief.width(),
+            height: self.belief.height(),
+            belief: &self.belief,
+            predicted: &self.predicted,
+            responsible: &self.responsible,
+            refreshed,
+            owned_tiles: &self.owned_tiles,
+            peers: &self.peers,
+        };
+        self.policy.learn(&feedback, &view);
+        let mv = self.policy.select(&view, &mut self.rng);
+        self.last_move = Some((m.pos, mv));
+        let mut outbox = Vec::new();
+        if sensing {
+            if let Some(old) = self.history.push(own.clone(), tick) {
+                if cs.summary {
+                    let sensor = &self.sensors[self.kind];
+                    let (w, h) = (self.belief.width(), self.belief.height());
+                    self.evicted
+                        .get_or_insert_with(|| {
+                            let flat = Prior {
+                                mean: Grid::filled(w, h, 0.5),
+                                var: Grid::filled(w, h, 1.0),
+                            };
+                            Belief::new(&flat, 0.5, 0.99)
+                        })
+                        .apply(sensor, &old.measurement);
+                }
+            }
+            self.observations += 1;
+            outbox.push(PeerBody::Observation(own));
+        }
+        if self.summary_wanted && self.summary_sent.is_none_or(|t| tick >= t + cs.resend_after) {
+            if let Some(ev) = &self.evicted {
+                outbox.extend(summary_chunks(ev, self.history.first()));
+                self.summary_sent = Some(tick);
+            }
+            self.summary_wanted = false;
+        }
+        if let Some(b) = bids_out {
+            outbox.push(PeerBody::Bids(b));
+        }
+        if cs.repair {
+            let repairs = self
+                .history
+                .plan_repair(tick, cs.budget.min(wire::MAX_REPAIR), cs.resend_after);
+            if !repairs.is_empty() {
+                outbox.push(PeerBody::Repair(repairs));
+            }
+            let d = u64::from(cs.digest_every);
+            if tick % d == u64::from(self.id) % d {
+                outbox.push(PeerBody::Digest(wire::VersionVector::from_pairs(
+                    &self.fused.version_vector(),
+                )));
+            }
+        }
+        let outbox = outbox
+            .into_iter()
+            .map(|body| {
+                let header = Header {
+                    version: wire::VERSION,
+                    sender: self.id,
+                    seq: self.seq,
+                    tick,
+                    pos: m.pos,
+                };
+                self.seq += 1;
+                PeerMessage { header, body }
+            })
+            .collect();
+        marks.sort();
+        StepOutput { outbox, mv, marks }
+    }
+
+    /// Fuse a peer's observation unless it already was; returns newly confirmed cells.
+    fn fuse(&mut self, o: &Observation) -> Vec<Pos> {
+        if !self.fused.insert(o.agent, o.number) {
+            return Vec::new();
+        }
+        self.mailbox.counters.fused += 1;
+        self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement)
+    }
+
+    /// Tiles it owns, as row-major tile indices.
+    pub fn owned_tile_indices(&self) -> Vec<u32> {
+        self.ownership.as_ref().map(|o| o.owned_tiles()).unwrap_or_default()
+    }
+
+    /// The set of observations this agent has fused.
+    pub fn fused(&self) -> &SeqSet {
+        &self.fused
+    }
+
+    /// Its mailbox, and what it has fused (which the mailbox's intake reads).
+    pub fn mailbox_and_fused(&mut self) -> (&mut Mailbox, &SeqSet) {
+        (&mut self.mailbox, &self.fused)
+    }
+
+    /// Bring the predicted and responsible maps up to date with the belief. Only the region the
+    /// belief changed in since the last refresh can differ, so only that region, grown by the
+    /// smoother's and the footprints' reach, is recomputed; the result is bit-identical to
+    /// recomputing both maps whole (the maps are whole-map exact from `Agent::new` on).
+    fn refresh_maps(&mut self) {
+        let changed = self.belief.take_dirty();
+        if let Some(win) = self.predict_changed(changed) {
+            self.decomposer
+                .decompose_window(&self.predicted, &self.belief, &mut self.responsible, win);
+        }
+    }
+
+    /// Recompute the predicted map where a change confined to `changed` reaches; returns that
+    /// window (`None` when nothing changed).
+    fn predict_changed(&mut self, changed: crate::grid::Rect) -> Option<crate::grid::Rect> {
+        if changed.is_empty() {
+            return None;
+        }
+        let (w, h) = (self.belief.width(), self.belief.height());
+        let win = changed.grow(self.smoother.radius() as i32, w, h);
+        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
+        Some(win)
+    }
+
+    /// The final report (belief hash and counters), with the maps refreshed for the last time.
+    pub fn final_report(&mut self) -> FinalReport {
+        self.refresh_maps();
+        let field_hash = self.belief.field_hash();
+        FinalReport {
+            belief_hash: self.belief.hash_from(field_hash),
+            field_hash,
+            observations_fused: self.fused.len(),
+            messages: self.mailbox.counters.clone(),
+            learned: self.policy.learned(),
+        }
+    }
+
+    /// Bring the predicted map up to date now (for a snapshot), leaving the responsible map as
+    /// it is. As in `Agent::refresh_maps`, only the region changed since the last refresh is
+    /// recomputed; the change stays pending for the next refresh of both maps.
+    pub fn refresh_predicted(&mut self) {
+        self.predict_changed(self.belief.dirty());
+    }
+}
+
+/// Per footprint cell: field precision and target probability.
+fn footprint_state(b: &Belief, rect: crate::grid::Rect) -> Vec<(f64, f64)> {
+    rect.cells()
+        .map(|c| (1.0 / b.posterior(c).var, b.target_probability(c)))
+        .collect()
+}
+
+/// Nats gained between two footprint states: per cell, the field's entropy reduction
+/// `½·ln(Λ'/Λ)` plus the target belief's divergence KL(q' ‖ q) — which, unlike an entropy
+/// difference, never counts an alarm (a rise in q) as lost information.
+fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
+    let kl = |a: f64, b: f64| {
+        let (a, b) = (a.clamp(1e-12, 1.0 - 1e-12), b.clamp(1e-12, 1.0 - 1e-12));
+        a * (a / b).ln() + (1.0 - a) * ((1.0 - a) / (1.0 - b)).ln()
+    };
+    before
+        .iter()
+        .zip(after)
+        .map(|(&(p0, q0), &(p1, q1))| {
+            let field = if p0 > 0.0 && p1 > 0.0 {
+                0.5 * (p1 / p0).ln()
+            } else {
+                0.0
+            };
+            field.max(0.0) + kl(q1, q0).max(0.0)
+        })
+        .filter(|g| g.is_finite())
+        .sum()
+}
+
+/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks. A chunk whose
+/// cells have no precision is left out (absorbing it changes no cell: see
+/// [`Belief::absorb_summary`]), but for the last, which tells the receiver the summary is over.
+pub(super) fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
+    let (w, h) = (ev.width(), ev.height());
+    let (prec, info, evidence) = ev.accumulators();
+    let per = wire::rows_per_chunk(w, 32);
+    let mut out = Vec::new();
+    let mut y0 = 0;
+    while y0 < h {
+        let y1 = (y0 + per).min(h);
+        let span = y0 * w..y1 * w;
+        if y1 < h && prec[span.clone()].iter().all(|&p| p == 0) {
+            y0 = y1;
+            continue;
+        }
+        out.push(PeerBody::Summary {
+            covers,
+            rows: [y0 as u32, y1 as u32],
+            prec: prec[span.clone()].to_vec(),
+            info: info[span.clone()].to_vec(),
+            evidence: evidence[span].to_vec(),
+        });
+        y0 = y1;
+    }
+    out
+}
