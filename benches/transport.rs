@@ -97,7 +97,7 @@ fn receive<E: Endpoint>(ep: &mut E, wait: Wait, rt: &tokio::runtime::Runtime, f:
         if wait == Wait::Block {
             rt.block_on(ep.readable()).expect("readable");
         }
-        let n = ep.drain(&mut |_, m| f(m)).expect("drain");
+        let n = ep.drain(&mut |m| f(m.bytes)).expect("drain");
         if n > 0 {
             return n;
         }
@@ -310,8 +310,8 @@ async fn echo_task<E: Endpoint>(mut ep: E) {
     loop {
         ep.readable().await.expect("readable");
         let mut stop = false;
-        ep.drain(&mut |_, m| match m.first() {
-            Some(&PING) => pings.push(m.len()),
+        ep.drain(&mut |m| match m.bytes.first() {
+            Some(&PING) => pings.push(m.bytes.len()),
             Some(&STREAM) => streamed += 1,
             Some(&STOP) => stop = true,
             _ => {}
@@ -336,7 +336,8 @@ async fn await_kind<E: Endpoint>(ep: &mut E, kind: u8) {
     loop {
         ep.readable().await.expect("readable");
         let mut found = false;
-        ep.drain(&mut |_, m| found |= m.first() == Some(&kind)).expect("drain");
+        ep.drain(&mut |m| found |= m.bytes.first() == Some(&kind))
+            .expect("drain");
         if found {
             return;
         }

@@ -167,8 +167,8 @@ fn hostile_peer_is_rejected_and_changes_nothing() {
         while captured.as_ref().is_none_or(|m| m.header.tick < 5) {
             assert!(Instant::now() < deadline, "no peer traffic seen");
             let _ = tokio::time::timeout(Duration::from_millis(200), ep.readable()).await;
-            ep.drain(&mut |_, b| {
-                if let Ok(m) = wire::decode::<PeerMessage>(b) {
+            ep.drain(&mut |msg| {
+                if let Ok(m) = wire::decode::<PeerMessage>(msg.bytes) {
                     if matches!(m.body, PeerBody::Observation(_)) {
                         captured = Some(m);
                     }

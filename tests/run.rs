@@ -5,10 +5,12 @@ mod common;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use common::{comparable, dropped, load, run, scenario, DropCause, Endpoint, Network, RunRecord, Topic};
+use common::{comparable, dropped, load, run, scenario, DropCause, RunRecord};
+use hetsearch::agent::{EachMessage, Intake, Mailbox, PeerSlots};
+use hetsearch::consensus::SeqSet;
 use hetsearch::runtime::tasks;
-use hetsearch::transport::local::{LocalEndpoint, LocalNetwork};
-use hetsearch::transport::{BlocksFn, Drained, HeadsFn, Origin, TransportError};
+use hetsearch::transport::local::{Drained, LocalEndpoint, LocalNetwork};
+use hetsearch::transport::TransportError;
 
 #[test]
 fn default_scenario_marks_every_target() {
@@ -157,73 +159,34 @@ fn kill_pause_and_partition_in_tasks_mode() {
     assert!(cut > 100 && cut <= 4 * 48, "partition drops: {cut}");
 }
 
-/// The in-process network behind a wrapper: [`OneByOne`] endpoints hand every message one by
-/// one (the default `drain_blocks`), others pass blocks through and count them.
+/// `agent::BySegment` (what tasks mode runs), counting the segments it takes in whole.
 #[derive(Clone)]
-struct Wrapped {
-    net: LocalNetwork,
-    one_by_one: bool,
-    blocks: Arc<AtomicUsize>,
-}
+struct CountingSegments(Arc<AtomicUsize>);
 
-struct OneByOne {
-    ep: LocalEndpoint,
-    one_by_one: bool,
-    blocks: Arc<AtomicUsize>,
-}
-
-impl Network for Wrapped {
-    type Endpoint = OneByOne;
-
-    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<OneByOne, TransportError> {
-        Ok(OneByOne {
-            ep: self.net.endpoint(publish, subscribe)?,
-            one_by_one: self.one_by_one,
-            blocks: self.blocks.clone(),
-        })
-    }
-}
-
-impl Endpoint for OneByOne {
-    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        self.ep.publish(bytes)
-    }
-
-    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
-        self.ep.drain(f)
-    }
-
-    fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
-        self.ep.drain_heads(f)
-    }
-
-    fn drain_blocks(&mut self, f: &mut BlocksFn<'_>) -> Result<usize, TransportError> {
-        if self.one_by_one {
-            return self
-                .ep
-                .drain_heads(&mut |o, head, bytes, memo| f(Drained::One(o, head, bytes, memo)));
-        }
-        let blocks = &self.blocks;
-        self.ep.drain_blocks(&mut |d| {
-            if let Drained::Block(..) = d {
-                blocks.fetch_add(1, Ordering::Relaxed);
+impl Intake<LocalEndpoint<PeerSlots>> for CountingSegments {
+    fn take_in(
+        &mut self,
+        peers: &mut LocalEndpoint<PeerSlots>,
+        mailbox: &mut Mailbox,
+        now: u64,
+        fused: Option<&SeqSet>,
+    ) -> Result<usize, TransportError> {
+        let segments = &self.0;
+        peers.drain_segments(|d| match d {
+            Drained::One(e) => mailbox.receive(e.into(), now, fused),
+            Drained::Segment(s) => {
+                segments.fetch_add(1, Ordering::Relaxed);
+                mailbox.receive_segment(&s, now, fused)
             }
-            f(d)
         })
-    }
-
-    fn readable(&mut self) -> impl std::future::Future<Output = Result<(), TransportError>> + Send {
-        self.ep.readable()
-    }
-
-    fn origin(&self) -> Origin {
-        self.ep.origin()
     }
 }
 
-/// A team of 300 with a radio range, whose receivers count most messages out of range a block
-/// at a time, runs exactly as when every message is received one by one: the same
-/// results.json and the same per-tick counts.
+/// A team of 300 with a radio range, whose receivers share each message's parse and count most
+/// messages out of range a log segment at a time (as tasks mode does), runs
+/// exactly as when every message is received one by one and parsed by each receiver
+/// (`EachMessage`, as any transport allows): the same results.json and the same per-tick
+/// counts.
 #[test]
 fn receiving_by_blocks_gives_the_run_of_receiving_one_by_one() {
     let s = Arc::new(scenario(&[
@@ -237,26 +200,37 @@ fn receiving_by_blocks_gives_the_run_of_receiving_one_by_one() {
         "runtime.stop=\"max_ticks\"",
     ]));
     let rt = common::runtime();
-    let mut runs = Vec::new();
-    for one_by_one in [false, true] {
-        let net = Wrapped {
-            net: LocalNetwork::new(common::sizing(&s)),
-            one_by_one,
-            blocks: Arc::new(AtomicUsize::new(0)),
-        };
-        let blocks = net.blocks.clone();
-        let r = rt.block_on(tasks::run_on(s.clone(), net, &mut ())).expect("run");
-        runs.push((
-            comparable(&r),
-            format!("{:?}", r.timeline),
-            blocks.load(Ordering::Relaxed),
-        ));
-    }
-    assert!(runs[0].2 > 0, "the agents received blocks");
-    assert_eq!(runs[1].2, 0);
-    assert_eq!(runs[0].0, runs[1].0, "results.json");
-    assert_eq!(runs[0].1, runs[1].1, "per-tick counts");
-    assert!(runs[0].0["messages"]["dropped_by_cause"]["range"]
+    let sizing = common::sizing(&s);
+    let segments = Arc::new(AtomicUsize::new(0));
+    let by_segment = rt
+        .block_on(tasks::run_on(
+            s.clone(),
+            LocalNetwork::<PeerSlots>::with_slots(sizing),
+            CountingSegments(segments.clone()),
+            &mut (),
+        ))
+        .expect("run");
+    // Any transport's way: every message on its own, each receiver parsing it for itself.
+    let one_by_one = rt
+        .block_on(tasks::run_on(
+            s.clone(),
+            LocalNetwork::new(sizing),
+            EachMessage,
+            &mut (),
+        ))
+        .expect("run");
+    assert!(
+        segments.load(Ordering::Relaxed) > 0,
+        "the agents received whole segments"
+    );
+    let (a, b) = (comparable(&by_segment), comparable(&one_by_one));
+    assert_eq!(a, b, "results.json");
+    assert_eq!(
+        format!("{:?}", by_segment.timeline),
+        format!("{:?}", one_by_one.timeline),
+        "per-tick counts"
+    );
+    assert!(a["messages"]["dropped_by_cause"]["range"]
         .as_u64()
         .is_some_and(|n| n > 0));
 }

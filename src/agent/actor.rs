@@ -3,10 +3,10 @@
 
 use std::sync::Arc;
 
-use super::{Agent, AgentError};
+use super::{Agent, AgentError, Intake};
 use crate::config::Scenario;
 use crate::grid::Grid;
-use crate::transport::{Drained, Endpoint};
+use crate::transport::Endpoint;
 use crate::wire::{self, Action, Control, PeerBody};
 use crate::world::Prior;
 
@@ -61,13 +61,14 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
 /// world says stop (after sending the final report) or goes away.
 ///
 /// `control` subscribes to this agent's control topic and publishes on the actions topic;
-/// `peers` publishes and subscribes on the peer topic. With `prior = "given"` the world first
-/// sends the a-priori map in row chunks.
-pub async fn run_agent<C: Endpoint, P: Endpoint>(
+/// `peers` publishes and subscribes on the peer topic, and `intake` takes in what it received.
+/// With `prior = "given"` the world first sends the a-priori map in row chunks.
+pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
     scenario: Arc<Scenario>,
     id: u32,
     mut control: C,
     mut peers: P,
+    mut intake: I,
 ) -> Result<(), AgentError> {
     let (w, h) = (scenario.config.world.width, scenario.config.world.height);
     let b = &scenario.config.belief;
@@ -90,9 +91,9 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
     let mut last_tick = 0u64;
     loop {
         control.readable().await?;
-        control.drain(&mut |_, bytes| {
+        control.drain(&mut |m| {
             // The control topic has one publisher, the world; anything undecodable is ignored.
-            if let Ok(c) = wire::decode::<Control>(bytes) {
+            if let Ok(c) = wire::decode::<Control>(m.bytes) {
                 queue.push(c);
             }
         })?;
@@ -117,15 +118,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
                     a.mailbox.at(measurement.pos);
-                    {
-                        let (mailbox, fused) = a.mailbox_and_fused();
-                        peers.drain_blocks(&mut |d| match d {
-                            Drained::One(origin, head, bytes, memo) => {
-                                mailbox.receive_headed(origin, head, bytes, memo, tick, Some(fused))
-                            }
-                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, tick, Some(fused)),
-                        })?;
-                    }
+                    let (mailbox, fused) = a.mailbox_and_fused();
+                    intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = a.step(tick, &measurement, &inbox);
                     for msg in &out.outbox {
@@ -162,13 +156,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint>(
                         // What peers sent at the last tick is in by now (they publish before they
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
-                        let mailbox = &mut a.mailbox;
-                        peers.drain_blocks(&mut |d| match d {
-                            Drained::One(origin, head, bytes, memo) => {
-                                mailbox.receive_headed(origin, head, bytes, memo, last_tick, None)
-                            }
-                            Drained::Block(block, skip) => mailbox.receive_block(block, skip, last_tick, None),
-                        })?;
+                        intake.take_in(&mut peers, &mut a.mailbox, last_tick, None)?;
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
                         publish_maps(&mut control, a, u64::MAX, true)?;

@@ -3,18 +3,124 @@
 //!
 //! Every received byte string is decoded, validated and bound to the publisher it came from,
 //! then the link model (loss, burst loss, delay, jitter, range, partitions, bandwidth) decides
-//! whether and when it is delivered; duplicates are dropped; every outcome is counted.
+//! whether and when it is delivered; duplicates are dropped; every outcome is counted. Messages
+//! come in one at a time as [`Incoming`] ([`Mailbox::receive`]), or a whole segment of the
+//! in-process log at a time ([`Mailbox::receive_segment`]), where the receivers share each
+//! message's parse and each segment's [`BlockIndex`] in the places the log keeps beside them
+//! ([`PeerSlots`]).
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use crate::config::Scenario;
 use crate::consensus::SeqSet;
 use crate::grid::Pos;
-use crate::reach::BlockIndex;
+use crate::reach::{BlockIndex, BLOCK};
 use crate::transport::link::{Bandwidth, LinkModel};
-use crate::transport::{Block, Memo, Origin, BLOCK};
+use crate::transport::local::{self, Entry, Segment, Slots};
+use crate::transport::{Message, Origin};
 use crate::wire::{self, DropCause, MessageCounters, PeerBody, PeerMessage};
+
+// A full segment of the log is indexed whole.
+const _: () = assert!(local::SEGMENT <= BLOCK);
+
+/// One received message, as the mailbox takes it in.
+#[derive(Clone, Copy)]
+pub struct Incoming<'a> {
+    /// Who published it, as the transport knows it.
+    pub origin: Origin,
+    /// Its first bytes: `&bytes[..bytes.len().min(wire::HEAD)]`, perhaps from a copy the
+    /// transport keeps apart from the body (see [`Entry::head`]).
+    pub head: &'a [u8],
+    /// Its bytes.
+    pub bytes: &'a [u8],
+    /// Where the receivers of this copy of the bytes share its parse, if the transport keeps
+    /// one copy for all of them.
+    pub parse: Option<&'a SharedParse>,
+}
+
+impl std::fmt::Debug for Incoming<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Incoming")
+            .field("origin", &self.origin)
+            .field("bytes", &self.bytes.len())
+            .field("parsed", &self.parse.is_some_and(|p| p.get().is_some()))
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> From<Message<'a>> for Incoming<'a> {
+    fn from(m: Message<'a>) -> Self {
+        Incoming {
+            origin: m.origin,
+            head: &m.bytes[..m.bytes.len().min(wire::HEAD)],
+            bytes: m.bytes,
+            parse: None,
+        }
+    }
+}
+
+impl<'a> From<Entry<'a, PeerSlots>> for Incoming<'a> {
+    fn from(e: Entry<'a, PeerSlots>) -> Self {
+        Incoming {
+            origin: e.origin,
+            head: e.head,
+            bytes: e.bytes,
+            parse: Some(e.slot),
+        }
+    }
+}
+
+/// A peer message's parse, shared by the receivers of one copy of its bytes: the first
+/// receiver that needs it fills it. Boxed, so that the place beside every entry of the log is
+/// a pointer and the entries' heads stay close together.
+pub type SharedParse = OnceLock<Box<wire::Parsed>>;
+
+/// What the agents keep beside the peer topic's messages in the in-process log: each message's
+/// parse, and each full segment's [`BlockIndex`]. Both are functions of the bytes (and their
+/// origins) and the run alone, as [`Slots`] asks.
+#[derive(Debug)]
+pub enum PeerSlots {}
+
+impl Slots for PeerSlots {
+    type Message = SharedParse;
+    type Segment = OnceLock<BlockIndex>;
+}
+
+/// Messages received side by side with a place for their [`BlockIndex`], which
+/// [`Mailbox::receive_batch`] takes in: a full segment of the log, or a test's.
+pub(super) trait Batch {
+    /// How many messages.
+    fn len(&self) -> usize;
+    /// Message `i`.
+    fn get(&self, i: usize) -> Option<Entry<'_, PeerSlots>>;
+    /// Every message, in order, for the index.
+    fn entries(&self) -> impl Iterator<Item = Entry<'_, PeerSlots>> {
+        (0..self.len()).filter_map(|i| self.get(i))
+    }
+    /// The receiver's origin: its messages are in the batch but not for it.
+    fn own(&self) -> Origin;
+    /// The place for the index, shared by every receiver of the batch.
+    fn index(&self) -> &OnceLock<BlockIndex>;
+}
+
+impl Batch for Segment<'_, PeerSlots> {
+    fn len(&self) -> usize {
+        Segment::len(self)
+    }
+
+    fn get(&self, i: usize) -> Option<Entry<'_, PeerSlots>> {
+        Segment::get(self, i)
+    }
+
+    fn own(&self) -> Origin {
+        Segment::own(self)
+    }
+
+    fn index(&self) -> &OnceLock<BlockIndex> {
+        self.slot()
+    }
+}
 
 /// Receive-side state: validation, origin binding, link model, delay queue, deduplication.
 #[derive(Debug)]
@@ -71,32 +177,26 @@ impl Mailbox {
         self.here = (self.scenario.config.comms.range > 0).then_some(pos);
     }
 
-    /// Take in raw bytes from `origin` at tick `now`. Bad bytes are dropped and counted.
-    pub fn receive(&mut self, origin: Origin, bytes: &[u8], now: u64) {
-        let head = &bytes[..bytes.len().min(crate::transport::HEAD)];
-        self.receive_headed(origin, head, bytes, &Memo::new(), now, None);
-    }
-
-    /// [`Mailbox::receive`], given a prefix `head` of `bytes` apart and the message's `memo` (as
-    /// [`crate::transport::Endpoint::drain_heads`] hands them), and what the agent has fused, if
-    /// given: a message dropped on its header is read no further than `head`; one in range is
-    /// taken from its [`wire::Parsed`] form, which the first receiver of the same copy of the
-    /// bytes leaves in `memo` for the others (so its observations are shared, not copied); a repair's
-    /// observations the agent has are checked but not kept (see [`wire::receive_peer`]); and a
-    /// summary of observations the agent has all fused is checked but its rows are not kept,
-    /// so it is delivered as an empty summary. A summary carries every map row its observations
-    /// touched (up to a whole map of accumulators), broadcast to every peer in range when one of
-    /// them lacks what fell out of the sender's history: in a large range-limited team most
-    /// receivers have it all, and each held its own copy of every summary for a tick.
-    pub fn receive_headed(
-        &mut self,
-        origin: Origin,
-        head: &[u8],
-        bytes: &[u8],
-        memo: &Memo,
-        now: u64,
-        fused: Option<&SeqSet>,
-    ) {
+    /// Take in a message received at tick `now`, with what the agent has fused, if given. Bad
+    /// bytes are dropped and counted.
+    ///
+    /// A message dropped on its header is read no further than `head`. One in range is taken
+    /// from its [`wire::Parsed`] form, which the first receiver of the same copy of the bytes
+    /// leaves in the message's [`Incoming::parse`] for the others (so its observations are
+    /// shared, not copied). With `fused`: a repair's observations the agent has are checked but
+    /// not kept (see [`wire::receive_peer`]); and a summary of observations the agent has all
+    /// fused is checked but its rows are not kept, so it is delivered as an empty summary. A
+    /// summary carries every map row its observations touched (up to a whole map of
+    /// accumulators), broadcast to every peer in range when one of them lacks what fell out of
+    /// the sender's history: in a large range-limited team most receivers have it all, and each
+    /// held its own copy of every summary for a tick.
+    pub fn receive(&mut self, m: Incoming<'_>, now: u64, fused: Option<&SeqSet>) {
+        let Incoming {
+            origin,
+            head,
+            bytes,
+            parse,
+        } = m;
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
             // dropped on their header alone, before their body is decoded. The header is read
@@ -112,13 +212,10 @@ impl Mailbox {
             }
         }
         // What the bytes alone say, as another receiver of the same copy may have read it
-        // already (see `wire::Parsed`); only this module puts anything in a peer message's memo.
+        // already (see `wire::Parsed`).
         let own;
-        let parsed = match memo
-            .get_or_init(|| Box::new(wire::Parsed::new(head, bytes)))
-            .downcast_ref::<wire::Parsed>()
-        {
-            Some(p) => p,
+        let parsed: &wire::Parsed = match parse {
+            Some(shared) => shared.get_or_init(|| Box::new(wire::Parsed::new(head, bytes))),
             None => {
                 own = wire::Parsed::new(head, bytes);
                 &own
@@ -176,51 +273,53 @@ impl Mailbox {
         }
     }
 
-    /// Take in a block of messages at tick `now`, as [`Mailbox::receive_headed`] would each of
-    /// them whose origin is not `skip`, in order, with what the agent has fused.
+    /// Take in a full segment of the in-process log at tick `now`, as [`Mailbox::receive`] would
+    /// each of its messages whose origin is not [`Segment::own`], in order, with what the agent
+    /// has fused.
     ///
-    /// With a radio range, the block's [`BlockIndex`] (made by its first receiver, kept in its
-    /// memo) leaves out the messages surely out of range: those are counted as dropped for
-    /// range, as they would have been one by one, and only the rest are looked at.
-    pub fn receive_block(&mut self, block: &dyn Block, skip: Origin, now: u64, fused: Option<&SeqSet>) {
+    /// With a radio range, the segment's [`BlockIndex`] (made by its first receiver, kept in the
+    /// segment's slot) leaves out the messages surely out of range: those are counted as dropped
+    /// for range, as they would have been one by one, and only the rest are looked at.
+    pub fn receive_segment(&mut self, segment: &Segment<'_, PeerSlots>, now: u64, fused: Option<&SeqSet>) {
+        self.receive_batch(segment, now, fused);
+    }
+
+    /// [`Mailbox::receive_segment`] of any [`Batch`].
+    pub(super) fn receive_batch(&mut self, batch: &impl Batch, now: u64, fused: Option<&SeqSet>) {
+        let skip = batch.own();
         let one = |m: &mut Self, i: usize| {
-            if let Some((origin, head, bytes, memo)) = block.get(i) {
-                if origin != skip {
-                    m.receive_headed(origin, head, bytes, memo, now, fused);
+            if let Some(e) = batch.get(i) {
+                if e.origin != skip {
+                    m.receive(e.into(), now, fused);
                 }
             }
         };
-        let n = block.len();
+        let n = batch.len();
         if n > BLOCK {
             return (0..n).for_each(|i| one(self, i));
         }
         let mut visit = if n == BLOCK { u128::MAX } else { (1u128 << n) - 1 };
         if let (Some(pos), Some(r)) = (self.here, self.link.reach_square()) {
             let scenario = &self.scenario;
-            let index = block
-                .memo()
-                .get_or_init(|| Box::new(BlockIndex::new(block, scenario)))
-                .downcast_ref::<BlockIndex>();
-            if let Some(index) = index {
-                let own = index.of_origin(skip);
-                // One by one: what the index left out, what names this receiver as its sender,
-                // and (not at all) its own.
-                let single = index.loose | index.of_sender(self.me) | own;
-                visit = single;
-                for t in &index.ticks {
-                    if t.tick > now || self.link.cut_at(t.tick) {
-                        visit |= t.all;
-                        continue;
-                    }
-                    let near = index.near(t, pos, r);
-                    visit |= near;
-                    let far = t.all & !near & !single;
-                    if far != 0 {
-                        self.drop_sent(t.tick, DropCause::Range, u64::from(far.count_ones()), now);
-                    }
+            let index = batch.index().get_or_init(|| BlockIndex::new(batch.entries(), scenario));
+            let own = index.of_origin(skip);
+            // One by one: what the index left out, what names this receiver as its sender,
+            // and (not at all) its own.
+            let single = index.loose | index.of_sender(self.me) | own;
+            visit = single;
+            for t in &index.ticks {
+                if t.tick > now || self.link.cut_at(t.tick) {
+                    visit |= t.all;
+                    continue;
                 }
-                visit &= !own;
+                let near = index.near(t, pos, r);
+                visit |= near;
+                let far = t.all & !near & !single;
+                if far != 0 {
+                    self.drop_sent(t.tick, DropCause::Range, u64::from(far.count_ones()), now);
+                }
             }
+            visit &= !own;
         }
         while visit != 0 {
             let i = visit.trailing_zeros() as usize;

@@ -6,15 +6,20 @@
 //! - [`Mailbox`] — the receive side in front of it: every received byte string is decoded,
 //!   validated and bound to the publisher it came from, then the link model decides whether and
 //!   when it is delivered; duplicates are dropped; every outcome is counted (`mailbox.rs`).
+//! - [`Intake`] — how the actor loop hands a peer endpoint's messages to the mailbox: one by one
+//!   from any transport ([`EachMessage`]), or a log segment at a time from the in-process one
+//!   ([`BySegment`]) (`intake.rs`).
 //! - [`run_agent`] — the actor loop over a transport's endpoints, the only async code here; it
 //!   runs in tasks or in processes alike (`actor.rs`).
 
 mod actor;
+mod intake;
 mod mailbox;
 mod step;
 
 pub use actor::run_agent;
-pub use mailbox::Mailbox;
+pub use intake::{BySegment, EachMessage, Intake};
+pub use mailbox::{Incoming, Mailbox, PeerSlots, SharedParse};
 pub use step::{Agent, StepOutput};
 
 use crate::policy;
@@ -39,4 +44,4 @@ pub enum AgentError {
 }
 
 #[cfg(test)]
-pub(crate) mod tests;
+mod tests;

@@ -298,8 +298,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut waiting: BTreeSet<u32> = live.clone();
     let hello_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(10));
     while !waiting.is_empty() {
-        actions.drain(&mut |_, bytes| {
-            if let Ok(Action::Hello { agent, .. }) = wire::decode::<Action>(bytes) {
+        actions.drain(&mut |m| {
+            if let Ok(Action::Hello { agent, .. }) = wire::decode::<Action>(m.bytes) {
                 waiting.remove(&agent);
             }
         })?;
@@ -443,7 +443,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         let tick_deadline = tokio::time::Instant::now() + deadline + allowance;
         let mut dead: Vec<u32> = Vec::new();
         loop {
-            actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+            actions.drain(&mut |m| match wire::decode::<Action>(m.bytes) {
                 Ok(Action::Act {
                     agent,
                     tick: t,
@@ -619,7 +619,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let stop_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(5));
     let mut gone: Vec<u32> = Vec::new();
     while !waiting.is_empty() {
-        actions.drain(&mut |_, bytes| match wire::decode::<Action>(bytes) {
+        actions.drain(&mut |m| match wire::decode::<Action>(m.bytes) {
             Ok(Action::Final { agent, mut report, .. }) if waiting.remove(&agent) => {
                 // A learned-weights report that is unbounded or not finite is dropped, not trusted.
                 if report.learned.as_ref().is_some_and(|l| !l.is_valid()) {

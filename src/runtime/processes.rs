@@ -17,7 +17,7 @@ use tokio::io::AsyncWriteExt as _;
 use tokio::sync::mpsc;
 
 use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
-use crate::agent::run_agent;
+use crate::agent::{run_agent, EachMessage};
 use crate::config::Scenario;
 use crate::transport::ipc::{self, IpcNetwork};
 use crate::transport::{Network, Topic};
@@ -210,7 +210,7 @@ pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(),
     let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
     let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-    run_agent(scenario, id, control, peers)
+    run_agent(scenario, id, control, peers, EachMessage)
         .await
         .map_err(|e| RunError::Launch(format!("agent {id}: {e}")))
 }

@@ -8,7 +8,7 @@ use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::{drive, Progress, RunError, RunRecord, Supervisor};
-use crate::agent::run_agent;
+use crate::agent::{run_agent, BySegment, Intake, PeerSlots};
 use crate::config::Scenario;
 use crate::transport::local::LocalNetwork;
 use crate::transport::{Network, Sizing, Topic};
@@ -37,19 +37,26 @@ impl Supervisor for TaskSupervisor {
 }
 
 /// Run a scenario with agents as tokio tasks. Must be called within a tokio runtime.
+///
+/// The agents share each peer message's parse and take in the in-process log a segment at a
+/// time ([`BySegment`]).
 pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
-    let net = LocalNetwork::new(sizing(&scenario));
-    run_on(scenario, net, progress).await
+    let net = LocalNetwork::<PeerSlots>::with_slots(sizing(&scenario));
+    run_on(scenario, net, BySegment, progress).await
 }
 
-/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`] (the
-/// tests run one that hands the in-process network's messages one by one where it would hand
-/// blocks, to compare).
-pub async fn run_on<N: Network>(
+/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`], each
+/// agent taking in its peers' messages with a copy of `intake` (the tests compare intakes).
+pub async fn run_on<N, I>(
     scenario: Arc<Scenario>,
     net: N,
+    intake: I,
     progress: &mut dyn Progress,
-) -> Result<RunRecord, RunError> {
+) -> Result<RunRecord, RunError>
+where
+    N: Network,
+    I: Intake<N::Endpoint> + Clone + 'static,
+{
     let launched = Instant::now();
     let n = scenario.team_size();
     let mut controls = Vec::with_capacity(n);
@@ -64,11 +71,12 @@ pub async fn run_on<N: Network>(
         let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
         let sc = scenario.clone();
         let tx = death_tx.clone();
+        let intake = intake.clone();
         let task = tokio::spawn(async move {
             // Dropped when the task ends, however it ends (returned, failed, aborted): the world
             // learns of the death at once instead of waiting for a deadline.
             let _notice = DeathNotice { id: i, tx };
-            if let Err(e) = run_agent(sc, i, control, peers).await {
+            if let Err(e) = run_agent(sc, i, control, peers, intake).await {
                 tracing::warn!(agent = i, error = %e, "agent stopped");
             }
         });

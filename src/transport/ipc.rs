@@ -93,7 +93,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use tokio::io::unix::AsyncFd;
 use tokio::io::Interest;
 
-use super::{Endpoint, Network, Origin, Sizing, Topic, TransportError};
+use super::{Endpoint, Message, Network, Origin, Sizing, Topic, TransportError};
 
 /// The iceoryx2 service type: inter-process, with thread-safe (hence `Send`) ports.
 type Svc = ipc_threadsafe::Service;
@@ -517,7 +517,7 @@ impl Endpoint for IpcEndpoint {
         Ok(())
     }
 
-    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
+    fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
         let s = self.sub.as_ref().ok_or(TransportError::NotOpened("subscriber"))?;
         let mut handed = 0;
         for _ in 0..s.max_per_drain {
@@ -530,7 +530,10 @@ impl Endpoint for IpcEndpoint {
             if Some(publisher) == s.own_publisher {
                 continue;
             }
-            f(origin_of(publisher), sample.payload());
+            f(Message {
+                origin: origin_of(publisher),
+                bytes: sample.payload(),
+            });
             handed += 1;
         }
         Ok(handed)

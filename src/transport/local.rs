@@ -1,3 +1,4 @@
+// Over 600 lines: the log and the endpoints that read it share private state (tests: local/tests.rs).
 //! In-process transport: agents as tokio tasks in one process.
 //!
 //! Each topic is one append-only log, shared by its subscribers. Publishing appends the message
@@ -8,13 +9,21 @@
 //! message by message and a publish costs the same for 4 subscribers as for 1,000. A segment
 //! is freed once every subscriber's cursor has passed it.
 //!
-//! Each log entry also holds the message's [`Memo`], handed to every subscriber with the
-//! message by [`Endpoint::drain_heads`]: what the first receiver makes of the bytes alone (the
-//! agents keep their parse of a peer message there) serves every later one, as the one copy
-//! of the bytes does. A full segment is also a [`Block`], with a memo of its own:
-//! [`Endpoint::drain_blocks`] hands each full segment a drain reads whole as one block (where
-//! the backlog holds nothing of it back), so that a receiver can decide on its 128 messages at
-//! once (see [`crate::reach`]).
+//! Beyond [`Endpoint`], a [`LocalEndpoint`] hands out what the log keeps, by
+//! [`LocalEndpoint::drain_segments`]:
+//!
+//! * each message as an [`Entry`]: its bytes, a copy of its start kept in the log beside its
+//!   neighbours' (a receiver that decides on a message's header alone never touches its body's
+//!   memory), and its [`Slots::Message`], a place every subscriber of the message is handed, so
+//!   that what the first receiver makes of the bytes (the agents keep their parse of a peer
+//!   message there) serves every later one, as the one copy of the bytes does;
+//! * each full segment a drain reads whole (where the backlog holds nothing of it back) as one
+//!   [`Segment`] of [`SEGMENT`] messages with a [`Slots::Segment`] of its own, so that a receiver
+//!   can decide on all of them at once (see `crate::reach`).
+//!
+//! The network's [`Slots`] type says what those places hold; a [`LocalNetwork`] of `()` (the
+//! default) keeps nothing beside the bytes. The places belong to the receivers, which fill them:
+//! the transport only makes them empty and hands every subscriber the same one.
 //!
 //! The semantics deliberately mirror [`super::ipc::IpcNetwork`] (iceoryx2 with safe overflow), so
 //! one conformance suite holds for both:
@@ -31,8 +40,8 @@
 //!   before a publisher closed can still be drained.
 //!
 //! Locks are `std::sync::Mutex`, not tokio's: every critical section is a few pointer pushes,
-//! nothing inside is `.await`ed, and the callback of [`Endpoint::drain`] runs after the lock is
-//! released, so a blocking lock is cheaper and cannot stall the runtime.
+//! nothing inside is `.await`ed, and the callback of a drain runs after the lock is released,
+//! so a blocking lock is cheaper and cannot stall the runtime.
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -40,18 +49,136 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
-use super::{Block, BlocksFn, Drained, Endpoint, HeadsFn, Memo, Network, Origin, Sizing, Topic, TransportError, HEAD};
+use super::{Endpoint, Message, Network, Origin, Sizing, Topic, TransportError};
+use crate::wire::HEAD;
 
-/// Messages per log segment: a full segment is one [`Block`].
-const SEGMENT: usize = super::BLOCK;
+/// Messages per log segment: what a [`Segment`] holds.
+pub const SEGMENT: usize = 128;
 
-/// An in-process [`Network`]. Cloning is cheap and every clone opens endpoints on the same topics.
-#[derive(Clone)]
-pub struct LocalNetwork {
-    inner: Arc<NetworkInner>,
+/// What the receivers of a [`LocalNetwork`] keep beside the messages it carries: a place per
+/// message and a place per full log segment, each made empty (`Default`) by the transport and
+/// handed to every subscriber that receives the message or reads the segment whole.
+///
+/// What a receiver keeps there must be a function of the bytes (a segment's: of its messages'
+/// bytes and origins) and the run alone, the same whoever made it, so that what any receiver
+/// does with a message is the same whether it found the place empty or filled.
+pub trait Slots: 'static {
+    /// Beside each message (see [`Entry::slot`]).
+    type Message: Default + Send + Sync + 'static;
+    /// Beside each full log segment (see [`Segment::slot`]).
+    type Segment: Default + Send + Sync + 'static;
 }
 
-impl std::fmt::Debug for LocalNetwork {
+/// Nothing beside the bytes.
+impl Slots for () {
+    type Message = ();
+    type Segment = ();
+}
+
+/// A received message as the log keeps it, handed by [`LocalEndpoint::drain_segments`].
+pub struct Entry<'a, S: Slots> {
+    /// Who published it.
+    pub origin: Origin,
+    /// Its first [`HEAD`] bytes (all of a shorter message): `&bytes[..bytes.len().min(HEAD)]`,
+    /// read from the log's copy beside its neighbours' rather than from `bytes`.
+    pub head: &'a [u8],
+    /// Its bytes, as published.
+    pub bytes: &'a [u8],
+    /// The message's place, the same for every subscriber.
+    pub slot: &'a S::Message,
+}
+
+impl<S: Slots> Clone for Entry<'_, S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<S: Slots> Copy for Entry<'_, S> {}
+
+impl<'a, S: Slots> From<Entry<'a, S>> for Message<'a> {
+    fn from(e: Entry<'a, S>) -> Self {
+        Message {
+            origin: e.origin,
+            bytes: e.bytes,
+        }
+    }
+}
+
+/// A full segment of the log — [`SEGMENT`] consecutive messages of the topic — that one drain
+/// reads whole, handed by [`LocalEndpoint::drain_segments`].
+///
+/// It holds every message of the segment, the receiver's own among them (the segment is the
+/// same for every subscriber): the receiver takes in those whose origin is not
+/// [`Segment::own`].
+pub struct Segment<'a, S: Slots> {
+    segment: &'a LogSegment<S>,
+    own: Origin,
+}
+
+impl<S: Slots> Clone for Segment<'_, S> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<S: Slots> Copy for Segment<'_, S> {}
+
+impl<'a, S: Slots> Segment<'a, S> {
+    /// How many messages: [`SEGMENT`].
+    pub fn len(&self) -> usize {
+        self.segment.records.len()
+    }
+
+    /// Whether there are none (never, for a full segment).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Message `i` of the segment, in log order (`None` only past [`Segment::len`]).
+    pub fn get(&self, i: usize) -> Option<Entry<'a, S>> {
+        self.segment.records.get(i)?.get().map(Record::entry)
+    }
+
+    /// Every message of the segment, in log order.
+    pub fn entries(&self) -> impl Iterator<Item = Entry<'a, S>> + 'a {
+        self.segment.records.iter().filter_map(|r| r.get().map(Record::entry))
+    }
+
+    /// The receiving endpoint's origin: its messages are in the segment but not for it.
+    pub fn own(&self) -> Origin {
+        self.own
+    }
+
+    /// The segment's place, the same for every subscriber that reads it whole.
+    pub fn slot(&self) -> &'a S::Segment {
+        &self.segment.slot
+    }
+}
+
+/// What [`LocalEndpoint::drain_segments`] hands over.
+pub enum Drained<'a, S: Slots> {
+    /// One message.
+    One(Entry<'a, S>),
+    /// A full segment read whole: every message of it whose origin is not [`Segment::own`].
+    Segment(Segment<'a, S>),
+}
+
+/// An in-process [`Network`] whose receivers keep `S` beside its messages. Cloning is cheap and
+/// every clone opens endpoints on the same topics.
+pub struct LocalNetwork<S: Slots = ()> {
+    inner: Arc<NetworkInner<S>>,
+}
+
+impl<S: Slots> Clone for LocalNetwork<S> {
+    fn clone(&self) -> Self {
+        LocalNetwork {
+            inner: self.inner.clone(),
+        }
+    }
+}
+
+impl<S: Slots> std::fmt::Debug for LocalNetwork<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LocalNetwork")
             .field("sizing", &self.inner.sizing)
@@ -59,26 +186,26 @@ impl std::fmt::Debug for LocalNetwork {
     }
 }
 
-struct NetworkInner {
+struct NetworkInner<S: Slots> {
     sizing: Sizing,
     /// The topics. Only touched when an endpoint is opened.
-    topics: Mutex<HashMap<Topic, Arc<TopicState>>>,
+    topics: Mutex<HashMap<Topic, Arc<TopicState<S>>>>,
     /// Source of endpoint origins; starts at 1 so 0 is never an origin.
     next_origin: AtomicU64,
 }
 
 /// One topic: its log, the sequence number of the next message, and the waiters.
-struct TopicState {
-    log: Mutex<Log>,
+struct TopicState<S: Slots> {
+    log: Mutex<Log<S>>,
     /// Sequence number the next message will get (= messages ever published). Written under
-    /// the log lock after the message's slot is filled; read without it.
+    /// the log lock after the message's record is filled; read without it.
     end: AtomicU64,
     notify: Notify,
 }
 
-struct Log {
+struct Log<S: Slots> {
     /// The retained segments; `segments[0]` holds sequence numbers `first..first + SEGMENT`.
-    segments: VecDeque<Arc<Segment>>,
+    segments: VecDeque<Arc<LogSegment<S>>>,
     first: u64,
     /// Every subscriber's cursor: the sequence number of the next message it will read.
     cursors: Vec<Arc<AtomicU64>>,
@@ -86,11 +213,11 @@ struct Log {
     cap: u64,
 }
 
-/// A fixed run of log slots, each filled once by a publisher under the log lock.
-struct Segment {
-    slots: Box<[OnceLock<Entry>]>,
-    /// Shared by every subscriber once the segment is full: see [`Block::memo`].
-    memo: Memo,
+/// A fixed run of log records, each filled once by a publisher under the log lock.
+struct LogSegment<S: Slots> {
+    records: Box<[OnceLock<Record<S>>]>,
+    /// Shared by every subscriber that reads the segment whole: see [`Segment::slot`].
+    slot: S::Segment,
     /// Who published in the segment, once it is full.
     origins: OnceLock<Origins>,
 }
@@ -103,19 +230,19 @@ struct Origins {
     most: usize,
 }
 
-impl Segment {
+impl<S: Slots> LogSegment<S> {
     fn new() -> Self {
-        Segment {
-            slots: (0..SEGMENT).map(|_| OnceLock::new()).collect(),
-            memo: Memo::new(),
+        LogSegment {
+            records: (0..SEGMENT).map(|_| OnceLock::new()).collect(),
+            slot: S::Segment::default(),
             origins: OnceLock::new(),
         }
     }
 
-    /// The origins of the segment's messages. Only for a full segment: its slots never change.
+    /// The origins of the segment's messages. Only for a full segment: its records never change.
     fn origins(&self) -> &Origins {
         self.origins.get_or_init(|| {
-            let mut sorted: Vec<Origin> = self.slots.iter().filter_map(|s| s.get()).map(|e| e.origin).collect();
+            let mut sorted: Vec<Origin> = self.records.iter().filter_map(|s| s.get()).map(|e| e.origin).collect();
             sorted.sort_unstable();
             let most = sorted.chunk_by(|a, b| a == b).map(<[Origin]>::len).max().unwrap_or(0);
             Origins {
@@ -126,56 +253,47 @@ impl Segment {
     }
 }
 
-impl Block for Segment {
-    fn len(&self) -> usize {
-        self.slots.len()
-    }
-
-    fn get(&self, i: usize) -> Option<(Origin, &[u8], &[u8], &Memo)> {
-        let e = self.slots.get(i)?.get()?;
-        Some((e.origin, e.head(), &e.bytes, &e.memo))
-    }
-
-    fn memo(&self) -> &Memo {
-        &self.memo
-    }
-}
-
 /// What a drain hands over: one message, or a whole (full) segment.
-enum Run<'a> {
-    One(&'a Entry),
-    Whole(&'a Segment),
+enum Run<'a, S: Slots> {
+    One(&'a Record<S>),
+    Whole(&'a LogSegment<S>),
 }
 
-struct Entry {
+/// One message in the log.
+struct Record<S: Slots> {
     origin: Origin,
     bytes: Box<[u8]>,
-    /// A copy of the message's first `head_len` bytes (`HEAD` or fewer), in the slot itself:
-    /// a drain reads the slots in order, so the heads of a segment's messages lie in a few
+    /// A copy of the message's first `head_len` bytes (`HEAD` or fewer), in the record itself:
+    /// a drain reads the records in order, so the heads of a segment's messages lie in a few
     /// consecutive cache lines instead of one line per message, wherever its bytes were
     /// allocated.
     head: [u8; HEAD],
     head_len: u8,
-    /// Shared by every subscriber: see [`Memo`].
-    memo: Memo,
+    /// Shared by every subscriber: see [`Entry::slot`].
+    slot: S::Message,
 }
 
-impl Entry {
+impl<S: Slots> Record<S> {
     fn new(origin: Origin, bytes: &[u8]) -> Self {
         let n = bytes.len().min(HEAD);
         let mut head = [0; HEAD];
         head[..n].copy_from_slice(&bytes[..n]);
-        Entry {
+        Record {
             origin,
             bytes: bytes.into(),
             head,
             head_len: n as u8,
-            memo: Memo::new(),
+            slot: S::Message::default(),
         }
     }
 
-    fn head(&self) -> &[u8] {
-        &self.head[..self.head_len as usize]
+    fn entry(&self) -> Entry<'_, S> {
+        Entry {
+            origin: self.origin,
+            head: &self.head[..self.head_len as usize],
+            bytes: &self.bytes,
+            slot: &self.slot,
+        }
     }
 }
 
@@ -186,8 +304,15 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl LocalNetwork {
-    /// A new, empty network sized by `sizing`.
+    /// A new, empty network sized by `sizing`, keeping nothing beside the bytes.
     pub fn new(sizing: Sizing) -> Self {
+        Self::with_slots(sizing)
+    }
+}
+
+impl<S: Slots> LocalNetwork<S> {
+    /// A new, empty network sized by `sizing`, whose receivers keep `S` beside its messages.
+    pub fn with_slots(sizing: Sizing) -> Self {
         LocalNetwork {
             inner: Arc::new(NetworkInner {
                 sizing,
@@ -202,7 +327,7 @@ impl LocalNetwork {
         self.inner.sizing
     }
 
-    fn topic(&self, topic: Topic) -> Arc<TopicState> {
+    fn topic(&self, topic: Topic) -> Arc<TopicState<S>> {
         let s = self.inner.sizing;
         let cap = (s.per_publisher_backlog.max(1) * s.agents.max(1)).max(SEGMENT) as u64;
         lock(&self.inner.topics)
@@ -223,10 +348,10 @@ impl LocalNetwork {
     }
 }
 
-impl Log {
+impl<S: Slots> Log<S> {
     /// Room for message `seq`: a new segment when the last one is full, after freeing the
     /// segments every cursor has passed and those beyond the cap.
-    fn slot(&mut self, seq: u64) -> &OnceLock<Entry> {
+    fn record(&mut self, seq: u64) -> &OnceLock<Record<S>> {
         let held = self.segments.len() as u64 * SEGMENT as u64;
         if seq >= self.first + held {
             let oldest = self
@@ -248,17 +373,17 @@ impl Log {
                 // Keep `first` a multiple of SEGMENT below `seq`.
                 self.first = seq - seq % SEGMENT as u64;
             }
-            self.segments.push_back(Arc::new(Segment::new()));
+            self.segments.push_back(Arc::new(LogSegment::new()));
         }
         let at = (seq - self.first) as usize;
-        &self.segments[at / SEGMENT].slots[at % SEGMENT]
+        &self.segments[at / SEGMENT].records[at % SEGMENT]
     }
 }
 
-impl Network for LocalNetwork {
-    type Endpoint = LocalEndpoint;
+impl<S: Slots> Network for LocalNetwork<S> {
+    type Endpoint = LocalEndpoint<S>;
 
-    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<LocalEndpoint, TransportError> {
+    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<LocalEndpoint<S>, TransportError> {
         let origin = self.inner.next_origin.fetch_add(1, Ordering::Relaxed);
         let publish = publish.map(|t| self.topic(t));
         let subscription = subscribe.map(|t| {
@@ -283,26 +408,26 @@ impl Network for LocalNetwork {
     }
 }
 
-struct Subscription {
-    topic: Arc<TopicState>,
+struct Subscription<S: Slots> {
+    topic: Arc<TopicState<S>>,
     cursor: Arc<AtomicU64>,
 }
 
 /// An endpoint of a [`LocalNetwork`]. Dropping it removes its subscription.
-pub struct LocalEndpoint {
+pub struct LocalEndpoint<S: Slots = ()> {
     origin: Origin,
     max_message: usize,
     backlog: usize,
-    publish: Option<Arc<TopicState>>,
-    subscription: Option<Subscription>,
+    publish: Option<Arc<TopicState<S>>>,
+    subscription: Option<Subscription<S>>,
     /// Reused: the segments one drain reads, cloned under the log lock.
-    segments: Vec<Arc<Segment>>,
+    segments: Vec<Arc<LogSegment<S>>>,
     /// Reused: per publisher (indexed by origin), its messages in a drain that found more than
     /// the backlog; all zero between drains.
     counts: Vec<usize>,
 }
 
-impl std::fmt::Debug for LocalEndpoint {
+impl<S: Slots> std::fmt::Debug for LocalEndpoint<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LocalEndpoint")
             .field("origin", &self.origin)
@@ -312,10 +437,25 @@ impl std::fmt::Debug for LocalEndpoint {
     }
 }
 
-impl LocalEndpoint {
-    /// The messages a drain hands over, each as its log entry, or (if `blocks`) as the full
+impl<S: Slots> LocalEndpoint<S> {
+    /// [`Endpoint::drain`], handing each message as the log keeps it ([`Drained::One`]), or a
+    /// full segment the drain reads whole as one [`Drained::Segment`]: the same messages, in
+    /// the same order, as `drain`. Returns how many messages were handed over.
+    ///
+    /// A segment is read whole where nothing in it is held back: where every message of it is
+    /// new to the subscriber and no publisher has more messages since its last drain than the
+    /// backlog keeps.
+    pub fn drain_segments(&mut self, mut f: impl FnMut(Drained<'_, S>)) -> Result<usize, TransportError> {
+        let own = self.origin;
+        self.drain_runs(true, |run| match run {
+            Run::One(r) => f(Drained::One(r.entry())),
+            Run::Whole(segment) => f(Drained::Segment(Segment { segment, own })),
+        })
+    }
+
+    /// The messages a drain hands over, each as its log record, or (if `whole`) as the full
     /// segments that hold them where nothing in a segment is held back.
-    fn drain_entries(&mut self, blocks: bool, mut f: impl FnMut(Run<'_>)) -> Result<usize, TransportError> {
+    fn drain_runs(&mut self, whole: bool, mut f: impl FnMut(Run<'_, S>)) -> Result<usize, TransportError> {
         let sub = self
             .subscription
             .as_ref()
@@ -341,13 +481,13 @@ impl LocalEndpoint {
         let counting = end - start > self.backlog as u64
             && !at_most(&self.segments, first, start, end, self.backlog, &mut self.counts);
         let handed = if counting {
-            self.drain_counted(first, start, end, |e| f(Run::One(e)))
+            self.drain_counted(first, start, end, |r| f(Run::One(r)))
         } else {
             let mut handed = 0;
             for (k, seg) in self.segments.iter().enumerate() {
                 let at = first + (k * SEGMENT) as u64;
                 let (lo, hi) = (start.max(at), end.min(at + SEGMENT as u64));
-                if blocks && (lo, hi) == (at, at + SEGMENT as u64) {
+                if whole && (lo, hi) == (at, at + SEGMENT as u64) {
                     let o = &seg.origins().sorted;
                     let own = o.partition_point(|&x| x <= self.origin) - o.partition_point(|&x| x < self.origin);
                     handed += SEGMENT - own;
@@ -355,9 +495,9 @@ impl LocalEndpoint {
                     continue;
                 }
                 for seq in lo..hi {
-                    if let Some(e) = seg.slots[(seq - at) as usize].get() {
-                        if e.origin != self.origin {
-                            f(Run::One(e));
+                    if let Some(r) = seg.records[(seq - at) as usize].get() {
+                        if r.origin != self.origin {
+                            f(Run::One(r));
                             handed += 1;
                         }
                     }
@@ -371,17 +511,17 @@ impl LocalEndpoint {
 
     /// The messages `start..end` of the segments (the first of which starts at `first`), of each
     /// publisher only its newest `backlog`, counting them by publisher.
-    fn drain_counted(&mut self, first: u64, start: u64, end: u64, mut f: impl FnMut(&Entry)) -> usize {
+    fn drain_counted(&mut self, first: u64, start: u64, end: u64, mut f: impl FnMut(&Record<S>)) -> usize {
         let segments = &self.segments;
-        let entries = (start..end).filter_map(|seq| {
+        let records = (start..end).filter_map(|seq| {
             let at = (seq - first) as usize;
-            segments.get(at / SEGMENT)?.slots[at % SEGMENT].get()
+            segments.get(at / SEGMENT)?.records[at % SEGMENT].get()
         });
         // Origins are small dense integers: the counts are a vector indexed by origin, zero
         // between drains (every count this drain raises, its handing-over loop lowers to zero).
-        for e in entries.clone() {
-            if e.origin != self.origin {
-                let o = e.origin as usize;
+        for r in records.clone() {
+            if r.origin != self.origin {
+                let o = r.origin as usize;
                 if o >= self.counts.len() {
                     self.counts.resize(o + 1, 0);
                 }
@@ -389,18 +529,18 @@ impl LocalEndpoint {
             }
         }
         let mut handed = 0;
-        for e in entries {
-            if e.origin == self.origin {
+        for r in records {
+            if r.origin == self.origin {
                 continue;
             }
             // Of `n` messages from this publisher, the first `n − backlog` are skipped.
-            let n = &mut self.counts[e.origin as usize];
+            let n = &mut self.counts[r.origin as usize];
             if *n > self.backlog {
                 *n -= 1;
                 continue;
             }
             *n = 0;
-            f(e);
+            f(r);
             handed += 1;
         }
         handed
@@ -411,7 +551,14 @@ impl LocalEndpoint {
 /// first of which starts at `first`): the sum of every segment's most messages of one publisher
 /// is at most `limit`. A full segment's most is kept with it; a part of one is counted, in
 /// `counts` (all zero before and after).
-fn at_most(segments: &[Arc<Segment>], first: u64, start: u64, end: u64, limit: usize, counts: &mut Vec<usize>) -> bool {
+fn at_most<S: Slots>(
+    segments: &[Arc<LogSegment<S>>],
+    first: u64,
+    start: u64,
+    end: u64,
+    limit: usize,
+    counts: &mut Vec<usize>,
+) -> bool {
     let mut sum = 0;
     for (k, seg) in segments.iter().enumerate() {
         let at = first + (k * SEGMENT) as u64;
@@ -422,18 +569,18 @@ fn at_most(segments: &[Arc<Segment>], first: u64, start: u64, end: u64, limit: u
         sum += if (lo, hi) == (at, at + SEGMENT as u64) {
             seg.origins().most
         } else {
-            let part = || (lo..hi).filter_map(|seq| seg.slots[(seq - at) as usize].get());
+            let part = || (lo..hi).filter_map(|seq| seg.records[(seq - at) as usize].get());
             let mut most = 0;
-            for e in part() {
-                let o = e.origin as usize;
+            for r in part() {
+                let o = r.origin as usize;
                 if o >= counts.len() {
                     counts.resize(o + 1, 0);
                 }
                 counts[o] += 1;
                 most = most.max(counts[o]);
             }
-            for e in part() {
-                counts[e.origin as usize] = 0;
+            for r in part() {
+                counts[r.origin as usize] = 0;
             }
             most
         };
@@ -444,7 +591,7 @@ fn at_most(segments: &[Arc<Segment>], first: u64, start: u64, end: u64, limit: u
     true
 }
 
-impl Endpoint for LocalEndpoint {
+impl<S: Slots> Endpoint for LocalEndpoint<S> {
     fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
         if bytes.len() > self.max_message {
             return Err(TransportError::TooLarge {
@@ -453,39 +600,26 @@ impl Endpoint for LocalEndpoint {
             });
         }
         let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
-        let entry = Entry::new(self.origin, bytes);
+        let record = Record::new(self.origin, bytes);
         {
             let mut log = lock(&topic.log);
             let seq = topic.end.load(Ordering::Relaxed);
-            // The slot is fresh: only this critical section ever fills slot `seq`.
-            let _ = log.slot(seq).set(entry);
+            // The record is fresh: only this critical section ever fills record `seq`.
+            let _ = log.record(seq).set(record);
             topic.end.store(seq + 1, Ordering::Release);
         }
         topic.notify.notify_waiters();
         Ok(())
     }
 
-    fn drain(&mut self, f: &mut dyn FnMut(Origin, &[u8])) -> Result<usize, TransportError> {
-        self.drain_entries(false, |run| {
-            if let Run::One(e) = run {
-                f(e.origin, &e.bytes)
+    fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
+        self.drain_runs(false, |run| {
+            if let Run::One(r) = run {
+                f(Message {
+                    origin: r.origin,
+                    bytes: &r.bytes,
+                })
             }
-        })
-    }
-
-    fn drain_heads(&mut self, f: &mut HeadsFn<'_>) -> Result<usize, TransportError> {
-        self.drain_entries(false, |run| {
-            if let Run::One(e) = run {
-                f(e.origin, e.head(), &e.bytes, &e.memo)
-            }
-        })
-    }
-
-    fn drain_blocks(&mut self, f: &mut BlocksFn<'_>) -> Result<usize, TransportError> {
-        let origin = self.origin;
-        self.drain_entries(true, |run| match run {
-            Run::One(e) => f(Drained::One(e.origin, e.head(), &e.bytes, &e.memo)),
-            Run::Whole(seg) => f(Drained::Block(seg, origin)),
         })
     }
 
@@ -512,7 +646,7 @@ impl Endpoint for LocalEndpoint {
     }
 }
 
-impl Drop for LocalEndpoint {
+impl<S: Slots> Drop for LocalEndpoint<S> {
     fn drop(&mut self) {
         if let Some(sub) = self.subscription.take() {
             lock(&sub.topic.log).cursors.retain(|c| !Arc::ptr_eq(c, &sub.cursor));
@@ -521,217 +655,4 @@ impl Drop for LocalEndpoint {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn sizing() -> Sizing {
-        Sizing {
-            agents: 4,
-            max_message: 64,
-            per_publisher_backlog: 4,
-        }
-    }
-
-    #[test]
-    fn own_messages_are_not_delivered() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(sizing());
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-        a.publish(b"from a")?;
-        let mut got = Vec::new();
-        assert_eq!(a.drain(&mut |o, m| got.push((o, m.to_vec())))?, 0);
-        assert_eq!(b.drain(&mut |o, m| got.push((o, m.to_vec())))?, 1);
-        assert_eq!(got, vec![(a.origin(), b"from a".to_vec())]);
-        Ok(())
-    }
-
-    /// Every subscriber of a message gets the same memo with it: what the first leaves there,
-    /// the next finds.
-    #[test]
-    fn subscribers_of_a_message_share_its_memo() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(sizing());
-        let mut p = net.endpoint(Some(Topic::Peers), None)?;
-        let mut a = net.endpoint(None, Some(Topic::Peers))?;
-        let mut b = net.endpoint(None, Some(Topic::Peers))?;
-        p.publish(b"one")?;
-        p.publish(b"two")?;
-        a.drain_heads(&mut |_, _, bytes, memo| {
-            memo.get_or_init(|| Box::new(bytes.len() * 10));
-        })?;
-        let mut seen = Vec::new();
-        b.drain_heads(&mut |_, _, bytes, memo| {
-            seen.push((
-                bytes.to_vec(),
-                memo.get().and_then(|m| m.downcast_ref::<usize>()).copied(),
-            ));
-        })?;
-        assert_eq!(seen, vec![(b"one".to_vec(), Some(30)), (b"two".to_vec(), Some(30))]);
-        Ok(())
-    }
-
-    proptest::proptest! {
-        /// A drain by blocks hands over what a drain one by one does, in the same order and
-        /// with the same counts, backlog overflow included, and hands whole segments as blocks
-        /// when nothing in them is held back.
-        #[test]
-        fn drains_by_blocks_hand_over_what_drains_one_by_one_do(
-            steps in proptest::collection::vec((0usize..4, 0usize..80, proptest::bool::ANY), 1..40),
-        ) {
-            let net = LocalNetwork::new(Sizing {
-                agents: 4,
-                max_message: 64,
-                per_publisher_backlog: 40,
-            });
-            let mut eps = Vec::new();
-            for _ in 0..4 {
-                eps.push(net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint"));
-            }
-            // Endpoints 0 and 1 publish alike and receive alike: 0 by blocks, 1 one by one.
-            let mut n = 0u32;
-            for (who, count, drain) in steps {
-                for _ in 0..count {
-                    eps[who].publish(&n.to_le_bytes()).expect("publish");
-                    n += 1;
-                }
-                if drain {
-                    let (mut by_block, mut one_by_one) = (Vec::new(), Vec::new());
-                    let skip = eps[1].origin();
-                    // The receiver by blocks skips its own messages, as the one by one skips
-                    // the other's: both then see the other two endpoints' and each other's.
-                    let a = eps[0].drain_blocks(&mut |d| match d {
-                        Drained::One(o, head, bytes, _) => {
-                            assert_eq!(head, &bytes[..bytes.len().min(HEAD)]);
-                            by_block.push((o, bytes.to_vec()));
-                        }
-                        Drained::Block(b, own) => {
-                            for i in 0..b.len() {
-                                let (o, head, bytes, _) = b.get(i).expect("a full block");
-                                assert_eq!(head, &bytes[..bytes.len().min(HEAD)]);
-                                if o != own {
-                                    by_block.push((o, bytes.to_vec()));
-                                }
-                            }
-                        }
-                    }).expect("drain");
-                    let b = eps[1].drain_heads(&mut |o, _, bytes, _| one_by_one.push((o, bytes.to_vec()))).expect("drain");
-                    proptest::prop_assert_eq!(a, by_block.len());
-                    proptest::prop_assert_eq!(b, one_by_one.len());
-                    let strip = |v: Vec<(Origin, Vec<u8>)>, not: Origin| -> Vec<(Origin, Vec<u8>)> {
-                        v.into_iter().filter(|m| m.0 != not).collect()
-                    };
-                    proptest::prop_assert_eq!(strip(by_block, skip), strip(one_by_one, eps[0].origin()));
-                }
-            }
-        }
-    }
-
-    /// A drain by blocks hands each full segment it reads whole as one block, once the
-    /// subscriber keeps up; a lagging one that has more of a publisher than its backlog gets
-    /// them one by one, only the newest of that publisher.
-    #[test]
-    fn full_segments_are_handed_as_blocks_unless_the_backlog_overflows() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(Sizing {
-            agents: 4,
-            max_message: 64,
-            per_publisher_backlog: 400,
-        });
-        let mut p = net.endpoint(Some(Topic::Peers), None)?;
-        let mut s = net.endpoint(None, Some(Topic::Peers))?;
-        // Segment 0 in part, segments 1 and 2 whole, segment 3 in part.
-        for i in 0..(SEGMENT / 2) as u32 {
-            p.publish(&i.to_le_bytes())?;
-        }
-        s.drain(&mut |_, _| {})?;
-        for i in 0..(SEGMENT * 3) as u32 {
-            p.publish(&i.to_le_bytes())?;
-        }
-        let (mut ones, mut blocks) = (0, 0);
-        let handed = s.drain_blocks(&mut |d| match d {
-            Drained::One(..) => ones += 1,
-            Drained::Block(b, _) => blocks += b.len(),
-        })?;
-        assert_eq!((handed, ones, blocks), (SEGMENT * 3, SEGMENT, SEGMENT * 2));
-        // 500 of one publisher against a backlog of 400: one by one, the newest 400.
-        for i in 0..500u32 {
-            p.publish(&i.to_le_bytes())?;
-        }
-        let mut got = Vec::new();
-        s.drain_blocks(&mut |d| match d {
-            Drained::One(_, _, bytes, _) => got.push(u32::from_le_bytes(bytes.try_into().unwrap_or_default())),
-            Drained::Block(..) => panic!("a block despite the overflow"),
-        })?;
-        assert_eq!(got, (100..500).collect::<Vec<u32>>());
-        Ok(())
-    }
-
-    #[test]
-    fn overflow_drops_oldest_per_publisher() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(sizing());
-        let mut p = net.endpoint(Some(Topic::Actions), None)?;
-        let mut q = net.endpoint(Some(Topic::Actions), None)?;
-        let mut s = net.endpoint(None, Some(Topic::Actions))?;
-        for i in 0..10u8 {
-            p.publish(&[i])?;
-        }
-        q.publish(&[100])?;
-        let mut got = Vec::new();
-        s.drain(&mut |o, m| got.push((o, m[0])))?;
-        let from_p: Vec<u8> = got.iter().filter(|(o, _)| *o == p.origin()).map(|x| x.1).collect();
-        assert_eq!(from_p, vec![6, 7, 8, 9]);
-        assert!(got.contains(&(q.origin(), 100)));
-        Ok(())
-    }
-
-    #[test]
-    fn dropped_subscriber_is_removed() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(sizing());
-        let mut p = net.endpoint(Some(Topic::Control(1)), None)?;
-        let s = net.endpoint(None, Some(Topic::Control(1)))?;
-        assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 1);
-        drop(s);
-        assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 0);
-        p.publish(b"nobody listens")?;
-        Ok(())
-    }
-
-    /// Messages spanning many segments arrive complete and in order, segments every cursor
-    /// passed are freed, and a subscriber lagging past the cap still gets the newest messages.
-    #[test]
-    fn log_spans_segments_and_is_trimmed() -> Result<(), Box<dyn std::error::Error>> {
-        let net = LocalNetwork::new(Sizing {
-            agents: 2,
-            max_message: 64,
-            per_publisher_backlog: 100,
-        });
-        let mut p = net.endpoint(Some(Topic::Peers), None)?;
-        let mut fast = net.endpoint(None, Some(Topic::Peers))?;
-        let mut slow = net.endpoint(None, Some(Topic::Peers))?;
-        let mut got = Vec::new();
-        for i in 0..10 * SEGMENT as u32 {
-            p.publish(&i.to_le_bytes())?;
-            if i % 7 == 0 {
-                fast.drain(&mut |_, m| got.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
-            }
-        }
-        fast.drain(&mut |_, m| got.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
-        assert_eq!(got, (0..10 * SEGMENT as u32).collect::<Vec<_>>());
-        // The cap is 200 messages (backlog × agents): the slow subscriber pins at most that.
-        let held = lock(&net.topic(Topic::Peers).log).segments.len();
-        assert!(held * SEGMENT <= 200 + 2 * SEGMENT, "{held} segments held");
-        let mut late = Vec::new();
-        slow.drain(&mut |_, m| late.push(u32::from_le_bytes([m[0], m[1], m[2], m[3]])))?;
-        // The newest `backlog` of the one publisher, in order.
-        assert_eq!(
-            late,
-            (10 * SEGMENT as u32 - 100..10 * SEGMENT as u32).collect::<Vec<_>>()
-        );
-        drop(slow);
-        for i in 0..2 * SEGMENT as u32 {
-            p.publish(&i.to_le_bytes())?;
-        }
-        fast.drain(&mut |_, _| {})?;
-        p.publish(b"next")?;
-        assert!(lock(&net.topic(Topic::Peers).log).segments.len() <= 2);
-        Ok(())
-    }
-}
+mod tests;

@@ -7,8 +7,11 @@ use crate::config::Scenario;
 use crate::grid::Pos;
 use crate::rng::{self, Purpose};
 use crate::sensor::{Observation, Sensor};
+use crate::transport::{Message, Origin};
 use crate::wire::{self, Header, PeerBody, PeerMessage};
 use crate::world::{Prior, World};
+
+use super::Incoming;
 
 mod mailbox;
 mod step;
@@ -33,7 +36,7 @@ pub(super) fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: 
 
 /// An observation by `sender` (of the team's kinds, cycling past the team) measured at
 /// (5, 5), with `pos` in its header.
-pub(crate) fn observation_at(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> PeerMessage {
+pub(super) fn observation_at(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> PeerMessage {
     let kind = s.agents[sender as usize % s.team_size()].kind;
     let sensor = Sensor::new(&s.kinds[kind].sensor);
     let m = sensor.measure(
@@ -60,4 +63,9 @@ pub(crate) fn observation_at(s: &Scenario, w: &World, sender: u32, seq: u64, tic
             .into(),
         ),
     }
+}
+
+/// `bytes` from `origin`, as a transport that keeps nothing beside them hands them.
+pub(super) fn incoming(origin: Origin, bytes: &[u8]) -> Incoming<'_> {
+    Incoming::from(Message { origin, bytes })
 }
