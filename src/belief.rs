@@ -200,6 +200,10 @@ impl Belief {
     /// too far apart for the hardware prefetcher, so without this every row of every fused
     /// footprint waits for memory in turn. Only a hint: it changes no value, and a rect off the
     /// grid is clipped.
+    ///
+    /// The agents call it as they fuse their inbox; it is public only for `benches/model.rs`,
+    /// which measures what it saves.
+    #[doc(hidden)]
     #[inline]
     pub fn prefetch(&self, rect: Rect) {
         let x0 = rect.x0.max(0) as usize;

@@ -195,7 +195,7 @@ impl SeqSet {
     /// without waiting for it: a large team's receivers each touch a slot per delivered
     /// message, and the slots of a tick's senders are far apart and out of cache. Only a hint.
     #[inline]
-    pub fn prefetch(&self, agent: u32) {
+    pub(crate) fn prefetch(&self, agent: u32) {
         if let Some(n) = self.per.get(agent as usize) {
             crate::hint::prefetch(n);
         }

@@ -2,8 +2,8 @@
 //!
 //! A team's beliefs do not fit in cache, and fusion reads them in short runs far apart (a
 //! footprint's rows are a grid row apart): too short and too scattered for the hardware
-//! prefetcher. [`prefetch`] asks for a line ahead of its use. It is only a hint: it reads nothing, changes nothing, and is nothing on targets
-//! without one.
+//! prefetcher. [`prefetch`] asks for a line ahead of its use. It is only a hint: it reads
+//! nothing, changes nothing, and is nothing on targets without one.
 //!
 //! The binary is built for baseline x86-64 (SSE2, two `f64` or four `f32` lanes), so that it runs
 //! on any x86-64 machine. The few loops a run spends most of its time in (fusing footprints,
@@ -27,7 +27,7 @@ pub fn prefetch<T: ?Sized>(x: &T) {
 }
 
 /// Whether [`avx2_dispatch!`](crate::avx2_dispatch) functions take their AVX2 copy: the running CPU has AVX2
-/// (detected once; then a load and a test) and [`set_baseline_only`] has not turned it off.
+/// (detected once; then a load and a test) and `set_baseline_only` has not turned it off.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub fn avx2() -> bool {
@@ -39,7 +39,8 @@ static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicB
 
 /// Make every [`avx2_dispatch!`](crate::avx2_dispatch) function take its baseline copy (`true`) or the best copy the
 /// CPU runs (`false`, the default), process-wide: for the test that compares the two copies'
-/// bits (`tests/wide.rs`). Only x86-64 has two copies.
+/// bits (`tests/wide.rs`, which is why it is public). Only x86-64 has two copies.
+#[doc(hidden)]
 pub fn set_baseline_only(on: bool) {
     BASELINE_ONLY.store(on, std::sync::atomic::Ordering::Relaxed);
 }

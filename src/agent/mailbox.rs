@@ -381,14 +381,8 @@ impl Mailbox {
             }
         }
         let mut due_now = due_now.into_iter().peekable();
-        const AHEAD: usize = 8;
-        for &(sender, _, _) in order.iter().take(AHEAD) {
-            self.seen.prefetch(sender);
-        }
         for (k, &(_, _, i)) in order.iter().enumerate() {
-            if let Some(&(sender, _, _)) = order.get(k + AHEAD) {
-                self.seen.prefetch(sender);
-            }
+            self.fetch_ahead(&order, k);
             let Some((m, len)) = self.pending[i as usize].take() else {
                 continue;
             };
@@ -415,6 +409,22 @@ impl Mailbox {
         }
         self.pending.retain(Option::is_some);
         out
+    }
+
+    /// Ask the memory system for the slots of the seen set that the duplicate checks of the
+    /// messages `AHEAD` after the `k`-th of `order` (and at the start, of the first `AHEAD`) will
+    /// read: a large team's senders' slots are far apart and out of cache. Only a hint.
+    #[inline]
+    fn fetch_ahead(&self, order: &[(u32, u64, u32)], k: usize) {
+        const AHEAD: usize = 8;
+        if k == 0 {
+            for &(sender, _, _) in order.iter().take(AHEAD) {
+                self.seen.prefetch(sender);
+            }
+        }
+        if let Some(&(sender, _, _)) = order.get(k + AHEAD) {
+            self.seen.prefetch(sender);
+        }
     }
 
     /// Deliver one message now, within the bandwidth.

@@ -177,60 +177,7 @@ impl Agent {
         }
         let scenario = self.scenario.clone();
         let cs = &scenario.config.consensus;
-        let mut bids_changed = false;
-        for (k, msg) in inbox.iter().enumerate() {
-            // The next footprint's accumulators are fetched while this one is fused.
-            if let Some(PeerBody::Observation(next)) = inbox.get(k + 1).map(|m| &m.body) {
-                self.belief.prefetch(next.measurement.rect);
-            }
-            if let Some(later) = inbox.get(k + 4) {
-                self.fused.prefetch(later.header.sender);
-            }
-            let h = msg.header;
-            let kind = scenario.agents[h.sender as usize].kind;
-            self.peers.insert(
-                h.sender,
-                PeerState {
-                    pos: h.pos,
-                    tick: h.tick,
-                    kind,
-                },
-            );
-            match &msg.body {
-                PeerBody::Observation(o) => marks.extend(self.fuse(o)),
-                PeerBody::Repair(obs) => {
-                    for o in obs {
-                        marks.extend(self.fuse(o));
-                    }
-                }
-                PeerBody::Bids(b) => {
-                    if let Some(o) = self.ownership.as_mut() {
-                        bids_changed |= o.observe(b, tick);
-                    }
-                }
-                PeerBody::Digest(v) => {
-                    if cs.repair {
-                        let prefix = v.get(self.id).unwrap_or(0);
-                        let lost = self.history.request(prefix, cs.budget);
-                        self.summary_wanted |= lost > 0 && cs.summary;
-                    }
-                }
-                PeerBody::Summary {
-                    covers,
-                    rows,
-                    prec,
-                    info,
-                    evidence,
-                } => {
-                    if cs.summary {
-                        self.belief.absorb_summary(rows[0] as usize, prec, info, evidence);
-                        if rows[1] as usize == self.belief.height() {
-                            self.fused.insert_prefix(h.sender, *covers);
-                        }
-                    }
-                }
-            }
-        }
+        let mut bids_changed = self.fuse_inbox(&scenario, tick, inbox, &mut marks);
         // Agents refresh in turn (agent `i` at ticks ≡ i mod `every`), so that a large team's
         // refreshes spread over the ticks instead of all landing on one.
         let every = u64::from(self.scenario.config.decompose.every);
@@ -359,6 +306,82 @@ impl Agent {
         }
         self.mailbox.counters.fused += 1;
         self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement)
+    }
+
+    /// Take in the delivered peer messages, in order: fuse their observations, note their
+    /// senders, bids, digests and summaries; newly confirmed cells go to `marks`. Returns
+    /// whether a peer's bids changed.
+    fn fuse_inbox(&mut self, scenario: &Scenario, tick: u64, inbox: &[PeerMessage], marks: &mut Vec<Pos>) -> bool {
+        let mut bids_changed = false;
+        for (k, msg) in inbox.iter().enumerate() {
+            self.fetch_ahead(&inbox[k + 1..]);
+            bids_changed |= self.take_message(scenario, tick, msg, marks);
+        }
+        bids_changed
+    }
+
+    /// Ask the memory system for what taking in the next messages will touch, while this one is
+    /// taken in: the next one's footprint in the belief, and the fused set's slot of the sender
+    /// four ahead. A team's beliefs and the slots of a tick's senders are out of cache. Only
+    /// hints: nothing is read or changed.
+    #[inline]
+    fn fetch_ahead(&self, next: &[PeerMessage]) {
+        if let Some(PeerBody::Observation(o)) = next.first().map(|m| &m.body) {
+            self.belief.prefetch(o.measurement.rect);
+        }
+        if let Some(later) = next.get(3) {
+            self.fused.prefetch(later.header.sender);
+        }
+    }
+
+    /// Take in one delivered peer message; returns whether it changed a peer's bids.
+    fn take_message(&mut self, scenario: &Scenario, tick: u64, msg: &PeerMessage, marks: &mut Vec<Pos>) -> bool {
+        let cs = &scenario.config.consensus;
+        let h = msg.header;
+        let kind = scenario.agents[h.sender as usize].kind;
+        self.peers.insert(
+            h.sender,
+            PeerState {
+                pos: h.pos,
+                tick: h.tick,
+                kind,
+            },
+        );
+        match &msg.body {
+            PeerBody::Observation(o) => marks.extend(self.fuse(o)),
+            PeerBody::Repair(obs) => {
+                for o in obs {
+                    marks.extend(self.fuse(o));
+                }
+            }
+            PeerBody::Bids(b) => {
+                if let Some(o) = self.ownership.as_mut() {
+                    return o.observe(b, tick);
+                }
+            }
+            PeerBody::Digest(v) => {
+                if cs.repair {
+                    let prefix = v.get(self.id).unwrap_or(0);
+                    let lost = self.history.request(prefix, cs.budget);
+                    self.summary_wanted |= lost > 0 && cs.summary;
+                }
+            }
+            PeerBody::Summary {
+                covers,
+                rows,
+                prec,
+                info,
+                evidence,
+            } => {
+                if cs.summary {
+                    self.belief.absorb_summary(rows[0] as usize, prec, info, evidence);
+                    if rows[1] as usize == self.belief.height() {
+                        self.fused.insert_prefix(h.sender, *covers);
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// Tiles it owns, as row-major tile indices.
