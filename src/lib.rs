@@ -95,37 +95,37 @@ pub mod reach;
 #[doc(hidden)]
 pub mod rng;
 #[doc(hidden)]
-pub mod stats;
-#[doc(hidden)]
 pub mod sensor;
+#[doc(hidden)]
+pub mod stats;
 #[doc(hidden)]
 pub mod wire;
 #[doc(hidden)]
 pub mod world;
 
-/// A validated scenario: the config, the agent kinds and the team, as every stage trusts it.
-pub use config::Scenario;
+/// What an agent's belief holds: its field (information form) and target log-odds.
+pub use belief::{Belief, Predicted};
 /// A config error: one line naming the key path and the allowed range.
 pub use config::ConfigError;
 /// The policies a config can name.
 pub use config::PolicyKind;
-/// What an agent's belief holds: its field (information form) and target log-odds.
-pub use belief::{Belief, Predicted};
+/// A validated scenario: the config, the agent kinds and the team, as every stage trusts it.
+pub use config::Scenario;
 /// Which kind gains information fastest where.
 pub use decompose::ResponsibleMap;
 /// Cells, grids and the action space.
 pub use grid::{Grid, Move, Pos};
-/// A search strategy, what it sees, and what it learns from.
-pub use policy::{Feedback, PeerState, PeerTable, Policy, View};
 /// A trained TD model of one agent kind.
 pub use model::TdModel;
+/// A search strategy, what it sees, and what it learns from.
+pub use policy::{Feedback, PeerState, PeerTable, Policy, View};
 /// The outcome of a run: the world's record, and its `results.json` summary.
 pub use report::Results;
-/// The outcome of a run, as the world recorded it.
-pub use runtime::{RunError, RunRecord};
-/// Run a scenario with agents as tokio tasks in this process.
-pub use runtime::tasks::run as run_tasks;
 /// Run a scenario with agents as OS processes over iceoryx2.
 pub use runtime::processes::run as run_processes;
+/// Run a scenario with agents as tokio tasks in this process.
+pub use runtime::tasks::run as run_tasks;
+/// The outcome of a run, as the world recorded it.
+pub use runtime::{RunError, RunRecord};
 /// A transport: endpoints opened on a run's topics.
 pub use transport::{Endpoint, Network, Topic, TransportError};

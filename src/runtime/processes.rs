@@ -17,7 +17,7 @@ use tokio::io::AsyncWriteExt as _;
 use tokio::sync::mpsc;
 
 use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
-use crate::agent::run_agent;
+use crate::agent::{run_agent, EachMessage};
 use crate::config::Scenario;
 use crate::model;
 use crate::transport::ipc::{self, IpcNetwork};
@@ -211,11 +211,11 @@ pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(),
             scenario.team_size()
         )));
     }
-    let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;
     let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
     let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-    run_agent(scenario, id, model, control, peers)
+    let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;
+    run_agent(scenario, id, model, control, peers, EachMessage)
         .await
         .map_err(|e| RunError::Launch(format!("agent {id}: {e}")))
 }

@@ -8,7 +8,7 @@ use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::{drive, Progress, RunError, RunRecord, Supervisor};
-use crate::agent::run_agent;
+use crate::agent::{run_agent, BySegment, Intake, PeerSlots};
 use crate::config::Scenario;
 use crate::model::{self, TdModel};
 use crate::transport::local::LocalNetwork;
@@ -39,9 +39,12 @@ impl Supervisor for TaskSupervisor {
 
 /// Run a scenario with agents as tokio tasks, TD agents starting from their team entries' model
 /// files. Must be called within a tokio runtime.
+///
+/// The agents share each peer message's parse and take in the in-process log a segment at a
+/// time ([`BySegment`]).
 pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
-    let net = LocalNetwork::new(sizing(&scenario));
-    run_on(scenario, net, progress).await
+    let net = LocalNetwork::<PeerSlots>::with_slots(sizing(&scenario));
+    run_on(scenario, net, BySegment, progress).await
 }
 
 /// [`run`] with the team's models given instead of read from their files: one per team entry,
@@ -51,29 +54,38 @@ pub async fn run_with_models(
     models: &[Option<TdModel>],
     progress: &mut dyn Progress,
 ) -> Result<RunRecord, RunError> {
-    let net = LocalNetwork::new(sizing(&scenario));
-    launch(scenario, models, net, progress).await
+    let net = LocalNetwork::<PeerSlots>::with_slots(sizing(&scenario));
+    launch(scenario, models, net, BySegment, progress).await
 }
 
-/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`] (the
-/// tests run one that hands the in-process network's messages one by one where it would hand
-/// blocks, to compare).
-pub async fn run_on<N: Network>(
+/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`], each
+/// agent taking in its peers' messages with a copy of `intake` (the tests compare intakes).
+pub async fn run_on<N, I>(
     scenario: Arc<Scenario>,
     net: N,
+    intake: I,
     progress: &mut dyn Progress,
-) -> Result<RunRecord, RunError> {
+) -> Result<RunRecord, RunError>
+where
+    N: Network,
+    I: Intake<N::Endpoint> + Clone + 'static,
+{
     let models = model::load_team(&scenario)?;
-    launch(scenario, &models, net, progress).await
+    launch(scenario, &models, net, intake, progress).await
 }
 
 /// Spawn the agents over `net`, each TD agent with its team entry's model, and drive the run.
-async fn launch<N: Network>(
+async fn launch<N, I>(
     scenario: Arc<Scenario>,
     models: &[Option<TdModel>],
     net: N,
+    intake: I,
     progress: &mut dyn Progress,
-) -> Result<RunRecord, RunError> {
+) -> Result<RunRecord, RunError>
+where
+    N: Network,
+    I: Intake<N::Endpoint> + Clone + 'static,
+{
     let launched = Instant::now();
     let n = scenario.team_size();
     let mut controls = Vec::with_capacity(n);
@@ -87,13 +99,14 @@ async fn launch<N: Network>(
         let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(i)))?;
         let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
         let sc = scenario.clone();
-        let model = models.get(scenario.agents[i as usize].team).cloned().flatten();
         let tx = death_tx.clone();
+        let intake = intake.clone();
+        let model = models.get(scenario.agents[i as usize].team).cloned().flatten();
         let task = tokio::spawn(async move {
             // Dropped when the task ends, however it ends (returned, failed, aborted): the world
             // learns of the death at once instead of waiting for a deadline.
             let _notice = DeathNotice { id: i, tx };
-            if let Err(e) = run_agent(sc, i, model, control, peers).await {
+            if let Err(e) = run_agent(sc, i, model, control, peers, intake).await {
                 tracing::warn!(agent = i, error = %e, "agent stopped");
             }
         });
