@@ -1,3 +1,5 @@
+// Over 600 lines: a module doc of iceoryx2 sizing, the network and endpoints over one set of
+// services, and the clean-up of dead nodes and runs, which share its configuration helpers.
 //! Inter-process transport over iceoryx2 0.10 shared memory: agents as OS processes.
 //!
 //! # Layout
