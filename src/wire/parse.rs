@@ -21,7 +21,7 @@ use crate::sensor::Observation;
 ///
 /// The checks are [`validate_peer`]'s of the header: enough to drop a message the link will not
 /// carry without paying for its body. `head` is a prefix of `bytes` (a transport's copy of the
-/// message's start, see [`crate::transport::Endpoint::drain_heads`]): the header is read from
+/// message's start, as the local transport keeps one beside each entry): the header is read from
 /// it, and from `bytes` only when it does not fit in `head`, so the result is the same for any
 /// prefix.
 pub fn peek_header(head: &[u8], bytes: &[u8], scenario: &Scenario, me: u32, tick: u64) -> Result<Header, DropCause> {
@@ -94,7 +94,7 @@ pub fn receive_peer(
 ///
 /// Nothing of the receiver's own (who it is, its tick, what it has fused) goes into it, so it is
 /// the same for every receiver of the same bytes. The local transport hands every subscriber
-/// of a message the same place to keep it ([`crate::transport::Memo`]): a message that all the
+/// of a message the same slot to keep it (`transport::local::Slots::Message`): a message that all the
 /// peers in range take in is then parsed once instead of by each, and each receiver only checks
 /// it against itself ([`accept`]). The agents make it only once a message has passed its
 /// header's checks and the range (most receivers drop a message on its header, read from the
