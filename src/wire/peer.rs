@@ -1,9 +1,11 @@
 //! The peer message's layout, which this crate owns, with its one encoder and one decoder.
 //!
-//! [`encode_peer`] writes it and [`decode_peer`] reads it. Every agent reads every peer's messages each tick, so this one format is read by hand, by the
-//! [`Reader`] here and nothing else. Its bytes are those bincode 2's standard configuration gave
-//! these types through serde up to wire version 4, so message sizes, and with them bandwidth and
-//! byte counts, are what they were.
+//! [`encode_peer`] writes it and [`decode_peer`] reads it, with the [`Reader`] here that the
+//! receive path ([`Parsed`](super::Parsed)) shares; nothing else reads or writes these bytes.
+//! Every receiver reads the messages of every peer in range each tick, so they are read by hand,
+//! field by field. The bytes are those bincode 2's standard configuration gave these types
+//! through serde up to wire version 4, so message sizes, and with them bandwidth and byte
+//! counts, are what they were.
 //!
 //! # Primitives
 //!
@@ -20,16 +22,22 @@
 //!
 //! # The message
 //!
-//! | part | fields, in order |
-//! |---|---|
-//! | header | version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32` |
-//! | variant | `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary |
-//! | 0 observation | one observation |
-//! | 1 digest | a byte block of 12-byte records (agent `u32`, prefix `u64`, both little-endian, not varints), a whole number of them |
-//! | 2 repair | the repair index: a length and that many `u64`, the observations' numbers; then a length and that many observations |
-//! | 3 bids | agent `u32`; kind `u16`; tick `u64`; a length and that many pairs of tile `u32` and bid `f32` |
-//! | 4 summary | covers `u64`; rows\[0\], rows\[1\] `u32`; then prec, info and evidence, each a length and that many `i64` |
-//! | observation | agent `u32`; kind `u16`; number `u64`; tick `u64`; pos.x, pos.y `i32`; rect x0, y0, x1, y1 `i32`; readings, a byte block of little-endian `f32`s (a multiple of 4 bytes); alarms, a length and that many `u32` |
+//! A header, the body's variant, then the body, each field in this order:
+//!
+//! - header: version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32`.
+//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary.
+//! - observation (0): one observation, as below.
+//! - digest (1): a byte block of 12-byte records, a whole number of them, each an agent `u32`
+//!   and a prefix `u64`, little-endian (not varints).
+//! - repair (2): the repair index, a length and that many `u64`s (the observations' numbers);
+//!   then a length and that many observations.
+//! - bids (3): agent `u32`; kind `u16`; tick `u64`; a length and that many pairs of a tile
+//!   `u32` and a bid `f32`.
+//! - summary (4): covers `u64`; rows\[0\], rows\[1\] `u32`; then prec, info and evidence, each
+//!   a length and that many `i64`s.
+//! - an observation: agent `u32`; kind `u16`; number `u64`; tick `u64`; pos.x, pos.y `i32`;
+//!   rect x0, y0, x1, y1 `i32`; readings, a byte block of little-endian `f32`s (a multiple of 4
+//!   bytes); alarms, a length and that many `u32`s.
 //!
 //! Readings and digest records are blocks so that they read at the speed of a copy. The repair
 //! index comes first so that a receiver that has every observation a repair carries stops after
@@ -42,8 +50,9 @@
 //! that is checked first, and [`encode_peer`] refuses to write one. Any other failure is
 //! [`DropCause::Malformed`]: bytes running out, a tag too wide for its type, an unknown variant,
 //! a partial record or reading, a repair index that does not match, bytes left after the body,
-//! and a length whose items cannot fit in the bytes left (every item takes at least one byte),
-//! which is refused before anything is allocated for it, so no allocation outgrows the message.
+//! and a length whose items cannot fit in the bytes left (every item takes at least a byte, an
+//! observation 12, a bid 5). That last is refused before anything is allocated for the items,
+//! so what a message makes the decoder allocate stays within a small multiple of its length.
 //! The decoder never panics.
 
 use std::sync::Arc;
