@@ -350,8 +350,8 @@ impl Mailbox {
     pub fn deliver(&mut self, now: u64, my_pos: Pos) -> Vec<PeerMessage> {
         self.count_early(now);
         // The messages sent before `now`, in (sender, seq) order. Indices are sorted, not the
-        // messages: each message moves once, into the delay queue or the output (with a team's
-        // worth of messages a tick, moving them through sorts and merges was a cost of its own).
+        // messages: each message moves once, into the delay queue or the output (a team's worth
+        // of messages a tick, moved through sorts and merges, is a cost of its own).
         // Sorted by (sender, seq, arrival): the arrival index keeps duplicates in the order they
         // came, so the first to arrive is the one delivered.
         let mut order: Vec<(u32, u64, u32)> = self

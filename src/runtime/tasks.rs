@@ -114,8 +114,8 @@ where
     }
     drop(death_tx);
     // The world is a task like the agents, so that on a pool of workers an agent's act wakes it
-    // on a worker instead of waking the thread that awaits the run (with 256 agents, that was a
-    // thread wake-up per act). Progress reaches the caller through a channel, once per tick.
+    // on a worker instead of waking the thread that awaits the run (a thread wake-up per act).
+    // Progress reaches the caller through a channel, once per tick.
     let (tick_tx, mut ticks) = mpsc::unbounded_channel();
     let sc = scenario.clone();
     let mut world = tokio::spawn(async move {
