@@ -10,9 +10,16 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use hetsearch::transport::auth::RunKey;
 use hetsearch::transport::ipc::IpcNetwork;
 use hetsearch::transport::local::LocalNetwork;
-use hetsearch::transport::{Endpoint, Network, Sizing, Topic};
+use hetsearch::transport::{Endpoint, Member, Network, Sizing, Topic};
+
+/// A member no other endpoint of the test process speaks for.
+fn member() -> Member {
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    Member::Agent(NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+}
 
 const PEER_ENV: &str = "HETSEARCH_BENCH_PEER";
 const WARMUP: usize = 2_000;
@@ -225,9 +232,9 @@ fn measure<E: Endpoint>(ep: &mut E, transport: &'static str, wait: Wait, rows: &
 
 fn bench_ipc(wait: Wait, rows: &mut Vec<Row>) {
     let run = format!("bench-{}-{}", std::process::id(), wait.name());
-    let net = IpcNetwork::new(&run, SIZING).expect("ipc network");
+    let net = IpcNetwork::new(&run, SIZING, RunKey::from_bytes([7; RunKey::LEN])).expect("ipc network");
     let mut ep = net
-        .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
+        .endpoint(member(), Some(Topic::Control(0)), Some(Topic::Actions))
         .expect("endpoint");
     let mut child = Command::new(std::env::current_exe().expect("current exe"))
         .env(PEER_ENV, format!("ipc,{run},{}", wait.name()))
@@ -245,10 +252,10 @@ fn bench_ipc(wait: Wait, rows: &mut Vec<Row>) {
 fn bench_local(wait: Wait, rows: &mut Vec<Row>) {
     let net = LocalNetwork::new(SIZING);
     let mut ep = net
-        .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
+        .endpoint(member(), Some(Topic::Control(0)), Some(Topic::Actions))
         .expect("endpoint");
     let peer = net
-        .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
+        .endpoint(member(), Some(Topic::Actions), Some(Topic::Control(0)))
         .expect("endpoint");
     let handle = std::thread::spawn(move || {
         pin_to_cpu(1);
@@ -268,10 +275,10 @@ fn bench_tasks<N: Network>(net: N, transport: &'static str, rows: &mut Vec<Row>)
         .build()
         .expect("tokio runtime");
     let mut ep = net
-        .endpoint(Some(Topic::Control(0)), Some(Topic::Actions))
+        .endpoint(member(), Some(Topic::Control(0)), Some(Topic::Actions))
         .expect("endpoint");
     let peer = net
-        .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
+        .endpoint(member(), Some(Topic::Actions), Some(Topic::Control(0)))
         .expect("endpoint");
     let measured = rt.block_on(async move {
         let echo = tokio::spawn(echo_task(peer));
@@ -380,9 +387,9 @@ fn peer_main(spec: &str) {
     let [_, run, wait] = parts.as_slice() else {
         panic!("bad {PEER_ENV}: {spec}");
     };
-    let net = IpcNetwork::new(run, SIZING).expect("ipc network");
+    let net = IpcNetwork::new(run, SIZING, RunKey::from_bytes([7; RunKey::LEN])).expect("ipc network");
     let mut ep = net
-        .endpoint(Some(Topic::Actions), Some(Topic::Control(0)))
+        .endpoint(member(), Some(Topic::Actions), Some(Topic::Control(0)))
         .expect("endpoint");
     ep.publish(b"hello").expect("publish hello");
     echo(ep, Wait::parse(wait));
@@ -413,7 +420,7 @@ fn main() {
         bench_local(wait, &mut rows);
     }
     let run = format!("bench-{}-tasks", std::process::id());
-    let ipc = IpcNetwork::new(&run, SIZING).expect("ipc network");
+    let ipc = IpcNetwork::new(&run, SIZING, RunKey::from_bytes([7; RunKey::LEN])).expect("ipc network");
     bench_tasks(ipc, "iceoryx2 ipc (tokio tasks, 1 process)", &mut rows);
     bench_tasks(LocalNetwork::new(SIZING), "local (tokio tasks)", &mut rows);
     println!();

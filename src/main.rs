@@ -189,10 +189,10 @@ fn agent(run_id: &str, id: u32) -> ExitCode {
         eprintln!("error: agent {id}: reading the scenario: {e}");
         return ExitCode::FAILURE;
     }
-    let scenario: Scenario = match serde_json::from_slice(&input) {
-        Ok(s) => s,
+    let (key, scenario) = match runtime::processes::read_input(&input) {
+        Ok(read) => read,
         Err(e) => {
-            eprintln!("error: agent {id}: the scenario on standard input is not valid: {e}");
+            eprintln!("error: agent {id}: standard input: {e}");
             return ExitCode::from(2);
         }
     };
@@ -203,7 +203,7 @@ fn agent(run_id: &str, id: u32) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match rt.block_on(runtime::processes::agent_main(run_id, id, scenario)) {
+    match rt.block_on(runtime::processes::agent_main(run_id, id, key, scenario)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

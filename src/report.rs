@@ -68,6 +68,10 @@ pub struct MessageSummary {
     pub fused: u64,
     /// Deliveries plus drops: every (message, receiver) pair the link model decided on.
     pub offered: u64,
+    /// Actions the world refused, by cause (not from the agent they name, undecodable, refused
+    /// by the transport); absent when there were none.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub refused_by_world: BTreeMap<DropCause, u64>,
 }
 
 /// The common map and its repair.
@@ -238,6 +242,7 @@ impl Results {
                 offered: msgs.delivered + dropped,
                 dropped_by_cause: msgs.dropped.to_map(),
                 fused: msgs.fused,
+                refused_by_world: r.refused.to_map(),
             },
             false_marks: r.false_marks,
             consensus: {

@@ -6,15 +6,12 @@
 mod common;
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::{
-    assert_no_files_left, dropped, exe, hetsearch, runtime, scenario_without_figures, wait_until, DropCause, Endpoint,
-    Network, RunRecord, Scenario, Topic,
+    assert_no_files_left, exe, hetsearch, runtime, scenario_without_figures, wait_until, RunRecord, Scenario,
 };
 use hetsearch::runtime::processes::{self, Launch};
-use hetsearch::transport::ipc::IpcNetwork;
-use hetsearch::wire::{self, PeerBody, PeerMessage};
 
 fn run_processes(s: Scenario, launch: &Launch) -> RunRecord {
     let r = runtime()
@@ -135,118 +132,6 @@ fn killing_one_of_four_agents_mid_run() {
         r.marked_at
     );
     assert!(r.finals[1].is_none() && r.finals.iter().filter(|f| f.is_some()).count() == 3);
-}
-
-/// A hostile process publishes on a live run's peer topic: random bytes, truncated and oversized
-/// messages, forged agent ids, replayed sequence numbers, NaN and out-of-range cells. Every one is
-/// rejected and counted by cause, no agent fails, and every final map equals a control run's.
-#[test]
-fn hostile_peer_is_rejected_and_changes_nothing() {
-    let set = ["max_ticks=120"];
-    let control = run_processes(scenario_without_figures(&set), &Launch::new(exe()));
-    let launch = Launch::new(exe());
-    let s = scenario_without_figures(&set);
-    let rt = runtime();
-    let record = rt.block_on(async {
-        let run = tokio::spawn({
-            let launch = launch.clone();
-            let s = Arc::new(s.clone());
-            async move { processes::run(s, &launch, &mut ()).await }
-        });
-        // Join the run's services as an outsider, once the agents are talking.
-        let deadline = Instant::now() + Duration::from_secs(60);
-        let net = loop {
-            if let Ok(n) = IpcNetwork::new(&launch.run_id, common::sizing(&s)) {
-                break n;
-            }
-            assert!(Instant::now() < deadline, "the run's services never appeared");
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        };
-        let mut ep = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint");
-        let mut captured: Option<PeerMessage> = None;
-        while captured.as_ref().is_none_or(|m| m.header.tick < 5) {
-            assert!(Instant::now() < deadline, "no peer traffic seen");
-            let _ = tokio::time::timeout(Duration::from_millis(200), ep.readable()).await;
-            ep.drain(&mut |msg| {
-                if let Ok(m) = wire::decode_peer(msg.bytes) {
-                    if matches!(m.body, PeerBody::Observation(_)) {
-                        captured = Some(m);
-                    }
-                }
-            })
-            .expect("drain");
-        }
-        let real = captured.expect("a real message");
-        let bytes = wire::encode_peer(&real).expect("encode");
-        let mut hostile: Vec<Vec<u8>> = vec![
-            b"random bytes, not a message".to_vec(),
-            (0..200u32).map(|i| (i * 37 % 251) as u8).collect(),
-            bytes[..bytes.len() / 2].to_vec(),
-            vec![0u8; wire::MAX_MESSAGE + 1],
-            bytes.clone(), // a replay, from the wrong publisher
-        ];
-        let mut forged = real.clone();
-        forged.header.sender = (real.header.sender + 1) % 4;
-        forged.header.seq = 1_000_000;
-        let PeerBody::Observation(o) = &mut forged.body else {
-            panic!("an observation")
-        };
-        std::sync::Arc::make_mut(o).agent = forged.header.sender;
-        hostile.push(wire::encode_peer(&forged).expect("encode"));
-        let mut unknown = real.clone();
-        unknown.header.sender = 77;
-        hostile.push(wire::encode_peer(&unknown).expect("encode"));
-        let mut nan = real.clone();
-        nan.header.seq = 2_000_000;
-        let PeerBody::Observation(o) = &mut nan.body else {
-            panic!("an observation")
-        };
-        std::sync::Arc::make_mut(o).measurement.readings[0] = f32::NAN;
-        hostile.push(wire::encode_peer(&nan).expect("encode"));
-        let mut outside = real.clone();
-        outside.header.seq = 3_000_000;
-        let PeerBody::Observation(o) = &mut outside.body else {
-            panic!("an observation")
-        };
-        std::sync::Arc::make_mut(o).measurement.pos.x = 10_000;
-        hostile.push(wire::encode_peer(&outside).expect("encode"));
-        for h in &hostile {
-            // The oversized one is refused by the transport itself; the rest go out.
-            let _ = ep.publish(h);
-        }
-        drop(ep);
-        drop(net);
-        run.await.expect("join").expect("hostile run")
-    });
-    assert_no_files_left(&launch.run_id, "hostile run");
-    assert!(
-        record.lost.iter().all(|l| l.is_none()),
-        "no agent failed: {:?}",
-        record.lost
-    );
-    let m = record.messages();
-    let count = |k| dropped(&record, k);
-    // Three agents receive each hostile message (the fourth is the replayed or forged id's
-    // owner, or receives it too); at least the causes below must all have been counted.
-    assert!(count(DropCause::Malformed) >= 3 * 3, "{:?}", m.dropped);
-    assert!(count(DropCause::Forged) >= 3, "{:?}", m.dropped);
-    assert!(count(DropCause::UnknownSender) >= 3, "{:?}", m.dropped);
-    assert!(
-        count(DropCause::NonFinite) + count(DropCause::Forged) >= 3,
-        "{:?}",
-        m.dropped
-    );
-    let hashes = |r: &RunRecord| {
-        r.finals
-            .iter()
-            .map(|f| f.as_ref().map(|f| f.belief_hash))
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(
-        hashes(&record),
-        hashes(&control),
-        "every agent's map equals the control run's"
-    );
 }
 
 fn agents_of_run(run_id: &str) -> usize {

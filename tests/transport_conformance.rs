@@ -16,15 +16,27 @@ use std::process::Stdio;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+use hetsearch::transport::auth::RunKey;
 use hetsearch::transport::ipc::{self, IpcNetwork};
 use hetsearch::transport::local::{Drained, Entry, LocalNetwork};
-use hetsearch::transport::{Endpoint, Network, Origin, Sizing, Topic, TransportError};
+use hetsearch::transport::{Endpoint, Member, Network, Origin, Sizing, Topic, TransportError};
 use hetsearch::wire::HEAD;
 use tokio::time::timeout;
 
 /// Generous deadline for anything that waits.
 const DEADLINE: Duration = Duration::from_secs(30);
 const PEER_ENV: &str = "HETSEARCH_IPC_PEER";
+
+/// A member no other endpoint of the test process speaks for.
+fn member() -> Member {
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    Member::Agent(NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+}
+
+/// The key every process of a test's run holds.
+fn key() -> RunKey {
+    RunKey::from_bytes([7; RunKey::LEN])
+}
 
 fn run_id(test: &str) -> String {
     static N: AtomicUsize = AtomicUsize::new(0);
@@ -65,7 +77,7 @@ impl Backend for Local {
 impl Backend for Ipc {
     type Net = IpcNetwork;
     fn open(run_id: &str, sizing: Sizing) -> IpcNetwork {
-        IpcNetwork::new(run_id, sizing).expect("open ipc network")
+        IpcNetwork::new(run_id, sizing, key()).expect("open ipc network")
     }
     fn assert_clean(run_id: &str) {
         let left = ipc::run_files(run_id);
@@ -117,9 +129,9 @@ mod checks {
     /// Messages of each publisher arrive complete and in publish order.
     pub fn per_publisher_order<N: Network>(net: N) {
         let mut pubs: Vec<_> = (0..3)
-            .map(|_| net.endpoint(Some(Topic::Actions), None).unwrap())
+            .map(|_| net.endpoint(member(), Some(Topic::Actions), None).unwrap())
             .collect();
-        let mut sub = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut sub = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
         for seq in 0..8 {
             for (i, p) in pubs.iter_mut().enumerate() {
                 p.publish(&msg(i as u32, seq, 32)).unwrap();
@@ -147,11 +159,14 @@ mod checks {
     /// but for those of the receiver, which it names.
     pub fn segments_hand_over_what_drain_gives(net: LocalNetwork, backlog: usize) {
         let mut pubs: Vec<_> = (0..2)
-            .map(|_| net.endpoint(Some(Topic::Actions), Some(Topic::Actions)).unwrap())
+            .map(|_| {
+                net.endpoint(member(), Some(Topic::Actions), Some(Topic::Actions))
+                    .unwrap()
+            })
             .collect();
-        let mut plain = net.endpoint(None, Some(Topic::Actions)).unwrap();
-        let mut segmented = net.endpoint(None, Some(Topic::Actions)).unwrap();
-        let me = segmented.origin();
+        let mut plain = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
+        let mut segmented = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
+        let publishers: Vec<Origin> = pubs.iter().map(|p| p.origin()).collect();
         let lens = [8, HEAD - 1, HEAD, HEAD + 1, 3 * HEAD];
         for per in [backlog - 3, backlog + 3] {
             for seq in 0..per as u32 {
@@ -175,7 +190,10 @@ mod checks {
                 .drain_segments(|d| match d {
                     Drained::One(e) => take(e),
                     Drained::Segment(s) => {
-                        assert_eq!(s.own(), me);
+                        assert!(
+                            !publishers.contains(&s.own()),
+                            "a receiver that does not publish skips no one"
+                        );
                         whole += 1;
                         s.entries().filter(|e| e.origin != s.own()).for_each(&mut take);
                     }
@@ -206,9 +224,9 @@ mod checks {
         const PUBS: usize = 8;
         const PER_PUB: u32 = 1000;
         let mut pubs: Vec<_> = (0..PUBS)
-            .map(|_| net.endpoint(Some(Topic::Actions), None).unwrap())
+            .map(|_| net.endpoint(member(), Some(Topic::Actions), None).unwrap())
             .collect();
-        let mut sub = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut sub = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
         let origins: HashMap<Origin, u32> = pubs.iter().enumerate().map(|(i, p)| (p.origin(), i as u32)).collect();
         assert_eq!(origins.len(), PUBS, "origins must be distinct");
         let mut next = [0u32; PUBS];
@@ -238,8 +256,8 @@ mod checks {
 
     /// The largest allowed message goes through intact; one byte more is `TooLarge`.
     pub fn largest_message<N: Network>(net: N, max: usize) {
-        let mut p = net.endpoint(Some(Topic::Control(3)), None).unwrap();
-        let mut s = net.endpoint(None, Some(Topic::Control(3))).unwrap();
+        let mut p = net.endpoint(member(), Some(Topic::Control(3)), None).unwrap();
+        let mut s = net.endpoint(member(), None, Some(Topic::Control(3))).unwrap();
         let big = msg(0, 7, max);
         p.publish(&big).unwrap();
         p.publish(&[]).unwrap();
@@ -260,7 +278,7 @@ mod checks {
     /// message of every other endpoint, in order, and none of its own.
     pub fn full_mesh<N: Network>(net: N, n: usize, per_endpoint: u32) {
         let mut eps: Vec<_> = (0..n)
-            .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
+            .map(|_| net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap())
             .collect();
         let index: HashMap<Origin, usize> = eps.iter().enumerate().map(|(i, e)| (e.origin(), i)).collect();
         assert_eq!(index.len(), n, "origins must be distinct");
@@ -285,11 +303,11 @@ mod checks {
         }
     }
 
-    /// Many (32) pure subscribers all receive every message of one publisher.
+    /// Many (32, the team) pure subscribers all receive every message of one publisher.
     pub fn many_subscribers<N: Network>(net: N) {
-        let mut p = net.endpoint(Some(Topic::Control(0)), None).unwrap();
+        let mut p = net.endpoint(member(), Some(Topic::Peers), None).unwrap();
         let mut subs: Vec<_> = (0..32)
-            .map(|_| net.endpoint(None, Some(Topic::Control(0))).unwrap())
+            .map(|_| net.endpoint(member(), None, Some(Topic::Peers)).unwrap())
             .collect();
         for seq in 0..6 {
             p.publish(&msg(0, seq, 200)).unwrap();
@@ -303,9 +321,9 @@ mod checks {
     /// A publisher that closes leaves the others working, and what it sent before closing can
     /// still be drained.
     pub fn closed_peer<N: Network>(net: N) {
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut s = net.endpoint(None, Some(Topic::Peers)).unwrap();
+        let mut a = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut b = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut s = net.endpoint(member(), None, Some(Topic::Peers)).unwrap();
         let a_origin = a.origin();
         for seq in 0..3 {
             a.publish(&msg(0, seq, 16)).unwrap();
@@ -333,7 +351,7 @@ mod checks {
         assert_eq!(from_a, vec![0, 1, 2]);
         assert_eq!(from_b, (0..6).collect::<Vec<_>>());
         // b still receives from new peers, and still publishes.
-        let mut c = net.endpoint(Some(Topic::Peers), None).unwrap();
+        let mut c = net.endpoint(member(), Some(Topic::Peers), None).unwrap();
         c.publish(&msg(2, 0, 16)).unwrap();
         b.publish(&msg(1, 6, 16)).unwrap();
         let got_b = drain_all(&mut b);
@@ -344,8 +362,8 @@ mod checks {
 
     /// An endpoint publishing and subscribing on the same topic never gets its own messages.
     pub fn no_own_messages<N: Network>(net: N) {
-        let mut e = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut f = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut e = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut f = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
         for seq in 0..5 {
             e.publish(&msg(0, seq, 8)).unwrap();
         }
@@ -363,9 +381,9 @@ mod checks {
     /// A subscriber that falls behind keeps the newest `backlog` messages of each publisher, in
     /// order (publishing never blocks or fails because of it).
     pub fn overflow_keeps_newest<N: Network>(net: N, backlog: usize) {
-        let mut p = net.endpoint(Some(Topic::Actions), None).unwrap();
-        let mut q = net.endpoint(Some(Topic::Actions), None).unwrap();
-        let mut s = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut p = net.endpoint(member(), Some(Topic::Actions), None).unwrap();
+        let mut q = net.endpoint(member(), Some(Topic::Actions), None).unwrap();
+        let mut s = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
         let n = 3 * backlog as u32;
         for seq in 0..n {
             p.publish(&msg(0, seq, 64)).unwrap();
@@ -400,11 +418,11 @@ mod checks {
 
     /// Operations on a side the endpoint was not opened with report `NotOpened`.
     pub fn not_opened<N: Network>(net: N) {
-        let mut p = net.endpoint(Some(Topic::Actions), None).unwrap();
-        let mut s = net.endpoint(None, Some(Topic::Actions)).unwrap();
+        let mut p = net.endpoint(member(), Some(Topic::Actions), None).unwrap();
+        let mut s = net.endpoint(member(), None, Some(Topic::Actions)).unwrap();
         assert!(matches!(p.drain(&mut |_| {}), Err(TransportError::NotOpened(_))));
         assert!(matches!(s.publish(b"x"), Err(TransportError::NotOpened(_))));
-        let neither = net.endpoint(None, None).unwrap();
+        let neither = net.endpoint(member(), None, None).unwrap();
         assert_ne!(neither.origin(), p.origin());
         assert_ne!(s.origin(), p.origin());
     }
@@ -412,8 +430,8 @@ mod checks {
     /// `readable()` completes after another endpoint publishes (from another task), returns at
     /// once when messages are queued, and does not complete without a publish.
     pub async fn readable<N: Network>(net: N) {
-        let mut sub = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut other = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut sub = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut other = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
 
         // Nothing published: readable stays pending (a short deadline, nothing is slept).
         assert!(timeout(Duration::from_millis(50), sub.readable()).await.is_err());
@@ -445,7 +463,7 @@ mod checks {
 
         // A burst of publishes from several endpoints is all found after one wake-up.
         let mut more: Vec<_> = (0..4)
-            .map(|_| net.endpoint(Some(Topic::Peers), None).unwrap())
+            .map(|_| net.endpoint(member(), Some(Topic::Peers), None).unwrap())
             .collect();
         let waiter = tokio::spawn(async move {
             let mut got = 0;
@@ -466,8 +484,12 @@ mod checks {
     /// Ping-pong between two threads (each with its own current-thread runtime) that only ever
     /// wait with `readable()`: a lost wake-up would stall a round past the deadline.
     pub fn ping_pong_readable<N: Network>(net: N, rounds: u32) {
-        let mut a = net.endpoint(Some(Topic::Control(0)), Some(Topic::Actions)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Actions), Some(Topic::Control(0))).unwrap();
+        let mut a = net
+            .endpoint(member(), Some(Topic::Control(0)), Some(Topic::Actions))
+            .unwrap();
+        let mut b = net
+            .endpoint(member(), Some(Topic::Actions), Some(Topic::Control(0)))
+            .unwrap();
         fn wait_one<E: Endpoint>(e: &mut E, rt: &tokio::runtime::Runtime) -> u32 {
             let mut seq = None;
             while seq.is_none() {
@@ -505,8 +527,8 @@ mod checks {
     /// An endpoint first awaited under one runtime and later under another still wakes up
     /// (the first runtime stays alive but is no longer driven).
     pub fn readable_in_two_runtimes<N: Network>(net: N) {
-        let mut sub = net.endpoint(None, Some(Topic::Peers)).unwrap();
-        let mut other = net.endpoint(Some(Topic::Peers), None).unwrap();
+        let mut sub = net.endpoint(member(), None, Some(Topic::Peers)).unwrap();
+        let mut other = net.endpoint(member(), Some(Topic::Peers), None).unwrap();
         let rt = || {
             tokio::runtime::Builder::new_current_thread()
                 .enable_all()
@@ -712,8 +734,10 @@ fn ipc_peer_helper() {
 
 /// Publishes `count` messages on Peers, then waits for "bye" on Control(0).
 async fn peer_send(run: &str, count: u32) {
-    let net = IpcNetwork::new(run, PEER_SIZING).unwrap();
-    let mut ep = net.endpoint(Some(Topic::Peers), Some(Topic::Control(0))).unwrap();
+    let net = IpcNetwork::new(run, PEER_SIZING, key()).unwrap();
+    let mut ep = net
+        .endpoint(Member::Agent(9), Some(Topic::Peers), Some(Topic::Control(0)))
+        .unwrap();
     for seq in 0..count {
         ep.publish(&msg(9, seq, 100)).unwrap();
     }
@@ -723,9 +747,9 @@ async fn peer_send(run: &str, count: u32) {
 
 /// Opens endpoints, prints the ready line and then waits to be killed.
 async fn peer_hold(run: &str) {
-    let net = IpcNetwork::new(run, PEER_SIZING).unwrap();
-    let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-    let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+    let net = IpcNetwork::new(run, PEER_SIZING, key()).unwrap();
+    let mut a = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+    let mut b = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
     a.publish(b"hello").unwrap();
     assert_eq!(drain_all(&mut b).len(), 1);
     println!("{READY_LINE}");
@@ -739,8 +763,10 @@ async fn ipc_second_process_publishes() {
     const COUNT: u32 = 50;
     let run = run_id("process");
     {
-        let net = IpcNetwork::new(&run, PEER_SIZING).unwrap();
-        let mut ep = net.endpoint(Some(Topic::Control(0)), Some(Topic::Peers)).unwrap();
+        let net = IpcNetwork::new(&run, PEER_SIZING, key()).unwrap();
+        let mut ep = net
+            .endpoint(member(), Some(Topic::Control(0)), Some(Topic::Peers))
+            .unwrap();
         let child = spawn_peer(&format!("send,{run},{COUNT}"));
         let mut got = Vec::new();
         receive_until(&mut ep, &mut got, |g| g.len() >= COUNT as usize).await;
@@ -792,9 +818,9 @@ async fn ipc_run_restarts_after_kill_9() {
 
     // And the same run id works again.
     {
-        let net = IpcNetwork::new(&run, PEER_SIZING).unwrap();
-        let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
-        let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let net = IpcNetwork::new(&run, PEER_SIZING, key()).unwrap();
+        let mut a = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
+        let mut b = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).unwrap();
         a.publish(b"again").unwrap();
         assert_eq!(drain_all(&mut b), vec![(a.origin(), b"again".to_vec())]);
     }
@@ -803,15 +829,21 @@ async fn ipc_run_restarts_after_kill_9() {
 
 /// A team member process: `count` Peers endpoints (agents `first..first + count` of a team of
 /// `agents`), plus one control endpoint. Protocol with the parent: "ready" on Actions, wait for
-/// "go" on Control(0), publish `k` messages per endpoint, receive `(agents - 1) * k` per
+/// "go" on Control(first) (each process reads its own), publish `k` messages per endpoint, receive `(agents - 1) * k` per
 /// endpoint, report "done <n>" on Actions, wait for "bye".
 async fn peer_team(run: &str, first: u32, count: u32, agents: usize, k: u32) {
     // About 5 fds per (endpoint, peer) pair: 8 endpoints of a 256 team need ~11,000.
     ipc::raise_fd_limit().unwrap();
-    let net = IpcNetwork::new(run, team_sizing(agents)).unwrap();
-    let mut ctl = net.endpoint(Some(Topic::Actions), Some(Topic::Control(0))).unwrap();
+    let net = IpcNetwork::new(run, team_sizing(agents), key()).unwrap();
+    // Members are the agents' ids, unique across the processes of the team.
+    let mut ctl = net
+        .endpoint(Member::Agent(first), Some(Topic::Actions), Some(Topic::Control(first)))
+        .unwrap();
     let mut eps: Vec<_> = (0..count)
-        .map(|_| net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).unwrap())
+        .map(|i| {
+            net.endpoint(Member::Agent(first + i), Some(Topic::Peers), Some(Topic::Peers))
+                .unwrap()
+        })
         .collect();
     ctl.publish(format!("ready {count}").as_bytes()).unwrap();
     let mut got = Vec::new();
@@ -870,8 +902,14 @@ async fn team(agents: usize, procs: usize, k: u32) {
     let per = agents / procs;
     let run = run_id(&format!("team{agents}"));
     {
-        let net = IpcNetwork::new(&run, team_sizing(agents)).unwrap();
-        let mut ctl = net.endpoint(Some(Topic::Control(0)), Some(Topic::Actions)).unwrap();
+        let net = IpcNetwork::new(&run, team_sizing(agents), key()).unwrap();
+        let mut ctl = net.endpoint(Member::World, None, Some(Topic::Actions)).unwrap();
+        let mut gos: Vec<_> = (0..procs)
+            .map(|p| {
+                net.endpoint(Member::World, Some(Topic::Control((p * per) as u32)), None)
+                    .unwrap()
+            })
+            .collect();
         let children: Vec<_> = (0..procs)
             .map(|p| spawn_peer(&format!("team,{run},{},{per},{agents},{k}", p * per)))
             .collect();
@@ -880,10 +918,14 @@ async fn team(agents: usize, procs: usize, k: u32) {
         let mut got = Vec::new();
         receive_until(&mut ctl, &mut got, |g| ready(g, "ready") == procs).await;
         let start = Instant::now();
-        ctl.publish(b"go").unwrap();
+        for g in &mut gos {
+            g.publish(b"go").unwrap();
+        }
         receive_until(&mut ctl, &mut got, |g| ready(g, "done") == procs).await;
         let exchange = start.elapsed();
-        ctl.publish(b"bye").unwrap();
+        for g in &mut gos {
+            g.publish(b"bye").unwrap();
+        }
         let total: usize = got
             .iter()
             .filter_map(|(_, m)| {

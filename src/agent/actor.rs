@@ -7,8 +7,8 @@ use super::{Agent, AgentError, Intake};
 use crate::config::Scenario;
 use crate::grid::Grid;
 use crate::model::TdModel;
-use crate::transport::Endpoint;
-use crate::wire::{self, Action, Control, PeerBody};
+use crate::transport::{Endpoint, WORLD};
+use crate::wire::{self, Action, Control, DropCause, DropCounts, PeerBody};
 use crate::world::Prior;
 
 /// Agent `id`, built from `prior`, whose grids are then let go: the belief holds what it needs of
@@ -91,15 +91,32 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
     })?)?;
     let mut queue: Vec<Control> = Vec::new();
     let mut last_tick = 0u64;
+    let mut measured: Option<u64> = None;
+    // Control messages refused before the agent exists (with a given prior, it is built at the
+    // first measurement), counted with its traffic once it does.
+    let mut refused = DropCounts::default();
     loop {
         control.readable().await?;
         control.drain(&mut |m| {
-            // The control topic has one publisher, the world; anything undecodable is ignored.
-            if let Ok(c) = wire::decode::<Control>(m.bytes) {
-                queue.push(c);
+            // Only the world publishes control; what else arrives, or does not decode, is counted.
+            if m.origin != WORLD {
+                return refused.add(DropCause::Forged, 1);
+            }
+            match wire::decode::<Control>(m.bytes) {
+                Ok(c) => queue.push(c),
+                Err(_) => refused.add(DropCause::Malformed, 1),
             }
         })?;
+        let r = control.take_rejected();
+        refused.add(DropCause::Unauthenticated, r.unauthenticated);
+        refused.add(DropCause::Replayed, r.replayed);
+        refused.add(DropCause::Evicted, r.evicted);
         for c in queue.drain(..) {
+            if let Err(cause) = wire::validate_control(&c, &scenario, id, measured) {
+                tracing::debug!(agent = id, ?cause, "control message refused");
+                refused.add(cause, 1);
+                continue;
+            }
             match c {
                 Control::Prior { rows, mean, var, .. } => {
                     let (y0, y1) = (rows[0] as usize, rows[1] as usize);
@@ -119,9 +136,12 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     }
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
+                    measured = Some(tick);
+                    a.mailbox.count_refused(&mut refused);
                     a.mailbox.at(measurement.pos);
                     let (mailbox, fused) = a.mailbox_and_fused();
                     intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
+                    a.mailbox.count_rejected(peers.take_rejected());
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = a.step(tick, &measurement, &inbox);
                     for msg in &out.outbox {
@@ -159,6 +179,8 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
                         intake.take_in(&mut peers, &mut a.mailbox, last_tick, None)?;
+                        a.mailbox.count_rejected(peers.take_rejected());
+                        a.mailbox.count_refused(&mut refused);
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());
                         publish_maps(&mut control, a, u64::MAX, true)?;

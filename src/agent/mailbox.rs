@@ -18,8 +18,8 @@ use crate::grid::Pos;
 use crate::reach::{BlockIndex, BLOCK};
 use crate::transport::link::{Bandwidth, LinkModel};
 use crate::transport::local::{self, Entry, Segment, Slots};
-use crate::transport::{Message, Origin};
-use crate::wire::{self, DropCause, MessageCounters, PeerBody, PeerMessage};
+use crate::transport::{Member, Message, Origin, Rejected};
+use crate::wire::{self, DropCause, DropCounts, MessageCounters, PeerBody, PeerMessage};
 
 // A full segment of the log is indexed whole.
 const _: () = assert!(local::SEGMENT <= BLOCK);
@@ -122,7 +122,7 @@ impl Batch for Segment<'_, PeerSlots> {
     }
 }
 
-/// Receive-side state: validation, origin binding, link model, delay queue, deduplication.
+/// Receive-side state: validation, the sender's membership, link model, delay queue, deduplication.
 #[derive(Debug)]
 pub struct Mailbox {
     me: u32,
@@ -133,9 +133,6 @@ pub struct Mailbox {
     pending: Vec<Option<(PeerMessage, u64)>>,
     /// Admitted messages waiting for their delivery tick, keyed (tick, sender, seq).
     delayed: BTreeMap<(u64, u32, u64), (PeerMessage, u64)>,
-    /// The publisher each sender id was first heard from, indexed by sender (validated to be a
-    /// team index).
-    origins: Vec<Option<Origin>>,
     /// The (sender, seq) pairs delivered or dropped as duplicates so far.
     seen: SeqSet,
     /// Counters.
@@ -162,11 +159,25 @@ impl Mailbox {
             scenario,
             pending: Vec::new(),
             delayed: BTreeMap::new(),
-            origins: Vec::new(),
             seen: SeqSet::new(),
             counters: MessageCounters::default(),
             here: None,
             early: Vec::new(),
+        }
+    }
+
+    /// Count what a transport refused before it handed messages over (on any topic).
+    pub fn count_rejected(&mut self, r: Rejected) {
+        let d = &mut self.counters.dropped;
+        d.add(DropCause::Unauthenticated, r.unauthenticated);
+        d.add(DropCause::Replayed, r.replayed);
+        d.add(DropCause::Evicted, r.evicted);
+    }
+
+    /// Count drops another part of the agent made (its control messages), emptying `drops`.
+    pub fn count_refused(&mut self, drops: &mut DropCounts) {
+        for (cause, n) in std::mem::take(drops).iter() {
+            self.counters.dropped.add(cause, n);
         }
     }
 
@@ -227,14 +238,9 @@ impl Mailbox {
             Err(cause) => return self.counters.drop_one(cause),
         };
         let sender = msg.header.sender;
-        let s = sender as usize;
-        if s >= self.origins.len() {
-            self.origins.resize(s + 1, None);
-        }
-        match self.origins[s] {
-            Some(o) if o != origin => return self.counters.drop_one(DropCause::Forged),
-            Some(_) => {}
-            None => self.origins[s] = Some(origin),
+        // The transport vouches for the publisher; a sender id is taken only from its own member.
+        if origin != Member::Agent(sender).origin() {
+            return self.counters.drop_one(DropCause::Forged);
         }
         let own = match &msg.body {
             PeerBody::Observation(o) => o.agent == sender,

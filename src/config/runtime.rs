@@ -1,7 +1,7 @@
 //! The `[runtime]` section: how and where agents run, and when a run ends.
 //!
 //! [`RuntimeConfig`] holds the mode ([`RuntimeMode`]), the world's deadline per move, the thread
-//! count and the stop rule ([`StopRule`]). [`validate_runtime`] checks every value.
+//! count, the stop rule ([`StopRule`]) and whether a run may start without some agents. [`validate_runtime`] checks every value.
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +28,10 @@ pub struct RuntimeConfig {
     pub threads: usize,
     /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
     pub stop: StopRule,
+    /// Run on when agents are lost before the first tick (they never said hello, or exited
+    /// first), instead of failing the run. Default `false`.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub allow_lost_at_start: bool,
 }
 
 /// Largest team, in agents, that `runtime.threads = 0` runs on one thread.
@@ -53,6 +57,7 @@ impl Default for RuntimeConfig {
             deadline_ms: 5000,
             threads: 0,
             stop: StopRule::Found,
+            allow_lost_at_start: false,
         }
     }
 }

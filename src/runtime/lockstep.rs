@@ -6,8 +6,8 @@ use crate::grid::Move;
 use crate::grid::{Grid, Pos, Rect};
 use crate::rng::{self, Purpose};
 use crate::sensor::{Measurement, Sensor};
-use crate::transport::Endpoint;
-use crate::wire::{self, Action, Control, FinalReport};
+use crate::transport::{Endpoint, Member, Message};
+use crate::wire::{self, Action, Control, DropCause, DropCounts, FinalReport};
 use crate::world::World;
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
@@ -15,6 +15,34 @@ use tokio::sync::mpsc;
 
 use super::record::{mean_error, rms_difference, sampled_agents};
 use super::{AgentMaps, Progress, Reassignment, RunError, RunRecord, Supervisor, TimelineRow};
+
+/// The action in `m`, if it decodes and names the member that published it; anything else is
+/// counted in `refused`.
+fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
+    let Ok(action) = wire::decode::<Action>(m.bytes) else {
+        refused.add(DropCause::Malformed, 1);
+        return None;
+    };
+    let agent = match &action {
+        Action::Hello { agent, .. }
+        | Action::Act { agent, .. }
+        | Action::MapRows { agent, .. }
+        | Action::Final { agent, .. } => *agent,
+    };
+    if m.origin != Member::Agent(agent).origin() {
+        refused.add(DropCause::Forged, 1);
+        return None;
+    }
+    Some(action)
+}
+
+/// Count what the actions' transport refused.
+fn count_rejected<A: Endpoint>(actions: &mut A, refused: &mut DropCounts) {
+    let r = actions.take_rejected();
+    refused.add(DropCause::Unauthenticated, r.unauthenticated);
+    refused.add(DropCause::Replayed, r.replayed);
+    refused.add(DropCause::Evicted, r.evicted);
+}
 
 /// One [`Action::MapRows`] message's rows.
 struct Part<'a> {
@@ -104,16 +132,20 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
     let mut maps: BTreeMap<u32, AgentMaps> = BTreeMap::new();
+    // Actions refused: not from the member they name, undecodable, refused by the transport.
+    let mut refused = DropCounts::default();
 
-    // Hello: every agent is connected before tick 0, so no early message is lost.
+    // Hello: every agent is connected before tick 0, so no early message is lost. Only the
+    // agent itself can say its hello (see `admit`).
     let mut waiting: BTreeSet<u32> = live.clone();
     let hello_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(10));
     while !waiting.is_empty() {
         actions.drain(&mut |m| {
-            if let Ok(Action::Hello { agent, .. }) = wire::decode::<Action>(m.bytes) {
+            if let Some(Action::Hello { agent, .. }) = admit(m, &mut refused) {
                 waiting.remove(&agent);
             }
         })?;
+        count_rejected(actions, &mut refused);
         if waiting.is_empty() {
             break;
         }
@@ -132,6 +164,17 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 }
                 waiting.clear();
             }
+        }
+    }
+    let lost_at_start: Vec<String> = lost
+        .iter()
+        .enumerate()
+        .filter_map(|(a, l)| l.as_ref().map(|(_, why)| format!("agent {a} ({why})")))
+        .collect();
+    if !lost_at_start.is_empty() {
+        tracing::warn!(agents = ?lost_at_start, "agents lost before the first tick");
+        if !cfg.runtime.allow_lost_at_start {
+            return Err(RunError::LostAtStart(lost_at_start.join(", ")));
         }
     }
     if cfg.world.prior == PriorKind::Given {
@@ -254,8 +297,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         let tick_deadline = tokio::time::Instant::now() + deadline + allowance;
         let mut dead: Vec<u32> = Vec::new();
         loop {
-            actions.drain(&mut |m| match wire::decode::<Action>(m.bytes) {
-                Ok(Action::Act {
+            actions.drain(&mut |m| match admit(m, &mut refused) {
+                Some(Action::Act {
                     agent,
                     tick: t,
                     mv,
@@ -273,7 +316,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                         hashes.insert(agent, fh);
                     }
                 }
-                Ok(Action::MapRows {
+                Some(Action::MapRows {
                     agent,
                     tick: t,
                     rows,
@@ -294,6 +337,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 }
                 _ => {}
             })?;
+            count_rejected(actions, &mut refused);
             // A death is acted on only after a drain, so whatever the agent sent first counts.
             for d in dead.drain(..) {
                 if live.remove(&d) {
@@ -430,15 +474,15 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let stop_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(5));
     let mut gone: Vec<u32> = Vec::new();
     while !waiting.is_empty() {
-        actions.drain(&mut |m| match wire::decode::<Action>(m.bytes) {
-            Ok(Action::Final { agent, mut report, .. }) if waiting.remove(&agent) => {
+        actions.drain(&mut |m| match admit(m, &mut refused) {
+            Some(Action::Final { agent, mut report, .. }) if waiting.remove(&agent) => {
                 // A learned-weights report that is unbounded or not finite is dropped, not trusted.
                 if report.learned.as_ref().is_some_and(|l| !l.is_valid()) {
                     report.learned = None;
                 }
                 finals[agent as usize] = Some(*report);
             }
-            Ok(Action::MapRows {
+            Some(Action::MapRows {
                 agent,
                 tick: u64::MAX,
                 rows,
@@ -462,6 +506,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             }
             _ => {}
         })?;
+        count_rejected(actions, &mut refused);
         for d in gone.drain(..) {
             waiting.remove(&d);
         }
@@ -521,5 +566,6 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         reassignments,
         wall_seconds,
         startup_seconds,
+        refused,
     })
 }

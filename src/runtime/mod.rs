@@ -37,6 +37,9 @@ pub enum RunError {
     /// The run was interrupted (Ctrl-C or SIGTERM).
     #[error("interrupted")]
     Interrupted,
+    /// Agents were lost before the first tick, and the scenario does not allow it.
+    #[error("agents lost before the first tick: {0} (runtime.allow_lost_at_start = true runs without them)")]
+    LostAtStart(String),
 }
 
 /// What supervises the agents: kills on purpose, and reports deaths.

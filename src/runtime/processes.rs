@@ -1,8 +1,10 @@
 //! Processes mode: every agent is its own OS process, over iceoryx2 shared memory.
 //!
-//! The launcher cleans up what dead iceoryx2 nodes of earlier runs left behind, opens the run's
-//! services (named `hetsearch/<run-id>/...`), and spawns one `hetsearch agent` child per agent
-//! (the same binary), handing each the validated scenario on its standard input. A reaper task
+//! The launcher cleans up what dead iceoryx2 nodes of earlier runs left behind, draws the run's
+//! key, creates the run's services (named `hetsearch/<run-id>/...`), and spawns one `hetsearch
+//! agent` child per agent (the same binary), handing each the key and the validated scenario on
+//! its standard input: a pipe only the launcher and that child hold (see
+//! [`crate::transport::auth`]). A reaper task
 //! per child waits for it, so every child is reaped and its death reported to the world at once.
 //! Children die with the launcher (`PR_SET_PDEATHSIG`), exit when the world says stop, and are
 //! killed and reaped if they do not. Ctrl-C or SIGTERM stops the whole run.
@@ -20,8 +22,9 @@ use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
 use crate::agent::{run_agent, EachMessage};
 use crate::config::Scenario;
 use crate::model;
+use crate::transport::auth::RunKey;
 use crate::transport::ipc::{self, IpcNetwork};
-use crate::transport::{Network, Topic};
+use crate::transport::{Member, Network, Topic};
 
 /// How to launch a processes-mode run.
 #[derive(Debug, Clone)]
@@ -93,13 +96,16 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     ipc::remove_dead_runs();
     let n = scenario.team_size();
     let _ = ipc::raise_fd_limit();
-    let net = IpcNetwork::new(&launch.run_id, tasks::sizing(&scenario))?;
+    let key = RunKey::generate()?;
+    let net = IpcNetwork::new(&launch.run_id, tasks::sizing(&scenario), key.clone())?;
+    let services = net.create_services(n as u32)?;
     let mut controls = Vec::with_capacity(n);
     for i in 0..n as u32 {
-        controls.push(net.endpoint(Some(Topic::Control(i)), None)?);
+        controls.push(net.endpoint(Member::World, Some(Topic::Control(i)), None)?);
     }
-    let mut actions = net.endpoint(None, Some(Topic::Actions))?;
-    let json = serde_json::to_vec(&*scenario).map_err(|e| RunError::Launch(e.to_string()))?;
+    let mut actions = net.endpoint(Member::World, None, Some(Topic::Actions))?;
+    let mut input = key.as_bytes().to_vec();
+    serde_json::to_writer(&mut input, &*scenario).map_err(|e| RunError::Launch(e.to_string()))?;
     let (death_tx, mut deaths) = mpsc::unbounded_channel();
     let mut pids = BTreeMap::new();
     let mut reapers = Vec::new();
@@ -120,9 +126,10 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         if let Some(pid) = child.id() {
             pids.insert(i, pid);
         }
+        // Dropped after the write: the child reads to the end of its input.
         if let Some(mut stdin) = child.stdin.take() {
             stdin
-                .write_all(&json)
+                .write_all(&input)
                 .await
                 .map_err(|e| RunError::Launch(format!("agent {i}: {e}")))?;
         }
@@ -161,6 +168,7 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     }
     drop(controls);
     drop(actions);
+    drop(services);
     drop(net);
     // iceoryx2 may still count a just-reaped node as alive for a moment; retry briefly.
     for _ in 0..40 {
@@ -197,8 +205,17 @@ impl Shutdown {
     }
 }
 
-/// The child side: agent `id` of run `run_id`, reading the scenario (JSON) from `input`.
-pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(), RunError> {
+/// What a launcher hands a child on its standard input: the run key, then the scenario as JSON.
+pub fn read_input(input: &[u8]) -> Result<(RunKey, Scenario), String> {
+    let (key, json) = input
+        .split_first_chunk::<{ RunKey::LEN }>()
+        .ok_or_else(|| format!("{} bytes is too short for the run key", input.len()))?;
+    let scenario = serde_json::from_slice(json).map_err(|e| format!("the scenario is not valid: {e}"))?;
+    Ok((RunKey::from_bytes(*key), scenario))
+}
+
+/// The child side: agent `id` of run `run_id`, holding the run's `key`.
+pub async fn agent_main(run_id: &str, id: u32, key: RunKey, scenario: Scenario) -> Result<(), RunError> {
     // Die with the launcher, so that a killed launcher leaves no agents behind.
     // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag on this process.
     unsafe {
@@ -211,9 +228,9 @@ pub async fn agent_main(run_id: &str, id: u32, scenario: Scenario) -> Result<(),
             scenario.team_size()
         )));
     }
-    let net = IpcNetwork::new(run_id, tasks::sizing(&scenario))?;
-    let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(id)))?;
-    let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+    let net = IpcNetwork::new(run_id, tasks::sizing(&scenario), key)?;
+    let control = net.endpoint(Member::Agent(id), Some(Topic::Actions), Some(Topic::Control(id)))?;
+    let peers = net.endpoint(Member::Agent(id), Some(Topic::Peers), Some(Topic::Peers))?;
     let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;
     run_agent(scenario, id, model, control, peers, EachMessage)
         .await

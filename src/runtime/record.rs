@@ -3,7 +3,7 @@
 use crate::belief::{Belief, MapError};
 use crate::config::Scenario;
 use crate::grid::{Grid, Pos};
-use crate::wire::{FinalReport, MessageCounters};
+use crate::wire::{DropCounts, FinalReport, MessageCounters};
 use crate::world::World;
 use std::collections::BTreeMap;
 
@@ -107,6 +107,9 @@ pub struct RunRecord {
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.
     pub startup_seconds: f64,
+    /// Actions the world refused, by cause: not from the agent they name, undecodable, or
+    /// refused by the transport (unauthenticated, replayed, evicted).
+    pub refused: DropCounts,
 }
 
 impl RunRecord {

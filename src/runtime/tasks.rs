@@ -12,7 +12,7 @@ use crate::agent::{run_agent, BySegment, Intake, PeerSlots};
 use crate::config::Scenario;
 use crate::model::{self, TdModel};
 use crate::transport::local::LocalNetwork;
-use crate::transport::{Network, Sizing, Topic};
+use crate::transport::{Member, Network, Sizing, Topic};
 use crate::wire;
 
 /// Sizing of a run's topics for a team.
@@ -90,14 +90,14 @@ where
     let n = scenario.team_size();
     let mut controls = Vec::with_capacity(n);
     for i in 0..n as u32 {
-        controls.push(net.endpoint(Some(Topic::Control(i)), None)?);
+        controls.push(net.endpoint(Member::World, Some(Topic::Control(i)), None)?);
     }
-    let mut actions = net.endpoint(None, Some(Topic::Actions))?;
+    let mut actions = net.endpoint(Member::World, None, Some(Topic::Actions))?;
     let (death_tx, mut deaths) = mpsc::unbounded_channel();
     let mut handles = BTreeMap::new();
     for i in 0..n as u32 {
-        let control = net.endpoint(Some(Topic::Actions), Some(Topic::Control(i)))?;
-        let peers = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+        let control = net.endpoint(Member::Agent(i), Some(Topic::Actions), Some(Topic::Control(i)))?;
+        let peers = net.endpoint(Member::Agent(i), Some(Topic::Peers), Some(Topic::Peers))?;
         let sc = scenario.clone();
         let tx = death_tx.clone();
         let intake = intake.clone();

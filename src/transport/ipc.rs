@@ -32,8 +32,11 @@
 //! All processes of a run must pass the same [`Sizing`]: every open is an `open_or_create` with
 //! the same settings, derived by [`IpcLimits::from_sizing`]:
 //!
-//! * `max_publishers`, `max_subscribers`, `max_nodes`, `max_notifiers`, `max_listeners` are
-//!   `agents + 8` (the world, a test injector and spares);
+//! * `max_subscribers` and `max_listeners` are exactly the members that read the topic
+//!   ([`IpcLimits::readers`]: the team for the peers, one for a control topic or the actions),
+//!   so once the members are in no other process can subscribe, hold samples, and drain a
+//!   publisher's pool; `max_publishers`, `max_nodes` and `max_notifiers` are `agents + 8`, so a
+//!   non-member that opens one takes no member's place;
 //! * `subscriber_max_buffer_size` is `per_publisher_backlog`. iceoryx2 keeps one queue per
 //!   (publisher, subscriber) connection, so that is one tick's messages *from every publisher*;
 //!   on overflow the oldest message of that publisher is dropped (`enable_safe_overflow`), so
@@ -50,7 +53,7 @@
 //! the queued samples of one publisher are at most its last `buffer` sends; on top of that each
 //! subscriber borrows at most one sample, only inside [`Endpoint::drain`]. The publisher
 //! therefore overrides the preallocation (`override_sample_preallocation`) with
-//! [`IpcLimits::pool_samples`] `= backlog + 2 + min(subscribers, 32) + loans` (44 samples =
+//! [`IpcLimits::pool_samples`] `= backlog + 2 + min(agents, 32) + loans` (44 samples =
 //! 0.7 MiB per publisher, **≈180 MiB** for 256 agents × 16 KiB). If more than 32 subscribers
 //! were preempted inside a drain callback on the same publisher's old samples at once, a loan
 //! would fail and [`Endpoint::publish`] returns [`TransportError::Backend`] (never a panic).
@@ -66,18 +69,20 @@
 //! endpoints), so one process can hold at most about 60 endpoints of a full mesh under a 20,000
 //! fd limit; a 256-agent team needs several processes (see [`raise_fd_limit`]).
 //!
-//! # Origins
+//! # Membership
 //!
-//! The [`Origin`] of a received message is derived from the iceoryx2 `UniquePublisherId` of the
-//! connection it arrived on (`Sample::origin`, which the subscriber takes from its connection,
-//! not from the header the publisher writes): its upper 64 bits, which iceoryx2 fills with the
-//! publisher's process id and a per-process counter, so origins are unique among live publishers
-//! of a host. [`Endpoint::origin`] returns the same value for the endpoint's own publisher.
+//! Every process of a run holds the run's [`RunKey`]; every sample is a frame sealed with it
+//! ([`auth`]): the message, the sender's member id and sequence number, and a MAC. A receiver
+//! hands over only frames that verify, with the [`Origin`] of the member that sealed them, and
+//! counts the rest ([`Endpoint::take_rejected`]): frames that do not verify, replays (a sequence
+//! number already taken in) and evictions (the gap before a sequence number: iceoryx2 dropped the
+//! oldest message of a full queue). The launcher creates every service before it starts a member
+//! ([`IpcNetwork::create_services`]), so no service of a run was made by another process.
+//! iceoryx2 creates its files readable and writable by their owner only.
 
 use std::collections::BTreeSet;
 use std::os::fd::{AsRawFd, RawFd};
 use std::path::{Path as StdPath, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use iceoryx2::config::Config;
@@ -95,12 +100,14 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use tokio::io::unix::AsyncFd;
 use tokio::io::Interest;
 
-use super::{Endpoint, Message, Network, Origin, Sizing, Topic, TransportError};
+use super::auth::{self, Admit, RunKey, Sequences, TopicKey};
+use super::{Endpoint, Member, Message, Network, Origin, Rejected, Sizing, Topic, TransportError};
 
 /// The iceoryx2 service type: inter-process, with thread-safe (hence `Send`) ports.
 type Svc = ipc_threadsafe::Service;
 
-/// Ports beyond `agents`: the world, a test injector and spares.
+/// Publishers, nodes and notifiers beyond the members': a non-member that opens one takes no
+/// member's place. Subscribers and listeners have no spares (see the module docs).
 const SPARE_PORTS: usize = 8;
 /// Subscribers that may hold one old sample of a publisher at the same time (see module docs).
 const BORROW_SLACK: usize = 32;
@@ -118,8 +125,10 @@ const PREFIX_START: &str = "iox2_hs_";
 /// The iceoryx2 limits every open of a run's services uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct IpcLimits {
-    /// `max_publishers`, `max_subscribers`, `max_notifiers`, `max_listeners` of every service.
+    /// `max_publishers` and `max_notifiers` of every service: the members and spares.
     pub ports: usize,
+    /// Members of the run: the team and the world.
+    pub members: usize,
     /// `max_nodes` of every service (one node per process).
     pub nodes: usize,
     /// Queue length per (publisher, subscriber) connection.
@@ -137,17 +146,28 @@ impl IpcLimits {
         let buffer = sizing.per_publisher_backlog.max(1);
         IpcLimits {
             ports,
+            members: sizing.agents.max(1) + 1,
             nodes: ports,
             buffer,
             max_message: sizing.max_message.max(1),
-            pool_samples: buffer + 2 + ports.min(BORROW_SLACK) + PUBLISHER_LOANS,
+            pool_samples: buffer + 2 + sizing.agents.clamp(1, BORROW_SLACK) + PUBLISHER_LOANS,
+        }
+    }
+
+    /// `max_subscribers` and `max_listeners` of `topic`'s services: exactly the members that
+    /// read it (every agent the peers, agent `i` its control, the world the actions), so no
+    /// other process can subscribe once they have.
+    pub fn readers(&self, topic: Topic) -> usize {
+        match topic {
+            Topic::Peers => self.members - 1,
+            Topic::Control(_) | Topic::Actions => 1,
         }
     }
 
     /// Upper bound of the data segment bytes one publisher commits (payload only; iceoryx2 adds a
     /// small header per sample).
     pub fn publisher_segment_bytes(&self) -> usize {
-        self.pool_samples * self.max_message
+        self.pool_samples * (self.max_message + auth::TRAILER)
     }
 }
 
@@ -183,18 +203,6 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::backend("iceoryx2 service name", e))
 }
 
-/// Derives an [`Origin`] from an iceoryx2 port id (see the module docs).
-fn origin_of(port_id: u128) -> Origin {
-    (port_id >> 64) as u64
-}
-
-/// Origins for endpoints without any port, distinct from every port-derived origin (whose low
-/// 32 bits are a pid; pid 0 is never a user process).
-fn portless_origin() -> Origin {
-    static NEXT: AtomicU64 = AtomicU64::new(1);
-    NEXT.fetch_add(1, Ordering::Relaxed) << 32
-}
-
 /// A run's topics over iceoryx2 shared memory. Cheap to clone; all clones share one iceoryx2
 /// node.
 #[derive(Clone)]
@@ -204,6 +212,7 @@ pub struct IpcNetwork {
 
 struct IpcInner {
     run_id: String,
+    key: RunKey,
     config: Config,
     sizing: Sizing,
     limits: IpcLimits,
@@ -221,9 +230,10 @@ impl std::fmt::Debug for IpcNetwork {
 }
 
 impl IpcNetwork {
-    /// Opens the node of this process for run `run_id`. Services are created on first use by
-    /// whichever process comes first; every process of the run must pass the same `sizing`.
-    pub fn new(run_id: &str, sizing: Sizing) -> Result<Self, TransportError> {
+    /// Opens the node of this process for run `run_id`, whose members hold `key`. Services are
+    /// created by [`IpcNetwork::create_services`] or on first use by whichever process comes
+    /// first; every process of the run must pass the same `sizing`.
+    pub fn new(run_id: &str, sizing: Sizing, key: RunKey) -> Result<Self, TransportError> {
         let config = run_config(run_id)?;
         let node = NodeBuilder::new()
             .config(&config)
@@ -233,6 +243,7 @@ impl IpcNetwork {
         Ok(IpcNetwork {
             inner: Arc::new(IpcInner {
                 run_id: run_id.to_owned(),
+                key,
                 config,
                 sizing,
                 limits: IpcLimits::from_sizing(&sizing),
@@ -256,35 +267,90 @@ impl IpcNetwork {
         self.inner.limits
     }
 
-    fn open_pubsub(&self, node: &Node<Svc>, topic: Topic) -> Result<PubSubFactory<Svc, [u8], ()>, TransportError> {
+    fn open_pubsub(
+        &self,
+        node: &Node<Svc>,
+        topic: Topic,
+        create: bool,
+    ) -> Result<PubSubFactory<Svc, [u8], ()>, TransportError> {
         let l = &self.inner.limits;
-        node.service_builder(&service_name(&topic.service_name(&self.inner.run_id))?)
+        let builder = node
+            .service_builder(&service_name(&topic.service_name(&self.inner.run_id))?)
             .publish_subscribe::<[u8]>()
             .max_publishers(l.ports)
-            .max_subscribers(l.ports)
+            .max_subscribers(l.readers(topic))
             .max_nodes(l.nodes)
             .subscriber_max_buffer_size(l.buffer)
             .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
             .history_size(0)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| TransportError::backend("open publish-subscribe service", e))
+            .enable_safe_overflow(true);
+        if create {
+            builder.create().map_err(|e| {
+                TransportError::backend(
+                    "create publish-subscribe service (does another process hold the name?)",
+                    e,
+                )
+            })
+        } else {
+            builder
+                .open_or_create()
+                .map_err(|e| TransportError::backend("open publish-subscribe service", e))
+        }
     }
 
-    fn open_event(
-        &self,
-        node: &Node<Svc>,
-        topic: Topic,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
+    fn open_event(&self, node: &Node<Svc>, topic: Topic, create: bool) -> Result<EventFactory, TransportError> {
         let l = &self.inner.limits;
         let name = format!("{}/event", topic.service_name(&self.inner.run_id));
-        node.service_builder(&service_name(&name)?)
+        let builder = node
+            .service_builder(&service_name(&name)?)
             .event()
             .max_notifiers(l.ports)
-            .max_listeners(l.ports)
-            .max_nodes(l.nodes)
-            .open_or_create()
-            .map_err(|e| TransportError::backend("open event service", e))
+            .max_listeners(l.readers(topic))
+            .max_nodes(l.nodes);
+        if create {
+            builder
+                .create()
+                .map_err(|e| TransportError::backend("create event service (does another process hold the name?)", e))
+        } else {
+            builder
+                .open_or_create()
+                .map_err(|e| TransportError::backend("open event service", e))
+        }
+    }
+
+    /// Create every service of a team of `agents` (the launcher does, before it starts any
+    /// member), failing if any exists already: a run's services are never ones another process
+    /// made with its own limits. They live as long as the returned value.
+    pub fn create_services(&self, agents: u32) -> Result<Services, TransportError> {
+        let guard = self.inner.node.lock().unwrap_or_else(PoisonError::into_inner);
+        let node = guard.as_ref().ok_or(TransportError::Closed)?;
+        let topics = [Topic::Peers, Topic::Actions]
+            .into_iter()
+            .chain((0..agents).map(Topic::Control));
+        let mut services = Services { held: Vec::new() };
+        for t in topics {
+            services
+                .held
+                .push((self.open_pubsub(node, t, true)?, self.open_event(node, t, true)?));
+        }
+        Ok(services)
+    }
+}
+
+/// A run's publish-subscribe service's factory.
+type PubSubOf = PubSubFactory<Svc, [u8], ()>;
+/// An iceoryx2 event service's factory.
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Svc>;
+
+/// A run's services, held open by the launcher (see [`IpcNetwork::create_services`]).
+pub struct Services {
+    #[allow(dead_code)] // held, not read: the services live as long as their factories
+    held: Vec<(PubSubOf, EventFactory)>,
+}
+
+impl std::fmt::Debug for Services {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Services").field("count", &self.held.len()).finish()
     }
 }
 
@@ -319,7 +385,12 @@ fn any_node_alive(config: &Config) -> bool {
 impl Network for IpcNetwork {
     type Endpoint = IpcEndpoint;
 
-    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<IpcEndpoint, TransportError> {
+    fn endpoint(
+        &self,
+        member: Member,
+        publish: Option<Topic>,
+        subscribe: Option<Topic>,
+    ) -> Result<IpcEndpoint, TransportError> {
         let guard = self.inner.node.lock().unwrap_or_else(PoisonError::into_inner);
         let node = guard.as_ref().ok_or(TransportError::Closed)?;
         let limits = self.inner.limits;
@@ -327,13 +398,15 @@ impl Network for IpcNetwork {
         let sub = match subscribe {
             None => None,
             Some(topic) => {
-                let pubsub = self.open_pubsub(node, topic)?;
-                let event = self.open_event(node, topic)?;
+                let pubsub = self.open_pubsub(node, topic, false)?;
+                let event = self.open_event(node, topic, false)?;
                 let subscriber = pubsub
                     .subscriber_builder()
                     .buffer_size(limits.buffer)
                     .create()
-                    .map_err(|e| TransportError::backend("create subscriber", e))?;
+                    .map_err(|e| {
+                        TransportError::backend("create subscriber (is a non-member holding the member's place?)", e)
+                    })?;
                 let listener = event
                     .listener_builder()
                     .create()
@@ -344,6 +417,9 @@ impl Network for IpcNetwork {
                     subscriber,
                     own_publisher: None,
                     max_per_drain: limits.ports * (limits.buffer + 1),
+                    key: self.inner.key.topic(&topic.service_name(&self.inner.run_id)),
+                    sequences: Sequences::default(),
+                    rejected: Rejected::default(),
                 })
             }
         };
@@ -351,12 +427,12 @@ impl Network for IpcNetwork {
         let publ = match publish {
             None => None,
             Some(topic) => {
-                let pubsub = self.open_pubsub(node, topic)?;
-                let event = self.open_event(node, topic)?;
+                let pubsub = self.open_pubsub(node, topic, false)?;
+                let event = self.open_event(node, topic, false)?;
                 let pool = limits.pool_samples;
                 let publisher = pubsub
                     .publisher_builder()
-                    .initial_max_slice_len(limits.max_message)
+                    .initial_max_slice_len(limits.max_message + auth::TRAILER)
                     .allocation_strategy(AllocationStrategy::Static)
                     .max_loaned_samples(PUBLISHER_LOANS)
                     .override_sample_preallocation(move |worst_case| worst_case.min(pool))
@@ -374,17 +450,17 @@ impl Network for IpcNetwork {
                     publisher,
                     notifier,
                     skip_listener,
+                    key: self.inner.key.topic(&topic.service_name(&self.inner.run_id)),
+                    member,
+                    seq: 0,
+                    frame: Vec::new(),
                 })
             }
         };
         drop(guard);
 
         let mut sub = sub;
-        let origin = match (&publ, &sub) {
-            (Some(p), _) => origin_of(p.publisher.id().value()),
-            (None, Some(s)) => origin_of(s.subscriber.id().value()),
-            (None, None) => portless_origin(),
-        };
+        let origin = member.origin();
         if let (Some(p), Some(s), true) = (&publ, &mut sub, publish == subscribe) {
             s.own_publisher = Some(p.publisher.id().value());
         }
@@ -403,6 +479,14 @@ struct PubSide {
     notifier: Notifier<Svc>,
     /// This endpoint's own listener, when it subscribes to the topic it publishes on.
     skip_listener: Option<iceoryx2::identifiers::UniqueListenerId>,
+    /// The topic's key, which seals every frame.
+    key: TopicKey,
+    /// Who this endpoint speaks for.
+    member: Member,
+    /// The sequence number of the last frame sent.
+    seq: u64,
+    /// Reused: the frame being sealed.
+    frame: Vec<u8>,
 }
 
 struct SubSide {
@@ -414,6 +498,12 @@ struct SubSide {
     own_publisher: Option<u128>,
     /// Bound on messages per drain call, so that drain returns even under a constant stream.
     max_per_drain: usize,
+    /// The topic's key, which every frame must verify with.
+    key: TopicKey,
+    /// Each member's last sequence number taken in.
+    sequences: Sequences,
+    /// What was refused since [`Endpoint::take_rejected`] last asked.
+    rejected: Rejected,
 }
 
 /// The listener's file descriptor, borrowed (iceoryx2 owns and closes it).
@@ -490,13 +580,18 @@ impl Endpoint for IpcEndpoint {
                 limit: self.max_message,
             });
         }
-        let p = self.publ.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
-        let sample = p
-            .publisher
-            .loan_slice_uninit(bytes.len())
-            .map_err(|e| TransportError::backend("loan shared-memory sample", e))?;
+        let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
+        p.seq += 1;
+        p.frame.resize(bytes.len() + auth::TRAILER, 0);
+        p.key.seal_into(bytes, p.member, p.seq, &mut p.frame);
+        let sample = p.publisher.loan_slice_uninit(p.frame.len()).map_err(|e| {
+            TransportError::backend(
+                "loan shared-memory sample (every sample of the publisher's pool is held by its subscribers)",
+                e,
+            )
+        })?;
         sample
-            .write_from_slice(bytes)
+            .write_from_slice(&p.frame)
             .send()
             .map_err(|e| TransportError::backend("send sample", e))?;
         // Wake the subscribers. A failed wake-up does not undo the send: the sample is queued and
@@ -520,7 +615,7 @@ impl Endpoint for IpcEndpoint {
     }
 
     fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
-        let s = self.sub.as_ref().ok_or(TransportError::NotOpened("subscriber"))?;
+        let s = self.sub.as_mut().ok_or(TransportError::NotOpened("subscriber"))?;
         let mut handed = 0;
         for _ in 0..s.max_per_drain {
             let sample = match s.subscriber.receive() {
@@ -528,13 +623,23 @@ impl Endpoint for IpcEndpoint {
                 Ok(None) => break,
                 Err(e) => return Err(TransportError::backend("receive sample", e)),
             };
-            let publisher = sample.origin().value();
-            if Some(publisher) == s.own_publisher {
+            if Some(sample.origin().value()) == s.own_publisher {
                 continue;
             }
+            let Some(frame) = s.key.open(sample.payload()) else {
+                s.rejected.unauthenticated += 1;
+                continue;
+            };
+            match s.sequences.admit(frame.origin, frame.seq) {
+                Admit::Replayed => {
+                    s.rejected.replayed += 1;
+                    continue;
+                }
+                Admit::Fresh { missed } => s.rejected.evicted += missed,
+            }
             f(Message {
-                origin: origin_of(publisher),
-                bytes: sample.payload(),
+                origin: frame.origin,
+                bytes: frame.bytes,
             });
             handed += 1;
         }
@@ -565,6 +670,13 @@ impl Endpoint for IpcEndpoint {
 
     fn origin(&self) -> Origin {
         self.origin
+    }
+
+    fn take_rejected(&mut self) -> Rejected {
+        self.sub
+            .as_mut()
+            .map(|s| std::mem::take(&mut s.rejected))
+            .unwrap_or_default()
     }
 }
 
@@ -729,43 +841,4 @@ pub fn raise_fd_limit() -> std::io::Result<u64> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn prefix_is_stable_and_short() {
-        let p = run_prefix("some-run");
-        assert_eq!(p, run_prefix("some-run"));
-        assert_ne!(p, run_prefix("other-run"));
-        assert!(p.starts_with(PREFIX_START) && p.ends_with('_'));
-        assert_eq!(p.len(), PREFIX_START.len() + 17);
-    }
-
-    #[test]
-    fn limits_stay_small_for_large_teams() {
-        let l = IpcLimits::from_sizing(&Sizing {
-            agents: 256,
-            max_message: 16 * 1024,
-            per_publisher_backlog: 8,
-        });
-        assert_eq!(l.ports, 264);
-        assert_eq!(l.pool_samples, 8 + 2 + 32 + 2);
-        // Whole team under 200 MiB of data segments.
-        assert!(256 * l.publisher_segment_bytes() < 200 << 20);
-    }
-
-    #[test]
-    fn origin_contains_pid() -> Result<(), TransportError> {
-        let net = IpcNetwork::new(
-            &format!("unit-origin-{}", std::process::id()),
-            Sizing {
-                agents: 2,
-                max_message: 16,
-                per_publisher_backlog: 2,
-            },
-        )?;
-        let ep = net.endpoint(Some(Topic::Peers), None)?;
-        assert_eq!(ep.origin() & 0xffff_ffff, u64::from(std::process::id()));
-        Ok(())
-    }
-}
+mod tests;

@@ -49,7 +49,10 @@ use std::sync::{Arc, Mutex, MutexGuard, OnceLock, PoisonError};
 
 use tokio::sync::Notify;
 
-use super::{Endpoint, Message, Network, Origin, Sizing, Topic, TransportError};
+use super::{Endpoint, Member, Message, Network, Origin, Sizing, Topic, TransportError};
+
+/// An origin no member has: what an endpoint that receives everything skips.
+const NOBODY: Origin = Origin::MAX;
 use crate::wire::HEAD;
 
 /// Messages per log segment: what a [`Segment`] holds.
@@ -190,8 +193,6 @@ struct NetworkInner<S: Slots> {
     sizing: Sizing,
     /// The topics. Only touched when an endpoint is opened.
     topics: Mutex<HashMap<Topic, Arc<TopicState<S>>>>,
-    /// Source of endpoint origins; starts at 1 so 0 is never an origin.
-    next_origin: AtomicU64,
 }
 
 /// One topic: its log, the sequence number of the next message, and the waiters.
@@ -317,7 +318,6 @@ impl<S: Slots> LocalNetwork<S> {
             inner: Arc::new(NetworkInner {
                 sizing,
                 topics: Mutex::new(HashMap::new()),
-                next_origin: AtomicU64::new(1),
             }),
         }
     }
@@ -383,8 +383,20 @@ impl<S: Slots> Log<S> {
 impl<S: Slots> Network for LocalNetwork<S> {
     type Endpoint = LocalEndpoint<S>;
 
-    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<LocalEndpoint<S>, TransportError> {
-        let origin = self.inner.next_origin.fetch_add(1, Ordering::Relaxed);
+    fn endpoint(
+        &self,
+        member: Member,
+        publish: Option<Topic>,
+        subscribe: Option<Topic>,
+    ) -> Result<LocalEndpoint<S>, TransportError> {
+        // In one process, the member an endpoint is opened for is who it is. An endpoint skips
+        // its own messages, where it subscribes to the topic it publishes on.
+        let origin = member.origin();
+        let skip = if publish.is_some() && publish == subscribe {
+            origin
+        } else {
+            NOBODY
+        };
         let publish = publish.map(|t| self.topic(t));
         let subscription = subscribe.map(|t| {
             let topic = self.topic(t);
@@ -398,6 +410,7 @@ impl<S: Slots> Network for LocalNetwork<S> {
         });
         Ok(LocalEndpoint {
             origin,
+            skip,
             max_message: self.inner.sizing.max_message,
             backlog: self.inner.sizing.per_publisher_backlog.max(1),
             publish,
@@ -416,6 +429,8 @@ struct Subscription<S: Slots> {
 /// An endpoint of a [`LocalNetwork`]. Dropping it removes its subscription.
 pub struct LocalEndpoint<S: Slots = ()> {
     origin: Origin,
+    /// The origin whose messages this endpoint does not receive: its own, or [`NOBODY`].
+    skip: Origin,
     max_message: usize,
     backlog: usize,
     publish: Option<Arc<TopicState<S>>>,
@@ -446,7 +461,7 @@ impl<S: Slots> LocalEndpoint<S> {
     /// new to the subscriber and no publisher has more messages since its last drain than the
     /// backlog keeps.
     pub fn drain_segments(&mut self, mut f: impl FnMut(Drained<'_, S>)) -> Result<usize, TransportError> {
-        let own = self.origin;
+        let own = self.skip;
         self.drain_runs(true, |run| match run {
             Run::One(r) => f(Drained::One(r.entry())),
             Run::Whole(segment) => f(Drained::Segment(Segment { segment, own })),
@@ -489,14 +504,14 @@ impl<S: Slots> LocalEndpoint<S> {
                 let (lo, hi) = (start.max(at), end.min(at + SEGMENT as u64));
                 if whole && (lo, hi) == (at, at + SEGMENT as u64) {
                     let o = &seg.origins().sorted;
-                    let own = o.partition_point(|&x| x <= self.origin) - o.partition_point(|&x| x < self.origin);
+                    let own = o.partition_point(|&x| x <= self.skip) - o.partition_point(|&x| x < self.skip);
                     handed += SEGMENT - own;
                     f(Run::Whole(seg));
                     continue;
                 }
                 for seq in lo..hi {
                     if let Some(r) = seg.records[(seq - at) as usize].get() {
-                        if r.origin != self.origin {
+                        if r.origin != self.skip {
                             f(Run::One(r));
                             handed += 1;
                         }
@@ -520,7 +535,7 @@ impl<S: Slots> LocalEndpoint<S> {
         // Origins are small dense integers: the counts are a vector indexed by origin, zero
         // between drains (every count this drain raises, its handing-over loop lowers to zero).
         for r in records.clone() {
-            if r.origin != self.origin {
+            if r.origin != self.skip {
                 let o = r.origin as usize;
                 if o >= self.counts.len() {
                     self.counts.resize(o + 1, 0);
@@ -530,7 +545,7 @@ impl<S: Slots> LocalEndpoint<S> {
         }
         let mut handed = 0;
         for r in records {
-            if r.origin == self.origin {
+            if r.origin == self.skip {
                 continue;
             }
             // Of `n` messages from this publisher, the first `n − backlog` are skipped.

@@ -9,7 +9,9 @@
 //! tasks) and [`ipc::IpcNetwork`] (iceoryx2 shared memory; agents as OS processes). One
 //! conformance suite (`tests/transport_conformance.rs`) runs against both. A new transport
 //! implements [`Network::endpoint`] and the four methods of [`Endpoint`] — publish, drain, wait,
-//! say who it is — and passes that suite; nothing else in the crate asks more of it.
+//! say who it is — and passes that suite; nothing else in the crate asks more of it. A transport
+//! between processes also vouches for who published each message (see [`Origin`]), and reports
+//! what it refused through [`Endpoint::take_rejected`]; [`auth`] has the frames and keys for it.
 //!
 //! What makes tasks mode fast stays with the in-process transport, as its own API: one copy of a
 //! message for all its subscribers, with places beside it that the receivers fill once for all
@@ -19,6 +21,7 @@
 //! The [`link`] model (loss, burst loss, delay, jitter, range, bandwidth) is applied by the
 //! receiver after decoding, so it is the same whatever carried the bytes.
 
+pub mod auth;
 pub mod ipc;
 pub mod link;
 pub mod local;
@@ -97,10 +100,45 @@ impl TransportError {
     }
 }
 
-/// Who published a received message, as the transport knows it. This is the transport's identity
-/// of the publishing endpoint, not a claim made inside the message; receivers use it to detect
-/// forged sender ids.
+/// Who published a received message: the [`Member`] the transport vouches for, as
+/// [`Member::origin`] numbers it. It is the transport's knowledge of the publisher (the
+/// in-process transport's own bookkeeping, a verified MAC between processes), never a claim read
+/// from the message; receivers accept a sender id only from its own member's origin.
 pub type Origin = u64;
+
+/// A member of a run: the world (the launcher) or one agent. Every endpoint is opened for one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Member {
+    /// The world: the only publisher of control messages, the only reader of actions.
+    World,
+    /// Agent `i` of the team.
+    Agent(u32),
+}
+
+impl Member {
+    /// The member's [`Origin`]: [`WORLD`] for the world, one more than its id for an agent
+    /// (origins are small and dense, so receivers index by them).
+    pub const fn origin(self) -> Origin {
+        match self {
+            Member::World => WORLD,
+            Member::Agent(i) => i as Origin + 1,
+        }
+    }
+}
+
+/// The world's [`Origin`].
+pub const WORLD: Origin = 0;
+
+/// What a transport dropped before handing messages over, since it was last asked.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejected {
+    /// Bytes that did not verify as a member's: no key, a wrong key, altered, another topic's.
+    pub unauthenticated: u64,
+    /// A member's frame again, or an older one: a replay.
+    pub replayed: u64,
+    /// A member's frames that never arrived: the transport evicted them from a full queue.
+    pub evicted: u64,
+}
 
 /// A received message, as [`Endpoint::drain`] hands it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,6 +164,13 @@ pub trait Endpoint: Send + 'static {
 
     /// This endpoint's own origin id, as receivers see it.
     fn origin(&self) -> Origin;
+
+    /// What the transport dropped before [`Endpoint::drain`] handed messages over, since the
+    /// last call. A transport that carries messages only inside one process, where nothing can
+    /// be forged, replayed or evicted, keeps the default: nothing.
+    fn take_rejected(&mut self) -> Rejected {
+        Rejected::default()
+    }
 }
 
 /// A run's set of topics, from which endpoints are opened.
@@ -133,6 +178,13 @@ pub trait Network: Send + Sync + 'static {
     /// The endpoint type.
     type Endpoint: Endpoint;
 
-    /// Open an endpoint publishing on `publish` and subscribed to `subscribe` (either optional).
-    fn endpoint(&self, publish: Option<Topic>, subscribe: Option<Topic>) -> Result<Self::Endpoint, TransportError>;
+    /// Open an endpoint of `member`, publishing on `publish` and subscribed to `subscribe` (either
+    /// optional). What it publishes reaches receivers with `member`'s origin. A member publishes
+    /// on a topic through at most one endpoint.
+    fn endpoint(
+        &self,
+        member: Member,
+        publish: Option<Topic>,
+        subscribe: Option<Topic>,
+    ) -> Result<Self::Endpoint, TransportError>;
 }

@@ -19,7 +19,7 @@ pub enum DropCause {
     Version,
     /// A sender id outside the team, or the receiver's own id.
     UnknownSender,
-    /// A sender id claimed from another publisher than the one that id was first seen from.
+    /// A sender id (or a relayed observation's agent) claimed by another member than its own.
     Forged,
     /// The kind or footprint does not match the sender's kind.
     KindMismatch,
@@ -41,11 +41,18 @@ pub enum DropCause {
     Bandwidth,
     /// Link cut by a partition fault.
     Partition,
+    /// Bytes that did not verify as a member's: no key, a wrong one, altered, another topic's.
+    Unauthenticated,
+    /// A member's message again, or older than one taken in: a replay.
+    Replayed,
+    /// A member's messages the transport lost before this receiver drained them (iceoryx2
+    /// evicts the oldest message of a full queue), found by the gap in its sequence numbers.
+    Evicted,
 }
 
 impl DropCause {
     /// Every cause, in order ([`DropCause::index`]).
-    pub const ALL: [DropCause; 15] = [
+    pub const ALL: [DropCause; 18] = [
         DropCause::Malformed,
         DropCause::Oversized,
         DropCause::Version,
@@ -61,6 +68,9 @@ impl DropCause {
         DropCause::Range,
         DropCause::Bandwidth,
         DropCause::Partition,
+        DropCause::Unauthenticated,
+        DropCause::Replayed,
+        DropCause::Evicted,
     ];
 
     /// The cause's place in [`DropCause::ALL`] (and in the order of causes).
@@ -81,6 +91,9 @@ impl DropCause {
             DropCause::Range => 12,
             DropCause::Bandwidth => 13,
             DropCause::Partition => 14,
+            DropCause::Unauthenticated => 15,
+            DropCause::Replayed => 16,
+            DropCause::Evicted => 17,
         }
     }
 
@@ -94,6 +107,7 @@ impl DropCause {
                 | DropCause::Bandwidth
                 | DropCause::Partition
                 | DropCause::Duplicate
+                | DropCause::Evicted
         )
     }
 }

@@ -44,7 +44,7 @@ pub use digest::VersionVector;
 pub use messages::{Action, Control, FinalReport, Header, PeerBody, PeerMessage, MAX_REPAIR};
 pub use parse::{accept, peek_header, receive_peer, versioned_header, Parsed};
 pub use peer::{decode_peer, encode_peer, HEAD};
-pub use validate::{validate_observation, validate_peer, MAX_READING};
+pub use validate::{validate_control, validate_observation, validate_peer, MAX_READING};
 
 /// Protocol version; a message of another version is dropped.
 pub const VERSION: u8 = 4;

@@ -8,11 +8,11 @@
 
 use super::counters::DropCause;
 use super::digest::records_valid;
-use super::messages::{Header, PeerBody, PeerMessage, MAX_REPAIR};
+use super::messages::{Control, Header, PeerBody, PeerMessage, MAX_REPAIR};
 use super::VERSION;
 use crate::config::Scenario;
 use crate::grid::{Pos, Rect};
-use crate::sensor::Observation;
+use crate::sensor::{Measurement, Observation};
 
 /// Largest absolute reading accepted: readings are the field (in \[0, 1\]) plus noise.
 pub const MAX_READING: f32 = 1.0e3;
@@ -106,6 +106,61 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
     }
 }
 
+/// Check a control message from the world to agent `me`, whose last measurement was at tick
+/// `last` (if any): the world's bytes are checked like a peer's.
+///
+/// A measurement's tick must follow the last one; its footprint is the receiver's sensor around
+/// a position on the grid (or, when the run is blind, the empty one at that position), with one
+/// bounded reading per cell and alarms inside it. A prior's rows must lie in the grid, with one
+/// finite mean and one finite, positive variance per cell.
+pub fn validate_control(c: &Control, scenario: &Scenario, me: u32, last: Option<u64>) -> Result<(), DropCause> {
+    let version = match c {
+        Control::Prior { version, .. } | Control::Measure { version, .. } | Control::Stop { version } => *version,
+    };
+    if version != VERSION {
+        return Err(DropCause::Version);
+    }
+    let (w, h) = (scenario.config.world.width, scenario.config.world.height);
+    match c {
+        Control::Stop { .. } => Ok(()),
+        Control::Prior { rows, mean, var, .. } => {
+            let (y0, y1) = (rows[0] as usize, rows[1] as usize);
+            if !(y0 < y1 && y1 <= h && mean.len() == (y1 - y0) * w && var.len() == mean.len()) {
+                return Err(DropCause::OutOfRange);
+            }
+            if !mean.iter().chain(var).all(|v| v.is_finite()) || !var.iter().all(|&v| v > 0.0) {
+                return Err(DropCause::NonFinite);
+            }
+            Ok(())
+        }
+        Control::Measure { tick, measurement, .. } => {
+            if last.is_some_and(|l| *tick <= l) {
+                return Err(DropCause::Replayed);
+            }
+            let Some(agent) = scenario.agents.get(me as usize) else {
+                return Err(DropCause::UnknownSender);
+            };
+            if is_blind(measurement) {
+                let p = measurement.pos;
+                return if p.x >= 0 && p.y >= 0 && (p.x as usize) < w && (p.y as usize) < h {
+                    Ok(())
+                } else {
+                    Err(DropCause::OutOfRange)
+                };
+            }
+            let facts = ObsFacts::of_measurement(me, agent.kind as u16, *tick, measurement);
+            validate_facts(&facts, scenario, *tick)
+        }
+    }
+}
+
+/// Whether a measurement is the world's blind one: an empty footprint at the position, nothing
+/// read.
+fn is_blind(m: &Measurement) -> bool {
+    let (p, r) = (m.pos, m.rect);
+    (r.x0, r.y0, r.x1, r.y1) == (p.x, p.y, p.x, p.y) && m.readings.is_empty() && m.alarms.is_empty()
+}
+
 /// Check one observation (fresh, or relayed by another agent).
 pub fn validate_observation(o: &Observation, scenario: &Scenario, tick: u64) -> Result<(), DropCause> {
     validate_facts(&ObsFacts::of(o), scenario, tick)
@@ -132,22 +187,30 @@ pub(super) struct ObsFacts {
 impl ObsFacts {
     /// The facts of `o`.
     pub(super) fn of(o: &Observation) -> Self {
-        let m = &o.measurement;
+        Self::of_measurement(o.agent, o.kind, o.tick, &o.measurement).numbered(o.number)
+    }
+
+    /// The facts of a measurement `agent` (of `kind`) took at `tick`.
+    fn of_measurement(agent: u32, kind: u16, tick: u64, m: &Measurement) -> Self {
         let mut alarms = Alarms::new();
         for &a in &m.alarms {
             alarms.add(a);
         }
         ObsFacts {
-            agent: o.agent,
-            kind: o.kind,
-            number: o.number,
-            tick: o.tick,
+            agent,
+            kind,
+            number: 0,
+            tick,
             pos: m.pos,
             rect: m.rect,
             readings: m.readings.len(),
             readings_in_bounds: readings_in_bounds(m.readings.iter().copied()),
             alarms,
         }
+    }
+
+    fn numbered(self, number: u64) -> Self {
+        ObsFacts { number, ..self }
     }
 }
 

@@ -14,7 +14,7 @@ use crate::reach::{BlockIndex, BLOCK};
 use crate::rng::{self, Purpose};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::local::Entry;
-use crate::transport::Origin;
+use crate::transport::{Member, Origin};
 use crate::wire::{self, DropCause, Header, PeerBody, PeerMessage};
 use crate::world::World;
 
@@ -28,29 +28,42 @@ fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
     let good = observation(&s, &w, 1, 0, 0);
     let good_bytes = wire::encode_peer(&good).expect("encode");
     for ag in [&mut a, &mut control] {
-        ag.mailbox.receive(incoming(7, &good_bytes), 1, None);
+        ag.mailbox.receive(incoming(origin_of(1), &good_bytes), 1, None);
     }
     // The hostile ones go to `a` only.
-    a.mailbox.receive(incoming(9, b"\x00\xffnot a message"), 1, None);
     a.mailbox
-        .receive(incoming(7, &good_bytes[..good_bytes.len() / 2]), 1, None);
+        .receive(incoming(origin_of(3), b"\x00\xffnot a message"), 1, None);
+    a.mailbox
+        .receive(incoming(origin_of(1), &good_bytes[..good_bytes.len() / 2]), 1, None);
     let mut forged = observation(&s, &w, 2, 0, 0);
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&forged).expect("encode")), 1, None); // id 2 from id 1's origin? no: first sight of 2
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&forged).expect("encode")),
+        1,
+        None,
+    ); // id 2 from id 1
     forged.header.seq = 1;
-    a.mailbox
-        .receive(incoming(99, &wire::encode_peer(&forged).expect("encode")), 1, None); // id 2 from another origin
+    a.mailbox.receive(
+        incoming(origin_of(3), &wire::encode_peer(&forged).expect("encode")),
+        1,
+        None,
+    ); // id 2 from id 3
     let mut unknown = observation(&s, &w, 1, 1, 0);
     unknown.header.sender = 42;
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&unknown).expect("encode")), 1, None);
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&unknown).expect("encode")),
+        1,
+        None,
+    );
     let mut nan = observation(&s, &w, 1, 2, 0);
     let PeerBody::Observation(o) = &mut nan.body else {
         panic!("an observation")
     };
     Arc::make_mut(o).measurement.readings[0] = f32::NAN;
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&nan).expect("encode")), 1, None);
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&nan).expect("encode")),
+        1,
+        None,
+    );
     let mut outside = observation(&s, &w, 1, 3, 0);
     let PeerBody::Observation(o) = &mut outside.body else {
         panic!("an observation")
@@ -61,18 +74,24 @@ fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
         x1: 40,
         y1: 40,
     };
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&outside).expect("encode")), 1, None);
-    a.mailbox.receive(incoming(7, &good_bytes), 1, None); // replay
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&outside).expect("encode")),
+        1,
+        None,
+    );
+    a.mailbox.receive(incoming(origin_of(1), &good_bytes), 1, None); // replay
     let mut future = observation(&s, &w, 1, 4, 9);
     future.header.tick = 9;
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&future).expect("encode")), 1, None);
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&future).expect("encode")),
+        1,
+        None,
+    );
 
     let c = &a.mailbox.counters;
     let count = |k| *c.dropped.get(&k).unwrap_or(&0);
     assert_eq!(count(DropCause::Malformed), 2);
-    assert_eq!(count(DropCause::Forged), 1);
+    assert_eq!(count(DropCause::Forged), 2);
     assert_eq!(count(DropCause::UnknownSender), 1);
     assert_eq!(count(DropCause::NonFinite), 1);
     assert_eq!(count(DropCause::KindMismatch), 1);
@@ -108,18 +127,21 @@ fn out_of_reach_messages_are_dropped_on_their_header() {
     };
     // Far: 40 cells away. Its body is cut off: only the header is read.
     let far = wire::encode_peer(&at(45, 0)).expect("encode");
-    a.mailbox.receive(incoming(7, &far[..24]), 1, None);
+    a.mailbox.receive(incoming(origin_of(1), &far[..24]), 1, None);
     // Just beyond the range but within one move: kept until delivery.
     let near_x = 5 + 10 + speed as i32;
     assert!(f64::from(near_x - 5) <= 10.0 + speed * std::f64::consts::SQRT_2);
     a.mailbox.receive(
-        incoming(7, &wire::encode_peer(&at(near_x, 1)).expect("encode")),
+        incoming(origin_of(1), &wire::encode_peer(&at(near_x, 1)).expect("encode")),
         1,
         None,
     );
     // In range.
-    a.mailbox
-        .receive(incoming(7, &wire::encode_peer(&at(8, 2)).expect("encode")), 1, None);
+    a.mailbox.receive(
+        incoming(origin_of(1), &wire::encode_peer(&at(8, 2)).expect("encode")),
+        1,
+        None,
+    );
     let c = &a.mailbox.counters;
     assert_eq!(c.dropped.get(&DropCause::Range), Some(&1));
     assert_eq!(c.dropped.get(&DropCause::Malformed), None);
@@ -131,7 +153,7 @@ fn out_of_reach_messages_are_dropped_on_their_header() {
     let mut b2 = Agent::new(s.clone(), 0, &p, None).expect("agent");
     b2.mailbox.at(here);
     b2.mailbox.receive(
-        incoming(7, &wire::encode_peer(&at(near_x, 1)).expect("encode")),
+        incoming(origin_of(1), &wire::encode_peer(&at(near_x, 1)).expect("encode")),
         1,
         None,
     );
@@ -172,7 +194,7 @@ fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
     for (covers, kept) in [(5, false), (3, false), (6, true)] {
         let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let bytes = wire::encode_peer(&summary(0, covers, h)).expect("encode");
-        a.mailbox.receive(incoming(7, &bytes), 1, Some(&fused));
+        a.mailbox.receive(incoming(origin_of(1), &bytes), 1, Some(&fused));
         let inbox = a.mailbox.deliver(1, Pos::new(3, 3));
         assert_eq!(inbox.len(), 1, "covers {covers}: delivered");
         assert_eq!(rows_of(&inbox[0]), if kept { w * h } else { 0 }, "covers {covers}");
@@ -194,7 +216,7 @@ fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
     // Malformed: rows that do not match the row range. Dropped, even though it is "known".
     let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
     let bytes = wire::encode_peer(&summary(1, 5, h - 1)).expect("encode");
-    a.mailbox.receive(incoming(7, &bytes), 1, Some(&fused));
+    a.mailbox.receive(incoming(origin_of(1), &bytes), 1, Some(&fused));
     assert!(a.mailbox.deliver(1, Pos::new(3, 3)).is_empty());
     assert_eq!(a.mailbox.counters.dropped_total(), 1);
 }
@@ -259,9 +281,9 @@ fn observation_bytes(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, 
     wire::encode_peer(&observation_at(s, w, sender, seq, tick, pos)).expect("encode")
 }
 
-/// The origin of agent `i`'s endpoint in these tests.
+/// The origin the transport gives agent `i`'s messages.
 fn origin_of(i: u32) -> Origin {
-    100 + u64::from(i)
+    Member::Agent(i).origin()
 }
 
 /// One message of a test block: `(what, sender, x, y, tick before now + 2, seq, origin)`.
@@ -276,7 +298,7 @@ fn block(s: &Scenario, w: &World, picks: &[Pick], now: u64, own: u32) -> TestBlo
             let (origin, bytes) = match what {
                 // Honest, from the sender's origin.
                 0..=4 => (origin_of(sender), good),
-                // From another origin: forged, if the sender was seen first elsewhere.
+                // From another member's origin: forged.
                 5 => (origin_of(o as u32 % 10), good),
                 // Garbage, truncated, and another protocol version.
                 6 => (origin_of(sender), o.to_le_bytes().to_vec()),

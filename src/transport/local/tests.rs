@@ -3,6 +3,12 @@
 
 use super::*;
 
+/// A member no other endpoint of the test process speaks for.
+fn member() -> Member {
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    Member::Agent(NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+}
+
 fn sizing() -> Sizing {
     Sizing {
         agents: 4,
@@ -34,8 +40,8 @@ impl Slots for Noted {
 #[test]
 fn own_messages_are_not_delivered() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::new(sizing());
-    let mut a = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
-    let mut b = net.endpoint(Some(Topic::Peers), Some(Topic::Peers))?;
+    let mut a = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers))?;
+    let mut b = net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers))?;
     a.publish(b"from a")?;
     assert!(drain_all(&mut a).is_empty());
     assert_eq!(drain_all(&mut b), vec![(a.origin(), b"from a".to_vec())]);
@@ -50,9 +56,9 @@ fn subscribers_of_a_message_share_its_slot() -> Result<(), Box<dyn std::error::E
         per_publisher_backlog: 2 * SEGMENT,
         ..sizing()
     });
-    let mut p = net.endpoint(Some(Topic::Peers), None)?;
-    let mut a = net.endpoint(None, Some(Topic::Peers))?;
-    let mut b = net.endpoint(None, Some(Topic::Peers))?;
+    let mut p = net.endpoint(member(), Some(Topic::Peers), None)?;
+    let mut a = net.endpoint(member(), None, Some(Topic::Peers))?;
+    let mut b = net.endpoint(member(), None, Some(Topic::Peers))?;
     p.publish(b"one")?;
     p.publish(b"two")?;
     a.drain_segments(|d| {
@@ -103,7 +109,7 @@ proptest::proptest! {
         });
         let mut eps = Vec::new();
         for _ in 0..4 {
-            eps.push(net.endpoint(Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint"));
+            eps.push(net.endpoint(member(), Some(Topic::Peers), Some(Topic::Peers)).expect("endpoint"));
         }
         // Endpoints 0 and 1 publish alike and receive alike: 0 by segments, 1 one by one.
         let mut n = 0u32;
@@ -149,8 +155,8 @@ fn full_segments_are_handed_whole_unless_the_backlog_overflows() -> Result<(), B
         max_message: 64,
         per_publisher_backlog: 400,
     });
-    let mut p = net.endpoint(Some(Topic::Peers), None)?;
-    let mut s = net.endpoint(None, Some(Topic::Peers))?;
+    let mut p = net.endpoint(member(), Some(Topic::Peers), None)?;
+    let mut s = net.endpoint(member(), None, Some(Topic::Peers))?;
     // Segment 0 in part, segments 1 and 2 whole, segment 3 in part.
     for i in 0..(SEGMENT / 2) as u32 {
         p.publish(&i.to_le_bytes())?;
@@ -181,9 +187,9 @@ fn full_segments_are_handed_whole_unless_the_backlog_overflows() -> Result<(), B
 #[test]
 fn overflow_drops_oldest_per_publisher() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::new(sizing());
-    let mut p = net.endpoint(Some(Topic::Actions), None)?;
-    let mut q = net.endpoint(Some(Topic::Actions), None)?;
-    let mut s = net.endpoint(None, Some(Topic::Actions))?;
+    let mut p = net.endpoint(member(), Some(Topic::Actions), None)?;
+    let mut q = net.endpoint(member(), Some(Topic::Actions), None)?;
+    let mut s = net.endpoint(member(), None, Some(Topic::Actions))?;
     for i in 0..10u8 {
         p.publish(&[i])?;
     }
@@ -198,8 +204,8 @@ fn overflow_drops_oldest_per_publisher() -> Result<(), Box<dyn std::error::Error
 #[test]
 fn dropped_subscriber_is_removed() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::new(sizing());
-    let mut p = net.endpoint(Some(Topic::Control(1)), None)?;
-    let s = net.endpoint(None, Some(Topic::Control(1)))?;
+    let mut p = net.endpoint(member(), Some(Topic::Control(1)), None)?;
+    let s = net.endpoint(member(), None, Some(Topic::Control(1)))?;
     assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 1);
     drop(s);
     assert_eq!(lock(&net.topic(Topic::Control(1)).log).cursors.len(), 0);
@@ -216,9 +222,9 @@ fn log_spans_segments_and_is_trimmed() -> Result<(), Box<dyn std::error::Error>>
         max_message: 64,
         per_publisher_backlog: 100,
     });
-    let mut p = net.endpoint(Some(Topic::Peers), None)?;
-    let mut fast = net.endpoint(None, Some(Topic::Peers))?;
-    let mut slow = net.endpoint(None, Some(Topic::Peers))?;
+    let mut p = net.endpoint(member(), Some(Topic::Peers), None)?;
+    let mut fast = net.endpoint(member(), None, Some(Topic::Peers))?;
+    let mut slow = net.endpoint(member(), None, Some(Topic::Peers))?;
     let mut got = Vec::new();
     let numbers = |e: &mut LocalEndpoint| drain_all(e).into_iter().map(|(_, m)| number(&m)).collect::<Vec<_>>();
     for i in 0..10 * SEGMENT as u32 {
