@@ -1,5 +1,5 @@
-//! Tests of the agent's mailbox (`mailbox.rs`) and step (`step.rs`), and the builders they
-//! share.
+//! Tests of the agent's actor loop (`actor.rs`), mailbox (`mailbox.rs`) and step (`step.rs`),
+//! and the builders they share.
 
 use std::sync::Arc;
 
@@ -13,6 +13,7 @@ use crate::world::{Prior, World};
 
 use super::Incoming;
 
+mod actor;
 mod mailbox;
 mod step;
 

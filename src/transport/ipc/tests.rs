@@ -125,3 +125,20 @@ fn services_made_by_another_process_are_refused() -> Result<(), TransportError> 
     assert!(err.to_string().contains("another process"), "{err}");
     Ok(())
 }
+
+#[test]
+fn messages_iceoryx2_evicts_from_a_full_queue_are_counted() -> Result<(), TransportError> {
+    let run = format!("unit-evict-{}", std::process::id());
+    let net = IpcNetwork::new(&run, tiny(), RunKey::from_bytes([8; 32]))?;
+    let mut sub = net.endpoint(Member::World, None, Some(Topic::Actions))?;
+    let mut p = net.endpoint(Member::Agent(0), Some(Topic::Actions), None)?;
+    let buffer = tiny().per_publisher_backlog;
+    for i in 0..buffer + 5 {
+        p.publish(&[i as u8])?;
+    }
+    let got = drain(&mut sub);
+    assert_eq!(got.len(), buffer, "the queue keeps the newest");
+    assert_eq!(got[0].1, vec![5u8]);
+    assert_eq!(sub.take_rejected().evicted, 5);
+    Ok(())
+}
