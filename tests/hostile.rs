@@ -11,6 +11,7 @@
 
 mod common;
 
+use std::os::unix::fs::PermissionsExt as _;
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::thread;
@@ -23,7 +24,9 @@ use hetsearch::runtime::{Progress, RunError};
 use hetsearch::sensor::Measurement;
 use hetsearch::transport::auth::TRAILER;
 use hetsearch::transport::ipc;
-use hetsearch::wire::{self, Action, Control, Header, PeerBody, PeerMessage, VersionVector};
+use hetsearch::wire::{
+    self, Action, Control, FinalReport, Header, MessageCounters, PeerBody, PeerMessage, VersionVector,
+};
 use iceoryx2::prelude::*;
 
 /// The service type of the attacker: plain `ipc`, as iceoryx2's own bindings use.
@@ -150,6 +153,22 @@ fn act(agent: u32, tick: u64) -> Vec<u8> {
     .expect("encode")
 }
 
+/// A final report in agent `agent`'s name that would rewrite its belief hash and its counts.
+fn final_report(agent: u32) -> Vec<u8> {
+    wire::encode(&Action::Final {
+        version: wire::VERSION,
+        agent,
+        report: Box::new(FinalReport {
+            belief_hash: 0xdead_beef,
+            field_hash: 0xdead_beef,
+            observations_fused: 1 << 40,
+            messages: MessageCounters::default(),
+            learned: None,
+        }),
+    })
+    .expect("encode")
+}
+
 fn stop() -> Vec<u8> {
     wire::encode(&Control::Stop { version: wire::VERSION }).expect("encode")
 }
@@ -220,25 +239,30 @@ fn control() -> RunRecord {
 
 /// Drops of `cause` at the agents and at the world.
 fn counted(r: &RunRecord, cause: DropCause) -> (u64, u64) {
-    (
-        common::dropped(r, cause),
-        r.refused.get(&cause).copied().unwrap_or(0),
-    )
+    (common::dropped(r, cause), r.refused.get(&cause).copied().unwrap_or(0))
 }
 
 /// The run succeeded, lost no agent and ended where the control run did, agent by agent.
 fn assert_unharmed(r: &RunRecord, control: &RunRecord) {
     assert!(r.lost.iter().all(Option::is_none), "agents lost: {:?}", r.lost);
-    assert_eq!(finals(r), finals(control), "every agent's final belief equals the control run's");
+    assert_eq!(
+        finals(r),
+        finals(control),
+        "every agent's final belief equals the control run's"
+    );
     assert_eq!(r.marked_at, control.marked_at);
     assert_eq!(r.false_marks, control.false_marks);
-    assert_eq!(counted(r, DropCause::Forged), (0, 0), "nothing forged got past the transport");
+    assert_eq!(
+        counted(r, DropCause::Forged),
+        (0, 0),
+        "nothing forged got past the transport"
+    );
     assert_eq!(counted(r, DropCause::Evicted), (0, 0), "no member's message was lost");
 }
 
 /// From before the first agent starts until tick 20, the attacker claims every agent's id on the
-/// peers, says every agent's hello and acts on the actions, and stops every agent on its control
-/// topic, in both forms, over and over. No id is taken, the world waits for the real hellos, no
+/// peers, says every agent's hello, acts and sends its final report on the actions, and stops
+/// every agent on its control topic, in both forms, over and over. No id is taken, the world waits for the real hellos, no
 /// agent stops, and every run's result is the control run's.
 #[test]
 fn claiming_ids_hellos_and_stops_from_before_the_start() {
@@ -256,6 +280,7 @@ fn claiming_ids_hellos_and_stops_from_before_the_start() {
                     (&peers, claim(i, round)),
                     (&actions, hello(i)),
                     (&actions, act(i, round)),
+                    (&actions, final_report(i)),
                     (&controls[i as usize], stop()),
                 ];
                 for (p, m) in msgs {
@@ -284,8 +309,9 @@ fn claiming_ids_hellos_and_stops_from_before_the_start() {
 }
 
 /// At tick 5, with every member in, the attacker sends a fixed burst on every topic: id claims on
-/// the peers; hellos, acts and finals' forerunners on the actions; stops and the off-grid
-/// measurement on every control topic. Every one of them is counted where it arrived, exactly.
+/// the peers; hellos, acts and final reports on the actions; stops and the off-grid measurement
+/// on every control topic. Every one of them is counted where it arrived, exactly, and the run's
+/// files are readable and writable by their owner alone.
 #[test]
 fn a_burst_mid_run_is_counted_message_by_message() {
     const K: u32 = 6;
@@ -302,7 +328,7 @@ fn a_burst_mid_run_is_counted_message_by_message() {
             for f in both_forms(claim(i, u64::from(k)), i) {
                 sent[0] += u64::from(send(&peers, &f));
             }
-            let m = if k % 2 == 0 { hello(i) } else { act(i, 6) };
+            let m = [hello(i), act(i, 6), final_report(i)][k as usize % 3].clone();
             for f in both_forms(m, i) {
                 sent[1] += u64::from(send(&actions, &f));
             }
@@ -313,13 +339,23 @@ fn a_burst_mid_run_is_counted_message_by_message() {
                 }
             }
         }
-        sent
+        // While the run is on: its files are the owner's alone.
+        let loose: Vec<_> = ipc::run_files(run_id)
+            .into_iter()
+            .filter(|f| std::fs::metadata(f).is_ok_and(|m| m.permissions().mode() & 0o077 != 0))
+            .collect();
+        (sent, loose)
     });
     let r = out.run.expect("the run succeeds");
     assert_no_files_left(&out.run_id, "attacked run");
     assert_unharmed(&r, &control);
-    let [peers, actions, controls] = out.attack;
-    assert_eq!([peers, actions, controls], [2 * u64::from(K), 2 * u64::from(K), 2 * u64::from(K * AGENTS)]);
+    let (sent, loose) = out.attack;
+    assert!(loose.is_empty(), "files others may read or write: {loose:?}");
+    let [peers, actions, controls] = sent;
+    assert_eq!(
+        [peers, actions, controls],
+        [2 * u64::from(K), 2 * u64::from(K), 2 * u64::from(K * AGENTS)]
+    );
     // Every agent reads every peer message and its own control topic; the world the actions.
     let (agents, world) = counted(&r, DropCause::Unauthenticated);
     assert_eq!(agents, u64::from(AGENTS) * peers + controls, "at the agents");
@@ -358,7 +394,12 @@ fn a_non_member_cannot_subscribe_and_pin_samples() {
     // holds two samples of whatever arrives until the run is over.
     let out = attacked(scenario_without_figures(&[TICKS]), |run_id, ticks| {
         let a = Attacker::join(run_id);
-        let Ok(sub) = a.service(Topic::Peers).expect("open the service").subscriber_builder().create() else {
+        let Ok(sub) = a
+            .service(Topic::Peers)
+            .expect("open the service")
+            .subscriber_builder()
+            .create()
+        else {
             return false;
         };
         let mut held = Vec::new();
@@ -375,7 +416,10 @@ fn a_non_member_cannot_subscribe_and_pin_samples() {
     if out.attack {
         match out.run {
             Err(RunError::LostAtStart(agents)) => assert!(agents.contains("agent "), "{agents}"),
-            other => panic!("a member without its place must fail the run, not {:?}", other.map(|r| r.ticks)),
+            other => panic!(
+                "a member without its place must fail the run, not {:?}",
+                other.map(|r| r.ticks)
+            ),
         }
     } else {
         assert_unharmed(&out.run.expect("the run succeeds"), &control);
@@ -412,5 +456,9 @@ fn a_flood_loses_no_member_message() {
     assert_unharmed(&r, &control);
     let (agents, _) = counted(&r, DropCause::Unauthenticated);
     assert!(out.attack > 1_000, "the flood sent {}", out.attack);
-    assert!(agents > 0 && agents <= 4 * out.attack, "counted {agents} of {}", out.attack);
+    assert!(
+        agents > 0 && agents <= 4 * out.attack,
+        "counted {agents} of {}",
+        out.attack
+    );
 }

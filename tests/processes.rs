@@ -12,6 +12,7 @@ use common::{
     assert_no_files_left, exe, hetsearch, runtime, scenario_without_figures, wait_until, RunRecord, Scenario,
 };
 use hetsearch::runtime::processes::{self, Launch};
+use hetsearch::runtime::RunError;
 
 fn run_processes(s: Scenario, launch: &Launch) -> RunRecord {
     let r = runtime()
@@ -201,4 +202,42 @@ fn sigterm_and_kill_9_of_the_launcher() {
     let r = run_processes(scenario_without_figures(&["max_ticks=20"]), &Launch::new(exe()));
     assert_eq!(r.ticks, 20, "a run after kill -9 still starts and completes");
     assert_no_files_left(&kill_id, "stale resources cleaned");
+}
+
+/// An agent that exits before the first tick (here: its process, through a wrapper that fails
+/// for agent 2) fails the run, naming it, and leaves nothing behind; with
+/// `runtime.allow_lost_at_start` the others run without it.
+#[test]
+fn an_agent_lost_before_the_first_tick_fails_the_run_unless_allowed() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let wrapper = dir.path().join("agent-2-fails");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\ncase \" $* \" in *\" --id 2 \"*) exit 3 ;; esac\nexec '{}' \"$@\"\n",
+            exe().display()
+        ),
+    )
+    .expect("write the wrapper");
+    std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let launch = Launch::new(wrapper.clone());
+    let s = scenario_without_figures(&["max_ticks=40"]);
+    let err = runtime()
+        .block_on(processes::run(Arc::new(s), &launch, &mut ()))
+        .expect_err("a run without agent 2 fails");
+    assert_no_files_left(&launch.run_id, "run that lost an agent at start");
+    match err {
+        RunError::LostAtStart(who) => assert_eq!(who, "agent 2 (exited before the first tick)"),
+        other => panic!("not a lost-at-start error: {other}"),
+    }
+    let s = scenario_without_figures(&["max_ticks=40", "runtime.allow_lost_at_start=true"]);
+    let r = run_processes(s, &Launch::new(wrapper));
+    assert_eq!(r.lost[2], Some((0, "exited before the first tick".to_string())));
+    assert!(
+        r.lost.iter().enumerate().all(|(i, l)| i == 2 || l.is_none()),
+        "{:?}",
+        r.lost
+    );
+    assert!(r.finals[2].is_none() && r.finals.iter().flatten().count() == 3);
 }

@@ -126,12 +126,12 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         if let Some(pid) = child.id() {
             pids.insert(i, pid);
         }
-        // Dropped after the write: the child reads to the end of its input.
+        // Dropped after the write: the child reads to the end of its input. A child that exits
+        // before it has read it is reaped below, and is an agent lost before the first tick.
         if let Some(mut stdin) = child.stdin.take() {
-            stdin
-                .write_all(&input)
-                .await
-                .map_err(|e| RunError::Launch(format!("agent {i}: {e}")))?;
+            if let Err(e) = stdin.write_all(&input).await {
+                tracing::warn!(agent = i, "cannot hand the agent its input: {e}");
+            }
         }
         let tx = death_tx.clone();
         reapers.push(tokio::spawn(async move {

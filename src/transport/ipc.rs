@@ -78,7 +78,8 @@
 //! number already taken in) and evictions (the gap before a sequence number: iceoryx2 dropped the
 //! oldest message of a full queue). The launcher creates every service before it starts a member
 //! ([`IpcNetwork::create_services`]), so no service of a run was made by another process.
-//! iceoryx2 creates its files readable and writable by their owner only.
+//! iceoryx2 creates its files readable and writable by their owner only, but for the node
+//! counter of a file prefix, which the launcher makes its owner's only.
 
 use std::collections::BTreeSet;
 use std::os::fd::{AsRawFd, RawFd};
@@ -91,6 +92,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::ReceiveError;
 use iceoryx2::prelude::{
     AllocationStrategy, CallbackProgression, FileDescriptorBased, FileName, SemanticString, ServiceName,
     SignalHandlingMode,
@@ -333,6 +335,7 @@ impl IpcNetwork {
                 .held
                 .push((self.open_pubsub(node, t, true)?, self.open_event(node, t, true)?));
         }
+        owner_only(&run_prefix(&self.inner.run_id));
         Ok(services)
     }
 }
@@ -617,10 +620,15 @@ impl Endpoint for IpcEndpoint {
     fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
         let s = self.sub.as_mut().ok_or(TransportError::NotOpened("subscriber"))?;
         let mut handed = 0;
+        // iceoryx2 hands out the first connection's samples while it has any, so a publisher
+        // that floods would keep a drain from the members' samples behind it. A refused sample is
+        // held to the end of the drain instead of let go: once a connection's borrow limit is
+        // held, iceoryx2 passes it over, and the members' connections are drained in full.
+        let mut held = Vec::new();
         for _ in 0..s.max_per_drain {
             let sample = match s.subscriber.receive() {
                 Ok(Some(sample)) => sample,
-                Ok(None) => break,
+                Ok(None) | Err(ReceiveError::ExceedsMaxBorrows) => break,
                 Err(e) => return Err(TransportError::backend("receive sample", e)),
             };
             if Some(sample.origin().value()) == s.own_publisher {
@@ -628,11 +636,13 @@ impl Endpoint for IpcEndpoint {
             }
             let Some(frame) = s.key.open(sample.payload()) else {
                 s.rejected.unauthenticated += 1;
+                held.push(sample);
                 continue;
             };
             match s.sequences.admit(frame.origin, frame.seq) {
                 Admit::Replayed => {
                     s.rejected.replayed += 1;
+                    held.push(sample);
                     continue;
                 }
                 Admit::Fresh { missed } => s.rejected.evicted += missed,
@@ -770,6 +780,22 @@ fn recently_created(files: &[PathBuf]) -> bool {
         .filter_map(|f| std::fs::metadata(f).and_then(|m| m.modified()).ok())
         .min();
     oldest.is_some_and(|t| t.elapsed().map_or(true, |age| age < std::time::Duration::from_secs(2)))
+}
+
+/// Takes group and other permissions off the run's files that have them: iceoryx2 makes its
+/// per-prefix node counter (the global management segment) readable and writable by all.
+fn owner_only(prefix: &str) {
+    use std::os::unix::fs::PermissionsExt as _;
+    for f in run_files_with_prefix(prefix) {
+        if let Ok(m) = std::fs::metadata(&f) {
+            let mode = m.permissions().mode();
+            if mode & 0o077 != 0 {
+                if let Err(e) = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(mode & 0o700)) {
+                    tracing::warn!("cannot make {} its owner's only: {e}", f.display());
+                }
+            }
+        }
+    }
 }
 
 /// Every file of run `run_id` in `/dev/shm` and under `/tmp/iceoryx2` (for tests and launchers).
