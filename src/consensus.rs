@@ -20,8 +20,9 @@ use std::sync::Arc;
 
 use crate::sensor::Observation;
 
-/// A set of (agent, number) pairs: per agent, every number below a prefix, and runs of numbers
-/// above it.
+/// A set of (agent, number) pairs.
+///
+/// Per agent, it holds every number below a prefix, and runs of numbers above it.
 ///
 /// Agents are team indices, small dense integers, so the per-agent parts sit in a vector indexed
 /// by agent (memory grows with the largest agent inserted; a receiver only inserts agents its
@@ -31,17 +32,19 @@ pub struct SeqSet {
     per: Vec<Numbers>,
 }
 
-/// One agent's numbers: all below `prefix`, and the runs above it, each from its first number to
-/// one past its last (neither touching another run nor `prefix`): the last run in `last`, the
-/// others in `ranges`, mapping each run's first number to its end; and `u64::MAX`, the one number
-/// whose run could not end within a `u64`, as a flag of its own (`top`), so that every bound fits
-/// a `u64` (numbers come from peers: any `u64` is possible). Runs, not single numbers: a receiver
-/// that hears a sender only while in radio range holds a run per stretch it heard, not every
-/// number. The form is canonical, so equal sets have equal parts. The runs are a search tree, so
-/// that no order of a peer's numbers makes an insert cost more than a logarithm of the runs; and
-/// the last run is kept out of the tree, so that the usual insert after a gap (a sender heard in
-/// order again) extends it without reading a tree node, a cache miss per delivered message in a
-/// large team. One agent's part is a cache line: a receiver's set holds one per sender heard.
+/// One agent's numbers: all below `prefix`, and the runs above it.
+///
+/// Each run goes from its first number to one past its last (neither touching another run nor
+/// `prefix`): the last run in `last`, the others in `ranges`, mapping each run's first number to
+/// its end; and `u64::MAX`, the one number whose run could not end within a `u64`, as a flag of its
+/// own (`top`), so that every bound fits a `u64` (numbers come from peers: any `u64` is possible).
+/// Runs, not single numbers: a receiver that hears a sender only while in radio range holds a run
+/// per stretch it heard, not every number. The form is canonical, so equal sets have equal parts.
+/// The runs are a search tree, so that no order of a peer's numbers makes an insert cost more than
+/// a logarithm of the runs; and the last run is kept out of the tree, so that the usual insert
+/// after a gap (a sender heard in order again) extends it without reading a tree node, a cache miss
+/// per delivered message in a large team. One agent's part is a cache line: a receiver's set holds
+/// one per sender heard.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 #[repr(align(64))]
 struct Numbers {
@@ -191,9 +194,11 @@ impl SeqSet {
         &mut self.per[a]
     }
 
-    /// Ask the memory system for `agent`'s slot, which a later insert or lookup will read,
-    /// without waiting for it: a large team's receivers each touch a slot per delivered
-    /// message, and the slots of a tick's senders are far apart and out of cache. Only a hint.
+    /// Ask the memory system for `agent`'s slot without waiting for it.
+    ///
+    /// A later insert or lookup will read the slot: a large team's receivers each touch a slot per
+    /// delivered message, and the slots of a tick's senders are far apart and out of cache. Only a
+    /// hint.
     #[inline]
     pub(crate) fn prefetch(&self, agent: u32) {
         if let Some(n) = self.per.get(agent as usize) {
@@ -277,8 +282,9 @@ impl History {
         }
     }
 
-    /// Record an own observation (numbers must be consecutive from 0), sent at `tick`. Returns
-    /// the observation that fell out of the window, if one did.
+    /// Record an own observation (numbers must be consecutive from 0), sent at `tick`.
+    ///
+    /// Returns the observation that fell out of the window, if one did.
     pub fn push(&mut self, obs: Arc<Observation>, tick: u64) -> Option<Arc<Observation>> {
         if self.capacity == 0 {
             self.first = obs.number + 1;
@@ -303,8 +309,10 @@ impl History {
         self.first + self.entries.len() as u64
     }
 
-    /// A peer holds our observations `0..prefix` (and maybe some above): want the next `budget`
-    /// it lacks. Returns how many requested numbers fell out of the history (lost for good).
+    /// Want the next `budget` of our observations that a peer holding `0..prefix` lacks.
+    ///
+    /// The peer holds our observations `0..prefix` (and maybe some above). Returns how many
+    /// requested numbers fell out of the history (lost for good).
     pub fn request(&mut self, prefix: u64, budget: usize) -> u64 {
         let end = self.end();
         let from = prefix.max(self.first);
@@ -315,8 +323,10 @@ impl History {
         lost
     }
 
-    /// The observations to retransmit at `tick`: wanted ones not sent within `resend_after`
-    /// ticks, at most `budget`, oldest first.
+    /// The observations to retransmit at `tick`.
+    ///
+    /// These are the wanted ones not sent within `resend_after` ticks, at most `budget`, oldest
+    /// first.
     pub fn plan_repair(&mut self, tick: u64, budget: usize, resend_after: u64) -> Vec<Arc<Observation>> {
         let mut out = Vec::new();
         let wanted = std::mem::take(&mut self.wanted);

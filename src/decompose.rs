@@ -68,9 +68,10 @@ impl KindGain {
     }
 }
 
-/// `ln(1 + x)` for `x ≥ 0`, in plain `f32` arithmetic (no libm call: this runs for every cell
-/// and kind at every map refresh, where a libm call would dominate the refresh). Relative error
-/// below 1e-6; tiny arguments use the series directly.
+/// `ln(1 + x)` for `x ≥ 0`, in plain `f32` arithmetic.
+///
+/// No libm call: this runs for every cell and kind at every map refresh, where a libm call would
+/// dominate the refresh. Relative error below 1e-6; tiny arguments use the series directly.
 #[inline]
 pub fn ln_1p(x: f32) -> f32 {
     // Both candidates are computed and one is selected, with no early return: the gain loop
@@ -117,9 +118,10 @@ pub struct ResponsibleMap {
     pub tiles: Grid<u8>,
     /// Tile edge, cells.
     pub tile: usize,
-    /// Gain rate of each kind per cell (nats per tick). A map refreshed by a decomposer that
-    /// keeps one kind ([`Decomposer::keeping`]) holds that kind's rates only; the others are
-    /// empty grids. [`ResponsibleMap::rate`] tells the two apart.
+    /// Gain rate of each kind per cell (nats per tick).
+    ///
+    /// A map refreshed by a decomposer that keeps one kind ([`Decomposer::keeping`]) holds that
+    /// kind's rates only; the others are empty grids. [`ResponsibleMap::rate`] tells the two apart.
     pub rates: Vec<Grid<f32>>,
 }
 
@@ -171,8 +173,10 @@ pub struct Decomposer {
     keep: Option<usize>,
 }
 
-/// A refresh's working buffers. They hold nothing between refreshes, so one set per thread
-/// serves every agent that thread runs (a large team would otherwise hold one set per agent).
+/// A refresh's working buffers.
+///
+/// They hold nothing between refreshes, so one set per thread serves every agent that thread runs
+/// (a large team would otherwise hold one set per agent).
 #[derive(Debug, Default)]
 struct Buffers {
     gain: Vec<f32>,
@@ -200,11 +204,12 @@ impl Decomposer {
         }
     }
 
-    /// This decomposer, but the maps it computes keep only kind `k`'s rates: the other kinds'
-    /// rates are computed where a refresh needs them (its window) in a per-thread buffer, and
-    /// dropped. Cells, tiles and kind `k`'s rates are bit-identical to a decomposer that keeps
-    /// every kind. An agent needs only its own kind's rates; a large team would otherwise hold
-    /// every kind's rates for every agent (256 KiB a kind on a 256 × 256 grid).
+    /// This decomposer, but the maps it computes keep only kind `k`'s rates.
+    ///
+    /// The other kinds' rates are computed where a refresh needs them (its window) in a per-thread
+    /// buffer, and dropped. Cells, tiles and kind `k`'s rates are bit-identical to a decomposer
+    /// that keeps every kind. An agent needs only its own kind's rates; a large team would
+    /// otherwise hold every kind's rates for every agent (256 KiB a kind on a 256 × 256 grid).
     pub fn keeping(mut self, k: usize) -> Self {
         self.keep = Some(k);
         self
@@ -226,15 +231,18 @@ impl Decomposer {
         self.gain_with(k, pred, &lut, out);
     }
 
-    /// [`Decomposer::gain`] with the target log-odds already placed on the lookup table (they
-    /// are the same for every kind).
+    /// [`Decomposer::gain`] with the target log-odds already placed on the lookup table.
+    ///
+    /// The placed log-odds are the same for every kind.
     fn gain_with(&self, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>) {
         let (w, h) = (pred.mean.width(), pred.mean.height());
         self.gain_window(k, pred, lut, out, Rect::full(w, h));
     }
 
-    /// The gain of the cells in `win` only, into `out` (grid-sized; cells outside `win` are left
-    /// as they are). `lut` must hold the cells of `win`.
+    /// The gain of the cells in `win` only, into `out`.
+    ///
+    /// `out` is grid-sized; cells outside `win` are left as they are. `lut` must hold the cells of
+    /// `win`.
     fn gain_window(&self, k: usize, pred: &Predicted, lut: &LutCoords, out: &mut Vec<f32>, win: Rect) {
         gain_window(self, k, pred, lut, out, win);
     }
@@ -258,17 +266,19 @@ impl Decomposer {
         self.decompose_window(pred, belief, out, Rect::full(w, h));
     }
 
-    /// How far a change of the predicted map or the target belief at one cell reaches in the
-    /// responsible map: the widest kind footprint.
+    /// How far a change at one cell reaches in the responsible map: the widest kind footprint.
+    ///
+    /// The change may be of the predicted map or of the target belief.
     pub fn reach(&self) -> usize {
         self.kinds.iter().map(|k| k.footprint.radius()).max().unwrap_or(0)
     }
 
-    /// [`Decomposer::decompose_into`] of the region a change confined to `changed` can reach:
-    /// `changed` grown by [`Decomposer::reach`] and widened to whole tiles. Every cell, rate and
-    /// tile there is bit-identical to a whole-map decomposition of the same inputs; the rest of
-    /// `out` is left as it is, which is correct when `out` was computed from inputs that differ
-    /// from these only inside `changed`. Returns the region recomputed.
+    /// [`Decomposer::decompose_into`] of the region a change confined to `changed` can reach.
+    ///
+    /// That region is `changed` grown by [`Decomposer::reach`] and widened to whole tiles. Every
+    /// cell, rate and tile there is bit-identical to a whole-map decomposition of the same inputs;
+    /// the rest of `out` is left as it is, which is correct when `out` was computed from inputs
+    /// that differ from these only inside `changed`. Returns the region recomputed.
     pub fn decompose_window(&self, pred: &Predicted, belief: &Belief, out: &mut ResponsibleMap, changed: Rect) -> Rect {
         BUFFERS.with_borrow_mut(|b| self.decompose_with(pred, belief, out, b, changed))
     }
@@ -416,9 +426,10 @@ impl Decomposer {
     }
 }
 
-/// Add a row of cells to the sums of the tiles it crosses: `row` starts at a tile's first column
-/// and holds `acc.len()` tiles of `t` cells, the last perhaps cut short. Each sum adds its cells
-/// left to right, as one running sum per tile would.
+/// Add a row of cells to the sums of the tiles it crosses.
+///
+/// `row` starts at a tile's first column and holds `acc.len()` tiles of `t` cells, the last perhaps
+/// cut short. Each sum adds its cells left to right, as one running sum per tile would.
 #[inline]
 fn add_tile_row(row: &[f32], t: usize, acc: &mut [f64]) {
     let full = (row.len() / t).min(acc.len());
@@ -474,8 +485,9 @@ fn field_term(kind: &KindGain, mean: &[f32], var: &[f32], out: &mut [f32], value
     }
 }
 
-/// Every cell's target log-odds as a position on the mutual-information table: the entry below
-/// and the fraction towards the next.
+/// Every cell's target log-odds as a position on the mutual-information table.
+///
+/// A position is the entry below and the fraction towards the next.
 #[derive(Debug, Clone, Default)]
 struct LutCoords {
     index: Vec<u32>,
@@ -512,9 +524,10 @@ crate::avx2_dispatch! {
     }
 }
 
-/// Where target log-odds `prior + e / LLR_SCALE` falls on the mutual-information table
-/// (`scale` entries per unit above `-LOGODDS_CLAMP`): the entry below and the fraction towards
-/// the next.
+/// Where target log-odds `prior + e / LLR_SCALE` falls on the mutual-information table.
+///
+/// The table has `scale` entries per unit above `-LOGODDS_CLAMP`; the position is the entry below
+/// and the fraction towards the next.
 ///
 /// In plain lane arithmetic, so that a loop over cells vectorises (baseline x86-64 has no
 /// packed conversion between `i64` or `usize` and `f64`), with the bits of
@@ -542,8 +555,10 @@ fn lut_position_reference(prior: f64, e: i64, scale: f64) -> (u32, f32) {
     (j as u32, (t - j as f64) as f32)
 }
 
-/// 1.5·2⁵²: added to an `f64` of magnitude below 2⁵¹, it leaves the value rounded to an integer
-/// in the low bits of the sum's mantissa.
+/// 1.5·2⁵²: the addend that rounds an `f64` to an integer.
+///
+/// Added to an `f64` of magnitude below 2⁵¹, it leaves the value rounded to an integer in the low
+/// bits of the sum's mantissa.
 const ROUNDER: f64 = 6_755_399_441_055_744.0;
 
 /// Index of the largest value; ties go to the lowest index.

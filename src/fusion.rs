@@ -46,8 +46,9 @@ impl FieldMap {
         }
     }
 
-    /// A map that knows nothing: zero precision (infinite variance) everywhere. As the prior of
-    /// [`Information`], it fuses the inputs as fully independent estimates.
+    /// A map that knows nothing: zero precision (infinite variance) everywhere.
+    ///
+    /// As the prior of [`Information`], it fuses the inputs as fully independent estimates.
     pub fn uninformative(width: usize, height: usize) -> FieldMap {
         FieldMap::constant(width, height, 0.0, f32::INFINITY)
     }
@@ -183,8 +184,9 @@ fn check_shapes(maps: &[&FieldMap], prior: &FieldMap) -> Result<(), FusionError>
     Ok(())
 }
 
-/// The plain average: mean of the means, mean of the variances. It ignores how certain each agent
-/// is; the report's baseline.
+/// The plain average: mean of the means, mean of the variances.
+///
+/// It ignores how certain each agent is; the report's baseline.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Mean;
 
@@ -210,12 +212,14 @@ impl FusionRule for Mean {
     }
 }
 
-/// The report's weighted average: per cell, `weight[i] = Λ[i] / Σ_j Λ[j]` with `Λ[i]` agent `i`'s
-/// predicted precision, and mean `Σ weight[i]·mean[i]`. The variance is the same convex
-/// combination of the variances, `Σ weight[i]·var[i] = k / Σ Λ` (k maps): a conservative figure
-/// that, unlike the information rule, does not shrink as more agents agree. Where every input has
-/// zero precision the weights are equal. The mean equals the information rule's without the prior
-/// correction (the prior then counts k times in the weights, once in the result).
+/// The report's weighted average: each agent's mean weighted by its predicted precision.
+///
+/// Per cell, `weight[i] = Λ[i] / Σ_j Λ[j]` with `Λ[i]` agent `i`'s predicted precision, and mean
+/// `Σ weight[i]·mean[i]`. The variance is the same convex combination of the variances,
+/// `Σ weight[i]·var[i] = k / Σ Λ` (k maps): a conservative figure that, unlike the information
+/// rule, does not shrink as more agents agree. Where every input has zero precision the weights are
+/// equal. The mean equals the information rule's without the prior correction (the prior then
+/// counts k times in the weights, once in the result).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WeightedAverage;
 
@@ -251,12 +255,14 @@ impl FusionRule for WeightedAverage {
     }
 }
 
-/// The information (Kalman) rule: `Λ = Λ0 + Σ (Λ[i] − Λ0)`, `η = η0 + Σ (η[i] − η0)` per cell,
-/// mean `η/Λ`, variance `1/Λ`, where `(Λ0, η0)` is the shared prior's precision and information
-/// and `η = Λ·mean`. With an [`FieldMap::uninformative`] prior it is the product of the inputs'
-/// Gaussians. An input that is no more certain than the prior at a cell (`Λ[i] ≤ Λ0`) adds
-/// nothing there, so the fused precision never falls below any input's. Commutative and
-/// associative (up to rounding): fusing in stages gives the same map as fusing at once.
+/// The information (Kalman) rule.
+///
+/// Per cell, `Λ = Λ0 + Σ (Λ[i] − Λ0)` and `η = η0 + Σ (η[i] − η0)`, mean `η/Λ`, variance `1/Λ`,
+/// where `(Λ0, η0)` is the shared prior's precision and information and `η = Λ·mean`. With an
+/// [`FieldMap::uninformative`] prior it is the product of the inputs' Gaussians. An input that is
+/// no more certain than the prior at a cell (`Λ[i] ≤ Λ0`) adds nothing there, so the fused
+/// precision never falls below any input's. Commutative and associative (up to rounding): fusing in
+/// stages gives the same map as fusing at once.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Information;
 

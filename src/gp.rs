@@ -1,5 +1,7 @@
-//! Exact Gaussian-process regression of the field: the reference the fast predicted map
-//! ([`crate::belief::Belief::predict`]) is measured against.
+//! Exact Gaussian-process regression of the field.
+//!
+//! It is the reference the fast predicted map ([`crate::belief::Belief::predict`]) is measured
+//! against.
 //!
 //! The model: `f ~ GP(μ0, k)` with a constant prior mean `μ0` (subtracted, so the GP proper is
 //! zero-mean), the RBF kernel `k(a, b) = σf²·exp(−|a − b|²/2ℓ²)` with fixed length scale `ℓ` and
@@ -38,8 +40,9 @@ pub struct GpParams {
 }
 
 impl Default for GpParams {
-    /// `ℓ = 2` cells (the belief's default length scale), and the flat prior of an empty map:
-    /// mean 0.5, variance 1/12.
+    /// `ℓ = 2` cells (the belief's default length scale), and the flat prior of an empty map.
+    ///
+    /// That prior has mean 0.5 and variance 1/12.
     fn default() -> Self {
         Self {
             length_scale: 2.0,
@@ -211,8 +214,9 @@ impl ExactGp {
         self.pos.is_empty()
     }
 
-    /// The jitter that had to be added to the diagonal for the factorisation to succeed
-    /// (0 if none).
+    /// The jitter that had to be added to the diagonal for the factorisation to succeed.
+    ///
+    /// It is 0 if none was needed.
     pub fn jitter(&self) -> f64 {
         self.jitter
     }
@@ -239,8 +243,7 @@ impl ExactGp {
         self.predict_cells(width, height, true)
     }
 
-    /// Predictive mean only (the variance grid is filled with `σf²`): `n·m` work instead of
-    /// `n²·m`.
+    /// Predictive mean only (the variance grid is filled with `σf²`): `n·m` work instead of `n²·m`.
     pub fn predict_mean_grid(&self, width: usize, height: usize) -> Grid<f32> {
         self.predict_cells(width, height, false).mean
     }
@@ -329,13 +332,13 @@ impl ExactGp {
 /// Block size of [`cholesky`].
 const CHOL_BLOCK: usize = 192;
 
-/// Cholesky factorisation `A = L Lᵀ` of a symmetric positive-definite matrix of which only the
-/// lower triangle is read; `None` if it is not positive definite. Right-looking and blocked:
-/// each diagonal block is factored by [`nalgebra::linalg::Cholesky`], the panel below it solved
-/// against that factor, and the trailing matrix updated with matrix products (`gemm`), which is
-/// where the `n³/3` flops go; nalgebra's own factorisation is unblocked, and slower on
-/// thousands of samples (benches/README.md, "The model"). The returned factor's upper triangle
-/// is zero.
+/// Cholesky factorisation `A = L Lᵀ` of a symmetric positive-definite matrix.
+///
+/// Only the lower triangle is read; `None` if it is not positive definite. Right-looking and
+/// blocked: each diagonal block is factored by [`nalgebra::linalg::Cholesky`], the panel below it
+/// solved against that factor, and the trailing matrix updated with matrix products (`gemm`), which
+/// is where the `n³/3` flops go; nalgebra's own factorisation is unblocked, and slower on thousands
+/// of samples (benches/README.md, "The model"). The returned factor's upper triangle is zero.
 pub fn cholesky(mut a: DMatrix<f64>) -> Option<DMatrix<f64>> {
     let n = a.nrows();
     assert_eq!(n, a.ncols(), "cholesky: the matrix must be square");
@@ -403,8 +406,10 @@ fn check_params(p: &GpParams) -> Result<(), GpError> {
     Ok(())
 }
 
-/// The readings of a measurement as GP samples: each cell of the footprint, its reading, and
-/// its noise variance `σ0²/w` (the inverse of the reading's precision).
+/// The readings of a measurement as GP samples.
+///
+/// Each sample is a cell of the footprint, its reading, and its noise variance `σ0²/w` (the inverse
+/// of the reading's precision).
 pub fn samples_from_measurement(sensor: &Sensor, m: &Measurement) -> Vec<Sample> {
     m.rect
         .cells()

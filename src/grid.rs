@@ -31,8 +31,9 @@ impl Pos {
         self.distance_squared(other).sqrt()
     }
 
-    /// The square of [`Pos::distance`], as it computes it (so `distance_squared().sqrt()` is
-    /// `distance()` exactly).
+    /// The square of [`Pos::distance`], as it computes it.
+    ///
+    /// So `distance_squared().sqrt()` is `distance()` exactly.
     pub fn distance_squared(self, other: Pos) -> f64 {
         let dx = f64::from(self.x - other.x);
         let dy = f64::from(self.y - other.y);

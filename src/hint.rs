@@ -26,8 +26,10 @@ pub fn prefetch<T: ?Sized>(x: &T) {
     let _ = x;
 }
 
-/// Whether [`avx2_dispatch!`](crate::avx2_dispatch) functions take their AVX2 copy: the running CPU has AVX2
-/// (detected once; then a load and a test) and `set_baseline_only` has not turned it off.
+/// Whether [`avx2_dispatch!`](crate::avx2_dispatch) functions take their AVX2 copy.
+///
+/// They do when the running CPU has AVX2 (detected once; then a load and a test) and
+/// `set_baseline_only` has not turned it off.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 pub fn avx2() -> bool {
@@ -37,18 +39,21 @@ pub fn avx2() -> bool {
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Make every [`avx2_dispatch!`](crate::avx2_dispatch) function take its baseline copy (`true`) or the best copy the
-/// CPU runs (`false`, the default), process-wide: for the test that compares the two copies'
-/// bits (`tests/wide.rs`, which is why it is public). Only x86-64 has two copies.
+/// Choose, process-wide, which copy every [`avx2_dispatch!`](crate::avx2_dispatch) function takes.
+///
+/// `true` makes each take its baseline copy, `false` (the default) the best copy the CPU runs. This
+/// is for the test that compares the two copies' bits (`tests/wide.rs`, which is why it is public).
+/// Only x86-64 has two copies.
 #[doc(hidden)]
 pub fn set_baseline_only(on: bool) {
     BASELINE_ONLY.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// A function compiled twice — for the baseline target, and with AVX2 enabled — calling the
-/// AVX2 copy on a CPU that has it (see the module docs; both copies give the same bits). Takes
-/// a free function with no type parameters (lifetimes are fine); its body is inlined into both
-/// copies, and with it the `#[inline]` helpers it calls.
+/// A function compiled twice — for the baseline target, and with AVX2 enabled.
+///
+/// It calls the AVX2 copy on a CPU that has it (see the module docs; both copies give the same
+/// bits). Takes a free function with no type parameters (lifetimes are fine); its body is inlined
+/// into both copies, and with it the `#[inline]` helpers it calls.
 #[macro_export]
 macro_rules! avx2_dispatch {
     (

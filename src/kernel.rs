@@ -54,9 +54,10 @@ pub struct Scratch {
     tmp: Vec<f32>,
 }
 
-/// `out = k ⊛ src` over a `width × height` row-major grid with the separable kernel `k(x)·k(y)`,
-/// zero outside the grid. Only rows `y0..y1` of `out` are written (all columns); pass `0..height`
-/// for the whole grid.
+/// `out = k ⊛ src` over a `width × height` row-major grid with the separable kernel `k(x)·k(y)`.
+///
+/// Values outside the grid count as zero. Only rows `y0..y1` of `out` are written (all columns);
+/// pass `0..height` for the whole grid.
 pub fn convolve(
     src: &[f32],
     width: usize,
@@ -70,10 +71,11 @@ pub fn convolve(
 }
 
 crate::avx2_dispatch! {
-    /// [`convolve`] restricted to the output window `cols × rows`: only those cells of `out` are
-    /// written, each bit-identical to what the whole-grid pass writes there (every output sums the
-    /// same taps in the same order). This is what lets a map refresh recompute only the region a
-    /// belief change can reach.
+    /// [`convolve`] restricted to the output window `cols × rows`.
+    ///
+    /// Only those cells of `out` are written, each bit-identical to what the whole-grid pass writes
+    /// there (every output sums the same taps in the same order). This is what lets a map refresh
+    /// recompute only the region a belief change can reach.
     #[allow(clippy::too_many_arguments)]
     pub fn convolve_window(
         src: &[f32],
@@ -166,10 +168,11 @@ crate::avx2_dispatch! {
     }
 }
 
-/// Weighted sums of `terms` strided inputs for whole blocks of `L` neighbouring outputs, out of
-/// `n`: output `x` is `Σ_i weight(i)·src[i·stride + x]`, added in increasing `i` from zero. Each
-/// block's `L` sums stay in registers over the terms. Returns the outputs written (a multiple of
-/// `L`) and how many are left.
+/// Weighted sums of `terms` strided inputs for whole blocks of `L` neighbouring outputs.
+///
+/// The blocks are taken out of `n` outputs; output `x` is `Σ_i weight(i)·src[i·stride + x]`, added
+/// in increasing `i` from zero. Each block's `L` sums stay in registers over the terms. Returns the
+/// outputs written (a multiple of `L`) and how many are left.
 #[inline(always)]
 fn sum_blocks<const L: usize>(
     src: &[f32],

@@ -103,8 +103,9 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        /// A whole block reads and writes as its values one by one do, any bit pattern
-        /// (NaNs included) kept.
+        /// A whole block reads and writes as its values one by one do.
+        ///
+        /// Any bit pattern (NaNs included) is kept.
         #[test]
         fn blocks_equal_their_values_one_by_one(bits in proptest::collection::vec(proptest::num::u32::ANY, 0..70)) {
             let v: Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();

@@ -58,8 +58,9 @@ enum Command {
         #[arg(long, value_name = "G1/G2@T1..T2")]
         partition: Vec<String>,
     },
-    /// Run one agent of a processes-mode run (started by the launcher; reads the scenario as JSON
-    /// on standard input).
+    /// Run one agent of a processes-mode run.
+    ///
+    /// Started by the launcher; reads the scenario as JSON on standard input.
     #[command(hide = true)]
     Agent {
         /// The run id naming the iceoryx2 services.
@@ -69,9 +70,11 @@ enum Command {
         #[arg(long)]
         id: u32,
     },
-    /// Train the TD policy's models: N episodes of real runs on fresh worlds (world seeds
-    /// 1,000,000 + SEED + episode, disjoint from evaluation seeds), weights averaged per kind
-    /// after each episode. Writes <kind>.bin per TD kind and learning_curve.{csv,png}.
+    /// Train the TD policy's models.
+    ///
+    /// N episodes of real runs on fresh worlds (world seeds 1,000,000 + SEED + episode, disjoint
+    /// from evaluation seeds), weights averaged per kind after each episode. Writes <kind>.bin per
+    /// TD kind and learning_curve.{csv,png}.
     Train {
         /// Scenario file (TOML) with at least one `policy = "td"` team entry.
         config: PathBuf,
@@ -268,8 +271,10 @@ fn with_faults(
     Scenario::validate(cfg, base).map_err(|e| e.to_string())
 }
 
-/// The scenario, validated, with its model files checked: a file that cannot be used is the
-/// config's error, reported before anything runs (the runs read the files again).
+/// The scenario, validated, with its model files checked.
+///
+/// A file that cannot be used is the config's error, reported before anything runs (the runs read
+/// the files again).
 fn load(config: Option<&Path>, set: &[String]) -> Result<Scenario, ExitCode> {
     let result = match config {
         Some(p) => Scenario::load(p, set),
@@ -478,8 +483,10 @@ fn timestamp() -> String {
     )
 }
 
-/// The multi-thread tokio runtime a run (or a training episode) uses: `runtime.threads`
-/// workers, 0 meaning one per core. A runtime that cannot start is a clear error.
+/// The multi-thread tokio runtime a run (or a training episode) uses.
+///
+/// It has `runtime.threads` workers, 0 meaning one per core. A runtime that cannot start is a clear
+/// error.
 fn runtime_for(scenario: &Scenario) -> Result<tokio::runtime::Runtime, ExitCode> {
     let threads = match scenario.config.runtime.threads {
         // In processes mode this process runs only the world (and the reapers): one thread

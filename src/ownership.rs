@@ -68,19 +68,25 @@ use auction::{greedy, Scratch};
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OwnershipParams {
-    /// Most tiles an agent bids on per bid vector (its best ones), bounding the message size at
-    /// 9 bytes per bid or fewer (bincode, varint tile index). A tile that nobody bids on stays
-    /// unowned, so this should be at least the tiles of a kind over the agents of the kind.
-    /// Default 64; 1..=4096.
+    /// Most tiles an agent bids on per bid vector (its best ones).
+    ///
+    /// This bounds the message size at 9 bytes per bid or fewer (bincode, varint tile index). A
+    /// tile that nobody bids on stays unowned, so this should be at least the tiles of a kind over
+    /// the agents of the kind. Default 64; 1..=4096.
     pub max_bids: usize,
-    /// Bundle capacity: most tiles one agent may own. 0 = automatic, ceil(tiles bid on / agents
-    /// bidding), which spreads the tiles evenly. Default 0; 0..=4096.
+    /// Bundle capacity: most tiles one agent may own.
+    ///
+    /// 0 = automatic, ceil(tiles bid on / agents bidding), which spreads the tiles evenly.
+    /// Default 0; 0..=4096.
     pub bundle: usize,
-    /// Time-to-live of a peer's claims, ticks: a peer whose latest bid vector is older than this
-    /// is dropped and its tiles re-negotiated. Default 30; 1..=1,000,000.
+    /// Time-to-live of a peer's claims, ticks.
+    ///
+    /// A peer whose latest bid vector is older than this is dropped and its tiles re-negotiated.
+    /// Default 30; 1..=1,000,000.
     pub ttl: u64,
-    /// Travel-time horizon, ticks: a tile this many ticks away bids half its value (see
-    /// [`compute_bids`]). Default 50; >0..=1,000,000.
+    /// Travel-time horizon, ticks: a tile this many ticks away bids half its value.
+    ///
+    /// See [`compute_bids`]. Default 50; >0..=1,000,000.
     pub horizon: f64,
 }
 
@@ -143,6 +149,7 @@ pub struct BidVector {
     /// Tick at which the bids were computed; newer vectors replace older ones.
     pub tick: u64,
     /// `(tile index, bid)` pairs sorted by tile index; the tile index is `ty * tiles_w + tx`.
+    ///
     /// Bids are finite and ≥ 0 (others are ignored by the auction).
     pub bids: Vec<(u32, f32)>,
 }
@@ -276,21 +283,25 @@ impl Ownership {
         &self.params
     }
 
-    /// Compute this agent's bids on `map` ([`compute_bids`]), adopt them ([`Ownership::set_own`])
-    /// and remember the tile-grid width for [`Ownership::owned`]. Returns the vector to broadcast.
+    /// Compute this agent's bids on `map`, adopt them and remember the tile-grid width.
+    ///
+    /// The bids are computed by [`compute_bids`] and adopted by [`Ownership::set_own`]; the width
+    /// is for [`Ownership::owned`]. Returns the vector to broadcast.
     pub fn bid(&mut self, pos: Pos, speed: u32, map: &ResponsibleMap, tick: u64) -> &BidVector {
         self.tiles_w = map.tiles.width();
         let v = compute_bids(self.me, self.kind, pos, speed, map, &self.params, tick);
         self.own.insert(v)
     }
 
-    /// Set the tile-grid width (columns) used to turn tile indices into positions in
-    /// [`Ownership::owned`]; [`Ownership::bid`] sets it from the map.
+    /// Set the tile-grid width (columns) used to turn tile indices into positions.
+    ///
+    /// [`Ownership::owned`] uses it; [`Ownership::bid`] sets it from the map.
     pub fn set_tiles_width(&mut self, tiles_w: usize) {
         self.tiles_w = tiles_w;
     }
 
     /// Adopt `bids` as this agent's own bids (its `agent` field is set to [`Ownership::me`]).
+    ///
     /// Own bids never expire.
     pub fn set_own(&mut self, mut bids: BidVector) {
         bids.agent = self.me;
@@ -302,7 +313,9 @@ impl Ownership {
         self.own.as_ref()
     }
 
-    /// Take in a peer's bid vector heard at tick `now`. Returns whether it was stored.
+    /// Take in a peer's bid vector heard at tick `now`.
+    ///
+    /// Returns whether it was stored.
     ///
     /// Ignored: vectors of another kind, echoes of this agent's own id, vectors already older
     /// than the TTL at `now` (so a late delivery cannot resurrect an expired peer), and vectors
@@ -324,8 +337,10 @@ impl Ownership {
         }
     }
 
-    /// Drop the peers whose latest bid vector is more than [`OwnershipParams::ttl`] ticks older
-    /// than `now`; returns their ids, ascending. Their tiles are re-auctioned by the next
+    /// Drop the peers whose bids have expired at `now`.
+    ///
+    /// A peer expires when its latest bid vector is more than [`OwnershipParams::ttl`] ticks older
+    /// than `now`. Returns their ids, ascending. Their tiles are re-auctioned by the next
     /// [`Ownership::assign`].
     pub fn expire(&mut self, now: u64) -> Vec<u32> {
         let ttl = self.params.ttl;
@@ -341,10 +356,11 @@ impl Ownership {
         dead
     }
 
-    /// Recompute the assignment by [`sequential_greedy`] over the own bids and the live peers'
-    /// latest bids, with capacity [`OwnershipParams::bundle`] or, if 0, the automatic
-    /// [`bundle_capacity`]. O(B + P·log B) for B bids of which P are examined (see
-    /// [`sequential_greedy`]); reuses its buffers.
+    /// Recompute the assignment by [`sequential_greedy`].
+    ///
+    /// It runs over the own bids and the live peers' latest bids, with capacity
+    /// [`OwnershipParams::bundle`] or, if 0, the automatic [`bundle_capacity`]. O(B + P·log B) for
+    /// B bids of which P are examined (see [`sequential_greedy`]); reuses its buffers.
     pub fn assign(&mut self) -> &Assignment {
         let vectors = self.own.iter().chain(self.peers.values());
         self.assignment = greedy(vectors, self.params.bundle, &mut self.scratch);
@@ -361,9 +377,10 @@ impl Ownership {
         self.assignment.tiles_of(self.me)
     }
 
-    /// Coordinates (tile grid) of the tiles this agent owns under the latest assignment, in tile
-    /// index order. Empty while the tile-grid width is unknown (neither [`Ownership::bid`] nor
-    /// [`Ownership::set_tiles_width`] called).
+    /// Coordinates (tile grid) of the tiles this agent owns under the latest assignment.
+    ///
+    /// In tile index order. Empty while the tile-grid width is unknown (neither [`Ownership::bid`]
+    /// nor [`Ownership::set_tiles_width`] called).
     pub fn owned(&self) -> Vec<Pos> {
         if self.tiles_w == 0 {
             return Vec::new();
@@ -400,8 +417,9 @@ fn content_cmp(a: &BidVector, b: &BidVector) -> std::cmp::Ordering {
 // Team-level metrics
 // ---------------------------------------------------------------------------------------------
 
-/// Number of tiles claimed by two or more distinct agents. `claims` holds each agent's announced
-/// owned tiles.
+/// Number of tiles claimed by two or more distinct agents.
+///
+/// `claims` holds each agent's announced owned tiles.
 pub fn conflicts(claims: &[(u32, Vec<u32>)]) -> usize {
     let mut owners: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
     for (a, tiles) in claims {

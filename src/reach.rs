@@ -1,5 +1,7 @@
-//! Which messages of a block — a full segment of the in-process log — a receiver with a radio
-//! range can hear, decided for the whole block at once.
+//! Which messages of a block a receiver with a radio range can hear.
+//!
+//! A block is a full segment of the in-process log; which of its messages a receiver can hear is
+//! decided for the whole block at once.
 //!
 //! In a large team with a finite range, each receiver drops most messages of a tick on their
 //! header: the sender is out of reach. Dropping them one by one costs a visit per message and
@@ -23,8 +25,7 @@ use crate::transport::local::{Entry, Slots};
 use crate::transport::Origin;
 use crate::wire;
 
-/// Most messages one index covers: a block's messages are bits of a `u128` and positions in
-/// a `u8`.
+/// Most messages one index covers: a block's messages are bits of a `u128` and positions in a `u8`.
 pub const BLOCK: usize = 128;
 
 /// The index of one block's messages.
@@ -73,8 +74,9 @@ fn cell(p: Pos, shift: u32) -> u64 {
 }
 
 impl BlockIndex {
-    /// The index of a block of `entries` (the first [`BLOCK`] of them: message `i` of the
-    /// block is the `i`-th) in the run of `scenario`.
+    /// The index of a block of `entries` in the run of `scenario`.
+    ///
+    /// The block is the first [`BLOCK`] of them: message `i` of the block is the `i`-th.
     pub fn new<'m, S: Slots>(entries: impl IntoIterator<Item = Entry<'m, S>>, scenario: &Scenario) -> Self {
         let c = &scenario.config;
         let (w, h) = (c.world.width, c.world.height);
@@ -139,9 +141,9 @@ impl BlockIndex {
         with_key(&self.senders, sender)
     }
 
-    /// The messages of `t` sent from a cell that meets the square of half-side `r` around
-    /// `pos`: every message of `t` sent at most `r` cells from `pos` along both axes is among
-    /// them.
+    /// The messages of `t` sent from a cell that meets the square of half-side `r` around `pos`.
+    ///
+    /// Every message of `t` sent at most `r` cells from `pos` along both axes is among them.
     pub fn near(&self, t: &TickCells, pos: Pos, r: i64) -> u128 {
         let (Some(&(first, _)), Some(&(last, _))) = (t.cells.first(), t.cells.last()) else {
             return 0;
@@ -191,8 +193,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The index finds every message of a tick sent within `r` of a position along both
-        /// axes, by origin and by sender; what it cannot place (unknown sender, off the grid,
+        /// The index finds every message of a tick sent within `r` of a position along both axes.
+        ///
+        /// It does so by origin and by sender; what it cannot place (unknown sender, off the grid,
         /// not a message) it leaves loose.
         #[test]
         fn near_covers_every_message_within_reach(

@@ -12,8 +12,9 @@ use rand_chacha::ChaCha8Rng;
 /// The generator type behind every stream.
 pub type Rng = ChaCha8Rng;
 
-/// What a stream of draws is for. The discriminants are part of the determinism contract:
-/// changing one changes every run.
+/// What a stream of draws is for.
+///
+/// The discriminants are part of the determinism contract: changing one changes every run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u64)]
 pub enum Purpose {
@@ -80,8 +81,10 @@ pub fn unit(seed: u64, purpose: Purpose, a: u64, b: u64, c: u64) -> f64 {
     (key(seed, purpose, a, b, c) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// A standard normal draw from `rng` (rand_distr's ziggurat: portable, and a few times cheaper
-/// than Box–Muller, which matters since every reading draws one).
+/// A standard normal draw from `rng`.
+///
+/// It uses rand_distr's ziggurat: portable, and a few times cheaper than Box–Muller, which matters
+/// since every reading draws one.
 pub fn normal(rng: &mut Rng) -> f64 {
     use rand::Rng as _;
     rng.sample(rand_distr::StandardNormal)

@@ -41,8 +41,9 @@ pub struct Sensor {
     llr_quiet: Vec<f32>,
 }
 
-/// One reading of a footprint, as taken at a position. Readings and alarms are relative to the
-/// clipped footprint `rect`, row-major.
+/// One reading of a footprint, as taken at a position.
+///
+/// Readings and alarms are relative to the clipped footprint `rect`, row-major.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Measurement {
     /// Where the agent stood.
@@ -206,8 +207,9 @@ mod tests {
         assert_eq!(m.readings.len(), 16);
     }
 
-    /// Reading noise grows outward: the empirical variance at the centre is σ0², at offset d it is
-    /// σ0²/w(d).
+    /// Reading noise grows outward.
+    ///
+    /// The empirical variance at the centre is σ0², at offset d it is σ0²/w(d).
     #[test]
     fn noise_grows_outward() {
         let s = sensor();
@@ -244,8 +246,10 @@ mod tests {
         assert!((p_fa - 0.01).abs() < 0.002, "false alarm {p_fa}");
     }
 
-    /// Readings travel as one byte block; the block round-trips bit for bit through the wire
-    /// codec and JSON, and a block that is not whole `f32`s is refused.
+    /// Readings travel as one byte block.
+    ///
+    /// The block round-trips bit for bit through the wire codec and JSON, and a block that is not
+    /// whole `f32`s is refused.
     #[test]
     fn readings_round_trip_as_a_byte_block() {
         let s = sensor();

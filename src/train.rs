@@ -236,6 +236,7 @@ pub async fn train(
 }
 
 /// Write `<kind>.bin` for every model, `learning_curve.csv` and `learning_curve.png` into `out`.
+///
 /// Returns the files written.
 pub fn write_outputs(out: &Path, outcome: &TrainOutcome) -> Result<Vec<PathBuf>, TrainError> {
     let io = |path: &Path, e: &dyn std::fmt::Display| TrainError::Io {

@@ -78,8 +78,9 @@ pub fn apply_baseline(g: &mut Grid<f32>, eta: f64) {
     }
 }
 
-/// Draw `k` distinct cells with probability proportional to `weights` (successive draws without
-/// replacement).
+/// Draw `k` distinct cells with probability proportional to `weights`.
+///
+/// The draws are successive, without replacement.
 pub fn draw_targets(weights: &Grid<f32>, k: usize, rng: &mut rng::Rng) -> Vec<Pos> {
     let mut cum = Vec::with_capacity(weights.len());
     let mut total = 0.0f64;
@@ -166,8 +167,10 @@ impl World {
         self.field.height()
     }
 
-    /// The belief every agent starts from. With `empty`, a flat `prior_mean` and `prior_var`;
-    /// with `given`, the field plus noise of std `prior_noise · u(x, y)`, with that variance.
+    /// The belief every agent starts from.
+    ///
+    /// With `empty`, a flat `prior_mean` and `prior_var`; with `given`, the field plus noise of std
+    /// `prior_noise · u(x, y)`, with that variance.
     pub fn prior(&self, kind: PriorKind, prior_mean: f64, prior_var: f64, prior_noise: f64, seed: u64) -> Prior {
         let (w, h) = (self.width(), self.height());
         match kind {
@@ -238,8 +241,10 @@ mod tests {
         assert!(t.iter().all(|p| w.field.in_bounds(*p)));
     }
 
-    /// Targets are drawn ∝ field: over many seeds, the share of targets in the cells whose field
-    /// is above the median matches that half's share of the total field mass.
+    /// Targets are drawn ∝ field.
+    ///
+    /// Over many seeds, the share of targets in the cells whose field is above the median matches
+    /// that half's share of the total field mass.
     #[test]
     fn targets_are_drawn_proportional_to_field() {
         // A fixed two-level field: 64 cells at 1.0, 192 at 0.25. Expected share of single draws

@@ -1,5 +1,6 @@
-//! How an agent's actor loop takes in what its peer endpoint received: an [`Intake`], chosen by
-//! the runtime with the transport.
+//! How an agent's actor loop takes in what its peer endpoint received.
+//!
+//! That is an [`Intake`], chosen by the runtime with the transport.
 //!
 //! Any transport's endpoint hands its messages one by one ([`EachMessage`]). The in-process one
 //! can do more, and [`BySegment`] uses it: each message comes with the place its receivers
@@ -14,8 +15,9 @@ use crate::transport::{Endpoint, TransportError};
 
 /// A way of taking in what a peer endpoint of type `P` received.
 pub trait Intake<P>: Send {
-    /// Drain `peers` into `mailbox` at tick `now`, with what the agent has fused, if given (see
-    /// [`Mailbox::receive`]). Returns how many messages were taken in.
+    /// Drain `peers` into `mailbox` at tick `now`, with what the agent has fused, if given.
+    ///
+    /// See [`Mailbox::receive`]. Returns how many messages were taken in.
     fn take_in(
         &mut self,
         peers: &mut P,
@@ -41,8 +43,9 @@ impl<P: Endpoint> Intake<P> for EachMessage {
     }
 }
 
-/// Whole segments where the in-process log hands them, each message with its shared parse
-/// otherwise, through [`LocalEndpoint::drain_segments`].
+/// Whole segments where the in-process log hands them, else each message with its shared parse.
+///
+/// Both come through [`LocalEndpoint::drain_segments`].
 #[derive(Debug, Clone, Copy, Default)]
 pub struct BySegment;
 

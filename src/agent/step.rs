@@ -1,5 +1,6 @@
-//! The agent's synchronous, deterministic core: [`Agent::step`] wires the stages for one tick
-//! from its own state only.
+//! The agent's synchronous, deterministic core.
+//!
+//! [`Agent::step`] wires the stages for one tick from its own state only.
 
 use std::sync::Arc;
 
@@ -29,8 +30,10 @@ pub struct StepOutput {
 }
 
 thread_local! {
-    /// Working buffers of the predicted map. They hold nothing between refreshes, so one set per
-    /// thread serves every agent the thread runs.
+    /// Working buffers of the predicted map.
+    ///
+    /// They hold nothing between refreshes, so one set per thread serves every agent the thread
+    /// runs.
     static PREDICT_SCRATCH: std::cell::RefCell<PredictScratch> = std::cell::RefCell::new(PredictScratch::default());
 }
 
@@ -70,6 +73,7 @@ pub struct Agent {
 
 impl Agent {
     /// Agent `id` of `scenario`, starting from `prior`.
+    ///
     /// A TD agent's weights start from `model`, its team entry's (see `model::load_entry`), or the
     /// hand prior without one.
     pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior, model: Option<&TdModel>) -> Result<Agent, AgentError> {
@@ -144,9 +148,11 @@ impl Agent {
         &self.responsible
     }
 
-    /// One tick: fuse the own measurement and the delivered peer messages, answer digests,
-    /// refresh the maps when due, choose a move, and emit the observation (and digests and
-    /// repairs) for the peers. An empty measurement (sensing off) is neither fused nor sent.
+    /// One tick of the agent.
+    ///
+    /// Fuse the own measurement and the delivered peer messages, answer digests, refresh the maps
+    /// when due, choose a move, and emit the observation (and digests and repairs) for the peers.
+    /// An empty measurement (sensing off) is neither fused nor sent.
     pub fn step(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> StepOutput {
         let mut marks = Vec::new();
         let sensing = !m.rect.is_empty();
@@ -311,9 +317,10 @@ impl Agent {
         self.belief.apply(&self.sensors[usize::from(o.kind)], &o.measurement)
     }
 
-    /// Take in the delivered peer messages, in order: fuse their observations, note their
-    /// senders, bids, digests and summaries; newly confirmed cells go to `marks`. Returns
-    /// whether a peer's bids changed.
+    /// Take in the delivered peer messages, in order.
+    ///
+    /// Fuse their observations and note their senders, bids, digests and summaries; newly confirmed
+    /// cells go to `marks`. Returns whether a peer's bids changed.
     fn fuse_inbox(&mut self, scenario: &Scenario, tick: u64, inbox: &[PeerMessage], marks: &mut Vec<Pos>) -> bool {
         let mut bids_changed = false;
         for (k, msg) in inbox.iter().enumerate() {
@@ -323,10 +330,11 @@ impl Agent {
         bids_changed
     }
 
-    /// Ask the memory system for what taking in the next messages will touch, while this one is
-    /// taken in: the next one's footprint in the belief, and the fused set's slot of the sender
-    /// four ahead. A team's beliefs and the slots of a tick's senders are out of cache. Only
-    /// hints: nothing is read or changed.
+    /// Ask the memory system for what taking in the next messages will touch.
+    ///
+    /// It runs while this message is taken in, and asks for the next one's footprint in the belief
+    /// and the fused set's slot of the sender four ahead. A team's beliefs and the slots of a
+    /// tick's senders are out of cache. Only hints: nothing is read or changed.
     #[inline]
     fn fetch_ahead(&self, next: &[PeerMessage]) {
         if let Some(PeerBody::Observation(o)) = next.first().map(|m| &m.body) {
@@ -402,10 +410,12 @@ impl Agent {
         (&mut self.mailbox, &self.fused)
     }
 
-    /// Bring the predicted and responsible maps up to date with the belief. Only the region the
-    /// belief changed in since the last refresh can differ, so only that region, grown by the
-    /// smoother's and the footprints' reach, is recomputed; the result is bit-identical to
-    /// recomputing both maps whole (the maps are whole-map exact from `Agent::new` on).
+    /// Bring the predicted and responsible maps up to date with the belief.
+    ///
+    /// Only the region the belief changed in since the last refresh can differ, so only that
+    /// region, grown by the smoother's and the footprints' reach, is recomputed; the result is
+    /// bit-identical to recomputing both maps whole (the maps are whole-map exact from `Agent::new`
+    /// on).
     fn refresh_maps(&mut self) {
         let changed = self.belief.take_dirty();
         if let Some(win) = self.predict_changed(changed) {
@@ -414,8 +424,9 @@ impl Agent {
         }
     }
 
-    /// Recompute the predicted map where a change confined to `changed` reaches; returns that
-    /// window (`None` when nothing changed).
+    /// Recompute the predicted map where a change confined to `changed` reaches.
+    ///
+    /// Returns that window (`None` when nothing changed).
     fn predict_changed(&mut self, changed: crate::grid::Rect) -> Option<crate::grid::Rect> {
         if changed.is_empty() {
             return None;
@@ -439,9 +450,11 @@ impl Agent {
         }
     }
 
-    /// Bring the predicted map up to date now (for a snapshot), leaving the responsible map as
-    /// it is. As in `Agent::refresh_maps`, only the region changed since the last refresh is
-    /// recomputed; the change stays pending for the next refresh of both maps.
+    /// Bring the predicted map up to date now (for a snapshot).
+    ///
+    /// The responsible map is left as it is. As in `Agent::refresh_maps`, only the region changed
+    /// since the last refresh is recomputed; the change stays pending for the next refresh of both
+    /// maps.
     pub fn refresh_predicted(&mut self) {
         self.predict_changed(self.belief.dirty());
     }
@@ -454,9 +467,11 @@ fn footprint_state(b: &Belief, rect: crate::grid::Rect) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Nats gained between two footprint states: per cell, the field's entropy reduction
-/// `½·ln(Λ'/Λ)` plus the target belief's divergence KL(q' ‖ q) — which, unlike an entropy
-/// difference, never counts an alarm (a rise in q) as lost information.
+/// Nats gained between two footprint states.
+///
+/// Per cell, the field's entropy reduction `½·ln(Λ'/Λ)` plus the target belief's divergence
+/// KL(q' ‖ q) — which, unlike an entropy difference, never counts an alarm (a rise in q) as lost
+/// information.
 fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
     let kl = |a: f64, b: f64| {
         let (a, b) = (a.clamp(1e-12, 1.0 - 1e-12), b.clamp(1e-12, 1.0 - 1e-12));
@@ -477,8 +492,9 @@ fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
         .sum()
 }
 
-/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks. A chunk whose
-/// cells have no precision is left out (absorbing it changes no cell: see
+/// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks.
+///
+/// A chunk whose cells have no precision is left out (absorbing it changes no cell: see
 /// [`Belief::absorb_summary`]), but for the last, which tells the receiver the summary is over.
 pub(super) fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
     let (w, h) = (ev.width(), ev.height());

@@ -11,8 +11,9 @@ pub struct MapError {
     pub rmse: f64,
 }
 
-/// KL(truth ‖ prediction) of both normalised to sum 1 (predictions clipped below at 1e-6), and
-/// the RMSE. Only the report calls this: agents never see the truth.
+/// KL(truth ‖ prediction) of both normalised to sum 1, and the RMSE.
+///
+/// Predictions are clipped below at 1e-6. Only the report calls this: agents never see the truth.
 pub fn map_error(truth: &Grid<f32>, predicted: &Grid<f32>) -> MapError {
     debug_assert_eq!(truth.len(), predicted.len());
     let eps = 1e-6f64;

@@ -53,8 +53,9 @@ pub(super) fn small_reading(precision_f: &[f64]) -> f64 {
     ROUNDING_LIMIT / max.max(1.0) / 2.0
 }
 
-/// Whether every reading in `z` is below `bound` in magnitude (one pass, no early exit, so
-/// that it vectorises).
+/// Whether every reading in `z` is below `bound` in magnitude.
+///
+/// One pass, no early exit, so that it vectorises.
 pub(super) fn all_below(z: &[f32], bound: f64) -> bool {
     z.iter().fold(true, |ok, &z| ok & (f64::from(z).abs() < bound))
 }
@@ -109,9 +110,10 @@ pub(super) fn add_row(
     }
 }
 
-/// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit, without the libm
-/// call that `f64::round` becomes on baseline x86-64: truncate, then step away from zero if the
-/// (exactly computed) fractional part is at least one half.
+/// `x.round() as i64` (half away from zero, saturating, NaN to 0), bit for bit.
+///
+/// It avoids the libm call that `f64::round` becomes on baseline x86-64: it truncates, then steps
+/// away from zero if the (exactly computed) fractional part is at least one half.
 #[inline]
 pub(super) fn round_to_i64(x: f64) -> i64 {
     let t = x as i64;

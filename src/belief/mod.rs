@@ -29,9 +29,10 @@ pub const FIELD_SCALE: f64 = (1u64 << 20) as f64;
 /// Fixed-point scale of log-likelihood ratios: `2^24` units per nat.
 pub const LLR_SCALE: f64 = (1u64 << 24) as f64;
 
-/// `x as f64`, in plain lane arithmetic so that loops over accumulators vectorise (baseline
-/// x86-64 has no packed `i64` to `f64` conversion): `x`'s two 32-bit halves are each exact in
-/// an `f64`, and their sum is rounded once, to the correctly rounded `x` that `as` gives.
+/// `x as f64`, in plain lane arithmetic so that loops over accumulators vectorise.
+///
+/// Baseline x86-64 has no packed `i64` to `f64` conversion. `x`'s two 32-bit halves are each exact
+/// in an `f64`, and their sum is rounded once, to the correctly rounded `x` that `as` gives.
 #[inline(always)]
 pub(crate) fn to_f64(x: i64) -> f64 {
     f64::from((x >> 32) as i32) * 4_294_967_296.0 + f64::from(x as u32)
@@ -44,9 +45,11 @@ pub struct FixedSensor {
     radius: i32,
     precision: Vec<i64>,
     precision_f: Vec<f64>,
-    /// Readings all below this in magnitude make every product `z · precision_f` in a
-    /// footprint small enough for [`add_row`]'s vector rounding (half the exact bound, so that
-    /// the rounding of the bound and of the products cannot matter).
+    /// The magnitude below which a footprint's readings suit [`add_row`]'s vector rounding.
+    ///
+    /// Readings all below this in magnitude make every product `z · precision_f` in a footprint
+    /// small enough for that rounding. It is half the exact bound, so that the rounding of the bound
+    /// and of the products cannot matter.
     small_reading: f64,
     llr_quiet: Vec<i64>,
     llr_alarm_minus_quiet: Vec<i64>,
@@ -94,8 +97,9 @@ pub struct CellPosterior {
     pub var: f64,
 }
 
-/// The prior in information form: one value for a flat prior (the default empty one, which
-/// then costs nothing per cell), or one per cell.
+/// The prior in information form: one value for a flat prior, or one per cell.
+///
+/// A flat prior is the default empty one, which then costs nothing per cell.
 #[derive(Debug, Clone)]
 enum PriorField {
     Flat { prec: f32, info: f32 },
@@ -152,8 +156,10 @@ pub struct Belief {
 }
 
 impl Belief {
-    /// A belief starting from `prior`, with per-cell target prior probability `target_prior` and
-    /// the confirm threshold `confirm` (posterior probability).
+    /// A belief starting from `prior`, with target prior `target_prior` and threshold `confirm`.
+    ///
+    /// `target_prior` is the per-cell target prior probability; `confirm` is the confirm threshold,
+    /// a posterior probability.
     pub fn new(prior: &Prior, target_prior: f64, confirm: f64) -> Belief {
         let n = prior.mean.len();
         Belief {
@@ -186,16 +192,18 @@ impl Belief {
         self.height
     }
 
-    /// Fuse one measurement taken with `sensor` (own or a peer's). Returns the cells whose target
-    /// posterior passed the confirm threshold with this update and were not marked before; they
-    /// are now marked.
+    /// Fuse one measurement taken with `sensor` (own or a peer's).
+    ///
+    /// Returns the cells whose target posterior passed the confirm threshold with this update and
+    /// were not marked before; they are now marked.
     pub fn apply(&mut self, sensor: &FixedSensor, m: &Measurement) -> Vec<Pos> {
         apply_footprint(self, sensor, m)
     }
 
-    /// Ask the memory system for the accumulators of `rect`, the footprint a later
-    /// [`Belief::apply`] will add into, without waiting for them. A team's beliefs do not fit in
-    /// cache, and a footprint's rows are a few cache lines each, a grid row apart: too short and
+    /// Ask the memory system for the accumulators of `rect`, without waiting for them.
+    ///
+    /// `rect` is the footprint a later [`Belief::apply`] will add into. A team's beliefs do not fit
+    /// in cache, and a footprint's rows are a few cache lines each, a grid row apart: too short and
     /// too far apart for the hardware prefetcher, so without this every row of every fused
     /// footprint waits for memory in turn. Only a hint: it changes no value, and a rect off the
     /// grid is clipped.
@@ -233,8 +241,9 @@ impl Belief {
         self.prior_logodds + self.evidence[i] as f64 / LLR_SCALE
     }
 
-    /// The prior log-odds and every cell's fixed-point evidence (log-odds are
-    /// `prior + evidence / LLR_SCALE`), for loops over the whole grid.
+    /// The prior log-odds and every cell's fixed-point evidence, for loops over the whole grid.
+    ///
+    /// Log-odds are `prior + evidence / LLR_SCALE`.
     pub fn logodds_parts(&self) -> (f64, &[i64]) {
         (self.prior_logodds, &self.evidence)
     }
@@ -329,8 +338,9 @@ impl Belief {
         self.hash_from(self.field_hash())
     }
 
-    /// [`Belief::hash`] from an already computed [`Belief::field_hash`] (hashing the
-    /// accumulators is most of the work).
+    /// [`Belief::hash`] from an already computed [`Belief::field_hash`].
+    ///
+    /// Hashing the accumulators is most of the work.
     pub fn hash_from(&self, field_hash: u64) -> u64 {
         let mut h = field_hash;
         for m in &self.marked {
@@ -339,12 +349,14 @@ impl Belief {
         h
     }
 
-    /// Conservative merge of a peer's summary of rows `y0..y1` (fixed-point accumulators of a
-    /// set of observations that may overlap this belief's in unknown ways): in every cell where
-    /// the summary is more precise than this belief, the cell takes the summary's values; elsewhere
-    /// it is kept. This is covariance intersection with the weight chosen per cell at 0 or 1: the
-    /// result is never more precise than the larger of the two, so never more precise than the
-    /// centralised fusion of everything. Idempotent. Returns how many cells changed.
+    /// Conservative merge of a peer's summary of rows `y0..y1`.
+    ///
+    /// The summary holds fixed-point accumulators of a set of observations that may overlap this
+    /// belief's in unknown ways. In every cell where the summary is more precise than this belief,
+    /// the cell takes the summary's values; elsewhere it is kept. This is covariance intersection
+    /// with the weight chosen per cell at 0 or 1: the result is never more precise than the larger
+    /// of the two, so never more precise than the centralised fusion of everything. Idempotent.
+    /// Returns how many cells changed.
     pub fn absorb_summary(&mut self, y0: usize, prec: &[i64], info: &[i64], evidence: &[i64]) -> usize {
         let start = y0 * self.width;
         let end = (start + prec.len()).min(self.prec.len());
@@ -371,9 +383,10 @@ impl Belief {
         changed
     }
 
-    /// A 64-bit hash of the accumulators only: equal for two beliefs that fused the same
-    /// observations, in whatever order (marks, which record when a threshold was crossed, are
-    /// left out).
+    /// A 64-bit hash of the accumulators only.
+    ///
+    /// It is equal for two beliefs that fused the same observations, in whatever order (marks,
+    /// which record when a threshold was crossed, are left out).
     pub fn field_hash(&self) -> u64 {
         // Four independent chains per array: a single chain of `mix64` is latency-bound.
         fn lanes(seed: u64, v: &[i64]) -> u64 {
@@ -408,11 +421,13 @@ impl Belief {
     }
 }
 
-/// `n` zeros, written now. `vec![0; n]` maps its pages lazily to the kernel's shared zero page;
-/// a belief is read (by map refreshes) around cells before peers' footprints first write them,
-/// and each such first write is then a copy-on-write fault whose TLB flush interrupts every other
-/// core running the team, which large teams feel (benches/README.md, "Whole runs"). Written
-/// zeros are ordinary first-touch faults, taken once, here.
+/// `n` zeros, written now.
+///
+/// `vec![0; n]` maps its pages lazily to the kernel's shared zero page; a belief is read (by map
+/// refreshes) around cells before peers' footprints first write them, and each such first write is
+/// then a copy-on-write fault whose TLB flush interrupts every other core running the team, which
+/// large teams feel (benches/README.md, "Whole runs"). Written zeros are ordinary first-touch
+/// faults, taken once, here.
 #[allow(clippy::slow_vector_initialization)] // the point: `vec![0; n]` is the lazy kind
 fn written_zeros(n: usize) -> Vec<i64> {
     let mut v = Vec::with_capacity(n);

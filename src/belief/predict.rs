@@ -16,8 +16,10 @@ pub struct Predicted {
 }
 
 impl Belief {
-    /// The predicted map: readings' information and precision smoothed with a Gaussian of std
-    /// `length_scale`, added to the prior — a kernel-regression stand-in for a Gaussian process.
+    /// The predicted map, a kernel-regression stand-in for a Gaussian process.
+    ///
+    /// Readings' information and precision are smoothed with a Gaussian of std `length_scale` and
+    /// added to the prior.
     pub fn predict(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Predicted {
         let mut out = Predicted {
             mean: Grid::filled(self.width, self.height, 0.0),
@@ -27,16 +29,20 @@ impl Belief {
         out
     }
 
-    /// [`Belief::predict`] into an existing map, reusing its buffers (a refresh then allocates
-    /// nothing: on large grids fresh buffers cost more in page faults than the arithmetic).
+    /// [`Belief::predict`] into an existing map, reusing its buffers.
+    ///
+    /// A refresh then allocates nothing: on large grids fresh buffers cost more in page faults than
+    /// the arithmetic.
     pub fn predict_into(&self, smoother: &Smoother, scratch: &mut PredictScratch, out: &mut Predicted) {
         self.predict_window(smoother, scratch, out, Rect::full(self.width, self.height));
     }
 
-    /// [`Belief::predict_into`] of the cells in `win` only: each is bit-identical to what the
-    /// whole-map prediction gives there, and cells outside `win` are left as they are. The
-    /// readings within the smoother's radius of `win` are read, nothing else. A refresh after a
-    /// change confined to a window `d` recomputes `d` grown by [`Smoother::radius`].
+    /// [`Belief::predict_into`] of the cells in `win` only.
+    ///
+    /// Each is bit-identical to what the whole-map prediction gives there, and cells outside `win`
+    /// are left as they are. The readings within the smoother's radius of `win` are read, nothing
+    /// else. A refresh after a change confined to a window `d` recomputes `d` grown by
+    /// [`Smoother::radius`].
     pub fn predict_window(&self, smoother: &Smoother, scratch: &mut PredictScratch, out: &mut Predicted, win: Rect) {
         let (w, h) = (self.width, self.height);
         if out.mean.width() != w || out.mean.height() != h {
@@ -108,20 +114,23 @@ impl Belief {
         }
     }
 
-    /// Leave-one-cell-out cross-validation error of [`Belief::predict`] with `smoother`, from the
-    /// belief's own readings (never the truth): at every cell `i` with readings, the prediction
-    /// from all other cells' readings, `(Λ0μ0 + S_η − η_i) / (Λ0 + S_Λ − Λ_i)`, is compared with
-    /// the cell's own reading mean `η_i/Λ_i`; squared errors are weighted by
-    /// `1 / (1/Λ_i + 1/Λ0)`, the inverse of the error's expected variance, and averaged. Lower is
-    /// better. Cost: one [`Belief::predict`]. `None` when no cell has readings.
+    /// Leave-one-cell-out cross-validation error of [`Belief::predict`] with `smoother`.
+    ///
+    /// It is computed from the belief's own readings (never the truth): at every cell `i` with
+    /// readings, the prediction from all other cells' readings,
+    /// `(Λ0μ0 + S_η − η_i) / (Λ0 + S_Λ − Λ_i)`, is compared with the cell's own reading mean
+    /// `η_i/Λ_i`; squared errors are weighted by `1 / (1/Λ_i + 1/Λ0)`, the inverse of the error's
+    /// expected variance, and averaged. Lower is better. Cost: one [`Belief::predict`]. `None` when
+    /// no cell has readings.
     pub fn loo_error(&self, smoother: &Smoother, scratch: &mut PredictScratch) -> Option<f64> {
         self.load_readings(scratch);
         self.loo_loaded(smoother, scratch)
     }
 
-    /// The smoother, among std `candidates` (cells), with the lowest [`Belief::loo_error`]: the
-    /// predicted map's length scale chosen by the agent from its own data. Ties and a belief
-    /// without readings give the first candidate; an empty list gives [`Smoother::default`].
+    /// The smoother, among std `candidates` (cells), with the lowest [`Belief::loo_error`].
+    ///
+    /// This is the predicted map's length scale chosen by the agent from its own data. Ties and a
+    /// belief without readings give the first candidate; an empty list gives [`Smoother::default`].
     pub fn select_smoother(&self, candidates: &[f64], scratch: &mut PredictScratch) -> Smoother {
         self.load_readings(scratch);
         let mut best: Option<(f64, f64)> = None;
@@ -140,14 +149,16 @@ impl Belief {
         }
     }
 
-    /// Readings' precision and information per cell, in `f32`, into `scratch.prec` and
-    /// `scratch.info`.
+    /// Readings' precision and information per cell, in `f32`.
+    ///
+    /// They go into `scratch.prec` and `scratch.info`.
     fn load_readings(&self, scratch: &mut PredictScratch) {
         self.load_window(scratch, Rect::full(self.width, self.height));
     }
 
-    /// [`Belief::load_readings`] of the cells in `win` only (the rest of the scratch is left as
-    /// it is).
+    /// [`Belief::load_readings`] of the cells in `win` only.
+    ///
+    /// The rest of the scratch is left as it is.
     pub(super) fn load_window(&self, scratch: &mut PredictScratch, win: Rect) {
         load_window(self, scratch, win);
     }
@@ -205,8 +216,9 @@ pub struct Smoother {
     length_scale: f64,
 }
 
-/// Length scales (cells) that [`Belief::select_smoother`] is meant to choose from: √2 steps from
-/// 0.5 to 4 cells.
+/// Length scales (cells) that [`Belief::select_smoother`] is meant to choose from.
+///
+/// They go in √2 steps from 0.5 to 4 cells.
 pub const LENGTH_SCALES: [f64; 7] = [0.5, 0.707, 1.0, 1.414, 2.0, 2.828, 4.0];
 
 impl Smoother {

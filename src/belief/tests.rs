@@ -21,8 +21,10 @@ fn sensor(noise: f64) -> Sensor {
     })
 }
 
-/// After n readings z_i of precision λ_i at a cell with prior (μ0, Λ0), the posterior
-/// precision is Λ0 + Σλ_i and the mean is (Λ0μ0 + Σλ_i z_i) / (Λ0 + Σλ_i).
+/// A cell's posterior after n readings has the closed-form precision and mean.
+///
+/// After n readings z_i of precision λ_i at a cell with prior (μ0, Λ0), the posterior precision is
+/// Λ0 + Σλ_i and the mean is (Λ0μ0 + Σλ_i z_i) / (Λ0 + Σλ_i).
 #[test]
 fn posterior_matches_closed_form() {
     let s = sensor(0.2);
@@ -106,8 +108,9 @@ fn detections_mark_a_target_once() {
     assert!(b.target_probability(Pos::new(0, 0)) < 0.01);
 }
 
-/// Map error falls as random readings accumulate, and the predicted map beats the raw mean on
-/// the cells no reading touched.
+/// Map error falls as random readings accumulate.
+///
+/// The predicted map also beats the raw mean on the cells no reading touched.
 #[test]
 fn map_error_falls_and_prediction_beats_raw_mean() {
     let cfg = crate::config::WorldConfig {
@@ -158,8 +161,10 @@ fn map_error_falls_and_prediction_beats_raw_mean() {
     assert!(ep < 0.8 * er, "prediction {:.4} vs raw {:.4} (sum of squares)", ep, er);
 }
 
-/// Leave-one-cell-out selection from the agent's own readings: denser data choose a shorter
-/// length scale, and the chosen smoother is close to the best candidate in hindsight.
+/// Leave-one-cell-out selection: denser data choose a shorter length scale.
+///
+/// The selection is from the agent's own readings, and the chosen smoother is close to the best
+/// candidate in hindsight.
 #[test]
 fn selected_length_scale_follows_data_density() {
     let cfg = crate::config::WorldConfig {
@@ -210,8 +215,9 @@ fn selected_length_scale_follows_data_density() {
 }
 
 proptest::proptest! {
-    /// The lane conversion gives the bits of `as f64` for any `i64`: small, near the 2⁵³
-    /// where `f64` stops being exact, and anywhere.
+    /// The lane conversion gives the bits of `as f64` for any `i64`.
+    ///
+    /// Checked for small values, near the 2⁵³ where `f64` stops being exact, and anywhere.
     #[test]
     fn lane_conversion_equals_as(
         x in proptest::prop_oneof![
@@ -226,8 +232,7 @@ proptest::proptest! {
     }
 }
 
-/// The fixed-point rounding equals `f64::round` exactly, halves, huge values and NaN
-/// included.
+/// The fixed-point rounding equals `f64::round` exactly, halves, huge values and NaN included.
 #[test]
 fn rounding_matches_f64_round() {
     let mut special = vec![

@@ -10,9 +10,10 @@ fn set_of(pairs: &[(u32, u64)]) -> SeqSet {
 }
 
 proptest! {
-    /// Against a plain set of pairs, over inserts and summary prefixes in any order: what
-    /// each insert returns, membership, size, prefixes, the version vector, and equality
-    /// (two sets are equal exactly when their pairs are).
+    /// A `SeqSet` agrees with a plain set of pairs, over inserts and summary prefixes in any order.
+    ///
+    /// It agrees on what each insert returns, membership, size, prefixes, the version vector, and
+    /// equality (two sets are equal exactly when their pairs are).
     #[test]
     fn seqset_is_the_set_of_its_pairs(
         a in proptest::collection::vec((0u32..6, proptest::prop_oneof![4 => 0u64..12, 1 => (u64::MAX - 3)..=u64::MAX]), 0..80),
@@ -49,8 +50,9 @@ proptest! {
         prop_assert_eq!(s == set_of(&b), model == other_model);
     }
 
-    /// Merge laws: idempotent, commutative, associative; and any order of insertion, with
-    /// duplicates, gives the same set.
+    /// Merge laws: idempotent, commutative, associative.
+    ///
+    /// Also, any order of insertion, with duplicates, gives the same set.
     #[test]
     fn seqset_is_a_crdt(
         a in proptest::collection::vec((0u32..4, 0u64..40), 0..60),
@@ -83,10 +85,11 @@ proptest! {
 }
 
 proptest! {
-    /// Near the top of the number space, where a run would end past `u64::MAX`: inserts and
-    /// summary prefixes in any order against a model (a prefix count and a set of numbers),
-    /// for what inserts return, membership, size, the prefix, and equality with the same set
-    /// built another way.
+    /// Near the top of the number space, the set agrees with a model.
+    ///
+    /// There a run would end past `u64::MAX`. Inserts and summary prefixes in any order are checked
+    /// against a model (a prefix count and a set of numbers), for what inserts return, membership,
+    /// size, the prefix, and equality with the same set built another way.
     #[test]
     fn seqset_holds_the_top_numbers(
         ops in proptest::collection::vec((proptest::bool::weighted(0.2), 0u64..8), 0..40),
@@ -125,8 +128,9 @@ proptest! {
     }
 }
 
-/// Numbers come from peers, so any `u64` is one: the largest, and a prefix that covers all
-/// but it, are held without overflow.
+/// The largest `u64`, and a prefix that covers all but it, are held without overflow.
+///
+/// Numbers come from peers, so any `u64` is one.
 #[test]
 fn the_largest_numbers_are_held_without_overflow() {
     let mut s = SeqSet::new();

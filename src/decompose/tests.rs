@@ -12,8 +12,9 @@ fn kind(name: &str) -> KindConfig {
     parse_kind(text).expect("built-in kind")
 }
 
-/// A sharp high-probability blob on a low plateau: the accurate kind gets the blob, the
-/// broad, fast kind gets the plateau.
+/// The accurate kind gets a sharp blob and the broad, fast kind the plateau it sits on.
+///
+/// The map is a sharp high-probability blob on a low plateau.
 #[test]
 fn blob_goes_to_the_accurate_kind_and_plateau_to_the_broad_one() {
     let (w, h) = (64, 64);
@@ -54,8 +55,9 @@ fn suspected_target_goes_to_the_accurate_kind() {
     );
 }
 
-/// Reused buffers (from another grid size, or a previous refresh) give the same map as a
-/// fresh computation.
+/// Reused buffers give the same map as a fresh computation.
+///
+/// They are from another grid size, or a previous refresh.
 #[test]
 fn decompose_into_reused_buffers_equals_a_fresh_map() {
     let kinds = [kind("uav"), kind("ugv")];
@@ -111,8 +113,9 @@ fn mutual_information_bounds() {
 }
 
 proptest::proptest! {
-    /// The table position in lane arithmetic has the plain conversions' bits, for evidence
-    /// anywhere in `i64` and near the table's ends and entries.
+    /// The table position in lane arithmetic has the plain conversions' bits.
+    ///
+    /// This holds for evidence anywhere in `i64` and near the table's ends and entries.
     #[test]
     fn lut_position_matches_the_plain_conversions(
         prior in -25.0f64..25.0,
@@ -129,8 +132,9 @@ proptest::proptest! {
         proptest::prop_assert_eq!((j, f.to_bits()), (rj, rf.to_bits()));
     }
 
-    /// Tiles added side by side sum bit for bit as one running sum per tile, cells left to
-    /// right, on rows of any length and tiles of any width, the last tile cut short or not.
+    /// Tiles added side by side sum bit for bit as one running sum per tile, cells left to right.
+    ///
+    /// This holds on rows of any length and tiles of any width, the last tile cut short or not.
     #[test]
     fn tile_rows_add_as_running_sums(
         t in 1usize..12,
@@ -153,11 +157,13 @@ proptest::proptest! {
 
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(32))]
-    /// Refreshing only the region a belief changed in (grown by the smoother's radius), as an
-    /// agent does, gives predicted and responsible maps bit-identical to recomputing both
-    /// whole, over several rounds of measurements anywhere on grids of any shape and tiling;
-    /// and so does each map that keeps one kind's rates only ([`Decomposer::keeping`]), for
-    /// its cells, its tiles and the kind it keeps, and it holds no other kind's rates.
+    /// Refreshing only the region a belief changed in gives maps bit-identical to whole ones.
+    ///
+    /// The region is grown by the smoother's radius, as an agent does. The predicted and
+    /// responsible maps are bit-identical to recomputing both whole, over several rounds of
+    /// measurements anywhere on grids of any shape and tiling; and so is each map that keeps one
+    /// kind's rates only ([`Decomposer::keeping`]), for its cells, its tiles and the kind it keeps,
+    /// and it holds no other kind's rates.
     #[test]
     fn windowed_refresh_is_bit_identical_to_a_whole_recompute(
         seed in 0u64..10_000,

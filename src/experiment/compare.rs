@@ -33,6 +33,7 @@ pub struct CompareArgs {
     /// Scenario file (TOML). Default: the embedded configs/default.toml.
     pub config: Option<PathBuf>,
     /// Policies to compare, e.g. greedy,lawnmower,random; each sets every team entry's policy.
+    ///
     /// Default: the config's policies, as they are.
     #[arg(long, value_delimiter = ',')]
     pub policies: Vec<String>,
@@ -293,8 +294,9 @@ pub struct CompareReport {
     pub ran: usize,
 }
 
-/// Run a comparison and write its files. Failed runs are left out of the aggregates and counted
-/// in [`CompareReport::failed`].
+/// Run a comparison and write its files.
+///
+/// Failed runs are left out of the aggregates and counted in [`CompareReport::failed`].
 pub fn run(spec: &CompareSpec, quiet: bool, say: &mut dyn FnMut(&str)) -> Result<CompareReport, ExperimentError> {
     let plan = spec.plan()?;
     // Every job's models: a file that cannot be used is the config's error, and a model trained

@@ -11,8 +11,9 @@
 use crate::report::Results;
 use crate::runtime::RunRecord;
 
-/// The numbers an experiment keeps of one run. Every field is a function of the scenario and
-/// seed (nothing from the wall clock).
+/// The numbers an experiment keeps of one run.
+///
+/// Every field is a function of the scenario and seed (nothing from the wall clock).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunMetrics {
     /// Agents in the team.
@@ -27,8 +28,9 @@ pub struct RunMetrics {
     pub marked: usize,
     /// Ticks until every target was marked; `None` if not all were (a censored run).
     pub ticks_to_mark_all: Option<u64>,
-    /// Targets marked within each budget of ticks (the plan's budgets, in order). A run that
-    /// ended before a budget counts what it had marked at its end.
+    /// Targets marked within each budget of ticks (the plan's budgets, in order).
+    ///
+    /// A run that ended before a budget counts what it had marked at its end.
     pub marked_at: Vec<usize>,
     /// Map error (KL, nats) of the latest sample within each budget.
     ///

@@ -40,6 +40,7 @@ pub trait PoolProgress {
 impl PoolProgress for () {}
 
 /// An indicatif progress bar on standard error: runs done of total, failures, elapsed and ETA.
+///
 /// Hidden when standard error is not a terminal.
 #[derive(Debug)]
 pub struct Bar {

@@ -25,8 +25,10 @@ pub struct LineFit {
 }
 
 impl LineFit {
-    /// The two-sided confidence interval of the slope at `level` (e.g. 0.95), from the t
-    /// distribution with `n - 2` degrees of freedom; `None` with fewer than 3 points.
+    /// The two-sided confidence interval of the slope at `level` (e.g. 0.95).
+    ///
+    /// It comes from the t distribution with `n - 2` degrees of freedom; `None` with fewer than 3
+    /// points.
     pub fn slope_ci(&self, level: f64) -> Option<(f64, f64)> {
         let se = self.slope_se?;
         let t = t_quantile(0.5 + level / 2.0, (self.n - 2) as f64)?;

@@ -40,8 +40,9 @@ fn csv_err(path: &Path) -> impl FnOnce(csv::Error) -> ExperimentError + '_ {
     move |e| ExperimentError::io(path)(e.into())
 }
 
-/// The complete records of a CSV file after its header; `None` if the file does not exist. A
-/// last record without its line break (cut short by a crash) is left out. A header other than
+/// The complete records of a CSV file after its header; `None` if the file does not exist.
+///
+/// A last record without its line break (cut short by a crash) is left out. A header other than
 /// `header` is an [`ExperimentError::Stale`] naming the file.
 pub fn read_table(path: &Path, header: &[String]) -> Result<Option<Vec<Record>>, ExperimentError> {
     let text = match std::fs::read_to_string(path) {
@@ -80,9 +81,10 @@ pub struct Appender {
 }
 
 impl Appender {
-    /// Open `path` for appending, writing `header` first if the file is new or empty. A last
-    /// record cut short by a crash is cut off, so that the next record starts on a line of its
-    /// own.
+    /// Open `path` for appending, writing `header` first if the file is new or empty.
+    ///
+    /// A last record cut short by a crash is cut off, so that the next record starts on a line of
+    /// its own.
     pub fn open(path: &Path, header: &[String]) -> Result<Appender, ExperimentError> {
         let err = ExperimentError::io(path);
         let existing = match std::fs::read(path) {

@@ -169,9 +169,10 @@ pub struct TimelinePoint {
     pub coverage: Option<f64>,
 }
 
-/// The median timeline of several runs. The ticks are every tick any run sampled; a run
-/// contributes at a tick its latest sample at or before it, so a run that ended early (all
-/// targets marked) keeps its final values.
+/// The median timeline of several runs.
+///
+/// The ticks are every tick any run sampled; a run contributes at a tick its latest sample at or
+/// before it, so a run that ended early (all targets marked) keeps its final values.
 pub fn timeline(runs: &[&[Sample]]) -> Vec<TimelinePoint> {
     let ticks: BTreeSet<u64> = runs.iter().flat_map(|r| r.iter().map(|s| s.tick)).collect();
     let mut sorted: Vec<Vec<Sample>> = runs.iter().map(|r| r.to_vec()).collect();

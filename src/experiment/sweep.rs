@@ -47,8 +47,9 @@ use crate::model::TRAINING_SEED_BASE;
 pub struct SweepArgs {
     /// The sweep file (TOML).
     pub sweep: PathBuf,
-    /// Output directory. Default: runs/sweep-NAME, NAME the sweep file name. Runs already in its runs.csv are
-    /// kept.
+    /// Output directory. Default: runs/sweep-NAME, NAME the sweep file name.
+    ///
+    /// Runs already in its runs.csv are kept.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Runs at a time. Default: one per core.
@@ -217,8 +218,9 @@ fn expand_axis(path: &Path, name: &str, values: &[toml::Value], team_entries: us
 }
 
 impl SweepSpec {
-    /// Read and validate a sweep file. `out` is the output folder; every run is a validated
-    /// scenario when this returns.
+    /// Read and validate a sweep file.
+    ///
+    /// `out` is the output folder; every run is a validated scenario when this returns.
     pub fn load(path: &Path) -> Result<SweepSpec, ExperimentError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| err(path, "<file>", format!("cannot read {}: {e}", path.display())))?;

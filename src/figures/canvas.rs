@@ -247,8 +247,9 @@ impl Ranged for Axis {
     }
 }
 
-/// Draw into an in-memory RGB canvas, then copy it into a PNG at `path`. Drawing never touches
-/// the file, so a failed drawing leaves no half-written image behind.
+/// Draw into an in-memory RGB canvas, then copy it into a PNG at `path`.
+///
+/// Drawing never touches the file, so a failed drawing leaves no half-written image behind.
 pub(super) fn render_to_file(
     path: &Path,
     size: (u32, u32),

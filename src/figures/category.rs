@@ -13,9 +13,10 @@ use super::map::{draw_map_body, map_layout, MapLayout, MAP_RIGHT_PAD, SIDE_FONT}
 use super::{FigureError, TargetMark, Track};
 use crate::grid::Grid;
 
-/// A categorical map (e.g. the responsible map: which kind is responsible for each cell; or
-/// region ownership: which agent owns each tile), values are class indices (u32::MAX = none),
-/// with a legend giving `labels[i]` per class.
+/// A categorical map, with a legend giving `labels[i]` per class.
+///
+/// For example the responsible map (which kind is responsible for each cell) or region ownership
+/// (which agent owns each tile). Values are class indices (u32::MAX = none).
 ///
 /// Class `i` is filled with a light tint of [`category_color`]`(i)` so that tracks drawn in the
 /// full colour stand out; `u32::MAX` cells are light grey ("none" in the legend). Classes that

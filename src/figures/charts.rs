@@ -38,8 +38,9 @@ pub fn line_chart(
     })
 }
 
-/// Box plot of named groups (e.g. ticks to mark all per policy): median, quartiles, whiskers
-/// and outliers as dots.
+/// Box plot of named groups (e.g. ticks to mark all per policy).
+///
+/// It shows the median, quartiles, whiskers and outliers as dots.
 ///
 /// Tukey's convention: the box spans the first to third quartile (by the interpolation rule of
 /// [`crate::stats::percentile`]), the thick line is the median, whiskers reach the most extreme

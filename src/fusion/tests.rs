@@ -24,8 +24,10 @@ fn information_of_two_independent_estimates_is_the_product_of_gaussians() {
     assert!(all_close(&f, mean, var), "{f:?} vs ({mean}, {var})");
 }
 
-/// Each agent's map is the shared prior times its own likelihood: the fused map counts the
-/// prior once, and equals the posterior of the prior and both likelihoods.
+/// The fused map counts the shared prior once.
+///
+/// Each agent's map is the shared prior times its own likelihood; the fused map equals the
+/// posterior of the prior and both likelihoods.
 #[test]
 fn information_counts_the_shared_prior_once() {
     let (m0, v0) = (0.5f64, 0.25f64);
@@ -164,8 +166,9 @@ proptest! {
         assert_maps_close(&left, &flat)?;
     }
 
-    /// Also for inputs less certain than the prior at some cells, the fused precision is at
-    /// least every input's.
+    /// The fused precision is at least every input's.
+    ///
+    /// This holds also for inputs less certain than the prior at some cells.
     #[test]
     fn information_never_loses_precision(
         maps in prop::collection::vec(map_strategy(), 1..5),

@@ -68,8 +68,9 @@ fn dense_accurate_samples_reproduce_a_smooth_field() {
         .all(|(a, b)| (a - b).abs() < 1e-6));
 }
 
-/// At a sample the predictive variance is at most its noise variance; far away it is the
-/// prior variance, and the mean the prior mean.
+/// At a sample the predictive variance is at most its noise variance.
+///
+/// Far away it is the prior variance, and the mean the prior mean.
 #[test]
 fn variance_is_below_the_noise_at_samples_and_the_prior_far_away() {
     let p = params(2.0, 0.08, 0.5);
@@ -94,8 +95,9 @@ fn variance_is_below_the_noise_at_samples_and_the_prior_far_away() {
     assert!(g.var[Pos::new(6, 2)] < g.var[Pos::new(10, 2)]);
 }
 
-/// Repeated readings of one cell act as one reading of the combined precision; zero-noise
-/// duplicates need jitter but still fit.
+/// Repeated readings of one cell act as one reading of the combined precision.
+///
+/// Zero-noise duplicates need jitter but still fit.
 #[test]
 fn duplicate_positions_do_not_break_it() {
     let p = params(2.0, 0.1, 0.5);
@@ -144,8 +146,10 @@ fn no_samples_give_the_prior_and_bad_input_is_an_error() {
     ));
 }
 
-/// The blocked solve crosses block boundaries correctly: a GP with more samples than one
-/// solve block and more cells than one cell block agrees with the per-cell prediction.
+/// The blocked solve crosses block boundaries correctly.
+///
+/// A GP with more samples than one solve block and more cells than one cell block agrees with the
+/// per-cell prediction.
 #[test]
 fn blocked_grid_prediction_matches_per_cell() {
     let p = params(2.5, 0.1, 0.5);

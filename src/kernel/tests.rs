@@ -44,10 +44,11 @@ fn separable_equals_direct() {
 }
 
 proptest::proptest! {
-    /// A window of the separable pass is bit-identical to a per-cell dot product in tap
-    /// order (the original formulation) over the valid taps, borders included, on grids,
-    /// kernels and windows of any size (so every block width and the ends are exercised);
-    /// cells outside the window are left as they were.
+    /// A window of the separable pass is bit-identical to a per-cell dot product in tap order.
+    ///
+    /// The dot product is the original formulation, over the valid taps, borders included; this
+    /// holds on grids, kernels and windows of any size (so every block width and the ends are
+    /// exercised). Cells outside the window are left as they were.
     #[test]
     fn blocked_pass_is_bit_identical_to_the_dot_product(
         w in 1usize..90,
@@ -95,8 +96,9 @@ proptest::proptest! {
     }
 }
 
-/// A window of the pass is bit-identical to the whole-grid pass inside it and leaves every
-/// cell outside it untouched.
+/// A window of the pass is bit-identical to the whole-grid pass inside it.
+///
+/// It leaves every cell outside it untouched.
 #[test]
 fn window_equals_the_whole_pass_inside_and_touches_nothing_outside() {
     let (w, h) = (41, 29);

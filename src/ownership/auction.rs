@@ -62,8 +62,10 @@ pub(super) fn valid_bid(b: f32) -> bool {
     b.is_finite() && b >= 0.0
 }
 
-/// The bundle capacity for an auction over `bids`: `bundle` if non-zero, otherwise
-/// ceil(distinct tiles with a valid bid / agents with a valid bid).
+/// The bundle capacity for an auction over `bids`.
+///
+/// It is `bundle` if non-zero, otherwise ceil(distinct tiles with a valid bid / agents with a valid
+/// bid).
 ///
 /// The automatic capacity is computed from the bids alone, not from anyone's map, so that agents
 /// holding the same bid vectors agree on it even when their responsible maps differ.
@@ -97,8 +99,9 @@ enum Slots {
 }
 
 impl Slots {
-    /// Slots for the tiles in the low halves of `keys`, whose largest tile index is `max`;
-    /// returns them and the number of distinct tiles.
+    /// Slots for the tiles in the low halves of `keys`, whose largest tile index is `max`.
+    ///
+    /// Returns them and the number of distinct tiles.
     fn new(keys: &[u64], max: u32) -> (Slots, usize) {
         if (max as usize) < 4 * keys.len() + 4096 {
             let mut slot = vec![u32::MAX; max as usize + 1];
@@ -129,9 +132,11 @@ impl Slots {
     }
 }
 
-/// The sequential greedy auction, the centralised reference: repeatedly award the highest
-/// remaining bid `(agent, tile)` whose tile is unassigned and whose agent owns fewer than
-/// `capacity` tiles, until no such bid remains. A `capacity` of 0 assigns nothing.
+/// The sequential greedy auction, the centralised reference.
+///
+/// Repeatedly award the highest remaining bid `(agent, tile)` whose tile is unassigned and whose
+/// agent owns fewer than `capacity` tiles, until no such bid remains. A `capacity` of 0 assigns
+/// nothing.
 ///
 /// Ties: higher bid (by [`f32::total_cmp`]), then lower agent id, then lower tile index. Bids that
 /// are not finite or are negative are ignored. Each agent should appear in one vector (vectors of
@@ -167,17 +172,20 @@ pub(super) struct Scratch {
     streams: Vec<Stream>,
 }
 
-/// Sort key of a valid bid within one vector: ascending order = descending bid (by
-/// [`f32::total_cmp`]), then ascending tile index. For finite bids ≥ 0, with −0 folded into +0, the
-/// IEEE bit pattern is monotonic in the value, so ordering the bits is ordering by `total_cmp`.
+/// Sort key of a valid bid within one vector.
+///
+/// Ascending key order is descending bid (by [`f32::total_cmp`]), then ascending tile index. For
+/// finite bids ≥ 0, with −0 folded into +0, the IEEE bit pattern is monotonic in the value, so
+/// ordering the bits is ordering by `total_cmp`.
 pub(super) fn key(bid: f32, tile: u32) -> u64 {
     let bits = if bid == 0.0 { 0 } else { bid.to_bits() };
     (u64::from(!bits) << 32) | u64::from(tile)
 }
 
-/// One vector's keys in the scratch buffer, consumed in ascending order by sorting them lazily,
-/// a chunk at a time: `keys[start..pos]` are consumed, `keys[pos..sorted]` are sorted and
-/// `keys[sorted..end]`, all greater, are not sorted yet.
+/// One vector's keys in the scratch buffer, consumed in ascending order.
+///
+/// They are sorted lazily, a chunk at a time: `keys[start..pos]` are consumed, `keys[pos..sorted]`
+/// are sorted and `keys[sorted..end]`, all greater, are not sorted yet.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Stream {
     pub(super) pos: usize,
@@ -208,8 +216,9 @@ impl Stream {
     }
 }
 
-/// The auction over `vectors` with bundle capacity `bundle`, or the automatic capacity
-/// ([`bundle_capacity`]) if `bundle` is 0.
+/// The auction over `vectors` with bundle capacity `bundle`.
+///
+/// A `bundle` of 0 means the automatic capacity ([`bundle_capacity`]).
 pub(super) fn greedy<'a>(
     vectors: impl Iterator<Item = &'a BidVector>,
     bundle: usize,

@@ -83,8 +83,9 @@ fn bid_sets() -> impl Strategy<Value = Vec<BidVector>> {
     })
 }
 
-/// A `tw × th` tile grid of `tile`-cell tiles with kinds `kinds(tx, ty)` and every kind's
-/// rate `rate(x, y)`.
+/// A `tw × th` tile grid of `tile`-cell tiles with kinds `kinds(tx, ty)`.
+///
+/// Every kind's rate is `rate(x, y)`.
 fn map(
     tw: usize,
     th: usize,

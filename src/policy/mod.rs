@@ -164,7 +164,9 @@ pub trait Policy: Send {
     /// Default: ignored.
     fn learn(&mut self, _feedback: &Feedback, _view: &View<'_>) {}
 
-    /// Whether [`Policy::learn`] uses [`Feedback::info_gain`]. Default: no.
+    /// Whether [`Policy::learn`] uses [`Feedback::info_gain`].
+    ///
+    /// Default: no.
     ///
     /// The information gained is computed per footprint cell every tick (logarithms and
     /// exponentials), so the agent skips it (leaves it 0) for a policy that does not.

@@ -37,8 +37,9 @@ impl Supervisor for TaskSupervisor {
     }
 }
 
-/// Run a scenario with agents as tokio tasks, TD agents starting from their team entries' model
-/// files. Must be called within a tokio runtime.
+/// Run a scenario with agents as tokio tasks.
+///
+/// TD agents start from their team entries' model files. Must be called within a tokio runtime.
 ///
 /// The agents share each peer message's parse and take in the in-process log a segment at a
 /// time ([`BySegment`]).
@@ -47,8 +48,10 @@ pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result
     run_on(scenario, net, BySegment, progress).await
 }
 
-/// [`run`] with the team's models given instead of read from their files: one per team entry,
-/// as [`model::load_team`] returns them (training runs its episodes on weights in memory).
+/// [`run`] with the team's models given instead of read from their files.
+///
+/// There is one per team entry, as [`model::load_team`] returns them (training runs its episodes on
+/// weights in memory).
 pub async fn run_with_models(
     scenario: Arc<Scenario>,
     models: &[Option<TdModel>],
@@ -58,8 +61,9 @@ pub async fn run_with_models(
     launch(scenario, models, net, BySegment, progress).await
 }
 
-/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`], each
-/// agent taking in its peers' messages with a copy of `intake` (the tests compare intakes).
+/// [`run`] over `net`, a network of this process whose topics are sized by [`sizing`].
+///
+/// Each agent takes in its peers' messages with a copy of `intake` (the tests compare intakes).
 pub async fn run_on<N, I>(
     scenario: Arc<Scenario>,
     net: N,

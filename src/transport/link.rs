@@ -39,18 +39,21 @@ pub struct LinkModel {
     cuts: Vec<Cut>,
     /// Gilbert–Elliott state per sender: `true` = bad.
     bad: BTreeMap<u32, bool>,
-    /// [`first_beyond`] the range, and the range plus the receiver's slack (see
-    /// [`LinkModel::with_slack`]): the range checks compare squared distances with these.
+    /// [`first_beyond`] the range, and the range plus the receiver's slack.
+    ///
+    /// See [`LinkModel::with_slack`] for the slack. The range checks compare squared distances with
+    /// these.
     beyond_range: f64,
     beyond_reach: f64,
 }
 
-/// The least `d2` (a squared distance, as [`Pos::distance_squared`] gives it) whose square root
-/// is above `limit`: for every `d2 ≥ 0`, `d2 >= first_beyond(limit)` exactly when
-/// `d2.sqrt() > limit`. The square root is correctly rounded, so it never decreases as `d2`
-/// grows, and the `d2` above `limit` are all the floats from one on; this finds that one.
-/// A receiver checks every message's sender against its radio range: comparing squares skips
-/// a square root per message with the same outcome.
+/// The least `d2` whose square root is above `limit`.
+///
+/// `d2` is a squared distance, as [`Pos::distance_squared`] gives it. For every `d2 ≥ 0`,
+/// `d2 >= first_beyond(limit)` exactly when `d2.sqrt() > limit`. The square root is correctly
+/// rounded, so it never decreases as `d2` grows, and the `d2` above `limit` are all the floats from
+/// one on; this finds that one. A receiver checks every message's sender against its radio range:
+/// comparing squares skips a square root per message with the same outcome.
 pub fn first_beyond(limit: f64) -> f64 {
     if limit.is_nan() || limit < 0.0 {
         return 0.0;
@@ -95,16 +98,19 @@ impl LinkModel {
         }
     }
 
-    /// This model for a receiver that moves at most `slack` cells between receiving a message
-    /// and admitting it (see [`LinkModel::out_of_reach`]).
+    /// This model for a receiver with a slack of `slack` cells.
+    ///
+    /// The receiver moves at most `slack` cells between receiving a message and admitting it (see
+    /// [`LinkModel::out_of_reach`]).
     pub fn with_slack(mut self, slack: f64) -> Self {
         self.beyond_reach = first_beyond(f64::from(self.comms.range) + slack);
         self
     }
 
-    /// The largest whole `r` with `r²` below the squared reach (the range plus the slack): a
-    /// sender more than `r` cells away along either axis is out of reach (`(r + 1)²` is not
-    /// below it). `None` without a range.
+    /// The largest whole `r` with `r²` below the squared reach (the range plus the slack).
+    ///
+    /// A sender more than `r` cells away along either axis is out of reach (`(r + 1)²` is not below
+    /// it). `None` without a range.
     pub fn reach_square(&self) -> Option<i64> {
         if self.comms.range == 0 {
             return None;
@@ -121,8 +127,9 @@ impl LinkModel {
         Some(r)
     }
 
-    /// Whether some link of this receiver may be cut at `tick`: if not, [`LinkModel::is_cut`]
-    /// is false for it and every sender.
+    /// Whether some link of this receiver may be cut at `tick`.
+    ///
+    /// If not, [`LinkModel::is_cut`] is false for it and every sender.
     pub fn cut_at(&self, tick: u64) -> bool {
         self.cuts
             .iter()
@@ -136,11 +143,13 @@ impl LinkModel {
             .any(|c| tick >= c.from && tick < c.to && c.separates(a, b))
     }
 
-    /// Whether a message from `sender` (sent at `sent_tick` from `sender_pos`) will surely be
-    /// dropped by [`LinkModel::admit`] for a receiver now at `my_pos` that moves at most its
-    /// slack ([`LinkModel::with_slack`], 0 unless set) before the message is admitted: cut by a
-    /// partition, or out of range by more than the slack. Both checks are stateless, so
-    /// dropping such a message early changes no other decision.
+    /// Whether a message from `sender` will surely be dropped by [`LinkModel::admit`].
+    ///
+    /// The message was sent at `sent_tick` from `sender_pos`; the receiver is now at `my_pos` and
+    /// moves at most its slack ([`LinkModel::with_slack`], 0 unless set) before the message is
+    /// admitted. The message is surely dropped when cut by a partition, or out of range by more
+    /// than the slack. Both checks are stateless, so dropping such a message early changes no other
+    /// decision.
     pub fn out_of_reach(&self, sender: u32, sent_tick: u64, sender_pos: Pos, my_pos: Pos) -> Option<DropCause> {
         if self.is_cut(self.me, sender, sent_tick) {
             return Some(DropCause::Partition);
@@ -151,9 +160,11 @@ impl LinkModel {
         None
     }
 
-    /// Decide one message from `sender` (sequence `seq`, sent at `sent_tick` from `sender_pos`)
-    /// to this receiver at `my_pos`. Messages from one sender must be admitted in sequence order.
-    /// Returns the tick at which it is delivered, or why it is dropped.
+    /// Decide one message from `sender` to this receiver at `my_pos`.
+    ///
+    /// The message has sequence `seq` and was sent at `sent_tick` from `sender_pos`. Messages from
+    /// one sender must be admitted in sequence order. Returns the tick at which it is delivered, or
+    /// why it is dropped.
     pub fn admit(
         &mut self,
         sender: u32,
@@ -268,8 +279,9 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// Comparing squares with `first_beyond` decides as the square root does, for integer
-        /// squared distances (all a grid gives) and any float.
+        /// Comparing squares with `first_beyond` decides as the square root does.
+        ///
+        /// This holds for integer squared distances (all a grid gives) and any float.
         #[test]
         fn squares_beyond_decide_as_the_root(limit in 0.0f64..2000.0, d2 in 0u64..5_000_000, x in 0.0f64..1e7) {
             let b = first_beyond(limit);

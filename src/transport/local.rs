@@ -58,9 +58,10 @@ use crate::wire::HEAD;
 /// Messages per log segment: what a [`Segment`] holds.
 pub const SEGMENT: usize = 128;
 
-/// What the receivers of a [`LocalNetwork`] keep beside the messages it carries: a place per
-/// message and a place per full log segment, each made empty (`Default`) by the transport and
-/// handed to every subscriber that receives the message or reads the segment whole.
+/// What the receivers of a [`LocalNetwork`] keep beside the messages it carries.
+///
+/// That is a place per message and a place per full log segment, each made empty (`Default`) by the
+/// transport and handed to every subscriber that receives the message or reads the segment whole.
 ///
 /// What a receiver keeps there must be a function of the bytes (a segment's: of its messages'
 /// bytes and origins) and the run alone, the same whoever made it, so that what any receiver
@@ -82,8 +83,9 @@ impl Slots for () {
 pub struct Entry<'a, S: Slots> {
     /// Who published it.
     pub origin: Origin,
-    /// Its first [`HEAD`] bytes (all of a shorter message): `&bytes[..bytes.len().min(HEAD)]`,
-    /// read from the log's copy beside its neighbours' rather than from `bytes`.
+    /// Its first [`HEAD`] bytes (all of a shorter message): `&bytes[..bytes.len().min(HEAD)]`.
+    ///
+    /// They are read from the log's copy beside its neighbours' rather than from `bytes`.
     pub head: &'a [u8],
     /// Its bytes, as published.
     pub bytes: &'a [u8],
@@ -108,8 +110,10 @@ impl<'a, S: Slots> From<Entry<'a, S>> for Message<'a> {
     }
 }
 
-/// A full segment of the log — [`SEGMENT`] consecutive messages of the topic — that one drain
-/// reads whole, handed by [`LocalEndpoint::drain_segments`].
+/// A full segment of the log that one drain reads whole.
+///
+/// It is [`SEGMENT`] consecutive messages of the topic, handed by
+/// [`LocalEndpoint::drain_segments`].
 ///
 /// It holds every message of the segment, the receiver's own among them (the segment is the
 /// same for every subscriber): the receiver takes in those whose origin is not
@@ -167,8 +171,9 @@ pub enum Drained<'a, S: Slots> {
     Segment(Segment<'a, S>),
 }
 
-/// An in-process [`Network`] whose receivers keep `S` beside its messages. Cloning is cheap and
-/// every clone opens endpoints on the same topics.
+/// An in-process [`Network`] whose receivers keep `S` beside its messages.
+///
+/// Cloning is cheap and every clone opens endpoints on the same topics.
 pub struct LocalNetwork<S: Slots = ()> {
     inner: Arc<NetworkInner<S>>,
 }
@@ -198,8 +203,9 @@ struct NetworkInner<S: Slots> {
 /// One topic: its log, the sequence number of the next message, and the waiters.
 struct TopicState<S: Slots> {
     log: Mutex<Log<S>>,
-    /// Sequence number the next message will get (= messages ever published). Written under
-    /// the log lock after the message's record is filled; read without it.
+    /// Sequence number the next message will get (= messages ever published).
+    ///
+    /// Written under the log lock after the message's record is filled; read without it.
     end: AtomicU64,
     notify: Notify,
 }
@@ -264,10 +270,10 @@ enum Run<'a, S: Slots> {
 struct Record<S: Slots> {
     origin: Origin,
     bytes: Box<[u8]>,
-    /// A copy of the message's first `head_len` bytes (`HEAD` or fewer), in the record itself:
-    /// a drain reads the records in order, so the heads of a segment's messages lie in a few
-    /// consecutive cache lines instead of one line per message, wherever its bytes were
-    /// allocated.
+    /// A copy of the message's first `head_len` bytes (`HEAD` or fewer), in the record itself.
+    ///
+    /// A drain reads the records in order, so the heads of a segment's messages lie in a few
+    /// consecutive cache lines instead of one line per message, wherever its bytes were allocated.
     head: [u8; HEAD],
     head_len: u8,
     /// Shared by every subscriber: see [`Entry::slot`].
@@ -298,8 +304,10 @@ impl<S: Slots> Record<S> {
     }
 }
 
-/// Locks a mutex, recovering the data if a panicking thread poisoned it: every critical section
-/// of this module leaves the data consistent, so a poisoned lock carries no broken invariant.
+/// Locks a mutex, recovering the data if a panicking thread poisoned it.
+///
+/// Every critical section of this module leaves the data consistent, so a poisoned lock carries no
+/// broken invariant.
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
@@ -349,8 +357,10 @@ impl<S: Slots> LocalNetwork<S> {
 }
 
 impl<S: Slots> Log<S> {
-    /// Room for message `seq`: a new segment when the last one is full, after freeing the
-    /// segments every cursor has passed and those beyond the cap.
+    /// Room for message `seq`.
+    ///
+    /// When the last segment is full, this makes a new one, after freeing the segments every cursor
+    /// has passed and those beyond the cap.
     fn record(&mut self, seq: u64) -> &OnceLock<Record<S>> {
         let held = self.segments.len() as u64 * SEGMENT as u64;
         if seq >= self.first + held {
@@ -437,8 +447,9 @@ pub struct LocalEndpoint<S: Slots = ()> {
     subscription: Option<Subscription<S>>,
     /// Reused: the segments one drain reads, cloned under the log lock.
     segments: Vec<Arc<LogSegment<S>>>,
-    /// Reused: per publisher (indexed by origin), its messages in a drain that found more than
-    /// the backlog; all zero between drains.
+    /// Per publisher (indexed by origin), its messages in a drain that found more than the backlog.
+    ///
+    /// Reused; all zero between drains.
     counts: Vec<usize>,
 }
 
@@ -453,9 +464,11 @@ impl<S: Slots> std::fmt::Debug for LocalEndpoint<S> {
 }
 
 impl<S: Slots> LocalEndpoint<S> {
-    /// [`Endpoint::drain`], handing each message as the log keeps it ([`Drained::One`]), or a
-    /// full segment the drain reads whole as one [`Drained::Segment`]: the same messages, in
-    /// the same order, as `drain`. Returns how many messages were handed over.
+    /// [`Endpoint::drain`], handing messages one by one or a whole segment at a time.
+    ///
+    /// Each message is handed as the log keeps it ([`Drained::One`]), or a full segment the drain
+    /// reads whole as one [`Drained::Segment`]: the same messages, in the same order, as `drain`.
+    /// Returns how many messages were handed over.
     ///
     /// A segment is read whole where nothing in it is held back: where every message of it is
     /// new to the subscriber and no publisher has more messages since its last drain than the
@@ -468,8 +481,10 @@ impl<S: Slots> LocalEndpoint<S> {
         })
     }
 
-    /// The messages a drain hands over, each as its log record, or (if `whole`) as the full
-    /// segments that hold them where nothing in a segment is held back.
+    /// The messages a drain hands over, each as its log record or (if `whole`) by segment.
+    ///
+    /// With `whole`, they come as the full segments that hold them, where nothing in a segment is
+    /// held back.
     fn drain_runs(&mut self, whole: bool, mut f: impl FnMut(Run<'_, S>)) -> Result<usize, TransportError> {
         let sub = self
             .subscription
@@ -524,8 +539,9 @@ impl<S: Slots> LocalEndpoint<S> {
         Ok(handed)
     }
 
-    /// The messages `start..end` of the segments (the first of which starts at `first`), of each
-    /// publisher only its newest `backlog`, counting them by publisher.
+    /// The messages `start..end` of the segments, of each publisher only its newest `backlog`.
+    ///
+    /// The first segment starts at `first`; the messages are counted by publisher.
     fn drain_counted(&mut self, first: u64, start: u64, end: u64, mut f: impl FnMut(&Record<S>)) -> usize {
         let segments = &self.segments;
         let records = (start..end).filter_map(|seq| {
@@ -562,10 +578,11 @@ impl<S: Slots> LocalEndpoint<S> {
     }
 }
 
-/// Whether no publisher has more than `limit` of the messages `start..end` of `segments` (the
-/// first of which starts at `first`): the sum of every segment's most messages of one publisher
-/// is at most `limit`. A full segment's most is kept with it; a part of one is counted, in
-/// `counts` (all zero before and after).
+/// Whether no publisher has more than `limit` of the messages `start..end` of `segments`.
+///
+/// The first of `segments` starts at `first`. The check is that the sum of every segment's most
+/// messages of one publisher is at most `limit`. A full segment's most is kept with it; a part of
+/// one is counted, in `counts` (all zero before and after).
 fn at_most<S: Slots>(
     segments: &[Arc<LogSegment<S>>],
     first: u64,

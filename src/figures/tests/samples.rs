@@ -1,5 +1,6 @@
-//! Figures for a person to look at, and a timing of the largest heat map; both are ignored
-//! tests, run by hand.
+//! Figures for a person to look at, and a timing of the largest heat map.
+//!
+//! Both are ignored tests, run by hand.
 
 use std::path::Path;
 

@@ -1,5 +1,6 @@
-//! The in-process log: delivery, overflow, trimming, and what [`LocalEndpoint::drain_segments`]
-//! hands beside the bytes.
+//! The in-process log: delivery, overflow and trimming.
+//!
+//! It also covers what [`LocalEndpoint::drain_segments`] hands beside the bytes.
 
 use super::*;
 
@@ -48,8 +49,10 @@ fn own_messages_are_not_delivered() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Every subscriber of a message is handed the same place with it: what the first leaves
-/// there, the next finds. So is every subscriber that reads a segment whole.
+/// Every subscriber of a message is handed the same place with it.
+///
+/// What the first leaves there, the next finds. Likewise, every subscriber that reads a segment
+/// whole is handed the same place with the segment.
 #[test]
 fn subscribers_of_a_message_share_its_slot() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::<Noted>::with_slots(Sizing {
@@ -95,9 +98,10 @@ fn subscribers_of_a_message_share_its_slot() -> Result<(), Box<dyn std::error::E
 }
 
 proptest::proptest! {
-    /// A drain by segments hands over what a drain one by one does, in the same order and
-    /// with the same counts, backlog overflow included, each message with its start; and hands
-    /// whole segments when nothing in them is held back.
+    /// A drain by segments hands over what a drain one by one does.
+    ///
+    /// It does so in the same order and with the same counts, backlog overflow included, each
+    /// message with its start; and it hands whole segments when nothing in them is held back.
     #[test]
     fn drains_by_segments_hand_over_what_drains_one_by_one_do(
         steps in proptest::collection::vec((0usize..4, 0usize..80, proptest::bool::ANY), 1..40),
@@ -145,9 +149,10 @@ proptest::proptest! {
     }
 }
 
-/// A drain by segments hands each full segment it reads whole as one, once the subscriber
-/// keeps up; a lagging one that has more of a publisher than its backlog gets them one by one,
-/// only the newest of that publisher.
+/// A drain by segments hands each full segment it reads whole as one, once the subscriber keeps up.
+///
+/// A lagging one that has more of a publisher than its backlog gets them one by one, only the
+/// newest of that publisher.
 #[test]
 fn full_segments_are_handed_whole_unless_the_backlog_overflows() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::new(Sizing {
@@ -213,8 +218,10 @@ fn dropped_subscriber_is_removed() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Messages spanning many segments arrive complete and in order, segments every cursor
-/// passed are freed, and a subscriber lagging past the cap still gets the newest messages.
+/// Messages spanning many segments arrive complete and in order.
+///
+/// Segments every cursor passed are freed, and a subscriber lagging past the cap still gets the
+/// newest messages.
 #[test]
 fn log_spans_segments_and_is_trimmed() -> Result<(), Box<dyn std::error::Error>> {
     let net = LocalNetwork::new(Sizing {
