@@ -68,8 +68,9 @@ pub struct MessageSummary {
     pub fused: u64,
     /// Deliveries plus drops: every (message, receiver) pair the link model decided on.
     pub offered: u64,
-    /// Actions the world refused, by cause (not from the agent they name, undecodable, refused
-    /// by the transport); absent when there were none.
+    /// Actions the world refused, by cause; absent when there were none.
+    ///
+    /// The causes: not from the agent they name, undecodable, refused by the transport.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub refused_by_world: BTreeMap<DropCause, u64>,
 }

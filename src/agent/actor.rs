@@ -1,5 +1,7 @@
-//! The actor loop of one agent: a thin async shell that moves bytes between the transport and
-//! the agent's synchronous core.
+//! The actor loop of one agent.
+//!
+//! It is a thin async shell that moves bytes between the transport and the agent's synchronous
+//! core.
 
 use std::sync::Arc;
 
@@ -11,8 +13,10 @@ use crate::transport::{Endpoint, WORLD};
 use crate::wire::{self, Action, Control, DropCause, DropCounts, PeerBody};
 use crate::world::Prior;
 
-/// Agent `id`, built from `prior`, whose grids are then let go: the belief holds what it needs of
-/// them, and they are not kept for the agent's lifetime (half a MiB each at 256×256).
+/// Agent `id`, built from `prior`, whose grids are then let go.
+///
+/// The belief holds what it needs of them, and they are not kept for the agent's lifetime (half a
+/// MiB each at 256×256).
 fn build(scenario: &Arc<Scenario>, id: u32, model: Option<&TdModel>, prior: &mut Prior) -> Result<Agent, AgentError> {
     let agent = Agent::new(scenario.clone(), id, prior, model)?;
     *prior = Prior {
@@ -57,9 +61,11 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
     Ok(())
 }
 
-/// The actor loop of one agent: wait for the world's control messages; on each measurement,
-/// drain the peers' messages, step, publish the observation, then the action. Returns when the
-/// world says stop (after sending the final report) or goes away.
+/// The actor loop of one agent.
+///
+/// Wait for the world's control messages; on each measurement, drain the peers' messages, step,
+/// publish the observation, then the action. Returns when the world says stop (after sending the
+/// final report) or goes away.
 ///
 /// `control` subscribes to this agent's control topic and publishes on the actions topic;
 /// `peers` publishes and subscribes on the peer topic, and `intake` takes in what it received.

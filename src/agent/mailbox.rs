@@ -1,5 +1,7 @@
-//! The receive side of an agent: a [`Mailbox`] takes in what the peers sent, as bytes, and
-//! delivers it, as checked messages, at the tick the link model says.
+//! The receive side of an agent.
+//!
+//! A [`Mailbox`] takes in what the peers sent, as bytes, and delivers it, as checked messages, at
+//! the tick the link model says.
 //!
 //! Every received byte string is decoded, validated and bound to the publisher it came from,
 //! then the link model (loss, burst loss, delay, jitter, range, partitions, bandwidth) decides
@@ -29,13 +31,15 @@ const _: () = assert!(local::SEGMENT <= BLOCK);
 pub struct Incoming<'a> {
     /// Who published it, as the transport knows it.
     pub origin: Origin,
-    /// Its first bytes: `&bytes[..bytes.len().min(wire::HEAD)]`, perhaps from a copy the
-    /// transport keeps apart from the body (see [`Entry::head`]).
+    /// Its first bytes: `&bytes[..bytes.len().min(wire::HEAD)]`.
+    ///
+    /// They may come from a copy the transport keeps apart from the body (see [`Entry::head`]).
     pub head: &'a [u8],
     /// Its bytes.
     pub bytes: &'a [u8],
-    /// Where the receivers of this copy of the bytes share its parse, if the transport keeps
-    /// one copy for all of them.
+    /// Where the receivers of this copy of the bytes share its parse.
+    ///
+    /// Given if the transport keeps one copy for all of them.
     pub parse: Option<&'a SharedParse>,
 }
 
@@ -71,14 +75,16 @@ impl<'a> From<Entry<'a, PeerSlots>> for Incoming<'a> {
     }
 }
 
-/// A peer message's parse, shared by the receivers of one copy of its bytes: the first
-/// receiver that needs it fills it. Boxed, so that the place beside every entry of the log is
-/// a pointer and the entries' heads stay close together.
+/// A peer message's parse, shared by the receivers of one copy of its bytes.
+///
+/// The first receiver that needs it fills it. Boxed, so that the place beside every entry of the
+/// log is a pointer and the entries' heads stay close together.
 pub type SharedParse = OnceLock<Box<wire::Parsed>>;
 
-/// What the agents keep beside the peer topic's messages in the in-process log: each message's
-/// parse, and each full segment's [`BlockIndex`]. Both are functions of the bytes (and their
-/// origins) and the run alone, as [`Slots`] asks.
+/// What the agents keep beside the peer topic's messages in the in-process log.
+///
+/// It holds each message's parse, and each full segment's [`BlockIndex`]. Both are functions of the
+/// bytes (and their origins) and the run alone, as [`Slots`] asks.
 #[derive(Debug)]
 pub enum PeerSlots {}
 
@@ -87,8 +93,9 @@ impl Slots for PeerSlots {
     type Segment = OnceLock<BlockIndex>;
 }
 
-/// Messages received side by side with a place for their [`BlockIndex`], which
-/// [`Mailbox::receive_batch`] takes in: a full segment of the log, or a test's.
+/// Messages received side by side with a place for their [`BlockIndex`].
+///
+/// [`Mailbox::receive_batch`] takes them in: a full segment of the log, or a test's.
 pub(super) trait Batch {
     /// How many messages.
     fn len(&self) -> usize;
@@ -139,10 +146,11 @@ pub struct Mailbox {
     pub counters: MessageCounters,
     /// The receiver's position as of its latest measurement, once known (see [`Mailbox::at`]).
     here: Option<Pos>,
-    /// Messages dropped on receipt that were sent at the receiving tick or later, with that
-    /// tick: counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
-    /// tick do not depend on whether a peer published before or after this agent drained. Each
-    /// is (tick, cause, how many).
+    /// Messages dropped on receipt that were sent at the receiving tick or later, with that tick.
+    ///
+    /// They are counted once their tick is past ([`Mailbox::deliver`]), so that the counts at every
+    /// tick do not depend on whether a peer published before or after this agent drained. Each is
+    /// (tick, cause, how many).
     early: Vec<(u64, DropCause, u64)>,
 }
 
@@ -181,15 +189,18 @@ impl Mailbox {
         }
     }
 
-    /// Tell the mailbox where its agent is (each tick, before receiving). A message received
-    /// at tick `t` is admitted at `t` or at the next delivery, after at most one move, so with
-    /// a finite range a message out of range by more than one move is dropped on receipt.
+    /// Tell the mailbox where its agent is (each tick, before receiving).
+    ///
+    /// A message received at tick `t` is admitted at `t` or at the next delivery, after at most one
+    /// move, so with a finite range a message out of range by more than one move is dropped on
+    /// receipt.
     pub fn at(&mut self, pos: Pos) {
         self.here = (self.scenario.config.comms.range > 0).then_some(pos);
     }
 
-    /// Take in a message received at tick `now`, with what the agent has fused, if given. Bad
-    /// bytes are dropped and counted.
+    /// Take in a message received at tick `now`, with what the agent has fused, if given.
+    ///
+    /// Bad bytes are dropped and counted.
     ///
     /// A message dropped on its header is read no further than `head`. One in range is taken
     /// from its [`wire::Parsed`] form, which the first receiver of the same copy of the bytes
@@ -269,8 +280,9 @@ impl Mailbox {
         self.pending.push(Some((msg, bytes.len() as u64)));
     }
 
-    /// Count `n` drops on receipt at tick `now` of messages sent at `tick`: at once if `tick` is
-    /// past, else once it is.
+    /// Count `n` drops on receipt at tick `now` of messages sent at `tick`.
+    ///
+    /// They are counted at once if `tick` is past, else once it is.
     fn drop_sent(&mut self, tick: u64, cause: DropCause, n: u64, now: u64) {
         if tick >= now {
             self.early.push((tick, cause, n));
@@ -279,9 +291,10 @@ impl Mailbox {
         }
     }
 
-    /// Take in a full segment of the in-process log at tick `now`, as [`Mailbox::receive`] would
-    /// each of its messages whose origin is not [`Segment::own`], in order, with what the agent
-    /// has fused.
+    /// Take in a full segment of the in-process log at tick `now`.
+    ///
+    /// It takes in, as [`Mailbox::receive`] would, each of the segment's messages whose origin is
+    /// not [`Segment::own`], in order, with what the agent has fused.
     ///
     /// With a radio range, the segment's [`BlockIndex`] (made by its first receiver, kept in the
     /// segment's slot) leaves out the messages surely out of range: those are counted as dropped
@@ -417,9 +430,11 @@ impl Mailbox {
         out
     }
 
-    /// Ask the memory system for the slots of the seen set that the duplicate checks of the
-    /// messages `AHEAD` after the `k`-th of `order` (and at the start, of the first `AHEAD`) will
-    /// read: a large team's senders' slots are far apart and out of cache. Only a hint.
+    /// Ask the memory system for the seen set's slots that the next duplicate checks will read.
+    ///
+    /// Those are the checks of the messages `AHEAD` after the `k`-th of `order` (and at the start,
+    /// of the first `AHEAD`): a large team's senders' slots are far apart and out of cache. Only a
+    /// hint.
     #[inline]
     fn fetch_ahead(&self, order: &[(u32, u64, u32)], k: usize) {
         const AHEAD: usize = 8;

@@ -28,8 +28,9 @@ pub struct RuntimeConfig {
     pub threads: usize,
     /// End the run when every target is marked (`found`) or only at `max_ticks`. Default `found`.
     pub stop: StopRule,
-    /// Run on when agents are lost before the first tick (they never said hello, or exited
-    /// first), instead of failing the run. Default `false`.
+    /// Run on when agents are lost before the first tick, instead of failing the run.
+    ///
+    /// Lost before the first tick: they never said hello, or exited first. Default `false`.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub allow_lost_at_start: bool,
 }

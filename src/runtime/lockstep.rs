@@ -16,8 +16,9 @@ use tokio::sync::mpsc;
 use super::record::{mean_error, rms_difference, sampled_agents};
 use super::{AgentMaps, Progress, Reassignment, RunError, RunRecord, Supervisor, TimelineRow};
 
-/// The action in `m`, if it decodes and names the member that published it; anything else is
-/// counted in `refused`.
+/// The action in `m`, if it decodes and names the member that published it.
+///
+/// Anything else is counted in `refused`.
 fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
     let Ok(action) = wire::decode::<Action>(m.bytes) else {
         refused.add(DropCause::Malformed, 1);
@@ -96,8 +97,10 @@ impl Assembly {
     }
 }
 
-/// The world's loop. `controls[i]` publishes on agent i's control topic; `actions` subscribes to
-/// the actions topic; `deaths` yields the id of every agent whose task or process ended.
+/// The world's loop.
+///
+/// `controls[i]` publishes on agent i's control topic; `actions` subscribes to the actions topic;
+/// `deaths` yields the id of every agent whose task or process ended.
 pub async fn drive<C: Endpoint, A: Endpoint>(
     scenario: &Scenario,
     controls: &mut [C],

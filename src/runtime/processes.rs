@@ -82,8 +82,9 @@ impl Supervisor for ProcessSupervisor {
     }
 }
 
-/// Run a scenario with agents as OS processes. Must be called within a multi-threaded tokio
-/// runtime.
+/// Run a scenario with agents as OS processes.
+///
+/// Must be called within a multi-threaded tokio runtime.
 pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
     let launched = Instant::now();
     // Install the handlers before anything is created, so that a signal arriving at any point

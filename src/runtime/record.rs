@@ -28,8 +28,9 @@ pub struct TimelineRow {
     pub dropped: u64,
     /// Bytes of repair traffic (digests and retransmissions) sent so far (all agents).
     pub repair_bytes: u64,
-    /// Largest RMS difference between a sampled agent's predicted mean and the common map's
-    /// (latest sample).
+    /// Largest RMS difference between a sampled agent's predicted mean and the common map's.
+    ///
+    /// It is taken at the latest sample.
     pub divergence: Option<f64>,
     /// Sampled agents whose field belief equals the common map exactly (latest sample).
     pub agreeing: Option<usize>,
@@ -100,15 +101,19 @@ pub struct RunRecord {
     pub common: Belief,
     /// Per agent, the tiles it claimed last (row-major tile indices).
     pub claims: BTreeMap<u32, Vec<u32>>,
-    /// Per lost agent that held tiles: when it was lost, how many tiles it held, and the tick by
-    /// which every one of them had a live owner again.
+    /// The reassignments of the tiles of every lost agent that held tiles.
+    ///
+    /// Per such agent: when it was lost, how many tiles it held, and the tick by which every one of
+    /// them had a live owner again.
     pub reassignments: Vec<Reassignment>,
     /// Wall time of the ticks, seconds.
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.
     pub startup_seconds: f64,
-    /// Actions the world refused, by cause: not from the agent they name, undecodable, or
-    /// refused by the transport (unauthenticated, replayed, evicted).
+    /// Actions the world refused, by cause.
+    ///
+    /// The causes: not from the agent they name, undecodable, or refused by the transport
+    /// (unauthenticated, replayed, evicted).
     pub refused: DropCounts,
 }
 

@@ -1,5 +1,6 @@
-//! Message authentication between the processes of one run: a per-run key, and frames sealed
-//! with a keyed BLAKE3 MAC.
+//! Message authentication between the processes of one run.
+//!
+//! Its parts are a per-run key, and frames sealed with a keyed BLAKE3 MAC.
 //!
 //! The launcher draws a [`RunKey`] from the operating system (the one use of OS randomness in
 //! the crate: the key decides no result, only who may speak) and hands it to each child through
@@ -87,8 +88,9 @@ pub fn member_id(m: Member) -> u32 {
 }
 
 impl TopicKey {
-    /// Write the frame of `bytes` from `member` with sequence number `seq` into `out`, which
-    /// must be `bytes.len() + TRAILER` long.
+    /// Write the frame of `bytes` from `member` with sequence number `seq` into `out`.
+    ///
+    /// `out` must be `bytes.len() + TRAILER` long.
     pub fn seal_into(&self, bytes: &[u8], member: Member, seq: u64, out: &mut [u8]) {
         let n = bytes.len();
         out[..n].copy_from_slice(bytes);
@@ -105,8 +107,9 @@ impl TopicKey {
         out
     }
 
-    /// The message, sender and sequence number of a frame whose tag verifies; `None` for any
-    /// other bytes. The tag is compared in constant time.
+    /// The message, sender and sequence number of a frame whose tag verifies.
+    ///
+    /// `None` for any other bytes. The tag is compared in constant time.
     pub fn open<'a>(&self, frame: &'a [u8]) -> Option<Opened<'a>> {
         let n = frame.len().checked_sub(TRAILER)?;
         let (signed, tag) = frame.split_at(n + 12);

@@ -108,8 +108,10 @@ use super::{Endpoint, Member, Message, Network, Origin, Rejected, Sizing, Topic,
 /// The iceoryx2 service type: inter-process, with thread-safe (hence `Send`) ports.
 type Svc = ipc_threadsafe::Service;
 
-/// Publishers, nodes and notifiers beyond the members': a non-member that opens one takes no
-/// member's place. Subscribers and listeners have no spares (see the module docs).
+/// Publishers, nodes and notifiers beyond the members'.
+///
+/// A non-member that opens one takes no member's place. Subscribers and listeners have no spares
+/// (see the module docs).
 const SPARE_PORTS: usize = 8;
 /// Subscribers that may hold one old sample of a publisher at the same time (see module docs).
 const BORROW_SLACK: usize = 32;
@@ -156,9 +158,10 @@ impl IpcLimits {
         }
     }
 
-    /// `max_subscribers` and `max_listeners` of `topic`'s services: exactly the members that
-    /// read it (every agent the peers, agent `i` its control, the world the actions), so no
-    /// other process can subscribe once they have.
+    /// The `max_subscribers` and `max_listeners` of `topic`'s services.
+    ///
+    /// Exactly the members that read it (every agent the peers, agent `i` its control, the world
+    /// the actions), so no other process can subscribe once they have.
     pub fn readers(&self, topic: Topic) -> usize {
         match topic {
             Topic::Peers => self.members - 1,
@@ -166,8 +169,9 @@ impl IpcLimits {
         }
     }
 
-    /// Upper bound of the data segment bytes one publisher commits (payload only; iceoryx2 adds a
-    /// small header per sample).
+    /// Upper bound of the data segment bytes one publisher commits.
+    ///
+    /// It counts payload only; iceoryx2 adds a small header per sample.
     pub fn publisher_segment_bytes(&self) -> usize {
         self.pool_samples * (self.max_message + auth::TRAILER)
     }
@@ -205,8 +209,9 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::backend("iceoryx2 service name", e))
 }
 
-/// A run's topics over iceoryx2 shared memory. Cheap to clone; all clones share one iceoryx2
-/// node.
+/// A run's topics over iceoryx2 shared memory.
+///
+/// Cheap to clone; all clones share one iceoryx2 node.
 #[derive(Clone)]
 pub struct IpcNetwork {
     inner: Arc<IpcInner>,
@@ -232,9 +237,10 @@ impl std::fmt::Debug for IpcNetwork {
 }
 
 impl IpcNetwork {
-    /// Opens the node of this process for run `run_id`, whose members hold `key`. Services are
-    /// created by [`IpcNetwork::create_services`] or on first use by whichever process comes
-    /// first; every process of the run must pass the same `sizing`.
+    /// Opens the node of this process for run `run_id`, whose members hold `key`.
+    ///
+    /// Services are created by [`IpcNetwork::create_services`] or on first use by whichever process
+    /// comes first; every process of the run must pass the same `sizing`.
     pub fn new(run_id: &str, sizing: Sizing, key: RunKey) -> Result<Self, TransportError> {
         let config = run_config(run_id)?;
         let node = NodeBuilder::new()
@@ -320,9 +326,10 @@ impl IpcNetwork {
         }
     }
 
-    /// Create every service of a team of `agents` (the launcher does, before it starts any
-    /// member), failing if any exists already: a run's services are never ones another process
-    /// made with its own limits. They live as long as the returned value.
+    /// Create every service of a team of `agents`, failing if any exists already.
+    ///
+    /// The launcher calls it before it starts any member, so a run's services are never ones
+    /// another process made with its own limits. They live as long as the returned value.
     pub fn create_services(&self, agents: u32) -> Result<Services, TransportError> {
         let guard = self.inner.node.lock().unwrap_or_else(PoisonError::into_inner);
         let node = guard.as_ref().ok_or(TransportError::Closed)?;
@@ -527,9 +534,11 @@ impl SubSide {
             .map_err(|e| TransportError::backend("consume iceoryx2 events", format!("{e:?}")))
     }
 
-    /// The listener fd registered with the current tokio runtime's reactor. The registration
-    /// is redone when the endpoint is awaited under another runtime than before: a registration
-    /// belongs to one reactor, and a reactor that is no longer driven never wakes anybody.
+    /// The listener fd registered with the current tokio runtime's reactor.
+    ///
+    /// The registration is redone when the endpoint is awaited under another runtime than before: a
+    /// registration belongs to one reactor, and a reactor that is no longer driven never wakes
+    /// anybody.
     fn async_fd(&mut self) -> Result<&AsyncFd<ListenerFd>, TransportError> {
         // `register_with_interest` panics outside a tokio runtime; report it instead.
         let runtime = tokio::runtime::Handle::try_current()
@@ -554,8 +563,9 @@ impl SubSide {
     }
 }
 
-/// An endpoint of an [`IpcNetwork`]. Dropping it removes its ports; the last port of a service
-/// removes the service.
+/// An endpoint of an [`IpcNetwork`].
+///
+/// Dropping it removes its ports; the last port of a service removes the service.
 pub struct IpcEndpoint {
     sub: Option<SubSide>,
     publ: Option<PubSide>,
@@ -690,9 +700,10 @@ impl Endpoint for IpcEndpoint {
     }
 }
 
-/// Removes the stale resources of every dead iceoryx2 node of any hetsearch run (and of the
-/// default iceoryx2 prefix), e.g. after a `kill -9`. Meant to be called by a launcher at start.
-/// Returns how many dead nodes were cleaned up.
+/// Removes the stale resources of every dead iceoryx2 node, e.g. after a `kill -9`.
+///
+/// The nodes are those of any hetsearch run and of the default iceoryx2 prefix. Meant to be called
+/// by a launcher at start. Returns how many dead nodes were cleaned up.
 pub fn cleanup_dead_nodes() -> usize {
     let mut prefixes: BTreeSet<String> = run_prefixes_on_disk();
     prefixes.insert("iox2_".to_owned());
@@ -703,8 +714,9 @@ pub fn cleanup_dead_nodes() -> usize {
         .sum()
 }
 
-/// Removes the stale resources of the dead iceoryx2 nodes of run `run_id`. Returns how many
-/// dead nodes were cleaned up.
+/// Removes the stale resources of the dead iceoryx2 nodes of run `run_id`.
+///
+/// Returns how many dead nodes were cleaned up.
 pub fn cleanup_dead_nodes_of_run(run_id: &str) -> Result<usize, TransportError> {
     Ok(cleanup_dead_nodes_of(&run_config(run_id)?))
 }
@@ -734,9 +746,11 @@ fn cleanup_dead_nodes_of(config: &Config) -> usize {
         .count()
 }
 
-/// Removes everything run `run_id` left in `/dev/shm` and `/tmp/iceoryx2` (dead nodes' resources,
-/// services, the global management segment), for a launcher after a run. Refuses (returns
-/// `Err`) while a node of the run is still alive. Returns how many files were removed.
+/// Removes everything run `run_id` left in `/dev/shm` and `/tmp/iceoryx2`.
+///
+/// For a launcher after a run, it removes dead nodes' resources, services and the global management
+/// segment. Refuses (returns `Err`) while a node of the run is still alive. Returns how many files
+/// were removed.
 pub fn remove_run_services(run_id: &str) -> Result<usize, TransportError> {
     let config = run_config(run_id)?;
     cleanup_dead_nodes_of(&config);
@@ -752,9 +766,11 @@ pub fn remove_run_services(run_id: &str) -> Result<usize, TransportError> {
         .count())
 }
 
-/// Removes every file of every hetsearch run none of whose nodes is alive (runs whose processes
-/// were all killed), after cleaning up their dead nodes. For launchers and CI hygiene; runs with
-/// a live node are left alone. Returns how many files were removed.
+/// Removes every file of every hetsearch run none of whose nodes is alive.
+///
+/// Those are runs whose processes were all killed; their dead nodes are cleaned up first. For
+/// launchers and CI hygiene; runs with a live node are left alone. Returns how many files were
+/// removed.
 pub fn remove_dead_runs() -> usize {
     let mut removed = 0;
     for prefix in run_prefixes_on_disk() {
@@ -782,8 +798,10 @@ fn recently_created(files: &[PathBuf]) -> bool {
     oldest.is_some_and(|t| t.elapsed().map_or(true, |age| age < std::time::Duration::from_secs(2)))
 }
 
-/// Takes group and other permissions off the run's files that have them: iceoryx2 makes its
-/// per-prefix node counter (the global management segment) readable and writable by all.
+/// Takes group and other permissions off the run's files that have them.
+///
+/// iceoryx2 makes its per-prefix node counter (the global management segment) readable and writable
+/// by all.
 fn owner_only(prefix: &str) {
     use std::os::unix::fs::PermissionsExt as _;
     for f in run_files_with_prefix(prefix) {
@@ -844,9 +862,10 @@ fn run_prefixes_on_disk() -> BTreeSet<String> {
         .collect()
 }
 
-/// Raises this process's soft limit of open files to the hard limit and returns the new soft
-/// limit. iceoryx2 keeps a file descriptor per connection, so a process holding many endpoints
-/// of a large team (or a test opening a team in one process) needs more than the usual 1,024.
+/// Raises this process's soft limit of open files to the hard limit and returns the new soft limit.
+///
+/// iceoryx2 keeps a file descriptor per connection, so a process holding many endpoints of a large
+/// team (or a test opening a team in one process) needs more than the usual 1,024.
 pub fn raise_fd_limit() -> std::io::Result<u64> {
     let mut lim = libc::rlimit {
         rlim_cur: 0,

@@ -31,11 +31,13 @@ use std::future::Future;
 /// A named stream of messages within one run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
-    /// Agent-to-agent traffic: observations and consensus messages. Every agent publishes and
-    /// subscribes.
+    /// Agent-to-agent traffic: observations and consensus messages.
+    ///
+    /// Every agent publishes and subscribes.
     Peers,
-    /// World-to-agent control for one agent: measurements, stop. The world publishes, agent `i`
-    /// subscribes.
+    /// World-to-agent control for one agent: measurements, stop.
+    ///
+    /// The world publishes, agent `i` subscribes.
     Control(u32),
     /// Agent-to-world actions: moves, marks, reports. Every agent publishes, the world subscribes.
     Actions,
@@ -100,10 +102,12 @@ impl TransportError {
     }
 }
 
-/// Who published a received message: the [`Member`] the transport vouches for, as
-/// [`Member::origin`] numbers it. It is the transport's knowledge of the publisher (the
-/// in-process transport's own bookkeeping, a verified MAC between processes), never a claim read
-/// from the message; receivers accept a sender id only from its own member's origin.
+/// Who published a received message: the [`Member`] the transport vouches for.
+///
+/// The number is the one [`Member::origin`] gives that member. It is the transport's knowledge of
+/// the publisher (the in-process transport's own bookkeeping, a verified MAC between processes),
+/// never a claim read from the message; receivers accept a sender id only from its own member's
+/// origin.
 pub type Origin = u64;
 
 /// A member of a run: the world (the launcher) or one agent. Every endpoint is opened for one.
@@ -116,8 +120,9 @@ pub enum Member {
 }
 
 impl Member {
-    /// The member's [`Origin`]: [`WORLD`] for the world, one more than its id for an agent
-    /// (origins are small and dense, so receivers index by them).
+    /// The member's [`Origin`]: [`WORLD`] for the world, one more than its id for an agent.
+    ///
+    /// Origins are small and dense, so receivers index by them.
     pub const fn origin(self) -> Origin {
         match self {
             Member::World => WORLD,
@@ -154,20 +159,23 @@ pub trait Endpoint: Send + 'static {
     /// Publish `bytes` to every current subscriber of the publishing topic. Never blocks.
     fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError>;
 
-    /// Hand every message that has arrived to `f`, oldest first per publisher. Never blocks.
-    /// Returns how many messages were handed over.
+    /// Hand every message that has arrived to `f`, oldest first per publisher.
+    ///
+    /// Never blocks. Returns how many messages were handed over.
     fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError>;
 
-    /// Wait until a message may be ready to drain. Spurious wake-ups are allowed; waiting never
-    /// busy-polls.
+    /// Wait until a message may be ready to drain.
+    ///
+    /// Spurious wake-ups are allowed; waiting never busy-polls.
     fn readable(&mut self) -> impl Future<Output = Result<(), TransportError>> + Send;
 
     /// This endpoint's own origin id, as receivers see it.
     fn origin(&self) -> Origin;
 
-    /// What the transport dropped before [`Endpoint::drain`] handed messages over, since the
-    /// last call. A transport that carries messages only inside one process, where nothing can
-    /// be forged, replayed or evicted, keeps the default: nothing.
+    /// What the transport dropped before [`Endpoint::drain`] handed messages over.
+    ///
+    /// It covers the time since the last call. A transport that carries messages only inside one
+    /// process, where nothing can be forged, replayed or evicted, keeps the default: nothing.
     fn take_rejected(&mut self) -> Rejected {
         Rejected::default()
     }
@@ -178,9 +186,10 @@ pub trait Network: Send + Sync + 'static {
     /// The endpoint type.
     type Endpoint: Endpoint;
 
-    /// Open an endpoint of `member`, publishing on `publish` and subscribed to `subscribe` (either
-    /// optional). What it publishes reaches receivers with `member`'s origin. A member publishes
-    /// on a topic through at most one endpoint.
+    /// Open an endpoint of `member`, publishing on `publish` and subscribed to `subscribe`.
+    ///
+    /// Either is optional. What it publishes reaches receivers with `member`'s origin. A member
+    /// publishes on a topic through at most one endpoint.
     fn endpoint(
         &self,
         member: Member,

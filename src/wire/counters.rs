@@ -45,8 +45,10 @@ pub enum DropCause {
     Unauthenticated,
     /// A member's message again, or older than one taken in: a replay.
     Replayed,
-    /// A member's messages the transport lost before this receiver drained them (iceoryx2
-    /// evicts the oldest message of a full queue), found by the gap in its sequence numbers.
+    /// A member's messages the transport lost before this receiver drained them.
+    ///
+    /// They are found by the gap in the member's sequence numbers (iceoryx2 evicts the oldest
+    /// message of a full queue).
     Evicted,
 }
 

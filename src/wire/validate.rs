@@ -106,8 +106,10 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
     }
 }
 
-/// Check a control message from the world to agent `me`, whose last measurement was at tick
-/// `last` (if any): the world's bytes are checked like a peer's.
+/// Check a control message from the world to agent `me`.
+///
+/// The agent's last measurement was at tick `last` (if any). The world's bytes are checked like a
+/// peer's.
 ///
 /// A measurement's tick must follow the last one; its footprint is the receiver's sensor around
 /// a position on the grid (or, when the run is blind, the empty one at that position), with one
@@ -154,8 +156,9 @@ pub fn validate_control(c: &Control, scenario: &Scenario, me: u32, last: Option<
     }
 }
 
-/// Whether a measurement is the world's blind one: an empty footprint at the position, nothing
-/// read.
+/// Whether a measurement is the world's blind one.
+///
+/// The blind one is an empty footprint at the position, with nothing read.
 fn is_blind(m: &Measurement) -> bool {
     let (p, r) = (m.pos, m.rect);
     (r.x0, r.y0, r.x1, r.y1) == (p.x, p.y, p.x, p.y) && m.readings.is_empty() && m.alarms.is_empty()

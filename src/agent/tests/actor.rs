@@ -1,5 +1,6 @@
-//! Tests of the actor loop against its control topic: who may send control, and what the world's
-//! messages must be.
+//! Tests of the actor loop against its control topic.
+//!
+//! They cover who may send control, and what the world's messages must be.
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -40,10 +41,12 @@ impl<E: Endpoint> Actions<E> {
     }
 }
 
-/// A control message from another member than the world is refused and counted; one from the
-/// world with a footprint off the grid (which once panicked the agent, indexing its belief out
-/// of range) or with non-finite readings or a tick out of order is refused and counted, and the
-/// agent goes on: it acts on the world's valid measurements and stops only at the world's stop.
+/// Control from another member than the world, or bad control from it, is refused and counted.
+///
+/// A control message from another member than the world is refused and counted; one from the world
+/// with a footprint off the grid (which once panicked the agent, indexing its belief out of range)
+/// or with non-finite readings or a tick out of order is refused and counted, and the agent goes
+/// on: it acts on the world's valid measurements and stops only at the world's stop.
 #[tokio::test(flavor = "current_thread")]
 async fn control_from_a_non_world_or_off_the_grid_is_refused_and_the_agent_goes_on() {
     let (s, w, _) = setup();
@@ -116,8 +119,9 @@ async fn control_from_a_non_world_or_off_the_grid_is_refused_and_the_agent_goes_
     assert_eq!(d.get(&DropCause::Replayed), Some(&1), "tick out of order: {d:?}");
 }
 
-/// The checks of a control message on their own: the blind measurement the world sends is
-/// valid, every bad one has its cause.
+/// The checks of a control message on their own.
+///
+/// The blind measurement the world sends is valid, every bad one has its cause.
 #[test]
 fn validate_control_names_each_cause() {
     let (s, w, _) = setup();

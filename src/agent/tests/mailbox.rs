@@ -1,5 +1,7 @@
-//! The mailbox: hostile and out-of-reach messages, summaries the receiver has, and blocks
-//! taken in through their index as one by one.
+//! Tests of the mailbox.
+//!
+//! They cover hostile and out-of-reach messages, summaries the receiver has, and blocks taken in
+//! through their index as one by one.
 
 use std::cell::Cell;
 use std::sync::{Arc, OnceLock};
@@ -18,8 +20,9 @@ use crate::transport::{Member, Origin};
 use crate::wire::{self, DropCause, Header, PeerBody, PeerMessage};
 use crate::world::World;
 
-/// Garbage, truncated, forged, replayed and out-of-range messages are dropped and counted by
-/// cause, and the belief is exactly what it would be without them.
+/// Garbage, truncated, forged, replayed and out-of-range messages are dropped and counted.
+///
+/// They are counted by cause, and the belief is exactly what it would be without them.
 #[test]
 fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
     let (s, w, p) = setup();
@@ -109,10 +112,11 @@ fn hostile_messages_are_dropped_counted_and_never_touch_the_belief() {
     assert_eq!(a.belief().hash(), control.belief().hash());
 }
 
-/// With a finite range, a message out of range by more than one move of the receiver is
-/// dropped on its header (its body is never decoded: a garbage body counts as out of
-/// range, not as malformed); one just beyond the range is still judged at delivery, from
-/// where the receiver then is.
+/// With a finite range, a message far out of range is dropped on its header.
+///
+/// Far means out of range by more than one move of the receiver. Its body is never decoded: a
+/// garbage body counts as out of range, not as malformed. One just beyond the range is still judged
+/// at delivery, from where the receiver then is.
 #[test]
 fn out_of_reach_messages_are_dropped_on_their_header() {
     let (s, w, p) = setup_with(&["world.width=48", "world.height=48", "comms.range=10"]);
@@ -161,10 +165,11 @@ fn out_of_reach_messages_are_dropped_on_their_header() {
     assert_eq!(inbox.len(), 1);
 }
 
-/// A summary of observations the receiver has all fused is delivered with its rows left
-/// out, and absorbing it changes nothing; a summary covering one more observation keeps its
-/// rows, and absorbing them makes the belief more precise. A malformed summary is dropped
-/// as before, whatever the receiver has.
+/// A summary of observations the receiver has all fused is delivered with its rows left out.
+///
+/// Absorbing it changes nothing; a summary covering one more observation keeps its rows, and
+/// absorbing them makes the belief more precise. A malformed summary is dropped as before, whatever
+/// the receiver has.
 #[test]
 fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
     let (s, _, p) = setup();
@@ -334,9 +339,11 @@ fn one_by_one(m: &mut Mailbox, block: &TestBlock, skip: Origin, now: u64) {
 }
 
 proptest::proptest! {
-    /// A mailbox that takes in a block through its index ends in the state of one that took
-    /// in its messages one by one: the same drops by cause, early or not, and the same
-    /// messages delivered, whether it made the index or found it made by another receiver.
+    /// A block taken in through its index leaves a mailbox as its messages one by one do.
+    ///
+    /// A mailbox that takes in a block through its index ends in the state of one that took in its
+    /// messages one by one: the same drops by cause, early or not, and the same messages delivered,
+    /// whether it made the index or found it made by another receiver.
     #[test]
     fn a_block_received_through_its_index_is_received_as_one_by_one(
         picks in proptest::collection::vec(
@@ -376,8 +383,9 @@ proptest::proptest! {
     }
 }
 
-/// A receiver looks at none of a block's messages from beyond its reach, and counts them
-/// all: those of past ticks at once, those of its own tick once it is past.
+/// A receiver looks at none of a block's messages from beyond its reach, and counts them all.
+///
+/// Those of past ticks are counted at once, those of its own tick once it is past.
 #[test]
 fn messages_beyond_reach_are_counted_without_being_looked_at() {
     let (s, w) = scenario(8, false);

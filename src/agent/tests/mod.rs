@@ -1,5 +1,6 @@
-//! Tests of the agent's actor loop (`actor.rs`), mailbox (`mailbox.rs`) and step (`step.rs`),
-//! and the builders they share.
+//! Tests of the agent's actor loop, mailbox and step, and the builders they share.
+//!
+//! The tests are in `actor.rs`, `mailbox.rs` and `step.rs`.
 
 use std::sync::Arc;
 
@@ -35,8 +36,9 @@ pub(super) fn observation(s: &Scenario, w: &World, sender: u32, seq: u64, tick: 
     observation_at(s, w, sender, seq, tick, Pos::new(5, 5))
 }
 
-/// An observation by `sender` (of the team's kinds, cycling past the team) measured at
-/// (5, 5), with `pos` in its header.
+/// An observation by `sender` measured at (5, 5), with `pos` in its header.
+///
+/// Its kind is one of the team's kinds, cycling past the team.
 pub(super) fn observation_at(s: &Scenario, w: &World, sender: u32, seq: u64, tick: u64, pos: Pos) -> PeerMessage {
     let kind = s.agents[sender as usize % s.team_size()].kind;
     let sensor = Sensor::new(&s.kinds[kind].sensor);

@@ -1,5 +1,7 @@
-//! The step: determinism, learning feedback, summaries, map refreshes, and fusion in any
-//! delivery order.
+//! Tests of the step.
+//!
+//! They cover determinism, learning feedback, summaries, map refreshes, and fusion in any delivery
+//! order.
 
 use std::sync::Arc;
 
@@ -33,9 +35,10 @@ fn step_is_deterministic() {
     assert_eq!(a.belief().hash(), b.belief().hash());
 }
 
-/// A learning policy is told what its own measurements gained: with every reward term but
-/// `td.reward.info` set to zero, a TD agent's reward is the information it gained, positive
-/// from its first look at unvisited cells; without the gain it would stay zero.
+/// A learning policy is told what its own measurements gained.
+///
+/// With every reward term but `td.reward.info` set to zero, a TD agent's reward is the information
+/// it gained, positive from its first look at unvisited cells; without the gain it would stay zero.
 #[test]
 fn a_td_agent_is_rewarded_for_the_information_it_gains() {
     let (s, w, p) = setup_with(&[
@@ -63,8 +66,9 @@ fn a_td_agent_is_rewarded_for_the_information_it_gains() {
     assert!(learned.reward > 0.0, "reward {}", learned.reward);
 }
 
-/// A summary leaves out the row chunks its sum never touched, but for the last; absorbing
-/// what it sends changes a belief exactly as absorbing every chunk does.
+/// A summary leaves out the row chunks its sum never touched, but for the last.
+///
+/// Absorbing what it sends changes a belief exactly as absorbing every chunk does.
 #[test]
 fn a_summary_leaves_out_untouched_rows_and_absorbs_the_same() {
     let (s, w, _) = setup_with(&["world.width=40", "world.height=600"]);
@@ -127,9 +131,11 @@ fn a_summary_leaves_out_untouched_rows_and_absorbs_the_same() {
     );
 }
 
-/// The maps an agent refreshes region by region stay equal to recomputing them whole: the
-/// predicted map after every snapshot refresh, the responsible map after every map refresh,
-/// over a walk with its own measurements and peers' observations anywhere on the grid.
+/// The maps an agent refreshes region by region stay equal to recomputing them whole.
+///
+/// That holds for the predicted map after every snapshot refresh and the responsible map after
+/// every map refresh, over a walk with its own measurements and peers' observations anywhere on the
+/// grid.
 #[test]
 fn maps_refreshed_by_region_equal_whole_recomputes() {
     let (s, w, p) = setup();
@@ -165,9 +171,11 @@ fn maps_refreshed_by_region_equal_whole_recomputes() {
 }
 
 proptest::proptest! {
-    /// Observations from three origins delivered to an agent in any order, with duplicates,
-    /// fresh or as repairs, leave its field belief identical to the centralised fusion of
-    /// the distinct observations it received.
+    /// An agent's field belief is the centralised fusion's, whatever the delivery order.
+    ///
+    /// Observations from three origins delivered to an agent in any order, with duplicates, fresh
+    /// or as repairs, leave its field belief identical to the centralised fusion of the distinct
+    /// observations it received.
     #[test]
     fn any_delivery_order_with_duplicates_equals_the_centralised_fusion(
         picks in proptest::collection::vec((1u32..4, 0u64..12, proptest::bool::ANY), 1..60),

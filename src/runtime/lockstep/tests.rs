@@ -2,8 +2,10 @@
 
 use super::*;
 
-/// The world takes an action only from the agent it names: another member's (a forged act,
-/// hello or final) and undecodable bytes are refused and counted.
+/// The world takes an action only from the agent it names.
+///
+/// Another member's action (a forged act, hello or final) and undecodable bytes are refused and
+/// counted.
 #[test]
 fn an_action_is_taken_only_from_the_agent_it_names() {
     let hello = |agent| {
