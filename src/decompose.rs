@@ -120,7 +120,7 @@ pub struct ResponsibleMap {
     pub tile: usize,
     /// Gain rate of each kind per cell (nats per tick).
     ///
-    /// A map refreshed by a decomposer that keeps one kind ([`Decomposer::keeping`]) holds that
+    /// A map refreshed by a decomposer that keeps one kind (`Decomposer::keeping`) holds that
     /// kind's rates only; the others are empty grids. [`ResponsibleMap::rate`] tells the two apart.
     pub rates: Vec<Grid<f32>>,
 }

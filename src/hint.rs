@@ -55,6 +55,7 @@ pub fn set_baseline_only(on: bool) {
 /// bits). Takes a free function with no type parameters (lifetimes are fine); its body is inlined
 /// into both copies, and with it the `#[inline]` helpers it calls.
 #[macro_export]
+#[doc(hidden)]
 macro_rules! avx2_dispatch {
     (
         $(#[$attr:meta])*

@@ -18,28 +18,28 @@
 //! and the binary. Test code (inline `#[cfg(test)]` modules, `tests.rs` files) may use anything.
 //!
 //! - [`grid`]: dense grids, cell positions, windows, and the action space (`Move`).
-//! - [`rng`]: named, seeded random streams — the only source of randomness.
-//! - [`stats`]: medians and percentiles, one rule for every figure and table.
-//! - [`le_block`]: vectors sent as one little-endian byte block (readings, digests).
-//! - [`hint`]: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
+//! - `rng`: named, seeded random streams — the only source of randomness.
+//! - `stats`: medians and percentiles, one rule for every figure and table.
+//! - `le_block`: vectors sent as one little-endian byte block (readings, digests).
+//! - `hint`: CPU hints: prefetching the next footprint to fuse; AVX2 copies of the hot loops.
 //! - [`config`]: scenario and agent-kind files, parsed then validated once into a [`config::Scenario`].
-//! - [`kernel`]: separable Gaussian kernels and convolution.
-//! - [`world`]: the ground truth — field, uncertainty map, targets, the agents' prior.
-//! - [`sensor`]: footprints, noisy readings, detections, and the observations they become.
-//! - [`belief`]: an agent's field belief (information form) and target log-odds; map error.
-//! - [`fusion`]: the map-fusion rules the report compared (mean, weighted, information).
-//! - [`gp`]: exact Gaussian-process regression, the reference for the fast predicted map.
-//! - [`decompose`]: the responsible map — which kind gains information fastest where.
-//! - [`consensus`]: the common map as a CRDT of observations; digests, repair, summaries.
-//! - [`ownership`]: tiles of the responsible map negotiated among agents of a kind.
+//! - `kernel`: separable Gaussian kernels and convolution.
+//! - `world`: the ground truth — field, uncertainty map, targets, the agents' prior.
+//! - `sensor`: footprints, noisy readings, detections, and the observations they become.
+//! - `belief`: an agent's field belief (information form) and target log-odds; map error.
+//! - `fusion`: the map-fusion rules the report compared (mean, weighted, information).
+//! - `gp`: exact Gaussian-process regression, the reference for the fast predicted map.
+//! - `decompose`: the responsible map — which kind gains information fastest where.
+//! - `consensus`: the common map as a CRDT of observations; digests, repair, summaries.
+//! - `ownership`: tiles of the responsible map negotiated among agents of a kind.
 //! - [`model`]: trained TD models and their versioned file format, one file per kind.
 //! - [`policy`]: the `Policy` trait and the search strategies, TD learning among them.
-//! - [`wire`]: every message, its bounded encoding and its validation.
+//! - `wire`: every message, its bounded encoding and its validation.
 //! - [`transport`]: publish/subscribe endpoints (in-process and iceoryx2) and the link model.
-//! - [`reach`]: which of a block of messages a receiver with a radio range can hear, at once.
-//! - [`agent`]: the agent's synchronous `step` and the async actor loop around it.
+//! - `reach`: which of a block of messages a receiver with a radio range can hear, at once.
+//! - `agent`: the agent's synchronous `step` and the async actor loop around it.
 //! - [`runtime`]: the world's lockstep loop, supervision, tasks and processes modes.
-//! - [`figures`]: PNG figures like a paper's: maps, overlays, line charts.
+//! - `figures`: PNG figures like a paper's: maps, overlays, line charts.
 //! - [`report`]: `results.json`, `timeline.csv` and the run's figures.
 //! - [`train`]: training TD models over episodes of real runs on fresh worlds.
 //! - [`experiment`]: many runs in parallel — `compare` (policies on held-out seeds) and `sweep`
@@ -53,8 +53,11 @@
 //! agent's own [`View`]; plugs in a transport by implementing [`Endpoint`] and [`Network`]; trains
 //! TD models ([`train`]) and compares policies or sweeps parameters ([`experiment`]). The modules
 //! below the API (the stages' insides: sensor models, consensus, the wire format, ...) are
-//! hidden from these docs and may change at any time; the crate's own binary, benches and
-//! tests reach them.
+//! private to the crate.
+
+// Without `internals`, what only the crate's tests, benches and reference implementations (the
+// exact GP, the report's fusion rules) use is unused in the build; with it, all of it is public.
+#![cfg_attr(not(feature = "internals"), allow(dead_code, unused_imports))]
 
 // The API: modules whose items a library user builds on.
 pub mod config;
@@ -67,41 +70,31 @@ pub mod runtime;
 pub mod train;
 pub mod transport;
 
-// The stages' insides, public only for the crate's binary, benches and tests.
-#[doc(hidden)]
-pub mod agent;
-#[doc(hidden)]
-pub mod belief;
-#[doc(hidden)]
-pub mod consensus;
-#[doc(hidden)]
-pub mod decompose;
-#[doc(hidden)]
-pub mod figures;
-#[doc(hidden)]
-pub mod fusion;
-#[doc(hidden)]
-pub mod gp;
+// The stages' insides: private to the crate, unless the `internals` feature makes them public
+// (hidden from these docs) for the crate's own tests and benches, which turn it on through their
+// dev-dependency on the crate itself. A library user never needs it.
+macro_rules! internal {
+    ($($name:ident),* $(,)?) => {$(
+        #[cfg(feature = "internals")]
+        #[doc(hidden)]
+        pub mod $name;
+        #[cfg(not(feature = "internals"))]
+        mod $name;
+    )*};
+}
+
+internal!(
+    agent, belief, consensus, decompose, figures, fusion, gp, kernel, le_block, ownership, reach, rng, sensor, stats,
+    wire, world,
+);
+
+// `hint` exports a macro (`avx2_dispatch!`) that the crate names by its path, which a module
+// declared by a macro cannot do.
+#[cfg(feature = "internals")]
 #[doc(hidden)]
 pub mod hint;
-#[doc(hidden)]
-pub mod kernel;
-#[doc(hidden)]
-pub mod le_block;
-#[doc(hidden)]
-pub mod ownership;
-#[doc(hidden)]
-pub mod reach;
-#[doc(hidden)]
-pub mod rng;
-#[doc(hidden)]
-pub mod sensor;
-#[doc(hidden)]
-pub mod stats;
-#[doc(hidden)]
-pub mod wire;
-#[doc(hidden)]
-pub mod world;
+#[cfg(not(feature = "internals"))]
+mod hint;
 
 /// What an agent's belief holds: its field (information form) and target log-odds.
 pub use belief::{Belief, Predicted};

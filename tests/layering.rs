@@ -194,7 +194,11 @@ fn module_map(lib: &str) -> Vec<String> {
         .lines()
         .skip(1)
         .take_while(|l| l.starts_with("//!"))
-        .filter_map(|l| l.trim_start_matches("//!").trim().strip_prefix("- [`"))
+        // An API module is a link (- [`grid`]: ...), a private one a name (- `agent`: ...).
+        .filter_map(|l| {
+            let item = l.trim_start_matches("//!").trim();
+            item.strip_prefix("- [`").or_else(|| item.strip_prefix("- `"))
+        })
         .filter_map(|l| l.split('`').next().map(str::to_string))
         .collect()
 }

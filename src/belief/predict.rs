@@ -42,7 +42,7 @@ impl Belief {
     /// Each is bit-identical to what the whole-map prediction gives there, and cells outside `win`
     /// are left as they are. The readings within the smoother's radius of `win` are read, nothing
     /// else. A refresh after a change confined to a window `d` recomputes `d` grown by
-    /// [`Smoother::radius`].
+    /// `Smoother::radius`.
     pub fn predict_window(&self, smoother: &Smoother, scratch: &mut PredictScratch, out: &mut Predicted, win: Rect) {
         let (w, h) = (self.width, self.height);
         if out.mean.width() != w || out.mean.height() != h {
@@ -130,7 +130,7 @@ impl Belief {
     /// The smoother, among std `candidates` (cells), with the lowest [`Belief::loo_error`].
     ///
     /// This is the predicted map's length scale chosen by the agent from its own data. Ties and a
-    /// belief without readings give the first candidate; an empty list gives [`Smoother::default`].
+    /// belief without readings give the first candidate; an empty list gives `Smoother::default`.
     pub fn select_smoother(&self, candidates: &[f64], scratch: &mut PredictScratch) -> Smoother {
         self.load_readings(scratch);
         let mut best: Option<(f64, f64)> = None;

@@ -1,6 +1,6 @@
 //! Statistics for experiment summaries: order statistics, least squares, the t quantile.
 //!
-//! [`percentile`] and [`median`] are the crate's order statistics ([`crate::stats`]), re-exported
+//! [`percentile`] and [`median`] are the crate's order statistics (`crate::stats`), re-exported
 //! here beside the rest. [`ols`] fits `y = a + b·x` and returns the slope's standard error;
 //! [`power_law`] does the same on log–log axes, where the slope is the scaling exponent, with a
 //! confidence interval from [`t_quantile`]. The t quantile inverts the t distribution's CDF,

@@ -42,7 +42,7 @@ impl Supervisor for TaskSupervisor {
 /// TD agents start from their team entries' model files. Must be called within a tokio runtime.
 ///
 /// The agents share each peer message's parse and take in the in-process log a segment at a
-/// time ([`BySegment`]).
+/// time (`BySegment`).
 pub async fn run(scenario: Arc<Scenario>, progress: &mut dyn Progress) -> Result<RunRecord, RunError> {
     let net = LocalNetwork::<PeerSlots>::with_slots(sizing(&scenario));
     run_on(scenario, net, BySegment, progress).await

@@ -83,7 +83,7 @@ impl Slots for () {
 pub struct Entry<'a, S: Slots> {
     /// Who published it.
     pub origin: Origin,
-    /// Its first [`HEAD`] bytes (all of a shorter message): `&bytes[..bytes.len().min(HEAD)]`.
+    /// Its first `HEAD` bytes (all of a shorter message): `&bytes[..bytes.len().min(HEAD)]`.
     ///
     /// They are read from the log's copy beside its neighbours' rather than from `bytes`.
     pub head: &'a [u8],
