@@ -431,9 +431,10 @@ fn a_non_member_cannot_subscribe_and_pin_samples() {
     assert_no_files_left(&out.run_id, "run with a squatter");
 }
 
-/// From tick 5, for a second, the attacker publishes as fast as it can on the peers and on agent
-/// 0's control topic. It slows no member to a loss: no member's message is evicted, the run ends
-/// where the control run does, and what reached the agents was counted.
+/// From tick 5, for a second, the attacker publishes as fast as it can on the peers, on agent 0's
+/// control topic and on the actions. It slows no member to a loss: no member's message is
+/// evicted, the run ends where the control run does, and what reached the agents and the world
+/// was counted.
 #[test]
 fn a_flood_loses_no_member_message() {
     let control = control();
@@ -441,6 +442,7 @@ fn a_flood_loses_no_member_message() {
         let a = Attacker::join(run_id);
         let peers = a.publisher(Topic::Peers);
         let ctl = a.publisher(Topic::Control(0));
+        let actions = a.publisher(Topic::Actions);
         until_tick(&ticks, 5);
         let junk: Vec<u8> = (0..600u32).map(|i| (i * 31 % 253) as u8).collect();
         let end = Instant::now() + Duration::from_secs(1);
@@ -448,17 +450,19 @@ fn a_flood_loses_no_member_message() {
         while Instant::now() < end {
             sent += u64::from(send(&peers, &junk));
             sent += u64::from(send(&ctl, &stop()));
+            sent += u64::from(send(&actions, &hello(0)));
         }
         sent
     });
     let r = out.run.expect("the run succeeds");
     assert_no_files_left(&out.run_id, "flooded run");
     assert_unharmed(&r, &control);
-    let (agents, _) = counted(&r, DropCause::Unauthenticated);
+    let (agents, world) = counted(&r, DropCause::Unauthenticated);
     assert!(out.attack > 1_000, "the flood sent {}", out.attack);
+    assert!(agents > 0 && world > 0, "counted: agents {agents}, world {world}");
     assert!(
-        agents > 0 && agents <= 4 * out.attack,
-        "counted {agents} of {}",
+        agents + world <= 4 * out.attack,
+        "counted {agents} + {world} of {}",
         out.attack
     );
 }
