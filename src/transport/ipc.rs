@@ -65,9 +65,9 @@
 //! The remaining shared memory is per connection: iceoryx2 creates one small segment for every
 //! (publisher, subscriber) pair (one page each), so a 256-agent full mesh on [`Topic::Peers`]
 //! adds 65,536 pages = 256 MiB. Every process keeps file descriptors for the connections it is
-//! part of: about 5 per (endpoint, peer) pair in a full mesh (measured: 312 per endpoint for 64
-//! endpoints), so one process can hold at most about 60 endpoints of a full mesh under a 20,000
-//! fd limit; a 256-agent team needs several processes (see [`raise_fd_limit`]).
+//! part of: about 5 per (endpoint, peer) pair in a full mesh (benches/README.md, "Transport"),
+//! so one process can hold at most about 60 endpoints of a full mesh under a 20,000 fd limit; a
+//! 256-agent team needs several processes (see [`raise_fd_limit`]).
 //!
 //! # Membership
 //!
