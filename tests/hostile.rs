@@ -262,8 +262,8 @@ fn assert_unharmed(r: &RunRecord, control: &RunRecord) {
 
 /// From before the first agent starts until tick 20, the attacker claims every agent's id on the
 /// peers, says every agent's hello, acts and sends its final report on the actions, and stops
-/// every agent on its control topic, in both forms, over and over. No id is taken, the world waits for the real hellos, no
-/// agent stops, and every run's result is the control run's.
+/// every agent on its control topic, in both forms, over and over. No id is taken, the world
+/// waits for the real hellos, no agent stops, and every run's result is the control run's.
 #[test]
 fn claiming_ids_hellos_and_stops_from_before_the_start() {
     let control = control();
