@@ -95,6 +95,7 @@ pub fn write_timelines(
             label: p.id.clone(),
             color: figures::category_color(i),
             points: pts,
+            band: &[],
         })
         .collect();
     figure(

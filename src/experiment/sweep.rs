@@ -20,7 +20,8 @@
 //! [`resume`](super::plan::ExecOptions::resume) on: runs already in `runs.csv` for the same
 //! scenario are not run again. It then writes `points.csv`, `timelines.csv`, `map_error.png`,
 //! the scaling fit (`fits.csv`, `scaling_agents*.png`) when the sweep has an `agents` axis,
-//! `ticks_vs_<axis>.png` for every other numeric axis, and `sweep.md`.
+//! `ticks_vs_<axis>.png` for every other numeric axis (the median over seeds, with their p10–p90
+//! spread shaded), and `sweep.md`.
 //!
 //! The scaling fit is `ticks = a · agents^b` by least squares on log–log axes over every run's
 //! ticks to mark all (censored runs at `max_ticks`), one fit per combination of the other axes,
@@ -597,7 +598,9 @@ fn axis_plots(
         if axis.name == "agents" || axis.x.iter().any(Option::is_none) {
             continue;
         }
-        let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+        // Per group: the medians, and the p10–p90 spread over seeds around them.
+        type Group = (String, Vec<(f64, f64)>, Vec<(f64, f64, f64)>);
+        let mut groups: Vec<Group> = Vec::new();
         for (p, st) in plan.points.iter().zip(stats) {
             let g = spec.group_of(p, ai);
             let x = axis
@@ -608,21 +611,27 @@ fn axis_plots(
             let (Some(x), Some(y)) = (x, st.ticks_median) else {
                 continue;
             };
-            match groups.iter_mut().find(|(name, _)| *name == g) {
-                Some((_, pts)) => pts.push((x, y)),
-                None => groups.push((g, vec![(x, y)])),
+            let band = st.ticks_p10.zip(st.ticks_p90).map(|(lo, hi)| (x, lo, hi));
+            match groups.iter_mut().find(|(name, ..)| *name == g) {
+                Some((_, pts, bands)) => {
+                    pts.push((x, y));
+                    bands.extend(band);
+                }
+                None => groups.push((g, vec![(x, y)], band.into_iter().collect())),
             }
         }
-        for (_, pts) in &mut groups {
+        for (_, pts, bands) in &mut groups {
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            bands.sort_by(|a, b| a.0.total_cmp(&b.0));
         }
         let series: Vec<Series> = groups
             .iter()
             .enumerate()
-            .map(|(i, (g, pts))| Series {
+            .map(|(i, (g, pts, bands))| Series {
                 label: if g.is_empty() { "median".to_string() } else { g.clone() },
                 color: figures::category_color(i),
                 points: pts,
+                band: bands,
             })
             .collect();
         let name = format!("ticks_vs_{}.png", plan::safe_id(&axis.name));
@@ -630,7 +639,7 @@ fn axis_plots(
             &name,
             figures::line_chart(
                 &out.join(&name),
-                &format!("Ticks to mark all (median over seeds) vs {}", axis.name),
+                &format!("Ticks to mark all vs {} (median, p10–p90 of seeds)", axis.name),
                 &axis.name,
                 "ticks to mark all",
                 &series,

@@ -18,6 +18,8 @@ use crate::stats::percentile_of_sorted;
 
 /// Canvas size of every chart.
 pub(super) const CHART_SIZE: (u32, u32) = (800, 480);
+/// Opacity of a series' band over the white plot area.
+pub(super) const BAND_ALPHA: f64 = 0.18;
 
 /// Line chart of one or more series over x (e.g. map error over ticks), optional log-scale y.
 ///
@@ -188,21 +190,48 @@ fn densify(segment: &[(f64, f64)], out: &mut Vec<(f64, f64)>) {
 /// Series with at most this many points get a marker on each point.
 const MARKER_MAX_POINTS: usize = 40;
 
-fn draw_line_chart(
+pub(super) fn draw_line_chart<'a>(
     root: &Area,
     title: &str,
     x_label: &str,
     y_label: &str,
-    series: &[Series],
+    series: &'a [Series<'a>],
     log_y: bool,
 ) -> Result<(), FigureError> {
     draw_title(root, title, CHART_TITLE_H as i32)?;
     let usable = |&(x, y): &(f64, f64)| x.is_finite() && y.is_finite() && (!log_y || y > 0.0);
-    let all = || series.iter().flat_map(|s| s.points.iter().filter(|p| usable(p)));
+    // A band's edges count as points: the axes hold the whole band.
+    let edges = |s: &'a Series| s.band.iter().flat_map(|&(x, lo, hi)| [(x, lo), (x, hi)]);
+    let all = || {
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().copied().chain(edges(s)))
+            .filter(usable)
+    };
     let xs = AxisSpec::for_data(extent(all().map(|p| p.0)), 0.02, false, 8);
     let ys = AxisSpec::for_data(extent(all().map(|p| p.1)), 0.05, log_y, 6);
     let fx = |v: &f64| xs.label(*v);
     let mut chart = chart_frame(root, &xs, &ys, x_label, y_label, 0, &fx, true)?;
+    // Bands first, under every line: each unbroken run as one shaded polygon.
+    for s in series {
+        let mut run: Vec<(f64, f64, f64)> = Vec::new();
+        let shade = |run: &mut Vec<(f64, f64, f64)>, chart: &mut Chart| -> Result<(), FigureError> {
+            if run.len() >= 2 {
+                let mut outline: Vec<(f64, f64)> = run.iter().map(|&(x, _, hi)| (x, hi)).collect();
+                outline.extend(run.iter().rev().map(|&(x, lo, _)| (x, lo)));
+                chart.draw_series(std::iter::once(Polygon::new(outline, rgb(s.color).mix(BAND_ALPHA).filled())))?;
+            }
+            run.clear();
+            Ok(())
+        };
+        for &(x, lo, hi) in s.band {
+            match (usable(&(x, lo)) && usable(&(x, hi)), ys.to_plot(lo), ys.to_plot(hi)) {
+                (true, Some(lo), Some(hi)) => run.push((x, lo, hi)),
+                _ => shade(&mut run, &mut chart)?,
+            }
+        }
+        shade(&mut run, &mut chart)?;
+    }
     let mut covered = Vec::new();
     let mut any_label = false;
     for s in series {

@@ -104,6 +104,9 @@ pub struct Series<'a> {
     pub color: (u8, u8, u8),
     /// `(x, y)` points, drawn in order; a non-finite point breaks the line.
     pub points: &'a [(f64, f64)],
+    /// `(x, low, high)`: a band shaded under the line in its colour, e.g. the p10–p90 spread
+    /// over seeds around a median; empty for none. A non-finite value breaks the band.
+    pub band: &'a [(f64, f64, f64)],
 }
 
 /// Why a figure could not be written.

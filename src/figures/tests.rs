@@ -264,21 +264,25 @@ fn line_chart_writes_800_by_480_and_handles_edge_cases() {
             label: "greedy".into(),
             color: category_color(0),
             points: &a,
+            band: &[],
         },
         Series {
             label: "broken".into(),
             color: category_color(1),
             points: &broken,
+            band: &[],
         },
         Series {
             label: "single".into(),
             color: category_color(2),
             points: &single,
+            band: &[],
         },
         Series {
             label: "empty".into(),
             color: category_color(3),
             points: &[],
+            band: &[],
         },
     ];
     for log_y in [false, true] {
@@ -296,6 +300,7 @@ fn line_chart_writes_800_by_480_and_handles_edge_cases() {
                 label: String::new(),
                 color: (0, 0, 0),
                 points: &flat,
+                band: &[],
             }],
         ),
     ];
@@ -450,4 +455,36 @@ fn unwritable_path_is_an_error_not_a_panic() {
     assert!(matches!(err, Err(FigureError::Io { .. })), "{err:?}");
     let err = line_chart(&dir.path().join("x.unknown-format"), "t", "x", "y", &[], false);
     assert!(matches!(err, Err(FigureError::Draw(_))), "{err:?}");
+}
+
+/// A series' band is shaded in its colour under the line, over the band's span only; without a
+/// band the same chart has no such shade. The axes take in the band's edges.
+#[test]
+fn a_band_is_shaded_between_its_edges() {
+    static BAND: [(f64, f64, f64); 3] = [(0.0, 2.0, 8.0), (5.0, 1.0, 9.0), (10.0, 2.0, 8.0)];
+    let line = [(0.0, 5.0), (10.0, 5.0)];
+    let color = category_color(0);
+    let render = |band: &'static [(f64, f64, f64)]| {
+        let series = [Series {
+            label: "median".into(),
+            color,
+            points: &line,
+            band,
+        }];
+        render_to_buffer(CHART_SIZE, |root| {
+            super::charts::draw_line_chart(root, "band", "x", "y", &series, false)
+        })
+        .expect("renders")
+    };
+    let tint = |c: u8| (f64::from(c) * super::charts::BAND_ALPHA + 255.0 * (1.0 - super::charts::BAND_ALPHA)) as i32;
+    let want = [tint(color.0), tint(color.1), tint(color.2)];
+    let tinted = |buf: &[u8]| {
+        buf.chunks_exact(3)
+            .filter(|p| p.iter().zip(want).all(|(&v, w)| (i32::from(v) - w).abs() <= 3))
+            .count()
+    };
+    let (with, without) = (render(&BAND), render(&[]));
+    let plot = (CHART_SIZE.0 * CHART_SIZE.1) as usize;
+    assert!(tinted(&with) > plot / 10, "band pixels: {}", tinted(&with));
+    assert_eq!(tinted(&without), 0, "no band, no shade");
 }

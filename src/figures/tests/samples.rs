@@ -222,6 +222,7 @@ fn render_samples() {
             label: n.to_string(),
             color: category_color(k),
             points: c,
+            band: &[],
         })
         .collect();
     line_chart(
@@ -253,6 +254,7 @@ fn render_samples() {
             label: "one".into(),
             color: category_color(3),
             points: &single,
+            band: &[],
         }],
         true,
     )
