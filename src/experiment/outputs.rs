@@ -53,10 +53,14 @@ pub fn write_points(path: &Path, plan: &Plan, stats: &[PointStats]) -> Result<()
     )
 }
 
+/// Most points whose map error spread `map_error.png` shades.
+pub const MAX_SHADED: usize = 4;
+
 /// Write every point's median timeline to `timelines.csv` and draw it in `map_error.png`.
 ///
 /// The CSV is one long table (`point`, the labels, then [`TIMELINE_COLUMNS`]); the figure is the
-/// median map error over time, one line per point.
+/// median map error over time, one line per point, with the p10–p90 of seeds shaded when there
+/// are at most [`MAX_SHADED`] points.
 pub fn write_timelines(
     dir: &Path,
     plan: &Plan,
@@ -86,6 +90,17 @@ pub fn write_timelines(
         .iter()
         .map(|t| t.iter().filter_map(|r| r.kl.map(|k| (r.tick as f64, k))).collect())
         .collect();
+    // Spreads of more than a few points overlap into one smear: those get their lines only.
+    let shaded = timelines.len() <= MAX_SHADED;
+    let bands: Vec<Vec<(f64, f64, f64)>> = timelines
+        .iter()
+        .filter(|_| shaded)
+        .map(|t| {
+            t.iter()
+                .filter_map(|r| Some((r.tick as f64, r.kl_p10?, r.kl_p90?)))
+                .collect()
+        })
+        .collect();
     let series: Vec<Series> = plan
         .points
         .iter()
@@ -95,14 +110,18 @@ pub fn write_timelines(
             label: p.id.clone(),
             color: figures::category_color(i),
             points: pts,
-            band: &[],
+            band: bands.get(i).map_or(&[], Vec::as_slice),
         })
         .collect();
     figure(
         "map_error.png",
         figures::line_chart(
             &dir.join("map_error.png"),
-            "Map error over time (median over seeds)",
+            if shaded {
+                "Map error over time (median, p10–p90 of seeds)"
+            } else {
+                "Map error over time (median over seeds)"
+            },
             "tick",
             "KL (nats)",
             &series,

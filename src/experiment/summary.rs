@@ -161,6 +161,10 @@ pub struct TimelinePoint {
     pub runs: usize,
     /// Median KL, nats.
     pub kl: Option<f64>,
+    /// 10th percentile of the KL over the runs.
+    pub kl_p10: Option<f64>,
+    /// 90th percentile of the KL over the runs.
+    pub kl_p90: Option<f64>,
     /// Median RMSE.
     pub rmse: Option<f64>,
     /// Median targets marked.
@@ -187,10 +191,13 @@ pub fn timeline(runs: &[&[Sample]]) -> Vec<TimelinePoint> {
                 .filter_map(|r| r.iter().take_while(|s| s.tick <= t).last().copied())
                 .collect();
             let med = |f: &dyn Fn(&Sample) -> Option<f64>| median(&at.iter().filter_map(f).collect::<Vec<_>>());
+            let kls: Vec<f64> = at.iter().filter_map(|s| s.kl).collect();
             TimelinePoint {
                 tick: t,
                 runs: at.len(),
-                kl: med(&|s| s.kl),
+                kl: median(&kls),
+                kl_p10: percentile(&kls, 0.1),
+                kl_p90: percentile(&kls, 0.9),
                 rmse: med(&|s| s.rmse),
                 marked: med(&|s| Some(s.marked as f64)),
                 coverage: med(&|s| Some(s.coverage)),
@@ -200,13 +207,15 @@ pub fn timeline(runs: &[&[Sample]]) -> Vec<TimelinePoint> {
 }
 
 /// Column names of a timeline row after the point's own columns.
-pub const TIMELINE_COLUMNS: [&str; 6] = [
+pub const TIMELINE_COLUMNS: [&str; 8] = [
     "tick",
     "runs",
     "kl_median",
     "rmse_median",
     "targets_marked_median",
     "coverage_median",
+    "kl_p10",
+    "kl_p90",
 ];
 
 impl TimelinePoint {
@@ -219,6 +228,8 @@ impl TimelinePoint {
             num(self.rmse),
             num(self.marked),
             num(self.coverage),
+            num(self.kl_p10),
+            num(self.kl_p90),
         ]
     }
 }
@@ -323,5 +334,9 @@ mod tests {
         assert!((t[1].kl.unwrap_or(0.0) - 0.55).abs() < 1e-12);
         assert!((t[3].kl.unwrap_or(0.0) - 0.15).abs() < 1e-12);
         assert!(t.iter().all(|p| p.runs == 2));
+        // The spread over the two runs: at tick 0, KL 1 and 3, so p10 1.2 and p90 2.8.
+        assert!((t[0].kl_p10.unwrap_or(0.0) - 1.2).abs() < 1e-12, "{:?}", t[0].kl_p10);
+        assert!((t[0].kl_p90.unwrap_or(0.0) - 2.8).abs() < 1e-12, "{:?}", t[0].kl_p90);
+        assert_eq!(t[0].fields().len(), TIMELINE_COLUMNS.len());
     }
 }
