@@ -747,7 +747,7 @@ fn markdown(
         }
     }
     s.push_str("\n## Files\n\n`runs.csv` (one row per run), `samples.csv` (each run's map error over time), `points.csv` (per point), \
-                `timelines.csv` (per point, medians over seeds by tick)");
+                `timelines.csv` (per point and tick: medians over seeds, and the map error's p10–p90)");
     if !fits.is_empty() {
         s.push_str(", `fits.csv`");
     }
