@@ -313,6 +313,8 @@ fn gp_vs_fast() {
         noise: 0.05,
         detect: 0.9,
         false_alarm: 0.001,
+        occlusion: 0.0,
+        discrimination: 1.0,
     });
     println!("\n== Exact GP vs fast predicted map: 64x64, world seed {seed}, single-cell sensor σ0 = 0.05 ==");
     println!("GP: RBF ℓ = {ELL} cells, σf² = 1/12, prior mean 0.5, per-sample noise σ0² = 0.0025; fit + mean + variance on every cell.");

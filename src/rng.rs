@@ -42,6 +42,10 @@ pub enum Purpose {
     Episode = 11,
     /// Tests and benchmarks that need reproducible data.
     Test = 12,
+    /// The canopy's patches.
+    Canopy = 13,
+    /// Decoy placement.
+    Decoys = 14,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.

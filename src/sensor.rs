@@ -28,6 +28,10 @@ pub struct Sensor {
     pub detect: f64,
     /// False-alarm probability per cell.
     pub false_alarm: f64,
+    /// How much canopy hides a cell: detection and information scale with `1 − occlusion·c`.
+    pub occlusion: f64,
+    /// Per look, the probability that a detected decoy is recognised as one.
+    pub discrimination: f64,
     side: usize,
     /// Footprint weight `w` per offset, row-major over the full `(2r+1)²` square.
     weight: Vec<f32>,
@@ -58,6 +62,10 @@ pub struct Measurement {
     pub alarms: Vec<u32>,
 }
 
+/// The least fraction of a cell a sensor sees under full occlusion: its reading is noise of at
+/// most ten times the open std, not infinite.
+pub const MIN_SEEN: f64 = 0.01;
+
 /// Log-odds are kept within this bound so that no single reading can make a cell certain.
 pub const LOGODDS_CLAMP: f32 = 30.0;
 
@@ -72,6 +80,8 @@ impl Sensor {
             noise: cfg.noise,
             detect: cfg.detect,
             false_alarm: cfg.false_alarm,
+            occlusion: cfg.occlusion,
+            discrimination: cfg.discrimination,
             side,
             weight: Vec::with_capacity(side * side),
             precision: Vec::with_capacity(side * side),
@@ -130,7 +140,17 @@ impl Sensor {
         Rect::around(pos, self.radius, width, height)
     }
 
+    /// P(alarm) of a cell with an object seen at effective weight `w`: `pd·w + (1 − pd·w)·pfa`.
+    fn p_alarm(&self, w: f64) -> f64 {
+        self.detect * w + (1.0 - self.detect * w) * self.false_alarm
+    }
+
     /// Take a measurement of the world at `pos`, drawing noise and alarms from `rng`.
+    ///
+    /// Under canopy `c` a cell is seen at `1 − occlusion·c` of its footprint weight: its reading's
+    /// noise variance and a target's detection scale with it. A decoy is detected as a target
+    /// would be and, unless recognised (probability `discrimination`), raises an alarm. Every
+    /// cell draws one reading and one alarm, canopy or not, so the stream stays aligned.
     pub fn measure(&self, world: &World, pos: Pos, rng: &mut Rng) -> Measurement {
         let rect = self.footprint(pos, world.width(), world.height());
         let mut readings = Vec::with_capacity(rect.area());
@@ -139,10 +159,21 @@ impl Sensor {
             let o = self.offset_index(pos, c);
             let w = f64::from(self.weight[o]);
             let p = f64::from(world.field[c]);
-            let std = self.noise / w.sqrt();
+            let seen = 1.0 - self.occlusion * f64::from(world.canopy[c]);
+            let std = if seen == 1.0 {
+                self.noise / w.sqrt()
+            } else {
+                self.noise / (w * seen.max(MIN_SEEN)).sqrt()
+            };
             readings.push((p + std * rng::normal(rng)) as f32);
             let pa = if world.has_target[c] {
-                self.p_alarm_target[o]
+                if seen == 1.0 {
+                    self.p_alarm_target[o]
+                } else {
+                    self.p_alarm(w * seen)
+                }
+            } else if world.has_decoy[c] {
+                self.p_alarm(w * seen * (1.0 - self.discrimination))
             } else {
                 self.false_alarm
             };
@@ -187,6 +218,8 @@ mod tests {
             noise: 0.1,
             detect: 0.9,
             false_alarm: 0.01,
+            occlusion: 0.0,
+            discrimination: 1.0,
         })
     }
 
@@ -276,5 +309,59 @@ mod tests {
             serde_json::from_str::<Measurement>(&odd).is_err(),
             "a partial f32 is refused"
         );
+    }
+
+    /// Under full canopy a sensor with occlusion 0.9 sees a tenth of a target: it alarms as
+    /// `pd·w·0.1 + (1 − pd·w·0.1)·pfa`, and its reading's variance is ten times the open one. A
+    /// decoy alarms as a target does when nothing is recognised, and as an empty cell when
+    /// everything is.
+    #[test]
+    fn canopy_hides_and_decoys_deceive_as_configured() {
+        let with = |occlusion: f64, discrimination: f64| {
+            Sensor::new(&SensorConfig {
+                occlusion,
+                discrimination,
+                ..SensorConfig {
+                    radius: 0,
+                    spread: 1.0,
+                    noise: 0.1,
+                    detect: 0.9,
+                    false_alarm: 0.01,
+                    occlusion: 0.0,
+                    discrimination: 1.0,
+                }
+            })
+        };
+        let at = Pos::new(2, 2);
+        let world = |canopy: f32, target: bool| {
+            let w = World::from_parts(Grid::filled(5, 5, 0.5), Grid::filled(5, 5, 0.5), if target { vec![at] } else { vec![] });
+            let decoys = if target { vec![] } else { vec![at] };
+            w.with_cover(Grid::filled(5, 5, canopy), decoys)
+        };
+        let looks = 40_000;
+        let stats = |s: &Sensor, w: &World| {
+            let mut r = rng::stream(3, Purpose::Test, 0, 0, 0);
+            let (mut alarms, mut sq) = (0usize, 0.0f64);
+            for _ in 0..looks {
+                let m = s.measure(w, at, &mut r);
+                alarms += m.alarms.len();
+                sq += (f64::from(m.readings[0]) - 0.5).powi(2);
+            }
+            (alarms as f64 / looks as f64, sq / looks as f64)
+        };
+        let p = |x: f64| 0.9 * x + (1.0 - 0.9 * x) * 0.01;
+        let close = |got: f64, want: f64, tol: f64| assert!((got - want).abs() < tol, "{got} vs {want}");
+        let (open_rate, open_var) = stats(&with(0.9, 1.0), &world(0.0, true));
+        close(open_rate, p(1.0), 0.01);
+        close(open_var, 0.01, 0.001);
+        let (hidden_rate, hidden_var) = stats(&with(0.9, 1.0), &world(1.0, true));
+        close(hidden_rate, p(0.1), 0.01);
+        close(hidden_var, 0.1, 0.01);
+        let (blind_decoy, _) = stats(&with(0.0, 0.0), &world(0.0, false));
+        close(blind_decoy, p(1.0), 0.01);
+        let (sharp_decoy, _) = stats(&with(0.0, 1.0), &world(0.0, false));
+        close(sharp_decoy, 0.01, 0.005);
+        let (half, _) = stats(&with(0.0, 0.5), &world(0.0, false));
+        close(half, p(0.5), 0.01);
     }
 }

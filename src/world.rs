@@ -10,7 +10,7 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{PriorKind, WorldConfig};
+use crate::config::{CanopyConfig, PriorKind, WorldConfig};
 use crate::grid::{Grid, Pos};
 use crate::rng::{self, Purpose};
 
@@ -105,6 +105,59 @@ pub fn draw_targets(weights: &Grid<f32>, k: usize, rng: &mut rng::Rng) -> Vec<Po
     out
 }
 
+/// The canopy `c(x) ∈ {0, 1}` of a `width × height` map: `cover` of its cells, in patches.
+///
+/// Each patch is a round Gaussian bump (centre uniform over the map, std uniform in 4–15% of the
+/// width); the cells where their sum is highest, `cover` of them, are under canopy. No cover, no
+/// draw: the stream is not touched.
+pub fn draw_canopy(cfg: &CanopyConfig, width: usize, height: usize, rng: &mut rng::Rng) -> Grid<f32> {
+    let cells = width * height;
+    let under = (cfg.cover * cells as f64).round() as usize;
+    if under == 0 {
+        return Grid::filled(width, height, 0.0);
+    }
+    let [lo, hi] = cfg.patches;
+    let n = rng.random_range(lo..=hi) as usize;
+    let patches: Vec<(f64, f64, f64)> = (0..n)
+        .map(|_| {
+            let x = rng.random::<f64>() * width as f64;
+            let y = rng.random::<f64>() * height as f64;
+            let s = rng.random_range(0.04..=0.15) * width as f64;
+            (x, y, s)
+        })
+        .collect();
+    let bump = Grid::from_fn(width, height, |x, y| {
+        let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+        patches
+            .iter()
+            .map(|&(cx, cy, s)| (-((px - cx).powi(2) + (py - cy).powi(2)) / (2.0 * s * s)).exp())
+            .sum::<f64>()
+    });
+    // The `under` highest cells, ties broken by index, so the cover is exact.
+    let mut order: Vec<usize> = (0..cells).collect();
+    order.sort_by(|&a, &b| bump.as_slice()[b].total_cmp(&bump.as_slice()[a]).then(a.cmp(&b)));
+    let mut canopy = Grid::filled(width, height, 0.0f32);
+    for &i in &order[..under.min(cells)] {
+        canopy.as_mut_slice()[i] = 1.0;
+    }
+    canopy
+}
+
+/// `k` decoys drawn like targets (by `weights`), never on a target or on each other.
+pub fn draw_decoys(weights: &Grid<f32>, targets: &[Pos], k: usize, rng: &mut rng::Rng) -> Vec<Pos> {
+    if k == 0 {
+        return Vec::new();
+    }
+    let mut w = weights.clone();
+    for &t in targets {
+        if w.in_bounds(t) {
+            w[t] = 0.0;
+        }
+    }
+    let open = w.as_slice().iter().filter(|&&v| v > 0.0).count();
+    draw_targets(&w, k.min(open), rng)
+}
+
 /// The starting field belief of every agent: a mean and a variance per cell.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prior {
@@ -125,6 +178,12 @@ pub struct World {
     pub targets: Vec<Pos>,
     /// Grid of target presence (for O(1) lookups).
     pub has_target: Grid<bool>,
+    /// The canopy `c(x)`: 1 under cover, 0 in the open.
+    pub canopy: Grid<f32>,
+    /// Decoy cells, distinct, none on a target.
+    pub decoys: Vec<Pos>,
+    /// Grid of decoy presence.
+    pub has_decoy: Grid<bool>,
 }
 
 impl World {
@@ -138,7 +197,24 @@ impl World {
         let mut uncertainty = normalised_sum(w, h, &u);
         apply_baseline(&mut uncertainty, cfg.baseline);
         let targets = draw_targets(&field, cfg.targets, &mut rng::stream(seed, Purpose::Targets, 0, 0, 0));
-        World::from_parts(field, uncertainty, targets)
+        let canopy = draw_canopy(&cfg.canopy, w, h, &mut rng::stream(seed, Purpose::Canopy, 0, 0, 0));
+        let decoys = draw_decoys(&field, &targets, cfg.decoys, &mut rng::stream(seed, Purpose::Decoys, 0, 0, 0));
+        World::from_parts(field, uncertainty, targets).with_cover(canopy, decoys)
+    }
+
+    /// This world with a canopy and decoys (cells off the grid, or on a target, are left out).
+    pub fn with_cover(mut self, canopy: Grid<f32>, decoys: Vec<Pos>) -> World {
+        if canopy.width() == self.width() && canopy.height() == self.height() {
+            self.canopy = canopy;
+        }
+        self.decoys = decoys
+            .into_iter()
+            .filter(|&d| self.has_target.in_bounds(d) && !self.has_target[d])
+            .collect();
+        for &d in &self.decoys {
+            self.has_decoy[d] = true;
+        }
+        self
     }
 
     /// A world from a given field, uncertainty map and targets (for tests and constructed maps).
@@ -149,11 +225,15 @@ impl World {
                 has_target[t] = true;
             }
         }
+        let (w, h) = (field.width(), field.height());
         World {
             field,
             uncertainty,
             targets,
             has_target,
+            canopy: Grid::filled(w, h, 0.0),
+            decoys: Vec::new(),
+            has_decoy: Grid::filled(w, h, false),
         }
     }
 
@@ -286,5 +366,55 @@ mod tests {
         }
         assert!(err_low.1 > 0 && err_high.1 > 0);
         assert!(err_low.0 / (err_low.1 as f64) < err_high.0 / (err_high.1 as f64));
+    }
+
+    /// A canopy and decoys leave the field, the uncertainty and the targets as they were (their
+    /// streams are their own); the canopy covers exactly its fraction of the cells, the decoys
+    /// are as many as asked, distinct and never on a target; the same seed gives the same world.
+    #[test]
+    fn canopy_and_decoys_are_drawn_apart_from_the_rest() {
+        let plain = World::generate(&cfg(), 5);
+        assert!(plain.canopy.as_slice().iter().all(|&c| c == 0.0) && plain.decoys.is_empty());
+        let mut c = cfg();
+        c.canopy.cover = 0.35;
+        c.decoys = 9;
+        let w = World::generate(&c, 5);
+        assert_eq!((&w.field, &w.uncertainty, &w.targets), (&plain.field, &plain.uncertainty, &plain.targets));
+        let under = w.canopy.as_slice().iter().filter(|&&v| v == 1.0).count();
+        assert_eq!(under, (0.35_f64 * 48.0 * 32.0).round() as usize);
+        assert!(w.canopy.as_slice().iter().all(|&v| v == 0.0 || v == 1.0));
+        assert_eq!(w.decoys.len(), 9);
+        let distinct: std::collections::BTreeSet<Pos> = w.decoys.iter().copied().collect();
+        assert_eq!(distinct.len(), 9);
+        assert!(w.decoys.iter().all(|d| !w.has_target[*d] && w.has_decoy[*d]));
+        assert_eq!(w, World::generate(&c, 5));
+        assert_ne!(w.canopy, World::generate(&c, 6).canopy);
+    }
+
+    /// The canopy is patches, not noise: most cells under it have most of their neighbours
+    /// under it too.
+    #[test]
+    fn the_canopy_comes_in_patches() {
+        let mut c = cfg();
+        c.canopy.cover = 0.3;
+        let w = World::generate(&c, 9);
+        let (wd, ht) = (w.width() as i32, w.height() as i32);
+        let mut inside = 0usize;
+        let mut total = 0usize;
+        for y in 0..ht {
+            for x in 0..wd {
+                if w.canopy[Pos::new(x, y)] != 1.0 {
+                    continue;
+                }
+                for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let n = Pos::new(x + dx, y + dy);
+                    if w.canopy.in_bounds(n) {
+                        total += 1;
+                        inside += usize::from(w.canopy[n] == 1.0);
+                    }
+                }
+            }
+        }
+        assert!(inside as f64 > 0.8 * total as f64, "{inside} of {total} neighbours under canopy");
     }
 }

@@ -18,6 +18,8 @@ fn sensor(noise: f64) -> Sensor {
         noise,
         detect: 0.9,
         false_alarm: 0.01,
+        occlusion: 0.0,
+        discrimination: 1.0,
     })
 }
 
@@ -125,6 +127,8 @@ fn map_error_falls_and_prediction_beats_raw_mean() {
         noise: 0.05,
         detect: 0.9,
         false_alarm: 0.01,
+        occlusion: 0.0,
+        discrimination: 1.0,
     });
     let fs = FixedSensor::new(&s);
     let mut b = Belief::new(&prior(48, 48, 0.5, 1.0 / 12.0), 0.003, 0.99);
@@ -179,6 +183,8 @@ fn selected_length_scale_follows_data_density() {
         noise: 0.05,
         detect: 0.9,
         false_alarm: 0.001,
+        occlusion: 0.0,
+        discrimination: 1.0,
     });
     let fs = FixedSensor::new(&s);
     let empty = Belief::new(&prior(48, 48, 0.5, 1.0 / 12.0), 0.003, 0.99);

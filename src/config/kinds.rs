@@ -43,6 +43,30 @@ pub struct SensorConfig {
     pub detect: f64,
     /// False-alarm probability `pfa`, per cell and look. Required; 0..detect (detect excluded).
     pub false_alarm: f64,
+    /// How much canopy hides a cell from this sensor.
+    ///
+    /// Under canopy `c(x)`, detection and a reading's information scale with `1 − occlusion·c`.
+    /// Default 0 (canopy hides nothing); 0..=1.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub occlusion: f64,
+    /// Per look, the probability that a detected decoy is recognised as one.
+    ///
+    /// A decoy that is detected but not recognised raises an alarm, as a target does. Default 1
+    /// (every decoy recognised); 0..=1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub discrimination: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
 }
 
 /// Load a kind by built-in name, by `agents/<name>.toml` (near `base` or here), or by path.
@@ -107,6 +131,8 @@ pub fn parse_kind(text: &str) -> Result<KindConfig, ConfigError> {
     check_open_low("sensor.spread", s.spread, 0.0, 64.0, "0 < s <= 64")?;
     check_open_low("sensor.noise", s.noise, 0.0, 10.0, "0 < σ0 <= 10")?;
     check_open_low("sensor.detect", s.detect, 0.0, 1.0, "0 < pd <= 1")?;
+    check_range("sensor.occlusion", s.occlusion, 0.0, 1.0, "0..=1")?;
+    check_range("sensor.discrimination", s.discrimination, 0.0, 1.0, "0..=1")?;
     if !(s.false_alarm.is_finite() && s.false_alarm >= 0.0 && s.false_alarm < s.detect) {
         return Err(ConfigError::new(
             "sensor.false_alarm",

@@ -51,7 +51,7 @@ pub use report::ReportConfig;
 pub use runtime::{RuntimeConfig, RuntimeMode, StopRule, SINGLE_THREAD_TEAM};
 pub use td::{RewardConfig, TdConfig, TraceKind};
 pub use team::{PolicyKind, TeamConfig};
-pub use world::{PriorKind, StartKind, WorldConfig};
+pub use world::{CanopyConfig, PriorKind, StartKind, WorldConfig};
 
 /// The scenario the binary runs when given no config file.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../configs/default.toml");

@@ -128,7 +128,7 @@ fn unknown_keys_are_named_once() {
         (
             format!("[world.foo]\nx = 1\n{team}"),
             "world.foo: unknown key, expected one of `width`, `height`, `gaussians`, `sigma`, `correlation`, \
-             `baseline`, `targets`, `prior`, `prior_noise`, `start` in `world`",
+             `baseline`, `targets`, `prior`, `prior_noise`, `start`, `canopy`, `decoys` in `world`",
         ),
         (
             "[[team]]\nkind = \"uav\"\ncount = 2\n[[team]]\nkind = \"ugv\"\ncuont = 1\n".to_string(),
@@ -272,4 +272,46 @@ fn overrides_apply_to_nested_keys() {
     assert_eq!(s.config.comms.loss, 0.25);
     assert_eq!(s.team_size(), 6);
     assert_eq!(s.config.runtime.mode, RuntimeMode::Processes);
+}
+
+/// The canopy's and decoys' keys, and a sensor's occlusion and discrimination, name their path
+/// and range; without them the config is today's, and is written without them.
+#[test]
+fn canopy_decoy_and_sensor_cover_keys_are_checked() {
+    let path_of = |sets: &[&str]| parse(sets).expect_err("out of range").path;
+    assert_eq!(path_of(&["world.canopy.cover=0.95"]), "world.canopy.cover");
+    assert_eq!(path_of(&["world.canopy.patches=[0, 3]"]), "world.canopy.patches");
+    assert_eq!(path_of(&["world.canopy.patches=[5, 3]"]), "world.canopy.patches");
+    let err = parse(&["world.width=4", "world.height=4", "world.targets=6", "world.decoys=11"]).expect_err("too many");
+    assert_eq!(err.path, "world.decoys");
+    assert!(err.message.contains("0..=width*height-targets"), "{err}");
+    let ok = parse(&["world.canopy.cover=0.35", "world.decoys=6"]).expect("in range");
+    assert_eq!((ok.config.world.canopy.cover, ok.config.world.decoys), (0.35, 6));
+    let plain = parse(&[]).expect("default");
+    let json = serde_json::to_string(&plain.config.world).expect("json");
+    assert!(!json.contains("canopy") && !json.contains("decoys"), "{json}");
+    assert!(plain
+        .kinds
+        .iter()
+        .all(|k| k.sensor.occlusion == 0.0 && k.sensor.discrimination == 1.0));
+}
+
+#[test]
+fn a_kind_file_with_occlusion_out_of_range_names_the_kind_key() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::create_dir_all(dir.path().join("agents")).expect("mkdir");
+    for (key, value) in [("occlusion", "1.5"), ("discrimination", "-0.1")] {
+        std::fs::write(
+            dir.path().join("agents/mast.toml"),
+            format!(
+                "name = \"mast\"\nspeed = 1\n[sensor]\nradius = 2\nspread = 1.0\nnoise = 0.1\ndetect = 0.9\nfalse_alarm = 0.01\n{key} = {value}\n"
+            ),
+        )
+        .expect("write");
+        let text = BASE.replace("kind = \"ugv\"", "kind = \"mast\"");
+        let err = Scenario::from_toml(&text, dir.path(), &[]).expect_err("out of range");
+        assert!(err.path.starts_with("team[1].kind"), "{err}");
+        assert!(err.path.ends_with(&format!("sensor.{key}")), "{err}");
+        assert!(err.message.contains("0..=1"), "{err}");
+    }
 }

@@ -41,6 +41,49 @@ pub struct WorldConfig {
     /// `edge` spreads them along the bottom edge, as a team deployed from one side; `spread` puts
     /// them on an even lattice over the whole map, as a team dropped across the area.
     pub start: StartKind,
+    /// Patches of canopy (trees) over the map, which hide what is under them from some sensors.
+    ///
+    /// Default none (`cover = 0`).
+    #[serde(skip_serializing_if = "CanopyConfig::is_none")]
+    pub canopy: CanopyConfig,
+    /// Decoys: objects that a sensor which cannot tell them apart reports as targets.
+    ///
+    /// Placed from the same density as the targets, never on one. Marking a decoy is a false
+    /// mark. Default 0; 0..=width·height − targets.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub decoys: usize,
+}
+
+/// The `[world.canopy]` section: how much of the map is under cover, in how many patches.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CanopyConfig {
+    /// Fraction of the cells under canopy. Default 0 (none: the world without it); 0..=0.9.
+    pub cover: f64,
+    /// Number of patches, drawn uniformly from this inclusive range.
+    ///
+    /// Default [3, 8]; `[lo, hi]` with 1 <= lo <= hi <= 64.
+    pub patches: [u32; 2],
+}
+
+impl Default for CanopyConfig {
+    fn default() -> Self {
+        Self {
+            cover: 0.0,
+            patches: [3, 8],
+        }
+    }
+}
+
+impl CanopyConfig {
+    /// Whether there is no canopy (and the section is left out when the config is written).
+    pub fn is_none(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// How the agents are deployed at tick 0.
@@ -67,6 +110,8 @@ impl Default for WorldConfig {
             prior: PriorKind::Empty,
             prior_noise: 0.3,
             start: StartKind::Edge,
+            canopy: CanopyConfig::default(),
+            decoys: 0,
         }
     }
 }
@@ -109,5 +154,21 @@ pub(super) fn validate_world(w: &WorldConfig) -> Result<(), ConfigError> {
     let cells = (w.width * w.height) as f64;
     check_range("world.targets", w.targets as f64, 1.0, cells, "1..=width*height")?;
     check_range("world.prior_noise", w.prior_noise, 0.0, 1.0, "0..=1")?;
+    check_range("world.canopy.cover", w.canopy.cover, 0.0, 0.9, "0..=0.9")?;
+    let [p0, p1] = w.canopy.patches;
+    if p0 < 1 || p1 < p0 || p1 > 64 {
+        return Err(ConfigError::new(
+            "world.canopy.patches",
+            format!("[{p0}, {p1}] is not a range; allowed [lo, hi] with 1 <= lo <= hi <= 64"),
+        ));
+    }
+    let free = cells - w.targets as f64;
+    check_range(
+        "world.decoys",
+        w.decoys as f64,
+        0.0,
+        free.max(0.0),
+        "0..=width*height-targets",
+    )?;
     Ok(())
 }
