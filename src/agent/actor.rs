@@ -113,10 +113,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                 Err(_) => refused.add(DropCause::Malformed, 1),
             }
         })?;
-        let r = control.take_rejected();
-        refused.add(DropCause::Unauthenticated, r.unauthenticated);
-        refused.add(DropCause::Replayed, r.replayed);
-        refused.add(DropCause::Evicted, r.evicted);
+        control.take_rejected().count_into(&mut refused);
         for c in queue.drain(..) {
             if let Err(cause) = wire::validate_control(&c, &scenario, id, measured) {
                 tracing::debug!(agent = id, ?cause, "control message refused");
@@ -125,11 +122,10 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
             }
             match c {
                 Control::Prior { rows, mean, var, .. } => {
+                    // In the grid, one mean and one variance per cell: `validate_control` said so.
                     let (y0, y1) = (rows[0] as usize, rows[1] as usize);
-                    if y0 < y1 && y1 <= h && mean.len() == (y1 - y0) * w && var.len() == mean.len() {
-                        prior.mean.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&mean);
-                        prior.var.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&var);
-                    }
+                    prior.mean.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&mean);
+                    prior.var.as_mut_slice()[y0 * w..y1 * w].copy_from_slice(&var);
                 }
                 Control::Measure {
                     tick,
@@ -147,7 +143,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     a.mailbox.at(measurement.pos);
                     let (mailbox, fused) = a.mailbox_and_fused();
                     intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
-                    a.mailbox.count_rejected(peers.take_rejected());
+                    peers.take_rejected().count_into(&mut a.mailbox.counters.dropped);
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = a.step(tick, &measurement, &inbox);
                     for msg in &out.outbox {
@@ -185,7 +181,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
                         intake.take_in(&mut peers, &mut a.mailbox, last_tick, None)?;
-                        a.mailbox.count_rejected(peers.take_rejected());
+                        peers.take_rejected().count_into(&mut a.mailbox.counters.dropped);
                         a.mailbox.count_refused(&mut refused);
                         a.mailbox.count_early(u64::MAX);
                         let report = Box::new(a.final_report());

@@ -20,7 +20,7 @@ use crate::grid::Pos;
 use crate::reach::{BlockIndex, BLOCK};
 use crate::transport::link::{Bandwidth, LinkModel};
 use crate::transport::local::{self, Entry, Segment, Slots};
-use crate::transport::{Member, Message, Origin, Rejected};
+use crate::transport::{Member, Message, Origin};
 use crate::wire::{self, DropCause, DropCounts, MessageCounters, PeerBody, PeerMessage};
 
 // A full segment of the log is indexed whole.
@@ -172,14 +172,6 @@ impl Mailbox {
             here: None,
             early: Vec::new(),
         }
-    }
-
-    /// Count what a transport refused before it handed messages over (on any topic).
-    pub fn count_rejected(&mut self, r: Rejected) {
-        let d = &mut self.counters.dropped;
-        d.add(DropCause::Unauthenticated, r.unauthenticated);
-        d.add(DropCause::Replayed, r.replayed);
-        d.add(DropCause::Evicted, r.evicted);
     }
 
     /// Count drops another part of the agent made (its control messages), emptying `drops`.

@@ -37,14 +37,6 @@ fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
     Some(action)
 }
 
-/// Count what the actions' transport refused.
-fn count_rejected<A: Endpoint>(actions: &mut A, refused: &mut DropCounts) {
-    let r = actions.take_rejected();
-    refused.add(DropCause::Unauthenticated, r.unauthenticated);
-    refused.add(DropCause::Replayed, r.replayed);
-    refused.add(DropCause::Evicted, r.evicted);
-}
-
 /// One [`Action::MapRows`] message's rows.
 struct Part<'a> {
     rows: [u32; 2],
@@ -148,7 +140,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 waiting.remove(&agent);
             }
         })?;
-        count_rejected(actions, &mut refused);
+        actions.take_rejected().count_into(&mut refused);
         if waiting.is_empty() {
             break;
         }
@@ -340,7 +332,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 }
                 _ => {}
             })?;
-            count_rejected(actions, &mut refused);
+            actions.take_rejected().count_into(&mut refused);
             // A death is acted on only after a drain, so whatever the agent sent first counts.
             for d in dead.drain(..) {
                 if live.remove(&d) {
@@ -509,7 +501,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             }
             _ => {}
         })?;
-        count_rejected(actions, &mut refused);
+        actions.take_rejected().count_into(&mut refused);
         for d in gone.drain(..) {
             waiting.remove(&d);
         }

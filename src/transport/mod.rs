@@ -28,6 +28,8 @@ pub mod local;
 
 use std::future::Future;
 
+use crate::wire::{DropCause, DropCounts};
+
 /// A named stream of messages within one run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
@@ -143,6 +145,15 @@ pub struct Rejected {
     pub replayed: u64,
     /// A member's frames that never arrived: the transport evicted them from a full queue.
     pub evicted: u64,
+}
+
+impl Rejected {
+    /// Add these to a receiver's drops, each under its own cause.
+    pub fn count_into(self, drops: &mut DropCounts) {
+        drops.add(DropCause::Unauthenticated, self.unauthenticated);
+        drops.add(DropCause::Replayed, self.replayed);
+        drops.add(DropCause::Evicted, self.evicted);
+    }
 }
 
 /// A received message, as [`Endpoint::drain`] hands it.
