@@ -8,106 +8,26 @@
 //! gain rate; each cell, and each tile, goes to the kind with the highest rate
 //! ([`ResponsibleMap`]). Broad, fast kinds win the low plateaus; accurate kinds win where the
 //! field is high or a target is suspected.
+//!
+//! In a world with canopy or decoys the target term is the information a look's alarm carries
+//! about whether a target (not a decoy) is there, from the kind's detection under the cell's
+//! cover and its chance of taking a decoy for a target, and the field term uses the reading's
+//! precision under cover ([`KindGain::look_information`]). Kinds that canopy hides then leave
+//! the covered cells to kinds it does not, and kinds that cannot tell decoys apart leave what
+//! they flagged to kinds that can.
 
 use crate::belief::{Belief, Predicted};
 use crate::config::{DecomposeConfig, KindConfig};
 use crate::grid::{Grid, Pos, Rect};
-use crate::kernel::{self, Kernel1d, Scratch};
+use crate::kernel::{self, Scratch};
 use crate::sensor::LOGODDS_CLAMP;
 
-/// Number of entries of the mutual-information lookup table over log-odds.
-const MI_LUT: usize = 1201;
+mod gain;
 
-/// One kind's model for the decomposition.
-#[derive(Debug, Clone)]
-pub struct KindGain {
-    /// The kind's name.
-    pub name: String,
-    /// Cells per tick.
-    pub speed: f32,
-    footprint: Kernel1d,
-    inv_noise2: f32,
-    mi: Vec<f32>,
-}
-
-impl KindGain {
-    /// Build a kind's gain model.
-    pub fn new(k: &KindConfig) -> Self {
-        let s = &k.sensor;
-        let pt = s.detect + (1.0 - s.detect) * s.false_alarm;
-        let mi = (0..MI_LUT)
-            .map(|i| {
-                let l = -f64::from(LOGODDS_CLAMP) + 2.0 * f64::from(LOGODDS_CLAMP) * i as f64 / (MI_LUT - 1) as f64;
-                let q = crate::belief::sigmoid(l);
-                mutual_information(q, pt, s.false_alarm) as f32
-            })
-            .collect();
-        Self {
-            name: k.name.clone(),
-            speed: k.speed as f32,
-            footprint: Kernel1d::gaussian(s.radius as usize, s.spread),
-            inv_noise2: (1.0 / (s.noise * s.noise)) as f32,
-            mi,
-        }
-    }
-
-    /// Mutual information of one centre-weight look at a cell with target log-odds `l`.
-    #[inline]
-    pub fn target_information(&self, l: f64) -> f32 {
-        let c = f64::from(LOGODDS_CLAMP);
-        let t = ((l.clamp(-c, c) + c) / (2.0 * c)) * (MI_LUT - 1) as f64;
-        let i = (t as usize).min(MI_LUT - 2);
-        let f = (t - i as f64) as f32;
-        self.mi[i] * (1.0 - f) + self.mi[i + 1] * f
-    }
-
-    /// Field information of one centre-weight reading at a cell of precision `lambda`.
-    #[inline]
-    pub fn field_information(&self, lambda: f32) -> f32 {
-        0.5 * ln_1p(self.inv_noise2 / lambda)
-    }
-}
-
-/// `ln(1 + x)` for `x ≥ 0`, in plain `f32` arithmetic.
-///
-/// No libm call: this runs for every cell and kind at every map refresh, where a libm call would
-/// dominate the refresh. Relative error below 1e-6; tiny arguments use the series directly.
-#[inline]
-pub fn ln_1p(x: f32) -> f32 {
-    // Both candidates are computed and one is selected, with no early return: the gain loop
-    // then vectorises.
-    let small = x - 0.5 * x * x;
-    let y = 1.0 + x;
-    let bits = y.to_bits();
-    let e = ((bits >> 23) & 0xff) as i32 - 127;
-    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
-                                                                // ln m = 2·atanh(t), t = (m − 1)/(m + 1) ∈ [0, 1/3): a short odd series suffices.
-    let t = (m - 1.0) / (m + 1.0);
-    let t2 = t * t;
-    let ln_m = 2.0 * t * (1.0 + t2 * (1.0 / 3.0 + t2 * (0.2 + t2 * (1.0 / 7.0 + t2 * (1.0 / 9.0 + t2 / 11.0)))));
-    let ln_y = e as f32 * std::f32::consts::LN_2 + ln_m;
-    // Goldberg's correction: the rounding of 1 + x cancels out of ln(y) · x / (y − 1).
-    let large = ln_y * (x / (y - 1.0));
-    // ∞ stays ∞ and NaN stays NaN; tiny (and negative) arguments use the series.
-    let large = if x.is_finite() { large } else { x };
-    if x <= 1e-4 {
-        small
-    } else {
-        large
-    }
-}
-
-/// Binary entropy in nats.
-fn entropy(p: f64) -> f64 {
-    let h = |x: f64| if x > 0.0 { -x * x.ln() } else { 0.0 };
-    h(p) + h(1.0 - p)
-}
-
-/// I(target; alarm) for prior `q`, P(alarm | target) = `pt`, P(alarm | none) = `pf`, in nats.
-pub fn mutual_information(q: f64, pt: f64, pf: f64) -> f64 {
-    let pa = q * pt + (1.0 - q) * pf;
-    (entropy(pa) - q * entropy(pt) - (1.0 - q) * entropy(pf)).max(0.0)
-}
+pub use gain::{ln_1p, mutual_information, KindGain};
+use gain::MI_LUT;
+#[cfg(test)]
+use gain::entropy;
 
 /// The responsible map at cell and tile resolution, with each kind's gain rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -455,6 +375,22 @@ crate::avx2_dispatch! {
         // An integer focus (the default is 2) needs no `powf`.
         let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
         let mi = &kind.mi;
+        if lut.rich {
+            for y in win.rows() {
+                let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
+                for i in span {
+                    let m = pred.mean.as_slice()[i].clamp(0.0, 1.0);
+                    let value = match int_focus {
+                        Some(p) => m.powi(p),
+                        None => m.powf(focus),
+                    };
+                    let lambda = 1.0 / pred.var.as_slice()[i].max(1e-9);
+                    let (field, target) = kind.look_information(lut.q[i], lut.r[i], lambda, lut.cover[i] != 0);
+                    out[i] = value * field + target;
+                }
+            }
+            return;
+        }
         for y in win.rows() {
             let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
             let out = &mut out[span.clone()];
@@ -492,12 +428,34 @@ fn field_term(kind: &KindGain, mean: &[f32], var: &[f32], out: &mut [f32], value
 struct LutCoords {
     index: Vec<u32>,
     frac: Vec<f32>,
+    /// A belief with decoys or canopy: the cells' states instead of table positions.
+    rich: bool,
+    /// Target probability, decoy probability given no target, and 1 under canopy, per cell.
+    q: Vec<f32>,
+    r: Vec<f32>,
+    cover: Vec<u8>,
 }
 
 impl LutCoords {
     /// The cells of `win` (the rest is left as it is).
     fn load(&mut self, belief: &Belief, win: Rect) {
-        lut_load(self, belief, win);
+        self.rich = belief.has_decoys() || !belief.cover().is_empty();
+        if !self.rich {
+            lut_load(self, belief, win);
+            return;
+        }
+        let w = belief.width();
+        let n = w * belief.height();
+        self.q.resize(n, 0.0);
+        self.r.resize(n, 0.0);
+        self.cover.resize(n, 0);
+        for y in win.rows() {
+            for i in y * w + win.x0 as usize..y * w + win.x1 as usize {
+                self.q[i] = crate::belief::sigmoid(belief.logodds_at(i)) as f32;
+                self.r[i] = crate::belief::sigmoid(belief.decoy_logodds_at(i)) as f32;
+                self.cover[i] = u8::from(belief.covered_at(i));
+            }
+        }
     }
 }
 
@@ -510,7 +468,9 @@ crate::avx2_dispatch! {
         l.frac.resize(n, 0.0);
         let c = f64::from(LOGODDS_CLAMP);
         let scale = (MI_LUT - 1) as f64 / (2.0 * c);
-        let (prior, evidence) = belief.logodds_parts();
+        let Some((prior, evidence)) = belief.logodds_parts() else {
+            return;
+        };
         for y in win.rows() {
             let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
             for ((idx, fr), &e) in l.index[span.clone()]

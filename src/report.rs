@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::config::{RuntimeMode, ScenarioConfig};
-use crate::figures::{self, Palette, Series, TargetMark, Track};
+use crate::figures::{self, Overlay, Palette, Series, TargetMark, Track};
 use crate::grid::{Grid, Pos};
 use crate::runtime::{RunRecord, TimelineRow};
 use crate::wire::DropCause;
@@ -139,6 +139,9 @@ pub struct TargetSummary {
     pub pos: Pos,
     /// Tick it was first marked.
     pub marked_at: Option<u64>,
+    /// Whether it is under canopy; left out in a world without canopy.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub covered: Option<bool>,
 }
 
 /// `results.json`.
@@ -158,6 +161,9 @@ pub struct Results {
     pub ticks_to_mark_all: Option<u64>,
     /// Per target.
     pub targets: Vec<TargetSummary>,
+    /// Per decoy, with the tick it was first (falsely) marked; left out in a world without.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub decoys: Vec<TargetSummary>,
     /// Map error.
     pub map_error: MapErrorSummary,
     /// Final coverage: fraction of cells inside any footprint.
@@ -227,7 +233,21 @@ impl Results {
                 .targets
                 .iter()
                 .zip(&r.marked_at)
-                .map(|(&pos, &marked_at)| TargetSummary { pos, marked_at })
+                .map(|(&pos, &marked_at)| TargetSummary {
+                    pos,
+                    marked_at,
+                    covered: r.covered_at(pos),
+                })
+                .collect(),
+            decoys: r
+                .world
+                .decoys
+                .iter()
+                .map(|&pos| TargetSummary {
+                    pos,
+                    marked_at: r.false_marked.get(&pos).copied(),
+                    covered: r.covered_at(pos),
+                })
                 .collect(),
             map_error: MapErrorSummary {
                 kl_final: r.final_error.map(|e| e.kl),
@@ -409,15 +429,41 @@ fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
             found: m.is_some(),
         })
         .collect();
+    // Decoys, marked or not, and any other cell marked without a target.
+    let decoys: Vec<TargetMark> = r
+        .world
+        .decoys
+        .iter()
+        .map(|&pos| TargetMark {
+            pos,
+            found: r.false_marked.contains_key(&pos),
+        })
+        .chain(
+            r.false_marked
+                .keys()
+                .filter(|p| !r.world.has_decoy[**p])
+                .map(|&pos| TargetMark { pos, found: true }),
+        )
+        .collect();
+    let cover = (r.scenario.config.world.canopy.cover > 0.0).then_some(&r.world.canopy);
+    let overlay = |tracks, targets| Overlay {
+        tracks,
+        targets,
+        decoys: &decoys,
+        cover,
+    };
     fig(
         "ground_truth",
-        figures::heatmap(
+        figures::heatmap_over(
             &dir.join("ground_truth.png"),
-            "Ground truth, trajectories and targets",
+            if cover.is_some() || !decoys.is_empty() {
+                "Ground truth: field, canopy, targets, decoys and trajectories"
+            } else {
+                "Ground truth, trajectories and targets"
+            },
             &r.world.field,
             Palette::Viridis,
-            &tracks,
-            &targets,
+            &overlay(&tracks, &targets),
         ),
     )?;
     if let Some((id, maps)) = r.maps.iter().next() {
@@ -447,13 +493,12 @@ fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
         let resp: Grid<u32> = maps.responsible.map(|&k| u32::from(k));
         fig(
             "responsible",
-            figures::category_map(
+            figures::category_map_over(
                 &dir.join("responsible.png"),
                 &format!("Responsible map (agent {id})"),
                 &resp,
                 &labels,
-                &tracks,
-                &targets,
+                &overlay(&tracks, &targets),
             ),
         )?;
     }

@@ -43,6 +43,33 @@ pub struct Sensor {
     llr_alarm: Vec<f32>,
     /// Log-likelihood ratio of no alarm, per offset.
     llr_quiet: Vec<f32>,
+    /// The same tables for a cell under canopy, and a decoy's, in the open and under canopy.
+    covered: CoverTables,
+}
+
+/// A sensor's per-offset tables for one cover state: reading precision, and the log-likelihood
+/// ratios of an alarm and of silence of a target and of a decoy, each against an empty cell.
+#[derive(Debug, Clone, Default)]
+pub struct Likelihoods {
+    /// Reading precision `w·seen/σ0²` per offset.
+    pub precision: Vec<f32>,
+    /// `ln P(alarm | target) / P(alarm | nothing)` per offset.
+    pub target_alarm: Vec<f32>,
+    /// `ln P(quiet | target) / P(quiet | nothing)` per offset.
+    pub target_quiet: Vec<f32>,
+    /// `ln P(alarm | decoy) / P(alarm | nothing)` per offset.
+    pub decoy_alarm: Vec<f32>,
+    /// `ln P(quiet | decoy) / P(quiet | nothing)` per offset.
+    pub decoy_quiet: Vec<f32>,
+}
+
+/// The tables [`Sensor`] keeps besides the open target ones, built once.
+#[derive(Debug, Clone, Default)]
+struct CoverTables {
+    /// Under canopy.
+    covered: Likelihoods,
+    /// Decoy ratios in the open (the precision and target entries are unused).
+    open_decoy: Likelihoods,
 }
 
 /// One reading of a footprint, as taken at a position.
@@ -60,6 +87,16 @@ pub struct Measurement {
     pub readings: Vec<f32>,
     /// Indices (row-major within `rect`) of cells that raised an alarm, ascending.
     pub alarms: Vec<u32>,
+}
+
+/// The log-likelihood ratios of an alarm and of silence of an object that alarms with
+/// probability `p`, against an empty cell that alarms with `pfa`, clamped as the open tables are.
+fn llr_pair(p: f64, pfa: f64) -> (f32, f32) {
+    let f = pfa.max(1e-9);
+    (
+        ((p.max(1e-12) / f).ln() as f32).clamp(-LOGODDS_CLAMP, LOGODDS_CLAMP),
+        (((1.0 - p).max(1e-12) / (1.0 - f)).ln() as f32).clamp(-LOGODDS_CLAMP, LOGODDS_CLAMP),
+    )
 }
 
 /// The least fraction of a cell a sensor sees under full occlusion: its reading is noise of at
@@ -88,8 +125,10 @@ impl Sensor {
             p_alarm_target: Vec::with_capacity(side * side),
             llr_alarm: Vec::with_capacity(side * side),
             llr_quiet: Vec::with_capacity(side * side),
+            covered: CoverTables::default(),
         };
         let pfa = cfg.false_alarm.max(1e-9);
+        let seen_covered = 1.0 - cfg.occlusion;
         for dy in -r..=r {
             for dx in -r..=r {
                 let d2 = f64::from(dx * dx + dy * dy);
@@ -101,9 +140,40 @@ impl Sensor {
                 s.llr_alarm.push(((pt / pfa).ln() as f32).min(LOGODDS_CLAMP));
                 s.llr_quiet
                     .push((((1.0 - pt).max(1e-12) / (1.0 - pfa)).ln() as f32).max(-LOGODDS_CLAMP));
+                let decoy = 1.0 - cfg.discrimination;
+                let hidden = llr_pair(s.p_alarm(w * seen_covered), cfg.false_alarm);
+                let hidden_decoy = llr_pair(s.p_alarm(w * seen_covered * decoy), cfg.false_alarm);
+                let open_decoy = llr_pair(s.p_alarm(w * decoy), cfg.false_alarm);
+                let c = &mut s.covered;
+                c.covered.precision.push((w * seen_covered.max(MIN_SEEN) / (cfg.noise * cfg.noise)) as f32);
+                let (a, q) = hidden;
+                c.covered.target_alarm.push(a);
+                c.covered.target_quiet.push(q);
+                let (a, q) = hidden_decoy;
+                c.covered.decoy_alarm.push(a);
+                c.covered.decoy_quiet.push(q);
+                let (a, q) = open_decoy;
+                c.open_decoy.decoy_alarm.push(a);
+                c.open_decoy.decoy_quiet.push(q);
             }
         }
         s
+    }
+
+    /// The tables of a cell under canopy.
+    pub fn covered(&self) -> &Likelihoods {
+        &self.covered.covered
+    }
+
+    /// A decoy's log-likelihood ratios of an alarm and of silence in the open, per offset.
+    pub fn open_decoy_llrs(&self) -> (&[f32], &[f32]) {
+        let d = &self.covered.open_decoy;
+        (&d.decoy_alarm, &d.decoy_quiet)
+    }
+
+    /// P(alarm) of a target seen at fraction `seen` of the centre weight, and of a decoy.
+    pub fn centre_alarm(&self, seen: f64) -> (f64, f64) {
+        (self.p_alarm(seen), self.p_alarm(seen * (1.0 - self.discrimination)))
     }
 
     /// Footprint side, `2r + 1` cells.

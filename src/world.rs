@@ -143,6 +143,33 @@ pub fn draw_canopy(cfg: &CanopyConfig, width: usize, height: usize, rng: &mut rn
     canopy
 }
 
+/// The canopy map of `scenario`'s world, which every agent starts knowing (aerial imagery);
+/// `None` without canopy.
+///
+/// It is drawn from the canopy's own random stream, as [`World::generate`] draws it, and nothing
+/// else: the targets, decoys and field stay unknown. Drawn once per process for a given world
+/// and seed (a large team on a large map would otherwise draw it once per agent).
+pub fn known_canopy(scenario: &crate::config::Scenario) -> Option<std::sync::Arc<Grid<f32>>> {
+    use std::sync::{Arc, Mutex};
+    type Key = (u64, usize, usize, u64, [u32; 2]);
+    static LAST: Mutex<Option<(Key, Arc<Grid<f32>>)>> = Mutex::new(None);
+    let (seed, w) = (scenario.config.seed, &scenario.config.world);
+    if w.canopy.cover <= 0.0 {
+        return None;
+    }
+    let key = (seed, w.width, w.height, w.canopy.cover.to_bits(), w.canopy.patches);
+    let mut last = LAST.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((k, map)) = last.as_ref() {
+        if *k == key {
+            return Some(map.clone());
+        }
+    }
+    let mut rng = rng::stream(seed, Purpose::Canopy, 0, 0, 0);
+    let map = Arc::new(draw_canopy(&w.canopy, w.width, w.height, &mut rng));
+    *last = Some((key, map.clone()));
+    Some(map)
+}
+
 /// `k` decoys drawn like targets (by `weights`), never on a target or on each other.
 pub fn draw_decoys(weights: &Grid<f32>, targets: &[Pos], k: usize, rng: &mut rng::Rng) -> Vec<Pos> {
     if k == 0 {

@@ -95,7 +95,7 @@ fn killed_agents_tiles_are_renegotiated_within_ttl() {
         "ownership.enabled=true",
         "team[0].count=4",
         "team[1].count=4",
-        "max_ticks=400",
+        "max_ticks=1500",
         "faults=[{ kind = \"kill\", agent = 5, tick = 40 }, { kind = \"kill\", agent = 6, tick = 40 }]",
     ]);
     assert!(

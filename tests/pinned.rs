@@ -1,9 +1,11 @@
 //! Whole runs pinned to golden files under `tests/golden/`, so that a change to what a run
 //! computes fails here instead of drifting by unnoticed (a refactor should leave every byte).
 //!
-//! - `default.json`, `lossy.json`, `three-kinds.json`: results.json of a tasks-mode run of the
-//!   default scenario, `configs/lossy.toml` and `configs/three-kinds.toml`, without the keys in
-//!   [`hetsearch::report::WALL_CLOCK_KEYS`], pretty-printed.
+//! - `default-canopy.json`, `lossy.json`, `three-kinds.json`: results.json of a tasks-mode run of
+//!   the default scenario, `configs/lossy.toml` and `configs/three-kinds.toml`, without the keys
+//!   in [`hetsearch::report::WALL_CLOCK_KEYS`], pretty-printed.
+//! - `default.json`: the same of the default scenario with `world.canopy.cover=0` and
+//!   `world.decoys=0`, the world before canopy and decoys, which must come back bit for bit.
 //! - `sweep-tiny-runs.csv`: runs.csv of `hetsearch sweep configs/sweep-tiny.toml`, byte for byte
 //!   (it has no wall-clock columns).
 //!
@@ -148,9 +150,17 @@ fn first_csv_difference(golden: &str, actual: &str) -> String {
     )
 }
 
+/// Without canopy and decoys the default scenario is the world before them, bit for bit:
+/// `default.json` predates them.
+#[test]
+fn the_default_scenario_without_canopy_or_decoys_gives_its_golden_results() {
+    let old_world = ["world.canopy.cover=0", "world.decoys=0"];
+    check_results("default.json", &comparable(&run(scenario(&old_world))));
+}
+
 #[test]
 fn the_default_scenario_gives_its_golden_results() {
-    check_results("default.json", &comparable(&run(scenario(&[]))));
+    check_results("default-canopy.json", &comparable(&run(scenario(&[]))));
 }
 
 #[test]

@@ -260,13 +260,14 @@ impl Mailbox {
                 prec,
                 info,
                 evidence,
+                decoy,
                 ..
             },
             Some(f),
         ) = (&mut msg.body, fused)
         {
             if f.prefix(sender) >= *covers {
-                (*prec, *info, *evidence) = Default::default();
+                (*prec, *info, *evidence, *decoy) = Default::default();
             }
         }
         self.pending.push(Some((msg, bytes.len() as u64)));

@@ -9,7 +9,7 @@ use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
 use crate::config::Scenario;
 use crate::consensus::{History, SeqSet};
 use crate::decompose::{Decomposer, ResponsibleMap};
-use crate::grid::{Grid, Move, Pos};
+use crate::grid::{Move, Pos};
 use crate::model::TdModel;
 use crate::ownership::{Ownership, OwnershipParams};
 use crate::policy::{self, Feedback, PeerState, PeerTable, Policy, View};
@@ -79,7 +79,7 @@ impl Agent {
     pub fn new(scenario: Arc<Scenario>, id: u32, prior: &Prior, model: Option<&TdModel>) -> Result<Agent, AgentError> {
         let spec = &scenario.agents[id as usize];
         let cfg = &scenario.config;
-        let belief = Belief::new(prior, scenario.target_prior(), cfg.belief.confirm);
+        let belief = Belief::for_scenario(&scenario, prior);
         let smoother = Smoother::new(cfg.belief.length_scale);
         let predicted = PREDICT_SCRATCH.with_borrow_mut(|s| belief.predict(&smoother, s));
         let decomposer = Decomposer::new(&scenario.kinds, &cfg.decompose).keeping(spec.kind);
@@ -251,15 +251,9 @@ impl Agent {
             if let Some(old) = self.history.push(own.clone(), tick) {
                 if cs.summary {
                     let sensor = &self.sensors[self.kind];
-                    let (w, h) = (self.belief.width(), self.belief.height());
+                    let belief = &self.belief;
                     self.evicted
-                        .get_or_insert_with(|| {
-                            let flat = Prior {
-                                mean: Grid::filled(w, h, 0.5),
-                                var: Grid::filled(w, h, 1.0),
-                            };
-                            Belief::new(&flat, 0.5, 0.99)
-                        })
+                        .get_or_insert_with(|| belief.empty_like())
                         .apply(sensor, &old.measurement);
                 }
             }
@@ -383,9 +377,10 @@ impl Agent {
                 prec,
                 info,
                 evidence,
+                decoy,
             } => {
                 if cs.summary {
-                    self.belief.absorb_summary(rows[0] as usize, prec, info, evidence);
+                    self.belief.absorb_summary(rows[0] as usize, prec, info, evidence, decoy);
                     if rows[1] as usize == self.belief.height() {
                         self.fused.insert_prefix(h.sender, *covers);
                     }
@@ -499,7 +494,8 @@ fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
 pub(super) fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
     let (w, h) = (ev.width(), ev.height());
     let (prec, info, evidence) = ev.accumulators();
-    let per = wire::rows_per_chunk(w, 32);
+    let decoy = ev.decoy_evidence();
+    let per = wire::rows_per_chunk(w, if decoy.is_empty() { 32 } else { 42 });
     let mut out = Vec::new();
     let mut y0 = 0;
     while y0 < h {
@@ -514,7 +510,8 @@ pub(super) fn summary_chunks(ev: &Belief, covers: u64) -> Vec<PeerBody> {
             rows: [y0 as u32, y1 as u32],
             prec: prec[span.clone()].to_vec(),
             info: info[span.clone()].to_vec(),
-            evidence: evidence[span].to_vec(),
+            evidence: evidence[span.clone()].to_vec(),
+            decoy: if decoy.is_empty() { Vec::new() } else { decoy[span].to_vec() },
         });
         y0 = y1;
     }

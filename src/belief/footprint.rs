@@ -14,18 +14,43 @@ crate::avx2_dispatch! {
         // measurement's readings are almost always far below the bound (a peer's are checked
         // against `MAX_READING`), and when they are not, each row checks its own.
         let small = all_below(&m.readings, sensor.small_reading);
+        let decoys = !b.decoy.is_empty();
         for (row, y) in (rect.y0..rect.y1).enumerate() {
             let base = y as usize * b.width + rect.x0 as usize;
             let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
             let o0 = oy + (rect.x0 - m.pos.x + sensor.radius) as usize;
+            let z = &m.readings[row * rw..(row + 1) * rw];
+            let cover = b.cover.get(base..base + rw).filter(|c| c.iter().any(|&c| c != 0));
+            if let Some(cover) = cover {
+                let t = &sensor.covered;
+                for (j, &c) in cover.iter().enumerate() {
+                    let (i, o) = (base + j, o0 + j);
+                    let (p, pf, q, dq) = if c != 0 {
+                        (t.precision[o], t.precision_f[o], t.llr_quiet[o], t.decoy_quiet[o])
+                    } else {
+                        (sensor.precision[o], sensor.precision_f[o], sensor.llr_quiet[o], sensor.decoy_quiet[o])
+                    };
+                    b.prec[i] += p;
+                    b.info[i] += round_to_i64(f64::from(z[j]) * pf);
+                    b.evidence[i] += q;
+                    if decoys {
+                        b.decoy[i] += dq;
+                    }
+                }
+                continue;
+            }
             let prec = &mut b.prec[base..base + rw];
             let info = &mut b.info[base..base + rw];
             let ev = &mut b.evidence[base..base + rw];
             let sp = &sensor.precision[o0..o0 + rw];
             let spf = &sensor.precision_f[o0..o0 + rw];
             let sq = &sensor.llr_quiet[o0..o0 + rw];
-            let z = &m.readings[row * rw..(row + 1) * rw];
             add_row(prec, info, ev, sp, spf, sq, z, small);
+            if decoys {
+                for (d, &q) in b.decoy[base..base + rw].iter_mut().zip(&sensor.decoy_quiet[o0..o0 + rw]) {
+                    *d += q;
+                }
+            }
         }
         let mut newly = Vec::new();
         for &j in &m.alarms {
@@ -33,7 +58,15 @@ crate::avx2_dispatch! {
             let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
             let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
             let i = c.y as usize * b.width + c.x as usize;
-            b.evidence[i] += sensor.llr_alarm_minus_quiet[o];
+            let (step, decoy_step) = if b.covered_at(i) {
+                (sensor.covered.llr_alarm_minus_quiet[o], sensor.covered.decoy_alarm_minus_quiet[o])
+            } else {
+                (sensor.llr_alarm_minus_quiet[o], sensor.decoy_alarm_minus_quiet[o])
+            };
+            b.evidence[i] += step;
+            if decoys {
+                b.decoy[i] += decoy_step;
+            }
             if b.logodds_at(i) >= b.confirm_logodds && b.marked.insert(c) {
                 newly.push(c);
             }

@@ -13,15 +13,17 @@ use std::collections::BTreeSet;
 use crate::grid::{Grid, Pos, Rect};
 use crate::kernel::{self, Kernel1d, Scratch};
 use crate::rng::mix64;
-use crate::sensor::{Measurement, Sensor};
+use crate::sensor::Measurement;
 use crate::world::Prior;
 
 mod error;
+mod fixed;
 mod footprint;
 mod predict;
 
 pub use error::{map_error, MapError};
-use footprint::{apply_footprint, small_reading};
+pub use fixed::FixedSensor;
+use footprint::apply_footprint;
 pub use predict::{PredictScratch, Predicted, Smoother, LENGTH_SCALES};
 
 /// Fixed-point scale of precision and information: `2^20` units per 1.0.
@@ -36,56 +38,6 @@ pub const LLR_SCALE: f64 = (1u64 << 24) as f64;
 #[inline(always)]
 pub(crate) fn to_f64(x: i64) -> f64 {
     f64::from((x >> 32) as i32) * 4_294_967_296.0 + f64::from(x as u32)
-}
-
-/// A sensor's per-offset tables in fixed point, ready to add into a belief.
-#[derive(Debug, Clone)]
-pub struct FixedSensor {
-    side: usize,
-    radius: i32,
-    precision: Vec<i64>,
-    precision_f: Vec<f64>,
-    /// The magnitude below which a footprint's readings suit [`add_row`]'s vector rounding.
-    ///
-    /// Readings all below this in magnitude make every product `z · precision_f` in a footprint
-    /// small enough for that rounding. It is half the exact bound, so that the rounding of the bound
-    /// and of the products cannot matter.
-    small_reading: f64,
-    llr_quiet: Vec<i64>,
-    llr_alarm_minus_quiet: Vec<i64>,
-}
-
-impl FixedSensor {
-    /// Convert a sensor's tables.
-    pub fn new(s: &Sensor) -> Self {
-        let (alarm, quiet) = s.llrs();
-        let precision_f: Vec<f64> = s
-            .precisions()
-            .iter()
-            .map(|&p| (f64::from(p) * FIELD_SCALE).round())
-            .collect();
-        Self {
-            side: s.side(),
-            radius: s.radius,
-            precision: precision_f.iter().map(|&p| p as i64).collect(),
-            small_reading: small_reading(&precision_f),
-            precision_f,
-            llr_quiet: quiet
-                .iter()
-                .map(|&q| (f64::from(q) * LLR_SCALE).round() as i64)
-                .collect(),
-            llr_alarm_minus_quiet: alarm
-                .iter()
-                .zip(quiet)
-                .map(|(&a, &q)| (f64::from(a) * LLR_SCALE).round() as i64 - (f64::from(q) * LLR_SCALE).round() as i64)
-                .collect(),
-        }
-    }
-
-    /// Footprint half-width.
-    pub fn radius(&self) -> i32 {
-        self.radius
-    }
 }
 
 /// The field belief's posterior at one cell.
@@ -148,7 +100,15 @@ pub struct Belief {
     prec: Vec<i64>,
     info: Vec<i64>,
     evidence: Vec<i64>,
+    /// Per cell, the summed log-likelihood ratios of a decoy against nothing; empty when the
+    /// world has no decoys, and the target state is then {nothing, target}.
+    decoy: Vec<i64>,
     prior_logodds: f64,
+    /// With decoys, `ln(π_T/π_N)` and `ln(π_D/π_N)`; without, unused.
+    target_vs_nothing: f64,
+    decoy_vs_nothing: f64,
+    /// Per cell, 1 under canopy: empty when no cell is known to be.
+    cover: Vec<u8>,
     confirm_logodds: f64,
     marked: BTreeSet<Pos>,
     dirty: Rect,
@@ -169,7 +129,11 @@ impl Belief {
             prec: written_zeros(n),
             info: written_zeros(n),
             evidence: written_zeros(n),
+            decoy: Vec::new(),
             prior_logodds: logit(target_prior),
+            target_vs_nothing: logit(target_prior),
+            decoy_vs_nothing: f64::NEG_INFINITY,
+            cover: Vec::new(),
             confirm_logodds: logit(confirm),
             marked: BTreeSet::new(),
             dirty: Rect {
@@ -180,6 +144,75 @@ impl Belief {
             },
             updates: 0,
         }
+    }
+
+    /// An agent's starting belief in `scenario` from `prior`: the scenario's target and decoy
+    /// priors, its confirm threshold, and the canopy map it knows.
+    pub fn for_scenario(scenario: &crate::config::Scenario, prior: &Prior) -> Belief {
+        let target = scenario.target_prior();
+        let b = Belief::new(prior, target, scenario.config.belief.confirm).with_decoys(target, scenario.decoy_prior());
+        match crate::world::known_canopy(scenario) {
+            Some(map) => b.with_canopy(&map),
+            None => b,
+        }
+    }
+
+    /// This belief, with a third target state: a decoy, of per-cell prior `decoy_prior`.
+    ///
+    /// Each cell is then nothing, a decoy or a target, with priors `1 − π_T − π_D`, `π_D`, `π_T`;
+    /// a reading adds the log-likelihood ratios of a target and of a decoy, each against nothing,
+    /// and a cell is marked when the posterior of a target (not a decoy) passes the threshold. A
+    /// prior of 0 leaves the belief as it was.
+    pub fn with_decoys(mut self, target_prior: f64, decoy_prior: f64) -> Belief {
+        if decoy_prior > 0.0 {
+            let nothing = 1.0 - target_prior - decoy_prior;
+            self.target_vs_nothing = (target_prior / nothing).ln();
+            self.decoy_vs_nothing = (decoy_prior / nothing).ln();
+            self.decoy = written_zeros(self.prec.len());
+        }
+        self
+    }
+
+    /// This belief, knowing which cells are under canopy (`canopy` ≥ 0.5 there).
+    ///
+    /// A reading of a cell under canopy is fused with its sensor's tables for cover. A map of
+    /// another shape, or with no cover, leaves the belief as it was.
+    pub fn with_canopy(mut self, canopy: &Grid<f32>) -> Belief {
+        if canopy.width() == self.width && canopy.height() == self.height && canopy.as_slice().iter().any(|&c| c >= 0.5) {
+            self.cover = canopy.as_slice().iter().map(|&c| u8::from(c >= 0.5)).collect();
+        }
+        self
+    }
+
+    /// A belief of this one's shape, target states and canopy, with nothing fused: the sum of a
+    /// set of observations alone (its priors are flat, and it marks nothing it is not told to).
+    pub fn empty_like(&self) -> Belief {
+        let flat = Prior {
+            mean: Grid::filled(self.width, self.height, 0.5),
+            var: Grid::filled(self.width, self.height, 1.0),
+        };
+        let mut b = Belief::new(&flat, 0.25, 0.99);
+        if self.has_decoys() {
+            b = b.with_decoys(0.25, 0.25);
+        }
+        b.cover = self.cover.clone();
+        b
+    }
+
+    /// Whether the target state has a decoy among its values.
+    pub fn has_decoys(&self) -> bool {
+        !self.decoy.is_empty()
+    }
+
+    /// Whether the belief knows cell `i` (row-major) to be under canopy.
+    #[inline]
+    pub fn covered_at(&self, i: usize) -> bool {
+        self.cover.get(i).is_some_and(|&c| c != 0)
+    }
+
+    /// Per cell, 1 under canopy; empty when no cell is known to be.
+    pub fn cover(&self) -> &[u8] {
+        &self.cover
     }
 
     /// Grid width.
@@ -222,7 +255,10 @@ impl Belief {
         const LINE: usize = 64 / std::mem::size_of::<i64>();
         for y in rect.y0.max(0) as usize..y1 {
             let (a, b) = (y * self.width + x0, y * self.width + x1 - 1);
-            for v in [&self.prec, &self.info, &self.evidence] {
+            for v in [&self.prec, &self.info, &self.evidence, &self.decoy] {
+                if v.is_empty() {
+                    continue;
+                }
                 let mut i = a;
                 while i <= b {
                     crate::hint::prefetch(&v[i]);
@@ -235,17 +271,41 @@ impl Belief {
         }
     }
 
-    /// Log-odds of a target at row-major cell `i`.
+    /// Log-odds of a target (against nothing or a decoy) at row-major cell `i`.
+    ///
+    /// With decoys it is `ln(π_T/π_N) + e_T − ln(1 + e^{ln(π_D/π_N) + e_D})`, where `e_T` and `e_D`
+    /// are the cell's summed ratios of a target and of a decoy against nothing.
     #[inline]
     pub fn logodds_at(&self, i: usize) -> f64 {
-        self.prior_logodds + self.evidence[i] as f64 / LLR_SCALE
+        if self.decoy.is_empty() {
+            return self.prior_logodds + self.evidence[i] as f64 / LLR_SCALE;
+        }
+        self.target_vs_nothing + self.evidence[i] as f64 / LLR_SCALE - softplus(self.decoy_logodds_at(i))
+    }
+
+    /// Log-odds of a decoy against nothing at row-major cell `i` (−∞ without decoys).
+    #[inline]
+    pub fn decoy_logodds_at(&self, i: usize) -> f64 {
+        match self.decoy.get(i) {
+            Some(&e) => self.decoy_vs_nothing + e as f64 / LLR_SCALE,
+            None => f64::NEG_INFINITY,
+        }
+    }
+
+    /// Posterior probabilities `(nothing, decoy, target)` at `c`.
+    pub fn state_probabilities(&self, c: Pos) -> [f64; 3] {
+        let i = self.idx(c);
+        let t = sigmoid(self.logodds_at(i));
+        let d = sigmoid(self.decoy_logodds_at(i)) * (1.0 - t);
+        [1.0 - t - d, d, t]
     }
 
     /// The prior log-odds and every cell's fixed-point evidence, for loops over the whole grid.
     ///
-    /// Log-odds are `prior + evidence / LLR_SCALE`.
-    pub fn logodds_parts(&self) -> (f64, &[i64]) {
-        (self.prior_logodds, &self.evidence)
+    /// Without decoys, log-odds are `prior + evidence / LLR_SCALE`; with them, `None`: use
+    /// [`Belief::logodds_at`].
+    pub fn logodds_parts(&self) -> Option<(f64, &[i64])> {
+        self.decoy.is_empty().then_some((self.prior_logodds, &self.evidence[..]))
     }
 
     /// Posterior probability of a target at `c`.
@@ -357,10 +417,14 @@ impl Belief {
     /// with the weight chosen per cell at 0 or 1: the result is never more precise than the larger
     /// of the two, so never more precise than the centralised fusion of everything. Idempotent.
     /// Returns how many cells changed.
-    pub fn absorb_summary(&mut self, y0: usize, prec: &[i64], info: &[i64], evidence: &[i64]) -> usize {
+    ///
+    /// `decoy` is the summary's decoy evidence: as long as the others when this belief has
+    /// decoys, empty when it has none; any other length changes nothing.
+    pub fn absorb_summary(&mut self, y0: usize, prec: &[i64], info: &[i64], evidence: &[i64], decoy: &[i64]) -> usize {
         let start = y0 * self.width;
         let end = (start + prec.len()).min(self.prec.len());
-        if prec.len() != info.len() || prec.len() != evidence.len() || start >= end {
+        let decoy_len = if self.decoy.is_empty() { 0 } else { prec.len() };
+        if prec.len() != info.len() || prec.len() != evidence.len() || decoy.len() != decoy_len || start >= end {
             return 0;
         }
         let mut changed = 0;
@@ -369,6 +433,9 @@ impl Belief {
                 self.prec[i] = prec[j];
                 self.info[i] = info[j];
                 self.evidence[i] = evidence[j];
+                if let Some(d) = decoy.get(j) {
+                    self.decoy[i] = *d;
+                }
                 changed += 1;
             }
         }
@@ -406,12 +473,22 @@ impl Belief {
         let h = mix64(self.width as u64 ^ ((self.height as u64) << 32));
         let h = lanes(h, &self.prec);
         let h = lanes(h, &self.info);
-        lanes(h, &self.evidence)
+        let h = lanes(h, &self.evidence);
+        if self.decoy.is_empty() {
+            h
+        } else {
+            lanes(h, &self.decoy)
+        }
     }
 
     /// The raw accumulators `(precision, information, evidence)` in fixed point, row-major.
     pub fn accumulators(&self) -> (&[i64], &[i64], &[i64]) {
         (&self.prec, &self.info, &self.evidence)
+    }
+
+    /// The decoy evidence in fixed point, row-major; empty without decoys.
+    pub fn decoy_evidence(&self) -> &[i64] {
+        &self.decoy
     }
 
     #[inline]
@@ -443,6 +520,15 @@ fn written_zeros(n: usize) -> Vec<i64> {
 /// `ln(p / (1 − p))`.
 pub fn logit(p: f64) -> f64 {
     (p / (1.0 - p)).ln()
+}
+
+/// `ln(1 + e^x)`, without overflow.
+pub fn softplus(x: f64) -> f64 {
+    if x > 35.0 {
+        x
+    } else {
+        x.exp().ln_1p()
+    }
 }
 
 /// `1 / (1 + e^−x)`.

@@ -1,6 +1,7 @@
 use super::footprint::{add_row, all_below, round_to_i64, small_reading};
 use super::*;
 use crate::config::SensorConfig;
+use crate::sensor::Sensor;
 use crate::rng::{self, Purpose};
 use crate::world::World;
 
@@ -312,4 +313,156 @@ fn kl_is_zero_for_the_truth_itself() {
     assert!(e.kl.abs() < 1e-12 && e.rmse == 0.0);
     let flat = Grid::filled(8, 8, 0.5f32);
     assert!(map_error(&g, &flat).kl > 0.01);
+}
+
+/// A sensor that canopy hides (occlusion 0.8) and that recognises one decoy in four.
+fn hidden_sensor() -> Sensor {
+    Sensor::new(&SensorConfig {
+        radius: 2,
+        spread: 1.2,
+        noise: 0.2,
+        detect: 0.8,
+        false_alarm: 0.05,
+        occlusion: 0.8,
+        discrimination: 0.25,
+    })
+}
+
+/// A 9 × 9 world with canopy over columns 5 and up, a target in the open at (3, 4), a target
+/// under canopy at (6, 2) and a decoy under canopy at (6, 6).
+fn covered_world() -> World {
+    let canopy = Grid::from_fn(9, 9, |x, _| if x >= 5 { 1.0 } else { 0.0 });
+    World::from_parts(Grid::filled(9, 9, 0.4), Grid::filled(9, 9, 0.5), vec![Pos::new(3, 4), Pos::new(6, 2)])
+        .with_cover(canopy, vec![Pos::new(6, 6)])
+}
+
+/// With canopy and decoys each cell's posterior over {nothing, decoy, target} is Bayes' rule on
+/// the readings' likelihoods, and its field precision the sum of the covered precisions.
+///
+/// Per look at a cell of footprint weight `w`, seen at `s = 1 − occlusion·c`: an alarm has
+/// probability `pd·w·s + (1 − pd·w·s)·pfa` under a target, the same at `w·s·(1 − discrimination)`
+/// under a decoy, and `pfa` under nothing. The closed form is computed here in `f64` from those
+/// probabilities, apart from the belief's tables.
+#[test]
+fn three_state_posterior_matches_closed_form() {
+    let s = hidden_sensor();
+    let fs = FixedSensor::new(&s);
+    let world = covered_world();
+    let (pt, pd) = (0.01, 0.02);
+    let mut b = Belief::new(&prior(9, 9, 0.5, 0.25), pt, 0.999)
+        .with_decoys(pt, pd)
+        .with_canopy(&world.canopy);
+    let mut r = rng::stream(9, Purpose::Test, 0, 0, 0);
+    let cells = [Pos::new(3, 4), Pos::new(6, 2), Pos::new(6, 6), Pos::new(2, 2), Pos::new(7, 4)];
+    // Per cell: log-likelihood of the looks under nothing, decoy, target; and summed precision.
+    let mut ll = [[0.0f64; 3]; 5];
+    let mut lam = [0.0f64; 5];
+    let p = |x: f64| 0.8 * x + (1.0 - 0.8 * x) * 0.05;
+    for k in 0..30 {
+        let at = Pos::new(2 + (k * 5) % 6, 1 + (k * 3) % 7);
+        let m = s.measure(&world, at, &mut r);
+        for (n, &c) in cells.iter().enumerate() {
+            if !m.rect.contains(c) {
+                continue;
+            }
+            let j = ((c.y - m.rect.y0) as usize * m.rect.width() + (c.x - m.rect.x0) as usize) as u32;
+            let alarm = m.alarms.contains(&j);
+            let w = f64::from(s.weights()[s.offset_index(at, c)]);
+            let seen = 1.0 - 0.8 * f64::from(world.canopy[c]);
+            lam[n] += w * seen / 0.04;
+            for (h, q) in [0.05, p(w * seen * 0.75), p(w * seen)].into_iter().enumerate() {
+                ll[n][h] += if alarm { q.ln() } else { (1.0 - q).ln() };
+            }
+        }
+        b.apply(&fs, &m);
+    }
+    for (n, &c) in cells.iter().enumerate() {
+        let un = [(1.0 - pt - pd).ln() + ll[n][0], pd.ln() + ll[n][1], pt.ln() + ll[n][2]];
+        let top = un.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let z: f64 = un.iter().map(|u| (u - top).exp()).sum();
+        let want: Vec<f64> = un.iter().map(|u| (u - top).exp() / z).collect();
+        let got = b.state_probabilities(c);
+        for h in 0..3 {
+            assert!((got[h] - want[h]).abs() < 1e-4, "{c:?} state {h}: {} vs {}", got[h], want[h]);
+        }
+        let prec = 1.0 / b.posterior(c).var - 4.0;
+        assert!((prec - lam[n]).abs() / lam[n] < 1e-5, "{c:?} precision {prec} vs {}", lam[n]);
+    }
+    assert!(lam[1] < lam[3], "a covered cell gathers less precision than an open one looked at as often");
+}
+
+/// Fusing the same readings in any order, with canopy and decoys, gives bit-identical beliefs,
+/// and a summary carries the decoy evidence whole; one of the wrong shape changes nothing.
+#[test]
+fn three_state_fusion_is_exact_and_order_free_and_summaries_carry_it() {
+    let s = hidden_sensor();
+    let fs = FixedSensor::new(&s);
+    let world = covered_world();
+    let fresh = || {
+        Belief::new(&prior(9, 9, 0.5, 0.25), 0.01, 0.99)
+            .with_decoys(0.01, 0.02)
+            .with_canopy(&world.canopy)
+    };
+    let mut r = rng::stream(10, Purpose::Test, 0, 0, 0);
+    let ms: Vec<Measurement> = (0..40)
+        .map(|k| s.measure(&world, Pos::new((k * 7) % 9, (k * 4) % 9), &mut r))
+        .collect();
+    let (mut a, mut b) = (fresh(), fresh());
+    for m in &ms {
+        a.apply(&fs, m);
+    }
+    for m in ms.iter().rev() {
+        b.apply(&fs, m);
+    }
+    assert_eq!(a.field_hash(), b.field_hash());
+    assert!(a.decoy_evidence().iter().any(|&e| e != 0));
+    let (prec, info, ev) = a.accumulators();
+    let mut c = fresh();
+    assert_eq!(c.absorb_summary(0, prec, info, ev, &[]), 0, "a summary without decoy evidence is refused");
+    assert_eq!(c.absorb_summary(0, prec, info, ev, &a.decoy_evidence()[1..]), 0);
+    assert!(c.absorb_summary(0, prec, info, ev, a.decoy_evidence()) > 0);
+    assert_eq!(c.field_hash(), a.field_hash());
+    // Without decoys the accumulators and hash are the two-state belief's.
+    let plain = Belief::new(&prior(9, 9, 0.5, 0.25), 0.01, 0.99).with_decoys(0.01, 0.0);
+    assert!(!plain.has_decoys());
+    assert_eq!(plain.field_hash(), Belief::new(&prior(9, 9, 0.5, 0.25), 0.01, 0.99).field_hash());
+}
+
+/// A target is marked when it, not a decoy, passes the threshold.
+///
+/// A sensor that cannot tell decoys apart raises a decoy's and a target's odds against nothing
+/// alike, and marks neither: which of the two it is stays open. One that tells them apart marks
+/// the target and never the decoy.
+#[test]
+fn only_a_target_that_is_not_a_decoy_is_marked() {
+    let at = Pos::new(2, 2);
+    let looks = |discrimination: f64, target: bool| {
+        let s = Sensor::new(&SensorConfig {
+            radius: 0,
+            spread: 1.0,
+            noise: 0.2,
+            detect: 0.9,
+            false_alarm: 0.01,
+            occlusion: 0.0,
+            discrimination,
+        });
+        let fs = FixedSensor::new(&s);
+        let (targets, decoys) = if target { (vec![at], vec![]) } else { (vec![], vec![at]) };
+        let world = World::from_parts(Grid::filled(5, 5, 0.5), Grid::filled(5, 5, 0.5), targets)
+            .with_cover(Grid::filled(5, 5, 0.0), decoys);
+        let mut b = Belief::new(&prior(5, 5, 0.5, 0.25), 0.01, 0.99).with_decoys(0.01, 0.01);
+        let mut r = rng::stream(11, Purpose::Test, u64::from(target), 0, 0);
+        for _ in 0..40 {
+            b.apply(&fs, &s.measure(&world, at, &mut r));
+        }
+        (b.is_confirmed(at), b.state_probabilities(at))
+    };
+    let (marked, [nothing, _, _]) = looks(0.0, true);
+    assert!(!marked && nothing < 1e-6, "blind: something is there ({nothing}) but not which");
+    let (marked, [nothing, _, _]) = looks(0.0, false);
+    assert!(!marked && nothing < 1e-6, "blind: the decoy is not marked");
+    let (marked, [_, _, target]) = looks(1.0, true);
+    assert!(marked && target > 0.99, "sharp: the target is marked ({target})");
+    let (marked, [_, decoy, _]) = looks(1.0, false);
+    assert!(!marked, "sharp: the decoy is not marked ({decoy})");
 }

@@ -213,6 +213,13 @@ impl Scenario {
             (self.config.world.targets as f64 / cells).clamp(1e-6, 0.5)
         }
     }
+
+    /// Prior probability that a cell holds a decoy: decoys over cells, 0 without decoys.
+    pub fn decoy_prior(&self) -> f64 {
+        let w = &self.config.world;
+        let cells = (w.width * w.height) as f64;
+        (w.decoys as f64 / cells).min(0.5 - self.target_prior() / 2.0)
+    }
 }
 
 fn one_line(s: &str) -> String {

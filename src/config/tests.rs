@@ -287,13 +287,19 @@ fn canopy_decoy_and_sensor_cover_keys_are_checked() {
     assert!(err.message.contains("0..=width*height-targets"), "{err}");
     let ok = parse(&["world.canopy.cover=0.35", "world.decoys=6"]).expect("in range");
     assert_eq!((ok.config.world.canopy.cover, ok.config.world.decoys), (0.35, 6));
-    let plain = parse(&[]).expect("default");
+    let plain = parse(&["world.canopy.cover=0", "world.decoys=0"]).expect("the world without");
     let json = serde_json::to_string(&plain.config.world).expect("json");
     assert!(!json.contains("canopy") && !json.contains("decoys"), "{json}");
-    assert!(plain
-        .kinds
-        .iter()
-        .all(|k| k.sensor.occlusion == 0.0 && k.sensor.discrimination == 1.0));
+    let bare = crate::config::parse_kind(
+        "name = \"k\"\nspeed = 1\n[sensor]\nradius = 1\nspread = 1.0\nnoise = 0.1\ndetect = 0.9\nfalse_alarm = 0.01\n",
+    )
+    .expect("a kind without the keys");
+    assert_eq!((bare.sensor.occlusion, bare.sensor.discrimination), (0.0, 1.0));
+    let json = serde_json::to_string(&bare).expect("json");
+    assert!(
+        !json.contains("occlusion") && !json.contains("discrimination"),
+        "{json}"
+    );
 }
 
 #[test]

@@ -230,3 +230,54 @@ proptest::proptest! {
         }
     }
 }
+
+/// Canopy and decoys split the map as the sensors warrant.
+///
+/// The drone, which canopy hides, leaves the covered half to the ground vehicle and keeps the
+/// open plateau; where its own alarms flagged something it cannot tell from a decoy, the ground
+/// vehicle, which can, gains more from a look.
+#[test]
+fn canopy_and_flags_go_to_the_kind_that_sees_them() {
+    let (w, h) = (64, 64);
+    let prior = Prior {
+        mean: Grid::filled(w, h, 0.2),
+        var: Grid::filled(w, h, 1.0 / 12.0),
+    };
+    let canopy = Grid::from_fn(w, h, |x, _| if x < 32 { 1.0 } else { 0.0 });
+    let mut belief = Belief::new(&prior, 6.0 / 4096.0, 0.99)
+        .with_decoys(6.0 / 4096.0, 6.0 / 4096.0)
+        .with_canopy(&canopy);
+    let kinds = [kind("uav"), kind("ugv")];
+    let d = Decomposer::new(&kinds, &DecomposeConfig::default());
+    let pred = belief.predict(&Smoother::new(2.0), &mut PredictScratch::default());
+    let map = d.decompose(&pred, &belief);
+    let share = |x0: usize, x1: usize, k: u8| {
+        let cells: Vec<u8> = (0..h).flat_map(|y| (x0..x1).map(move |x| (x, y))).map(|(x, y)| map.cells[Pos::new(x as i32, y as i32)]).collect();
+        cells.iter().filter(|&&c| c == k).count() as f64 / cells.len() as f64
+    };
+    assert!(share(0, 24, 1) > 0.95, "the covered half goes to the ugv: {}", share(0, 24, 1));
+    assert!(share(40, 64, 0) > 0.95, "the open half to the uav: {}", share(40, 64, 0));
+    // The drone's alarms at an open cell: a target or a decoy, it cannot say which.
+    let flag = Pos::new(48, 30);
+    let uav = crate::sensor::Sensor::new(&kinds[0].sensor);
+    let fs = crate::belief::FixedSensor::new(&uav);
+    let rect = uav.footprint(flag, w, h);
+    let j = ((flag.y - rect.y0) as usize * rect.width() + (flag.x - rect.x0) as usize) as u32;
+    for _ in 0..4 {
+        let m = crate::sensor::Measurement { pos: flag, rect, readings: vec![0.2; rect.area()], alarms: vec![j] };
+        belief.apply(&fs, &m);
+    }
+    let [nothing, decoy, target] = belief.state_probabilities(flag);
+    assert!(nothing < 0.1 && decoy > 0.2 && target > 0.2, "flagged: {nothing} {decoy} {target}");
+    let (ku, kg) = (&d.kinds()[0], &d.kinds()[1]);
+    let q = target as f32;
+    let r = (decoy / (decoy + nothing)) as f32;
+    let (_, from_uav) = ku.look_information(q, r, 12.0, false);
+    let (_, from_ugv) = kg.look_information(q, r, 12.0, false);
+    assert!(from_ugv > 3.0 * from_uav, "a ground look tells more: {from_ugv} vs {from_uav}");
+    let pred = belief.predict(&Smoother::new(2.0), &mut PredictScratch::default());
+    let map = d.decompose(&pred, &belief);
+    assert_eq!(map.kind_at(flag), 1, "the flag goes to the ugv");
+    // Under canopy the drone learns less of the field from a reading than in the open.
+    assert!(ku.look_information(0.0, 0.0, 12.0, true).0 < 0.2 * ku.look_information(0.0, 0.0, 12.0, false).0);
+}

@@ -10,7 +10,7 @@ use plotters::style::text_anchor::{HPos, Pos as TextPos, VPos};
 use super::canvas::{ensure_font, fit_text, font, render_to_file, rgb3, text_width, Area};
 use super::color::{category_color, tint, CATEGORY_TINT, NONE_GREY};
 use super::map::{draw_map_body, map_layout, MapLayout, MAP_RIGHT_PAD, SIDE_FONT};
-use super::{FigureError, TargetMark, Track};
+use super::{FigureError, Overlay, TargetMark, Track};
 use crate::grid::Grid;
 
 /// A categorical map, with a legend giving `labels[i]` per class.
@@ -29,11 +29,26 @@ pub fn category_map(
     tracks: &[Track],
     targets: &[TargetMark],
 ) -> Result<(), FigureError> {
+    category_map_over(
+        path,
+        title,
+        grid,
+        labels,
+        &Overlay {
+            tracks,
+            targets,
+            ..Overlay::default()
+        },
+    )
+}
+
+/// [`category_map`] with decoys and canopy drawn too.
+pub fn category_map_over(path: &Path, title: &str, grid: &Grid<u32>, labels: &[String], overlay: &Overlay) -> Result<(), FigureError> {
     ensure_font()?;
     let plan = CategoryPlan::new(grid.as_slice(), labels);
     let layout = map_layout(grid.width(), grid.height(), plan.side_width(), plan.side_height());
     render_to_file(path, layout.size, |root| {
-        draw_category_map(root, &layout, title, grid, &plan, tracks, targets)
+        draw_category_map(root, &layout, title, grid, &plan, overlay)
     })
 }
 
@@ -103,21 +118,11 @@ pub(super) fn draw_category_map(
     title: &str,
     grid: &Grid<u32>,
     plan: &CategoryPlan,
-    tracks: &[Track],
-    targets: &[TargetMark],
+    overlay: &Overlay,
 ) -> Result<(), FigureError> {
     let values = grid.as_slice();
     let color = |i: usize| class_fill(values[i]);
-    draw_map_body(
-        root,
-        layout,
-        title,
-        grid.width(),
-        grid.height(),
-        &color,
-        tracks,
-        targets,
-    )?;
+    draw_map_body(root, layout, title, grid.width(), grid.height(), &color, overlay)?;
     draw_class_legend(root, layout, plan)
 }
 

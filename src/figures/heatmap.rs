@@ -7,11 +7,11 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos as TextPos, VPos};
 
 use super::canvas::{ensure_font, font, render_to_file, rgb3, text_width, Area, Axis};
-use super::category::{category_map, NO_CLASS};
+use super::category::NO_CLASS;
 use super::color::{palette_lut, NAN_GREY};
 use super::map::{draw_map_body, map_layout, MapLayout, MAP_MIN_BAR_H, MAP_RIGHT_PAD, SIDE_FONT};
 use super::ticks::{extent, fmt_num, AxisSpec};
-use super::{FigureError, Palette, TargetMark, Track};
+use super::{FigureError, Overlay, Palette, TargetMark, Track};
 use crate::grid::Grid;
 
 /// A heat map of `grid`, cell (0,0) at the bottom-left like a paper's map.
@@ -32,6 +32,21 @@ pub fn heatmap(
     tracks: &[Track],
     targets: &[TargetMark],
 ) -> Result<(), FigureError> {
+    heatmap_over(
+        path,
+        title,
+        grid,
+        palette,
+        &Overlay {
+            tracks,
+            targets,
+            ..Overlay::default()
+        },
+    )
+}
+
+/// [`heatmap`] with decoys and canopy drawn too.
+pub fn heatmap_over(path: &Path, title: &str, grid: &Grid<f32>, palette: Palette, overlay: &Overlay) -> Result<(), FigureError> {
     ensure_font()?;
     if palette == Palette::Categorical {
         let classes = grid.map(|&v| {
@@ -41,12 +56,12 @@ pub fn heatmap(
                 NO_CLASS
             }
         });
-        return category_map(path, title, &classes, &[], tracks, targets);
+        return super::category::category_map_over(path, title, &classes, &[], overlay);
     }
     let plan = HeatPlan::new(grid, palette);
     let layout = map_layout(grid.width(), grid.height(), plan.side_width(), MAP_MIN_BAR_H);
     render_to_file(path, layout.size, |root| {
-        draw_heatmap(root, &layout, title, grid, &plan, tracks, targets)
+        draw_heatmap(root, &layout, title, grid, &plan, overlay)
     })
 }
 
@@ -129,21 +144,11 @@ pub(super) fn draw_heatmap(
     title: &str,
     grid: &Grid<f32>,
     plan: &HeatPlan,
-    tracks: &[Track],
-    targets: &[TargetMark],
+    overlay: &Overlay,
 ) -> Result<(), FigureError> {
     let values = grid.as_slice();
     let color = |i: usize| plan.color(values[i]);
-    draw_map_body(
-        root,
-        layout,
-        title,
-        grid.width(),
-        grid.height(),
-        &color,
-        tracks,
-        targets,
-    )?;
+    draw_map_body(root, layout, title, grid.width(), grid.height(), &color, overlay)?;
     if !grid.is_empty() {
         draw_colorbar(root, layout, plan)?;
     }

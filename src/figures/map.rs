@@ -9,8 +9,8 @@ use plotters::prelude::*;
 use super::canvas::{draw_note, draw_title, font, rgb, Area, Chart};
 use super::color::EMPTY_FILL;
 use super::ticks::AxisSpec;
-use super::{FigureError, TargetMark, Track};
-use crate::grid::Pos;
+use super::{FigureError, Overlay};
+use crate::grid::{Grid, Pos};
 
 /// Font size of the side panel (colour-bar labels, class legend).
 pub(super) const SIDE_FONT: f64 = 13.0;
@@ -142,7 +142,6 @@ fn map_raster(w: usize, h: usize, (pw, ph): (u32, u32), color: &dyn Fn(usize) ->
 }
 
 /// Everything a map shares: title, cells, axes, frame, tracks and targets.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn draw_map_body(
     root: &Area,
     layout: &MapLayout,
@@ -150,13 +149,15 @@ pub(super) fn draw_map_body(
     w: usize,
     h: usize,
     color: &dyn Fn(usize) -> [u8; 3],
-    tracks: &[Track],
-    targets: &[TargetMark],
+    overlay: &Overlay,
 ) -> Result<(), FigureError> {
     draw_title(root, title, MAP_TITLE_H as i32)?;
     let (x0, y0) = layout.plot_origin;
     let (pw, ph) = layout.plot_size;
-    let raster = map_raster(w, h, layout.plot_size, color);
+    let mut raster = map_raster(w, h, layout.plot_size, color);
+    if let Some(cover) = overlay.cover.filter(|c| c.width() == w && c.height() == h) {
+        hatch(&mut raster, cover, layout.plot_size);
+    }
     let image = BitMapElement::with_owned_buffer((x0, y0), (pw, ph), raster)
         .ok_or(FigureError::Draw(DrawingAreaErrorKind::LayoutError))?;
     root.draw(&image)?;
@@ -172,8 +173,32 @@ pub(super) fn draw_map_body(
             &format!("empty grid ({w} × {h})"),
         )?;
     }
-    draw_overlays(&mut chart, tracks, targets)
+    draw_overlays(&mut chart, overlay)
 }
+
+/// The spacing of the canopy's hatching, pixels.
+const HATCH: usize = 6;
+/// The colour of the canopy's hatching: a dark green.
+const HATCH_COLOR: [u8; 3] = [20, 60, 25];
+
+/// Hatch the pixels of the cells under canopy with diagonal lines.
+fn hatch(raster: &mut [u8], cover: &Grid<f32>, (pw, ph): (u32, u32)) {
+    let (w, h) = (cover.width(), cover.height());
+    let (pw, ph) = (pw as usize, ph as usize);
+    for py in 0..ph {
+        let y = h - 1 - ((((py as f64 + 0.5) * h as f64 / ph as f64) as usize).min(h - 1));
+        for px in 0..pw {
+            if (px + py) % HATCH != 0 {
+                continue;
+            }
+            let x = (((px as f64 + 0.5) * w as f64 / pw as f64) as usize).min(w - 1);
+            if cover.as_slice()[y * w + x] >= 0.5 {
+                raster[(py * pw + px) * 3..(py * pw + px) * 3 + 3].copy_from_slice(&HATCH_COLOR);
+            }
+        }
+    }
+}
+
 
 /// A found target: a white disc with a black rim, at `$at` (any coordinate type).
 macro_rules! found_mark {
@@ -193,13 +218,43 @@ macro_rules! missed_mark {
     };
 }
 
-/// Tracks (haloed polylines, start and end dots) and targets, with a legend in the plot.
-fn draw_overlays<'a, 'b: 'a>(
-    chart: &mut Chart<'a, 'b>,
-    tracks: &[Track],
-    targets: &[TargetMark],
-) -> Result<(), FigureError> {
+/// A decoy falsely marked: a red triangle with a black rim, at `$at`.
+macro_rules! false_mark {
+    ($at:expr) => {
+        EmptyElement::at($at)
+            + Polygon::new(vec![(0, -8), (7, 5), (-7, 5)], BLACK.filled())
+            + Polygon::new(vec![(0, -5), (4, 3), (-4, 3)], RGBColor(215, 40, 40).filled())
+    };
+}
+
+/// A decoy left unmarked: a hollow triangle, black-edged and white-cored, at `$at`.
+macro_rules! decoy_mark {
+    ($at:expr) => {
+        EmptyElement::at($at)
+            + PathElement::new(vec![(0, -7), (6, 5), (-6, 5), (0, -7)], BLACK.stroke_width(4))
+            + PathElement::new(vec![(0, -7), (6, 5), (-6, 5), (0, -7)], WHITE.stroke_width(2))
+    };
+}
+
+/// Tracks (haloed polylines, start and end dots), targets and decoys, with a legend in the plot.
+fn draw_overlays<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, overlay: &Overlay) -> Result<(), FigureError> {
+    let (tracks, targets, decoys) = (overlay.tracks, overlay.targets, overlay.decoys);
     let mut legend = false;
+    if overlay.cover.is_some_and(|c| c.as_slice().iter().any(|&v| v >= 0.5)) {
+        legend = true;
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label("canopy")
+            .legend(|(x, y)| {
+                let c = RGBColor(HATCH_COLOR[0], HATCH_COLOR[1], HATCH_COLOR[2]);
+                EmptyElement::at((x, y))
+                    + Rectangle::new([(2, -6), (16, 6)], BLACK.stroke_width(1))
+                    + PathElement::new(vec![(2, 2), (6, -6)], c.stroke_width(1))
+                    + PathElement::new(vec![(2, 6), (10, -6)], c.stroke_width(1))
+                    + PathElement::new(vec![(6, 6), (14, -6)], c.stroke_width(1))
+                    + PathElement::new(vec![(10, 6), (16, -3)], c.stroke_width(1))
+            });
+    }
     let cell = |p: &Pos| (f64::from(p.x) + 0.5, f64::from(p.y) + 0.5);
     for track in tracks {
         let c = rgb(track.color);
@@ -242,6 +297,19 @@ fn draw_overlays<'a, 'b: 'a>(
         legend = true;
         anno.label(format!("target found ({n_found})"))
             .legend(|(x, y)| found_mark!((x + 9, y)));
+    }
+    let n_false = decoys.iter().filter(|d| d.found).count();
+    let anno = chart.draw_series(decoys.iter().filter(|d| !d.found).map(|d| decoy_mark!(cell(&d.pos))))?;
+    if decoys.len() > n_false {
+        legend = true;
+        anno.label(format!("decoy ({})", decoys.len() - n_false))
+            .legend(|(x, y)| decoy_mark!((x + 9, y)));
+    }
+    let anno = chart.draw_series(decoys.iter().filter(|d| d.found).map(|d| false_mark!(cell(&d.pos))))?;
+    if n_false > 0 {
+        legend = true;
+        anno.label(format!("false mark ({n_false})"))
+            .legend(|(x, y)| false_mark!((x + 9, y)));
     }
     if legend {
         chart

@@ -54,12 +54,12 @@ use std::path::PathBuf;
 use plotters::drawing::DrawingAreaErrorKind;
 use plotters::prelude::*;
 
-use crate::grid::Pos;
+use crate::grid::{Grid, Pos};
 
-pub use category::category_map;
+pub use category::{category_map, category_map_over};
 pub use charts::{box_plot, line_chart, loglog_fit};
 pub use color::category_color;
-pub use heatmap::heatmap;
+pub use heatmap::{heatmap, heatmap_over};
 
 /// An agent's trajectory, drawn over a map as a polyline through the cell centres.
 #[derive(Debug, Clone)]
@@ -79,6 +79,20 @@ pub struct TargetMark {
     pub pos: Pos,
     /// Whether the search found it.
     pub found: bool,
+}
+
+/// What a map draws over its cells: tracks, targets and decoys, and the canopy.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Overlay<'a> {
+    /// Agents' trajectories.
+    pub tracks: &'a [Track<'a>],
+    /// Targets; `found` when marked.
+    pub targets: &'a [TargetMark],
+    /// Decoys, and other cells falsely marked: `found` when marked (a filled triangle), else a
+    /// hollow one.
+    pub decoys: &'a [TargetMark],
+    /// Cells under canopy (1) or not (0), hatched; `None` draws none.
+    pub cover: Option<&'a Grid<f32>>,
 }
 
 /// How [`heatmap()`] colours values.

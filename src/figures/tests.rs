@@ -44,7 +44,7 @@ fn heat_buffer(grid: &Grid<f32>, palette: Palette) -> (Vec<u8>, MapLayout, HeatP
     let plan = HeatPlan::new(grid, palette);
     let layout = map_layout(grid.width(), grid.height(), plan.side_width(), MAP_MIN_BAR_H);
     let buf = render_to_buffer(layout.size, |root| {
-        draw_heatmap(root, &layout, "test", grid, &plan, &[], &[])
+        draw_heatmap(root, &layout, "test", grid, &plan, &Default::default())
     })
     .expect("renders");
     (buf, layout, plan)
@@ -218,7 +218,7 @@ fn category_map_writes_png_and_fills_classes() {
     let layout = map_layout(12, 8, plan.side_width(), plan.side_height());
     assert_eq!(png_size(&path), layout.size);
     let buf = render_to_buffer(layout.size, |root| {
-        draw_category_map(root, &layout, "t", &grid, &plan, &[], &[])
+        draw_category_map(root, &layout, "t", &grid, &plan, &Default::default())
     })
     .expect("renders");
     let at = |p| pixel(&buf, layout.size, cell_px(&layout, 12, 8, p));

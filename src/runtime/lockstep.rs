@@ -118,6 +118,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut marked_at: Vec<Option<u64>> = vec![None; world.targets.len()];
     let target_index: BTreeMap<Pos, usize> = world.targets.iter().enumerate().map(|(i, &p)| (p, i)).collect();
     let mut false_marks = 0u64;
+    let mut false_marked: BTreeMap<Pos, u64> = BTreeMap::new();
     let mut covered = Grid::filled(w, h, false);
     let mut covered_count = 0usize;
     let mut timeline = Vec::new();
@@ -206,7 +207,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         cfg.world.prior_noise,
         cfg.seed,
     );
-    let mut common = Belief::new(&central_prior, scenario.target_prior(), b.confirm);
+    let mut common = Belief::for_scenario(scenario, &central_prior);
     let fixed: Vec<FixedSensor> = sensors.iter().map(FixedSensor::new).collect();
     let smoother = Smoother::new(b.length_scale);
     let mut scratch = PredictScratch::default();
@@ -374,7 +375,10 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                             marked_at[i] = Some(tick);
                         }
                     }
-                    None => false_marks += 1,
+                    None => {
+                        false_marks += 1;
+                        false_marked.entry(*c).or_insert(tick);
+                    }
                 }
             }
         }
@@ -548,6 +552,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         ticks,
         marked_at,
         false_marks,
+        false_marked,
         trajectories,
         distance,
         lost,

@@ -81,6 +81,8 @@ pub struct RunRecord {
     pub marked_at: Vec<Option<u64>>,
     /// Marks on cells without a target.
     pub false_marks: u64,
+    /// The cells without a target that any agent marked, with the tick of the first mark.
+    pub false_marked: BTreeMap<Pos, u64>,
     /// Per agent, its positions at every tick it was alive.
     pub trajectories: Vec<Vec<Pos>>,
     /// Per agent, Euclidean distance travelled, cells.
@@ -118,6 +120,11 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
+    /// Whether `c` is under canopy; `None` in a world without canopy.
+    pub fn covered_at(&self, c: Pos) -> Option<bool> {
+        (self.scenario.config.world.canopy.cover > 0.0).then(|| self.world.canopy[c] >= 0.5)
+    }
+
     /// Tick at which the last target was marked, if all were.
     pub fn ticks_to_mark_all(&self) -> Option<u64> {
         self.marked_at

@@ -67,6 +67,8 @@ pub enum PeerBody {
         info: Vec<i64>,
         /// Target log-likelihood evidence, fixed point.
         evidence: Vec<i64>,
+        /// Decoy log-likelihood evidence, fixed point; empty in a world without decoys.
+        decoy: Vec<i64>,
     },
 }
 

@@ -25,7 +25,7 @@
 //! A header, the body's variant, then the body, each field in this order:
 //!
 //! - header: version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32`.
-//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary.
+//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary, 5 summary with decoys.
 //! - observation (0): one observation, as below.
 //! - digest (1): a byte block of 12-byte records, a whole number of them, each an agent `u32`
 //!   and a prefix `u64`, little-endian (not varints).
@@ -35,6 +35,8 @@
 //!   `u32` and a bid `f32`.
 //! - summary (4): covers `u64`; rows\[0\], rows\[1\] `u32`; then prec, info and evidence, each
 //!   a length and that many `i64`s.
+//! - summary with decoys (5): a summary, then the decoy evidence, a length and that many `i64`s.
+//!   A summary whose decoy evidence is empty is written as variant 4.
 //! - an observation: agent `u32`; kind `u16`; number `u64`; tick `u64`; pos.x, pos.y `i32`;
 //!   rect x0, y0, x1, y1 `i32`; readings, a byte block of little-endian `f32`s (a multiple of 4
 //!   bytes); alarms, a length and that many `u32`s.
@@ -86,6 +88,8 @@ pub(super) const REPAIR: u32 = 2;
 pub(super) const BIDS: u32 = 3;
 /// The variant of a summary body.
 pub(super) const SUMMARY: u32 = 4;
+/// The variant of a summary body with decoy evidence.
+pub(super) const SUMMARY_DECOYS: u32 = 5;
 
 /// The largest value a varint writes as itself, in one byte.
 const SINGLE_BYTE_MAX: u64 = 250;
@@ -142,14 +146,16 @@ pub fn encode_peer(msg: &PeerMessage) -> Result<Vec<u8>, WireError> {
             prec,
             info,
             evidence,
+            decoy,
         } => {
-            w.varint(SUMMARY.into());
+            w.varint(if decoy.is_empty() { SUMMARY } else { SUMMARY_DECOYS }.into());
             w.varint(*covers);
             w.varint(rows[0].into());
             w.varint(rows[1].into());
-            for v in [prec, info, evidence] {
+            let columns = [prec, info, evidence, decoy];
+            for v in &columns[..if decoy.is_empty() { 3 } else { 4 }] {
                 w.len(v.len());
-                for &x in v {
+                for &x in v.iter() {
                     w.varint(zigzag64(x));
                 }
             }
@@ -172,8 +178,12 @@ fn capacity(body: &PeerBody) -> usize {
         PeerBody::Repair(all) => 18 + all.iter().map(|o| 9 + obs(o)).sum::<usize>(),
         PeerBody::Bids(b) => 40 + 9 * b.bids.len(),
         PeerBody::Summary {
-            prec, info, evidence, ..
-        } => 60 + 10 * (prec.len() + info.len() + evidence.len()),
+            prec,
+            info,
+            evidence,
+            decoy,
+            ..
+        } => 60 + 10 * (prec.len() + info.len() + evidence.len() + decoy.len()),
     }
 }
 
@@ -203,7 +213,8 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
             PeerBody::Repair(obs)
         }
         BIDS => PeerBody::Bids(r.bids()?),
-        SUMMARY => r.summary()?,
+        SUMMARY => r.summary(false)?,
+        SUMMARY_DECOYS => r.summary(true)?,
         _ => return Err(DropCause::Malformed),
     };
     r.finish()?;
@@ -462,8 +473,8 @@ impl<'a> Reader<'a> {
         })
     }
 
-    /// A summary body.
-    fn summary(&mut self) -> Result<PeerBody, DropCause> {
+    /// A summary body, with decoy evidence or without.
+    pub(super) fn summary(&mut self, decoys: bool) -> Result<PeerBody, DropCause> {
         let covers = self.u64()?;
         let rows = [self.u32()?, self.u32()?];
         let mut column = || -> Result<Vec<i64>, DropCause> {
@@ -480,6 +491,7 @@ impl<'a> Reader<'a> {
             prec: column()?,
             info: column()?,
             evidence: column()?,
+            decoy: if decoys { column()? } else { Vec::new() },
         })
     }
 

@@ -65,10 +65,19 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
             prec,
             info,
             evidence,
+            decoy,
         } => {
             let (y0, y1) = (rows[0] as usize, rows[1] as usize);
             let cells = y1.saturating_sub(y0) * w;
-            if y0 >= y1 || y1 > hgt || prec.len() != cells || info.len() != cells || evidence.len() != cells {
+            // Decoy evidence comes exactly when the world has decoys.
+            let decoys = if scenario.config.world.decoys > 0 { cells } else { 0 };
+            if y0 >= y1
+                || y1 > hgt
+                || prec.len() != cells
+                || info.len() != cells
+                || evidence.len() != cells
+                || decoy.len() != decoys
+            {
                 return Err(DropCause::OutOfRange);
             }
             // No cell can hold more precision than `covers` readings at the most precise centre.

@@ -188,6 +188,7 @@ fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
             prec: vec![1 << 20; rows * w],
             info: vec![1 << 18; rows * w],
             evidence: vec![0; rows * w],
+            decoy: vec![0; rows * w],
         },
     };
     let mut fused = SeqSet::new();

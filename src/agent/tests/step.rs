@@ -109,7 +109,7 @@ fn a_summary_leaves_out_untouched_rows_and_absorbs_the_same() {
     let (prec, info, evidence) = ev.accumulators();
     for y0 in (0..gh).step_by(per) {
         let span = y0 * gw..(y0 + per).min(gh) * gw;
-        every.absorb_summary(y0, &prec[span.clone()], &info[span.clone()], &evidence[span]);
+        every.absorb_summary(y0, &prec[span.clone()], &info[span.clone()], &evidence[span], &[]);
     }
     for b in &sent {
         if let PeerBody::Summary {
@@ -120,7 +120,7 @@ fn a_summary_leaves_out_untouched_rows_and_absorbs_the_same() {
             ..
         } = b
         {
-            some.absorb_summary(rows[0] as usize, prec, info, evidence);
+            some.absorb_summary(rows[0] as usize, prec, info, evidence, &[]);
         }
     }
     assert_eq!(some.field_hash(), every.field_hash());
@@ -183,7 +183,7 @@ proptest::proptest! {
         let (s, w, p) = setup();
         let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
         let blind = Measurement { pos: Pos::new(0, 0), rect: Rect { x0: 0, y0: 0, x1: 0, y1: 0 }, readings: vec![], alarms: vec![] };
-        let mut central = Belief::new(&p, s.target_prior(), s.config.belief.confirm);
+        let mut central = Belief::for_scenario(&s, &p);
         let sensors: Vec<FixedSensor> = s.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect();
         let mut seen = std::collections::BTreeSet::new();
         for (t, &(sender, number, as_repair)) in picks.iter().enumerate() {

@@ -375,7 +375,7 @@ fn time_256() {
     let t1 = std::time::Instant::now();
     for _ in 0..n {
         render_to_buffer(layout.size, |root| {
-            draw_heatmap(root, &layout, "timing", &grid, &plan, &[], &[])
+            draw_heatmap(root, &layout, "timing", &grid, &plan, &Default::default())
         })
         .expect("renders");
     }

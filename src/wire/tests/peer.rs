@@ -129,6 +129,7 @@ fn fixed() -> Vec<(&'static str, PeerMessage, Vec<u8>)> {
                 prec: vec![0, 1, -1, i64::MAX],
                 info: vec![-200, i64::MIN],
                 evidence: vec![],
+                decoy: vec![],
             }),
             with_header(&[
                 &[4, 251, 251, 0, 2, 252, 112, 17, 1, 0],
@@ -268,14 +269,16 @@ fn bodies() -> impl Strategy<Value = PeerBody> {
             u32s(),
             vec(i64s(), 0..20),
             vec(i64s(), 0..20),
+            vec(i64s(), 0..20),
             vec(i64s(), 0..20)
         )
-            .prop_map(|(covers, r0, r1, prec, info, evidence)| PeerBody::Summary {
+            .prop_map(|(covers, r0, r1, prec, info, evidence, decoy)| PeerBody::Summary {
                 covers,
                 rows: [r0, r1],
                 prec,
                 info,
                 evidence,
+                decoy,
             }),
     ]
 }

@@ -209,6 +209,7 @@ fn a_summary_is_checked_after_its_header_for_every_receiver() -> Result<(), Box<
                 prec,
                 info: vec![0; 2 * w],
                 evidence: vec![0; 2 * w],
+                decoy: vec![0; 2 * w],
             },
         })
     };
@@ -221,6 +222,9 @@ fn a_summary_is_checked_after_its_header_for_every_receiver() -> Result<(), Box<
         take_in(&summary(1, -1)?, &s, 0, 2, &none).err(),
         Some(DropCause::NonFinite)
     );
+    // Decoy evidence comes exactly when the world has decoys.
+    let plain = Scenario::default_with(&["world.decoys=0".to_string()])?;
+    assert_eq!(take_in(&summary(1, 1)?, &plain, 0, 2, &none).err(), Some(DropCause::OutOfRange));
     for (sender, bad) in [(42, 1), (42, -1), (0, -1)] {
         assert_eq!(
             take_in(&summary(sender, bad)?, &s, 0, 2, &none).err(),
