@@ -87,6 +87,10 @@ pub struct Measurement {
     pub readings: Vec<f32>,
     /// Indices (row-major within `rect`) of cells that raised an alarm, ascending.
     pub alarms: Vec<u32>,
+    /// The cells of `rect` the sensor saw under canopy, as runs of row-major indices: each run's
+    /// first index and one past its last, ascending. Empty unless the agents learn the canopy
+    /// from readings (`world.canopy.known = false`).
+    pub cover: Vec<u32>,
 }
 
 /// The log-likelihood ratios of an alarm and of silence of an object that alarms with
@@ -251,13 +255,51 @@ impl Sensor {
                 alarms.push(j as u32);
             }
         }
+        let cover = if world.cover_in_readings {
+            cover_runs(rect.cells().map(|c| world.canopy[c] >= 0.5))
+        } else {
+            Vec::new()
+        };
         Measurement {
             pos,
             rect,
             readings,
             alarms,
+            cover,
         }
     }
+}
+
+/// The runs of `true` in a sequence, as boundaries: each run's first index and one past its last.
+pub fn cover_runs(covered: impl Iterator<Item = bool>) -> Vec<u32> {
+    let mut runs = Vec::new();
+    let mut inside = false;
+    let mut n = 0u32;
+    for (j, c) in covered.enumerate() {
+        if c != inside {
+            runs.push(j as u32);
+            inside = c;
+        }
+        n = j as u32 + 1;
+    }
+    if inside {
+        runs.push(n);
+    }
+    runs
+}
+
+/// The cells of a footprint of `area` cells that `runs` (as [`cover_runs`] gives) covers, 1 each.
+///
+/// Runs must be validated first: boundaries increasing, an even number of them, none past `area`.
+pub fn cover_mask(runs: &[u32], area: usize) -> Vec<u8> {
+    let mut mask = vec![0u8; area];
+    for pair in runs.chunks_exact(2) {
+        let (a, b) = (pair[0] as usize, (pair[1] as usize).min(area));
+        if a < b {
+            mask[a..b].fill(1);
+        }
+    }
+    mask
 }
 
 /// One agent's observation: a measurement it took, to be fused by its peers.

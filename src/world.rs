@@ -144,7 +144,7 @@ pub fn draw_canopy(cfg: &CanopyConfig, width: usize, height: usize, rng: &mut rn
 }
 
 /// The canopy map of `scenario`'s world, which every agent starts knowing (aerial imagery);
-/// `None` without canopy.
+/// `None` without canopy, or when the agents must learn it (`world.canopy.known = false`).
 ///
 /// It is drawn from the canopy's own random stream, as [`World::generate`] draws it, and nothing
 /// else: the targets, decoys and field stay unknown. Drawn once per process for a given world
@@ -154,7 +154,7 @@ pub fn known_canopy(scenario: &crate::config::Scenario) -> Option<std::sync::Arc
     type Key = (u64, usize, usize, u64, [u32; 2]);
     static LAST: Mutex<Option<(Key, Arc<Grid<f32>>)>> = Mutex::new(None);
     let (seed, w) = (scenario.config.seed, &scenario.config.world);
-    if w.canopy.cover <= 0.0 {
+    if w.canopy.cover <= 0.0 || !w.canopy.known {
         return None;
     }
     let key = (seed, w.width, w.height, w.canopy.cover.to_bits(), w.canopy.patches);
@@ -211,6 +211,9 @@ pub struct World {
     pub decoys: Vec<Pos>,
     /// Grid of decoy presence.
     pub has_decoy: Grid<bool>,
+    /// Whether a reading reports which of its cells are under canopy (the agents learn the map
+    /// from readings: `world.canopy.known = false`).
+    pub cover_in_readings: bool,
 }
 
 impl World {
@@ -226,7 +229,9 @@ impl World {
         let targets = draw_targets(&field, cfg.targets, &mut rng::stream(seed, Purpose::Targets, 0, 0, 0));
         let canopy = draw_canopy(&cfg.canopy, w, h, &mut rng::stream(seed, Purpose::Canopy, 0, 0, 0));
         let decoys = draw_decoys(&field, &targets, cfg.decoys, &mut rng::stream(seed, Purpose::Decoys, 0, 0, 0));
-        World::from_parts(field, uncertainty, targets).with_cover(canopy, decoys)
+        let mut world = World::from_parts(field, uncertainty, targets).with_cover(canopy, decoys);
+        world.cover_in_readings = cfg.canopy.cover > 0.0 && !cfg.canopy.known;
+        world
     }
 
     /// This world with a canopy and decoys (cells off the grid, or on a target, are left out).
@@ -261,6 +266,7 @@ impl World {
             canopy: Grid::filled(w, h, 0.0),
             decoys: Vec::new(),
             has_decoy: Grid::filled(w, h, false),
+            cover_in_readings: false,
         }
     }
 

@@ -188,6 +188,7 @@ fn off_grid(tick: u64) -> Vec<u8> {
             },
             readings: vec![0.5; 81],
             alarms: Vec::new(),
+            cover: Vec::new(),
         },
         snapshot: false,
     })

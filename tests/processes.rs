@@ -47,6 +47,18 @@ fn tasks_and_processes_agree_with_4_agents_under_loss_and_delay() {
     same_results_in_both_modes(&["comms.loss=0.3", "comms.delay=2", "comms.jitter=1", "max_ticks=150"]);
 }
 
+/// Agents that learn the canopy from readings send their cover runs (wire variants 6 and 7)
+/// between real processes as between tasks.
+#[test]
+fn tasks_and_processes_agree_when_the_canopy_is_learnt() {
+    same_results_in_both_modes(&[
+        "world.canopy.known=false",
+        "comms.loss=0.3",
+        "comms.delay=2",
+        "max_ticks=150",
+    ]);
+}
+
 #[test]
 fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
     same_results_in_both_modes(&[

@@ -15,12 +15,27 @@ crate::avx2_dispatch! {
         // against `MAX_READING`), and when they are not, each row checks its own.
         let small = all_below(&m.readings, sensor.small_reading);
         let decoys = !b.decoy.is_empty();
+        // A belief learning the canopy fuses each cell by the cover its reading reports, and
+        // records it; one that knows the map fuses by the map.
+        let reported = b.cover_from_readings.then(|| crate::sensor::cover_mask(&m.cover, rect.area()));
+        if let Some(mask) = &reported {
+            for (row, y) in (rect.y0..rect.y1).enumerate() {
+                let base = y as usize * b.width + rect.x0 as usize;
+                for (c, &r) in b.cover[base..base + rw].iter_mut().zip(&mask[row * rw..(row + 1) * rw]) {
+                    *c |= r;
+                }
+            }
+        }
         for (row, y) in (rect.y0..rect.y1).enumerate() {
             let base = y as usize * b.width + rect.x0 as usize;
             let oy = (y - m.pos.y + sensor.radius) as usize * sensor.side;
             let o0 = oy + (rect.x0 - m.pos.x + sensor.radius) as usize;
             let z = &m.readings[row * rw..(row + 1) * rw];
-            let cover = b.cover.get(base..base + rw).filter(|c| c.iter().any(|&c| c != 0));
+            let cover = match &reported {
+                Some(mask) => Some(&mask[row * rw..(row + 1) * rw]),
+                None => b.cover.get(base..base + rw),
+            }
+            .filter(|c| c.iter().any(|&c| c != 0));
             if let Some(cover) = cover {
                 let t = &sensor.covered;
                 for (j, &c) in cover.iter().enumerate() {
@@ -58,7 +73,11 @@ crate::avx2_dispatch! {
             let c = Pos::new(rect.x0 + (j % rw) as i32, rect.y0 + (j / rw) as i32);
             let o = (c.y - m.pos.y + sensor.radius) as usize * sensor.side + (c.x - m.pos.x + sensor.radius) as usize;
             let i = c.y as usize * b.width + c.x as usize;
-            let (step, decoy_step) = if b.covered_at(i) {
+            let covered = match &reported {
+                Some(mask) => mask[j] != 0,
+                None => b.covered_at(i),
+            };
+            let (step, decoy_step) = if covered {
                 (sensor.covered.llr_alarm_minus_quiet[o], sensor.covered.decoy_alarm_minus_quiet[o])
             } else {
                 (sensor.llr_alarm_minus_quiet[o], sensor.decoy_alarm_minus_quiet[o])

@@ -109,6 +109,9 @@ pub struct Belief {
     decoy_vs_nothing: f64,
     /// Per cell, 1 under canopy: empty when no cell is known to be.
     cover: Vec<u8>,
+    /// Whether the canopy is learnt from readings: each reading's own cover list then decides
+    /// how it is fused, and `cover` only records what readings have shown.
+    cover_from_readings: bool,
     confirm_logodds: f64,
     marked: BTreeSet<Pos>,
     dirty: Rect,
@@ -134,6 +137,7 @@ impl Belief {
             target_vs_nothing: logit(target_prior),
             decoy_vs_nothing: f64::NEG_INFINITY,
             cover: Vec::new(),
+            cover_from_readings: false,
             confirm_logodds: logit(confirm),
             marked: BTreeSet::new(),
             dirty: Rect {
@@ -151,8 +155,10 @@ impl Belief {
     pub fn for_scenario(scenario: &crate::config::Scenario, prior: &Prior) -> Belief {
         let target = scenario.target_prior();
         let b = Belief::new(prior, target, scenario.config.belief.confirm).with_decoys(target, scenario.decoy_prior());
+        let canopy = &scenario.config.world.canopy;
         match crate::world::known_canopy(scenario) {
             Some(map) => b.with_canopy(&map),
+            None if canopy.cover > 0.0 && !canopy.known => b.learning_canopy(),
             None => b,
         }
     }
@@ -196,7 +202,20 @@ impl Belief {
             b = b.with_decoys(0.25, 0.25);
         }
         b.cover = self.cover.clone();
+        b.cover_from_readings = self.cover_from_readings;
         b
+    }
+
+    /// This belief, learning the canopy from readings: each reading is fused by the cover it
+    /// reports ([`Measurement::cover`]), and the cells any reading showed under canopy are
+    /// recorded (for planning; a cell never shown is taken to be open).
+    ///
+    /// Fusion still depends on each reading alone, so it stays exact and order-free; the record
+    /// is a union, so it is too.
+    pub fn learning_canopy(mut self) -> Belief {
+        self.cover = vec![0; self.prec.len()];
+        self.cover_from_readings = true;
+        self
     }
 
     /// Whether the target state has a decoy among its values.

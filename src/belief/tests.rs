@@ -466,3 +466,44 @@ fn only_a_target_that_is_not_a_decoy_is_marked() {
     let (marked, [_, decoy, _]) = looks(1.0, false);
     assert!(!marked, "sharp: the decoy is not marked ({decoy})");
 }
+
+/// A belief that learns the canopy from the cover its readings report fuses them exactly as one
+/// that knows the map, and ends up knowing the covered cells it has seen.
+#[test]
+fn learning_the_canopy_from_readings_equals_knowing_it() {
+    let s = hidden_sensor();
+    let fs = FixedSensor::new(&s);
+    let mut world = covered_world();
+    world.cover_in_readings = true;
+    let base = || Belief::new(&prior(9, 9, 0.5, 0.25), 0.01, 0.99).with_decoys(0.01, 0.02);
+    let (mut knows, mut learns) = (base().with_canopy(&world.canopy), base().learning_canopy());
+    let mut r = rng::stream(12, Purpose::Test, 0, 0, 0);
+    for k in 0..30 {
+        let m = s.measure(&world, Pos::new((k * 7) % 9, (k * 4) % 9), &mut r);
+        assert_eq!(m.cover.len() % 2, 0);
+        knows.apply(&fs, &m);
+        learns.apply(&fs, &m);
+    }
+    assert_eq!(knows.field_hash(), learns.field_hash());
+    assert_eq!(knows.cover(), learns.cover(), "every cell was seen, so the whole map is learnt");
+    // Without the cover a reading of covered cells would be fused as open ones: another belief.
+    let mut blind = base().learning_canopy();
+    let mut r = rng::stream(12, Purpose::Test, 0, 0, 0);
+    for k in 0..30 {
+        let mut m = s.measure(&world, Pos::new((k * 7) % 9, (k * 4) % 9), &mut r);
+        m.cover.clear();
+        blind.apply(&fs, &m);
+    }
+    assert_ne!(blind.field_hash(), learns.field_hash());
+}
+
+/// Cover runs: boundaries of the runs of covered cells, and back.
+#[test]
+fn cover_runs_round_trip_through_their_mask() {
+    let cells = [false, true, true, false, false, true, false, true];
+    let runs = crate::sensor::cover_runs(cells.iter().copied());
+    assert_eq!(runs, vec![1, 3, 5, 6, 7, 8]);
+    let mask: Vec<bool> = crate::sensor::cover_mask(&runs, cells.len()).iter().map(|&c| c == 1).collect();
+    assert_eq!(mask, cells);
+    assert!(crate::sensor::cover_runs([false, false].into_iter()).is_empty());
+}

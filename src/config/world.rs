@@ -64,6 +64,12 @@ pub struct CanopyConfig {
     ///
     /// Default [3, 8]; `[lo, hi]` with 1 <= lo <= hi <= 64.
     pub patches: [u32; 2],
+    /// Whether the agents start knowing the canopy map (aerial imagery).
+    ///
+    /// With false, each reading reports which of its cells are under canopy, and an agent learns
+    /// the map from its own readings and its peers'; until then it plans as if a cell were open.
+    /// Default true.
+    pub known: bool,
 }
 
 impl Default for CanopyConfig {
@@ -71,6 +77,7 @@ impl Default for CanopyConfig {
         Self {
             cover: 0.0,
             patches: [3, 8],
+            known: true,
         }
     }
 }

@@ -264,7 +264,7 @@ fn canopy_and_flags_go_to_the_kind_that_sees_them() {
     let rect = uav.footprint(flag, w, h);
     let j = ((flag.y - rect.y0) as usize * rect.width() + (flag.x - rect.x0) as usize) as u32;
     for _ in 0..4 {
-        let m = crate::sensor::Measurement { pos: flag, rect, readings: vec![0.2; rect.area()], alarms: vec![j] };
+        let m = crate::sensor::Measurement { pos: flag, rect, readings: vec![0.2; rect.area()], alarms: vec![j], cover: vec![] };
         belief.apply(&fs, &m);
     }
     let [nothing, decoy, target] = belief.state_probabilities(flag);

@@ -388,8 +388,10 @@ pub fn markdown_table(plan: &Plan, stats: &[PointStats]) -> String {
         "team".to_string(),
         "policy".into(),
         "all marked".into(),
+        "ticks p10".into(),
         "ticks median".into(),
         "ticks p90".into(),
+        "false marks".into(),
     ];
     head.extend(plan.budgets.iter().map(|b| format!("marked@{b}")));
     head.extend(plan.budgets.iter().map(|b| format!("KL@{b}")));
@@ -408,8 +410,10 @@ pub fn markdown_table(plan: &Plan, stats: &[PointStats]) -> String {
             p.labels[0].clone(),
             p.labels[1].clone(),
             format!("{}/{}", st.all_marked, st.runs),
+            bound(st.ticks_p10, st.ticks_p10_censored),
             bound(st.ticks_median, st.ticks_median_censored),
             bound(st.ticks_p90, st.ticks_p90_censored),
+            show(st.false_marks, 1),
         ];
         row.extend(st.marked_at.iter().map(|&v| show(v, 1)));
         row.extend(st.kl_at.iter().map(|&v| show(v, 3)));

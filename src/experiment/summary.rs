@@ -25,6 +25,8 @@ pub struct PointStats {
     pub ticks_median: Option<f64>,
     /// 90th percentile of the same.
     pub ticks_p90: Option<f64>,
+    /// Whether the 10th percentile involves a censored run.
+    pub ticks_p10_censored: bool,
     /// Whether the median involves a censored run (so it is a lower bound).
     pub ticks_median_censored: bool,
     /// Whether the 90th percentile involves a censored run.
@@ -47,6 +49,8 @@ pub struct PointStats {
     pub delivered: Option<f64>,
     /// Median drops.
     pub dropped: Option<f64>,
+    /// Median false marks (marks by any agent on a cell without a target).
+    pub false_marks: Option<f64>,
 }
 
 /// Whether the `p`-percentile of `n` values uses one of the top `censored`, the censored ones.
@@ -72,6 +76,7 @@ impl PointStats {
             ticks_p10: percentile(&ticks, 0.1),
             ticks_median: median(&ticks),
             ticks_p90: percentile(&ticks, 0.9),
+            ticks_p10_censored: uses_censored(runs.len(), censored, 0.1),
             ticks_median_censored: uses_censored(runs.len(), censored, 0.5),
             ticks_p90_censored: uses_censored(runs.len(), censored, 0.9),
             marked_at: (0..budgets)
@@ -87,6 +92,7 @@ impl PointStats {
             sent: med(&|m| Some(m.sent as f64)),
             delivered: med(&|m| Some(m.delivered as f64)),
             dropped: med(&|m| Some(m.dropped as f64)),
+            false_marks: med(&|m| Some(m.false_marks as f64)),
         }
     }
 
@@ -106,6 +112,7 @@ impl PointStats {
             "sent_median",
             "delivered_median",
             "dropped_median",
+            "false_marks_median",
         ] {
             c.push(s.into());
         }
@@ -131,6 +138,7 @@ impl PointStats {
             self.sent,
             self.delivered,
             self.dropped,
+            self.false_marks,
         ] {
             f.push(num(v));
         }

@@ -255,6 +255,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     },
                     readings: Vec::new(),
                     alarms: Vec::new(),
+                    cover: Vec::new(),
                 }
             } else {
                 let mut r = rng::stream(cfg.seed, Purpose::Sensor, u64::from(a), tick, 0);

@@ -11,7 +11,7 @@ use std::sync::{Arc, OnceLock};
 use super::counters::DropCause;
 use super::digest::{records_valid, search, VersionVector};
 use super::messages::{Header, PeerBody, PeerMessage, MAX_REPAIR};
-use super::peer::{decode_peer, index_matches, Reader, DIGEST, HEAD, REPAIR};
+use super::peer::{decode_peer, index_matches, Reader, DIGEST, HEAD, REPAIR, REPAIR_COVER};
 use super::validate::{validate_body, validate_facts, validate_header, validate_peer, ObsFacts};
 use super::{MAX_MESSAGE, VERSION};
 use crate::config::Scenario;
@@ -111,8 +111,9 @@ pub struct Parsed {
 enum Shape {
     /// A digest, read apart from the other bodies: a receiver keeps only its own record.
     Digest,
-    /// A repair, and its index (or why the index does not read).
-    Repair(Result<Vec<u64>, DropCause>),
+    /// A repair, its index (or why the index does not read), and whether its observations
+    /// carry cover runs.
+    Repair(Result<Vec<u64>, DropCause>, bool),
     /// Any other body, and any message whose header or variant does not read: [`decode_peer`].
     Other,
 }
@@ -153,7 +154,8 @@ impl Parsed {
             if r.header().is_ok() {
                 match r.variant() {
                     Ok(DIGEST) => shape = Shape::Digest,
-                    Ok(REPAIR) => shape = Shape::Repair(r.repair_index()),
+                    Ok(REPAIR) => shape = Shape::Repair(r.repair_index(), false),
+                    Ok(REPAIR_COVER) => shape = Shape::Repair(r.repair_index(), true),
                     _ => {}
                 }
             }
@@ -188,7 +190,7 @@ fn read_body(shape: &Shape, bytes: &[u8], scenario: &Scenario) -> Result<Body, D
                 valid: records_valid(records, scenario.team_size() as u32),
             })
         }
-        Shape::Repair(index) => {
+        Shape::Repair(index, cover) => {
             let header = r.header()?;
             r.variant()?;
             let index_read = r.repair_index()?;
@@ -196,7 +198,7 @@ fn read_body(shape: &Shape, bytes: &[u8], scenario: &Scenario) -> Result<Body, D
             let n = r.observations_len()?;
             let mut obs = Vec::with_capacity(n.min(MAX_REPAIR + 1));
             for _ in 0..n {
-                let o = r.observation()?;
+                let o = r.observation(*cover)?;
                 let f = ObsFacts::of(&o);
                 obs.push((Arc::new(o), f));
             }
@@ -235,7 +237,7 @@ pub fn accept(
     tick: u64,
     known: &dyn Fn(u32, u64) -> bool,
 ) -> Result<PeerMessage, DropCause> {
-    if let Shape::Repair(index) = &parsed.shape {
+    if let Shape::Repair(index, _) = &parsed.shape {
         let index = index.as_ref().map_err(|&c| c)?;
         if let Ok(header) = parsed.header {
             if (1..=MAX_REPAIR).contains(&index.len()) && index.iter().all(|&number| known(header.sender, number)) {

@@ -25,7 +25,8 @@
 //! A header, the body's variant, then the body, each field in this order:
 //!
 //! - header: version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32`.
-//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary, 5 summary with decoys.
+//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary, 5 summary with decoys,
+//!   6 observation with cover, 7 repair with cover.
 //! - observation (0): one observation, as below.
 //! - digest (1): a byte block of 12-byte records, a whole number of them, each an agent `u32`
 //!   and a prefix `u64`, little-endian (not varints).
@@ -40,6 +41,9 @@
 //! - an observation: agent `u32`; kind `u16`; number `u64`; tick `u64`; pos.x, pos.y `i32`;
 //!   rect x0, y0, x1, y1 `i32`; readings, a byte block of little-endian `f32`s (a multiple of 4
 //!   bytes); alarms, a length and that many `u32`s.
+//! - observation with cover (6), repair with cover (7): as 0 and 2, but every observation is
+//!   followed by its cover runs, a length and that many `u32`s. A message none of whose
+//!   observations has cover runs is written as 0 or 2.
 //!
 //! Readings and digest records are blocks so that they read at the speed of a copy. The repair
 //! index comes first so that a receiver that has every observation a repair carries stops after
@@ -90,6 +94,10 @@ pub(super) const BIDS: u32 = 3;
 pub(super) const SUMMARY: u32 = 4;
 /// The variant of a summary body with decoy evidence.
 pub(super) const SUMMARY_DECOYS: u32 = 5;
+/// The variant of an observation body with cover runs.
+pub(super) const OBSERVATION_COVER: u32 = 6;
+/// The variant of a repair body whose observations have cover runs.
+pub(super) const REPAIR_COVER: u32 = 7;
 
 /// The largest value a varint writes as itself, in one byte.
 const SINGLE_BYTE_MAX: u64 = 250;
@@ -111,22 +119,24 @@ pub fn encode_peer(msg: &PeerMessage) -> Result<Vec<u8>, WireError> {
     w.header(&msg.header);
     match &msg.body {
         PeerBody::Observation(o) => {
-            w.varint(OBSERVATION.into());
-            w.observation(o);
+            let cover = !o.measurement.cover.is_empty();
+            w.varint(if cover { OBSERVATION_COVER } else { OBSERVATION }.into());
+            w.observation(o, cover);
         }
         PeerBody::Digest(v) => {
             w.varint(DIGEST.into());
             w.block(v.records());
         }
         PeerBody::Repair(obs) => {
-            w.varint(REPAIR.into());
+            let cover = obs.iter().any(|o| !o.measurement.cover.is_empty());
+            w.varint(if cover { REPAIR_COVER } else { REPAIR }.into());
             w.len(obs.len());
             for o in obs {
                 w.varint(o.number);
             }
             w.len(obs.len());
             for o in obs {
-                w.observation(o);
+                w.observation(o, cover);
             }
         }
         PeerBody::Bids(b) => {
@@ -171,7 +181,10 @@ pub fn encode_peer(msg: &PeerMessage) -> Result<Vec<u8>, WireError> {
 ///
 /// No varint takes more than 9 bytes.
 fn capacity(body: &PeerBody) -> usize {
-    let obs = |o: &Observation| 80 + 4 * o.measurement.readings.len() + 5 * o.measurement.alarms.len();
+    let obs = |o: &Observation| {
+        let m = &o.measurement;
+        80 + 4 * m.readings.len() + 5 * (m.alarms.len() + m.cover.len())
+    };
     HEAD + match body {
         PeerBody::Observation(o) => obs(o),
         PeerBody::Digest(v) => 9 + v.records().len(),
@@ -197,15 +210,17 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
     }
     let mut r = Reader::new(bytes);
     let header = r.header()?;
-    let body = match r.variant()? {
-        OBSERVATION => PeerBody::Observation(r.observation()?.into()),
+    let variant = r.variant()?;
+    let body = match variant {
+        OBSERVATION => PeerBody::Observation(r.observation(false)?.into()),
+        OBSERVATION_COVER => PeerBody::Observation(r.observation(true)?.into()),
         DIGEST => PeerBody::Digest(VersionVector::from_records(r.version_vector_block()?.to_vec())),
-        REPAIR => {
+        REPAIR | REPAIR_COVER => {
             let index = r.repair_index()?;
             let n = r.observations_len()?;
             let mut obs: Vec<Arc<Observation>> = Vec::with_capacity(n.min(MAX_REPAIR + 1));
             for _ in 0..n {
-                obs.push(r.observation()?.into());
+                obs.push(r.observation(variant == REPAIR_COVER)?.into());
             }
             if !index_matches(&index, obs.iter().map(|o| o.number)) {
                 return Err(DropCause::Malformed);
@@ -277,7 +292,8 @@ impl Writer {
         self.pos(h.pos);
     }
 
-    fn observation(&mut self, o: &Observation) {
+    /// One observation; with `cover`, its cover runs after its alarms.
+    fn observation(&mut self, o: &Observation, cover: bool) {
         let m = &o.measurement;
         self.varint(o.agent.into());
         self.varint(o.kind.into());
@@ -292,6 +308,12 @@ impl Writer {
         self.len(m.alarms.len());
         for &a in &m.alarms {
             self.varint(a.into());
+        }
+        if cover {
+            self.len(m.cover.len());
+            for &c in &m.cover {
+                self.varint(c.into());
+            }
         }
     }
 }
@@ -401,8 +423,8 @@ impl<'a> Reader<'a> {
         Ok(block)
     }
 
-    /// One observation.
-    pub(super) fn observation(&mut self) -> Result<Observation, DropCause> {
+    /// One observation; with `cover`, its cover runs follow its alarms.
+    pub(super) fn observation(&mut self, cover: bool) -> Result<Observation, DropCause> {
         let agent = self.u32()?;
         let kind = self.u16()?;
         let number = self.u64()?;
@@ -424,6 +446,14 @@ impl<'a> Reader<'a> {
         for _ in 0..n {
             alarms.push(self.u32()?);
         }
+        let mut runs = Vec::new();
+        if cover {
+            let n = self.len(1)?;
+            runs.reserve(n);
+            for _ in 0..n {
+                runs.push(self.u32()?);
+            }
+        }
         Ok(Observation {
             agent,
             kind,
@@ -434,6 +464,7 @@ impl<'a> Reader<'a> {
                 rect,
                 readings,
                 alarms,
+                cover: runs,
             },
         })
     }

@@ -194,6 +194,9 @@ pub(super) struct ObsFacts {
     readings: usize,
     readings_in_bounds: bool,
     alarms: Alarms,
+    /// The cover runs' boundaries, checked as alarms are, and how many there are.
+    cover: Alarms,
+    cover_len: usize,
 }
 
 impl ObsFacts {
@@ -208,6 +211,10 @@ impl ObsFacts {
         for &a in &m.alarms {
             alarms.add(a);
         }
+        let mut cover = Alarms::new();
+        for &c in &m.cover {
+            cover.add(c);
+        }
         ObsFacts {
             agent,
             kind,
@@ -218,6 +225,8 @@ impl ObsFacts {
             readings: m.readings.len(),
             readings_in_bounds: readings_in_bounds(m.readings.iter().copied()),
             alarms,
+            cover,
+            cover_len: m.cover.len(),
         }
     }
 
@@ -293,6 +302,15 @@ pub(super) fn validate_facts(f: &ObsFacts, scenario: &Scenario, tick: u64) -> Re
     }
     if !f.alarms.within(f.readings) {
         return Err(DropCause::OutOfRange);
+    }
+    // Cover runs come only where the agents learn the canopy from readings: whole runs (an
+    // even number of increasing boundaries), the last at most one past the footprint.
+    if f.cover_len > 0 {
+        let canopy = &scenario.config.world.canopy;
+        let learning = canopy.cover > 0.0 && !canopy.known;
+        if !learning || !f.cover_len.is_multiple_of(2) || !f.cover.within(f.readings + 1) {
+            return Err(DropCause::OutOfRange);
+        }
     }
     Ok(())
 }

@@ -147,6 +147,7 @@ fn validate_control_names_each_cause() {
         },
         readings: Vec::new(),
         alarms: Vec::new(),
+        cover: Vec::new(),
     };
     assert_eq!(check(&c(0, blind.clone()), None), Ok(()));
     let mut off = blind;

@@ -215,6 +215,7 @@ fn a_summary_the_receiver_has_is_delivered_without_its_rows() {
             },
             readings: Vec::new(),
             alarms: Vec::new(),
+            cover: Vec::new(),
         };
         a.step(1, &m, &inbox);
         assert_eq!(a.belief().field_hash() != before, kept, "covers {covers}: absorbed");

@@ -182,7 +182,7 @@ proptest::proptest! {
     ) {
         let (s, w, p) = setup();
         let mut a = Agent::new(s.clone(), 0, &p, None).expect("agent");
-        let blind = Measurement { pos: Pos::new(0, 0), rect: Rect { x0: 0, y0: 0, x1: 0, y1: 0 }, readings: vec![], alarms: vec![] };
+        let blind = Measurement { pos: Pos::new(0, 0), rect: Rect { x0: 0, y0: 0, x1: 0, y1: 0 }, readings: vec![], alarms: vec![], cover: vec![] };
         let mut central = Belief::for_scenario(&s, &p);
         let sensors: Vec<FixedSensor> = s.kinds.iter().map(|k| FixedSensor::new(&Sensor::new(&k.sensor))).collect();
         let mut seen = std::collections::BTreeSet::new();

@@ -63,6 +63,7 @@ fn msg() -> PeerMessage {
                     },
                     readings: vec![0.5; 16],
                     alarms: vec![1, 5],
+                    cover: Vec::new(),
                 },
             }
             .into(),

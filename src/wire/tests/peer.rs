@@ -46,6 +46,7 @@ fn fixed_observation(number: u64) -> Observation {
             },
             readings: vec![0.5, -1.0, 0.25, f32::from_bits(0x7fc0_0001)],
             alarms: vec![0, 3, 70_000],
+            cover: Vec::new(),
         },
     }
 }
@@ -230,8 +231,9 @@ fn observations() -> impl Strategy<Value = Observation> {
         proptest::array::uniform6(i32s()),
         vec(f32s(), 0..40),
         vec(u32s(), 0..12),
+        proptest::prop_oneof![proptest::strategy::Just(Vec::new()), vec(u32s(), 1..6)],
     )
-        .prop_map(|((agent, kind, number, tick), c, readings, alarms)| Observation {
+        .prop_map(|((agent, kind, number, tick), c, readings, alarms, cover)| Observation {
             agent,
             kind,
             number,
@@ -246,6 +248,7 @@ fn observations() -> impl Strategy<Value = Observation> {
                 },
                 readings,
                 alarms,
+                cover,
             },
         })
 }
@@ -451,6 +454,7 @@ fn the_limit_is_the_message_bytes() -> Result<(), Box<dyn std::error::Error>> {
                     rect,
                     readings: vec![0.25; rect.area()],
                     alarms,
+                    cover: Vec::new(),
                 },
             }
             .into(),

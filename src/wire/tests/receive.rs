@@ -49,7 +49,7 @@ proptest::proptest! {
                 kind: kind as u16,
                 number: 0,
                 tick,
-                measurement: Measurement { pos: Pos::new(5, 6), rect, readings: vec![0.25; rect.area()], alarms: vec![] },
+                measurement: Measurement { pos: Pos::new(5, 6), rect, readings: vec![0.25; rect.area()], alarms: vec![], cover: vec![] },
             }.into())
         } else {
             PeerBody::Digest(VersionVector::from_pairs(&pairs))
@@ -119,6 +119,7 @@ fn repair_observation(s: &Scenario, sender: u32, (other, number, flaw, at): (boo
             rect,
             readings,
             alarms,
+            cover: Vec::new(),
         },
     }
 }
@@ -305,6 +306,7 @@ fn readings_must_be_finite_and_bounded() -> Result<(), Box<dyn std::error::Error
             rect,
             readings,
             alarms: vec![],
+            cover: Vec::new(),
         },
     };
     let n = rect.area();
@@ -329,5 +331,51 @@ fn readings_must_be_finite_and_bounded() -> Result<(), Box<dyn std::error::Error
         r[at] = -MAX_READING;
         assert_eq!(validate_observation(&obs(r), &s, 1), Ok(()));
     }
+    Ok(())
+}
+
+/// Cover runs are taken only where the agents learn the canopy from readings, and only whole
+/// runs inside the footprint; an observation with them round-trips, alone or in a repair.
+#[test]
+fn cover_runs_are_taken_only_where_the_canopy_is_learnt() -> Result<(), Box<dyn std::error::Error>> {
+    let learnt = Scenario::default_with(&["world.canopy.known=false".to_string()])?;
+    let known = Scenario::default_with(&[])?;
+    let kind = learnt.agents[1].kind;
+    let rect = Rect::around(Pos::new(5, 6), learnt.kinds[kind].sensor.radius as i32, 64, 64);
+    let area = rect.area() as u32;
+    let msg = |cover: Vec<u32>, repair: bool| {
+        let o = std::sync::Arc::new(Observation {
+            agent: 1,
+            kind: kind as u16,
+            number: 0,
+            tick: 1,
+            measurement: Measurement { pos: Pos::new(5, 6), rect, readings: vec![0.25; rect.area()], alarms: vec![2], cover },
+        });
+        let header = Header { version: VERSION, sender: 1, seq: 3, tick: 1, pos: Pos::new(5, 6) };
+        let body = if repair { PeerBody::Repair(vec![o]) } else { PeerBody::Observation(o) };
+        PeerMessage { header, body }
+    };
+    let none = |_: u32, _: u64| false;
+    for repair in [false, true] {
+        let sound = msg(vec![0, 3, 10, area], repair);
+        let bytes = encode_peer(&sound)?;
+        assert_eq!(decode_peer(&bytes).as_ref(), Ok(&sound));
+        assert_eq!(take_in(&bytes, &learnt, 0, 2, &none).map(|m| m.body), Ok(sound.body.clone()));
+        assert_eq!(take_in(&bytes, &known, 0, 2, &none).err(), Some(DropCause::OutOfRange), "repair {repair}");
+        for bad in [vec![0, 3, 10], vec![3, 3], vec![4, 2], vec![0, area + 1]] {
+            let bytes = encode_peer(&msg(bad.clone(), repair))?;
+            assert_eq!(take_in(&bytes, &learnt, 0, 2, &none).err(), Some(DropCause::OutOfRange), "{bad:?}");
+        }
+    }
+    // Without cover runs an observation keeps variant 0, and with them it is variant 6.
+    let variant = |m: &PeerMessage| -> Result<u32, DropCause> {
+        let bytes = encode_peer(m).map_err(|_| DropCause::Malformed)?;
+        let mut r = Reader::new(&bytes);
+        r.header()?;
+        r.variant()
+    };
+    assert_eq!(variant(&msg(vec![], false)), Ok(0));
+    assert_eq!(variant(&msg(vec![0, 3], false)), Ok(6));
+    assert_eq!(variant(&msg(vec![0, 3], true)), Ok(7));
     Ok(())
 }
