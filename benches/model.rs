@@ -54,10 +54,24 @@ fn world(size: usize, seed: u64) -> World {
 }
 
 /// `Belief::apply` of whole (unclipped) uav and ugv footprints on a 64×64 belief.
+///
+/// Plain: the world and belief without canopy or decoys. `_canopy_decoys`: the default world's
+/// canopy (cover 0.35) and 6 decoys, with a belief that knows the canopy and reasons about decoys.
 fn belief_update(c: &mut Criterion) {
-    let w = world(64, 1);
     let mut g = c.benchmark_group("belief_update");
-    for name in ["uav", "ugv"] {
+    for (name, rich) in [("uav", false), ("ugv", false), ("uav", true), ("ugv", true)] {
+        let w = if rich {
+            let mut cfg = WorldConfig {
+                width: 64,
+                height: 64,
+                decoys: 6,
+                ..WorldConfig::default()
+            };
+            cfg.canopy.cover = 0.35;
+            World::generate(&cfg, 1)
+        } else {
+            world(64, 1)
+        };
         let k = kind(name);
         let s = Sensor::new(&k.sensor);
         let fs = FixedSensor::new(&s);
@@ -71,15 +85,22 @@ fn belief_update(c: &mut Criterion) {
             .collect();
         let cells = (s.side() * s.side()) as u64;
         let mut belief = Belief::new(&flat_prior(64, 64), 6.0 / 4096.0, 0.99);
+        if rich {
+            belief = belief.with_decoys(6.0 / 4096.0, 6.0 / 4096.0).with_canopy(&w.canopy);
+        }
+        let suffix = if rich { "_canopy_decoys" } else { "" };
         g.throughput(Throughput::Elements(cells));
-        g.bench_function(BenchmarkId::from_parameter(format!("{name}_{0}x{0}", s.side())), |b| {
-            let mut i = 0usize;
-            b.iter(|| {
-                let m = &ms[i % ms.len()];
-                i += 1;
-                black_box(belief.apply(&fs, black_box(m)))
-            })
-        });
+        g.bench_function(
+            BenchmarkId::from_parameter(format!("{name}_{0}x{0}{suffix}", s.side())),
+            |b| {
+                let mut i = 0usize;
+                b.iter(|| {
+                    let m = &ms[i % ms.len()];
+                    i += 1;
+                    black_box(belief.apply(&fs, black_box(m)))
+                })
+            },
+        );
     }
     g.finish();
 }
@@ -146,7 +167,12 @@ fn criterion_median(group: &str, id: &str) -> Option<f64> {
 fn summary() {
     println!("\n== Summary of medians against targets ==");
     println!("{:<34} {:>12} {:>22} {:>18}", "benchmark", "median", "rate", "target");
-    for (id, cells) in [("uav_17x17", 289.0), ("ugv_7x7", 49.0)] {
+    for (id, cells) in [
+        ("uav_17x17", 289.0),
+        ("ugv_7x7", 49.0),
+        ("uav_17x17_canopy_decoys", 289.0),
+        ("ugv_7x7_canopy_decoys", 49.0),
+    ] {
         if let Some(ns) = criterion_median("belief_update", id) {
             let rate = cells / ns * 1e3; // M cell-updates/s
             let ok = if rate >= 100.0 { "met" } else { "MISSED" };
