@@ -147,6 +147,10 @@ fn tiny_sweep_rows_medians_and_fit_match_the_runs_and_a_second_invocation_reruns
     ] {
         assert_png(&out.join(png));
     }
+    assert!(
+        !out.join("ticks_vs_split.png").exists(),
+        "team sizes differ: no split figure"
+    );
     let timelines = std::fs::read_to_string(out.join("timelines.csv")).expect("timelines");
     assert!(timelines.starts_with("point,agents,grid,tick,runs,kl_median"));
 
@@ -275,4 +279,24 @@ fn inline_base_and_seed_list() {
         .collect();
     assert_eq!(keys, vec![("base", "3"), ("base", "5")], "seeds in ascending order");
     assert!(!out.join("fits.csv").exists(), "no agents axis, no fit");
+}
+
+/// An `agents` axis that keeps the team's size is a split of it: `ticks_vs_split.png` plots
+/// ticks against the first entry's count.
+#[test]
+fn a_split_of_a_fixed_team_gets_its_figure() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("split.toml");
+    let text = format!(
+        "base = {:?}\nset = [\"world.width=16\", \"world.height=16\", \"world.targets=2\", \"world.decoys=1\", \"max_ticks=120\"]\n\
+         seeds = 1\n[axes]\nagents = [[1, 2], [2, 1]]\n",
+        default_toml().display().to_string()
+    );
+    std::fs::write(&file, text).expect("write sweep");
+    let out = dir.path().join("out");
+    let o = sweep(&file, &out);
+    assert_success(&o, "split sweep");
+    assert_png(&out.join("ticks_vs_split.png"));
+    let md = std::fs::read_to_string(out.join("sweep.md")).expect("sweep.md");
+    assert!(md.contains("ticks_vs_split.png"), "{md}");
 }

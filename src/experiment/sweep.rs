@@ -96,7 +96,7 @@ pub struct Axis {
     pub labels: Vec<String>,
     /// Per value, the scenario overrides it applies.
     pub overrides: Vec<Vec<String>>,
-    /// Per value, its number for plots (`None` for policies and team counts).
+    /// Per value, its number for plots (`None` for policies; for team counts, the first entry's).
     pub x: Vec<Option<f64>>,
 }
 
@@ -177,7 +177,8 @@ fn expand_axis(path: &Path, name: &str, values: &[toml::Value], team_entries: us
                         .enumerate()
                         .map(|(t, c)| format!("team[{t}].count={c}"))
                         .collect(),
-                    None,
+                    // The first entry's count: the x of the split figure when the total is fixed.
+                    Some(counts[0] as f64),
                 )
             }
             "grid" => {
@@ -584,7 +585,9 @@ fn scaling_fits(
     Ok(fits)
 }
 
-/// A figure of median ticks to mark all against each numeric axis other than `agents`.
+/// A figure of median ticks to mark all against each numeric axis, and against the first team
+/// entry's count when an `agents` axis keeps the team's size (a split of a fixed team:
+/// `ticks_vs_split.png`).
 ///
 /// One line per combination of the other axes.
 fn axis_plots(
@@ -595,7 +598,15 @@ fn axis_plots(
 ) -> Result<(), ExperimentError> {
     let plan = &spec.plan;
     for (ai, axis) in spec.axes.iter().enumerate() {
-        if axis.name == "agents" || axis.x.iter().any(Option::is_none) {
+        let split = axis.name == "agents" && {
+            let totals: Vec<i64> = axis
+                .overrides
+                .iter()
+                .map(|o| o.iter().filter_map(|s| s.split('=').nth(1)?.parse::<i64>().ok()).sum())
+                .collect();
+            axis.labels.len() > 1 && totals.windows(2).all(|w| w[0] == w[1])
+        };
+        if (axis.name == "agents" && !split) || axis.x.iter().any(Option::is_none) {
             continue;
         }
         // Per group: the medians, and the p10–p90 spread over seeds around them.
@@ -634,13 +645,20 @@ fn axis_plots(
                 band: bands,
             })
             .collect();
-        let name = format!("ticks_vs_{}.png", plan::safe_id(&axis.name));
+        let (name, what) = if split {
+            (
+                "ticks_vs_split.png".to_string(),
+                "team[0].count (the rest of a fixed team in team[1..])".to_string(),
+            )
+        } else {
+            (format!("ticks_vs_{}.png", plan::safe_id(&axis.name)), axis.name.clone())
+        };
         figure(
             &name,
             figures::line_chart(
                 &out.join(&name),
-                &format!("Ticks to mark all vs {} (median, p10–p90 of seeds)", axis.name),
-                &axis.name,
+                &format!("Ticks to mark all vs {what} (median, p10–p90 of seeds)"),
+                &what,
                 "ticks to mark all",
                 &series,
                 false,
