@@ -170,7 +170,7 @@ pub fn validate_control(c: &Control, scenario: &Scenario, me: u32, last: Option<
 /// The blind one is an empty footprint at the position, with nothing read.
 fn is_blind(m: &Measurement) -> bool {
     let (p, r) = (m.pos, m.rect);
-    (r.x0, r.y0, r.x1, r.y1) == (p.x, p.y, p.x, p.y) && m.readings.is_empty() && m.alarms.is_empty()
+    (r.x0, r.y0, r.x1, r.y1) == (p.x, p.y, p.x, p.y) && m.readings.is_empty() && m.alarms.is_empty() && m.cover.is_empty()
 }
 
 /// Check one observation (fresh, or relayed by another agent).
