@@ -376,6 +376,9 @@ crate::avx2_dispatch! {
         let int_focus = (focus.fract() == 0.0 && (0.0..=16.0).contains(&focus)).then_some(focus as i32);
         let mi = &kind.mi;
         if lut.rich {
+            let table = &kind.table().values;
+            let inv = kind.inv_noise2_by_cover();
+            const B: usize = gain::TABLE_B;
             for y in win.rows() {
                 let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
                 for i in span {
@@ -385,7 +388,10 @@ crate::avx2_dispatch! {
                         None => m.powf(focus),
                     };
                     let lambda = 1.0 / pred.var.as_slice()[i].max(1e-9);
-                    let (field, target) = kind.look_information(lut.q[i], lut.r[i], lambda, lut.cover[i] != 0);
+                    let field = 0.5 * ln_1p(inv[usize::from(lut.cover[i])] / lambda);
+                    let (j, fa, fb) = (lut.state[i] as usize, lut.frac_a[i], lut.frac_b[i]);
+                    let (t00, t01, t10, t11) = (table[j], table[j + 1], table[j + B], table[j + B + 1]);
+                    let target = (t00 * (1.0 - fb) + t01 * fb) * (1.0 - fa) + (t10 * (1.0 - fb) + t11 * fb) * fa;
                     out[i] = value * field + target;
                 }
             }
@@ -428,11 +434,14 @@ fn field_term(kind: &KindGain, mean: &[f32], var: &[f32], out: &mut [f32], value
 struct LutCoords {
     index: Vec<u32>,
     frac: Vec<f32>,
-    /// A belief with decoys or canopy: the cells' states instead of table positions.
+    /// A belief with decoys or canopy: positions on the kinds' state tables instead.
     rich: bool,
-    /// Target probability, decoy probability given no target, and 1 under canopy, per cell.
-    q: Vec<f32>,
-    r: Vec<f32>,
+    /// Per cell, the entry of the state table below its log-odds (`[ia][ib]` flattened, with
+    /// the table offset of its cover state), and the fractions towards the next on each axis.
+    state: Vec<u32>,
+    frac_a: Vec<f32>,
+    frac_b: Vec<f32>,
+    /// Per cell, 1 under canopy.
     cover: Vec<u8>,
 }
 
@@ -446,14 +455,29 @@ impl LutCoords {
         }
         let w = belief.width();
         let n = w * belief.height();
-        self.q.resize(n, 0.0);
-        self.r.resize(n, 0.0);
+        self.state.resize(n, 0);
+        self.frac_a.resize(n, 0.0);
+        self.frac_b.resize(n, 0.0);
         self.cover.resize(n, 0);
+        let (ta, target, tb, decoy) = belief.state_parts();
+        let scale = 1.0 / crate::belief::LLR_SCALE;
+        // The position of log-odds `l` on an axis of `step` nats from −30: index and fraction.
+        let place = |l: f64, step: f64, steps: usize| {
+            let t = (l.clamp(-30.0, 30.0) + 30.0) / step;
+            let i = (t as usize).min(steps - 2);
+            (i, (t - i as f64) as f32)
+        };
         for y in win.rows() {
             for i in y * w + win.x0 as usize..y * w + win.x1 as usize {
-                self.q[i] = crate::belief::sigmoid(belief.logodds_at(i)) as f32;
-                self.r[i] = crate::belief::sigmoid(belief.decoy_logodds_at(i)) as f32;
-                self.cover[i] = u8::from(belief.covered_at(i));
+                let a = ta + crate::belief::to_f64(target[i]) * scale;
+                let b = decoy.get(i).map_or(-30.0, |&e| tb + crate::belief::to_f64(e) * scale);
+                let (ia, fa) = place(a - b.max(0.0), 0.25, gain::TABLE_A);
+                let (ib, fb) = place(b, 0.5, gain::TABLE_B);
+                let c = usize::from(belief.covered_at(i));
+                self.state[i] = ((c * gain::TABLE_A + ia) * gain::TABLE_B + ib) as u32;
+                self.frac_a[i] = fa;
+                self.frac_b[i] = fb;
+                self.cover[i] = c as u8;
             }
         }
     }

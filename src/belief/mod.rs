@@ -311,6 +311,14 @@ impl Belief {
         }
     }
 
+    /// The log-odds of a target and of a decoy against nothing, in parts for loops over the grid:
+    /// `ln(π_T/π_N)` and the cells' target evidence, `ln(π_D/π_N)` and their decoy evidence
+    /// (empty without decoys, when the second log-odds is −∞). Each is `prior + evidence /
+    /// LLR_SCALE`.
+    pub fn state_parts(&self) -> (f64, &[i64], f64, &[i64]) {
+        (self.target_vs_nothing, &self.evidence, self.decoy_vs_nothing, &self.decoy)
+    }
+
     /// Posterior probabilities `(nothing, decoy, target)` at `c`.
     pub fn state_probabilities(&self, c: Pos) -> [f64; 3] {
         let i = self.idx(c);

@@ -20,6 +20,51 @@ pub struct KindGain {
     pub(super) mi: Vec<f32>,
     /// The kind's look in the open and under canopy, for a belief with decoys or canopy.
     looks: [Look; 2],
+    /// [`KindGain::look_information`]'s target term over the belief's two log-odds, per cover
+    /// state, built at first use and shared by every decomposer of the same sensor.
+    table: std::sync::OnceLock<std::sync::Arc<StateTable>>,
+}
+
+/// Steps of the target log-odds axis of [`StateTable`] (every 0.25 nats over ±30).
+pub(super) const TABLE_A: usize = 241;
+/// Steps of the decoy log-odds axis (every 0.5 nats over ±30).
+pub(super) const TABLE_B: usize = 121;
+
+/// A kind's target information over a cell's state, in the open and under canopy.
+///
+/// The state is `a = ln(π_T/π_N) + e_T` and `b = ln(π_D/π_N) + e_D`, the log-odds of a target
+/// and of a decoy against nothing. The table's axes are `x = a − max(b, 0)` and `b`, each
+/// clamped to `[−30, 30]`: the probability of a target depends on `x` alone once `b` is large,
+/// so clamping loses nothing that matters (clamping `a` and `b` themselves would take a cell
+/// whose two log-odds both passed 30 for an even bet between target and decoy). Entry
+/// `[cover][ix][ib]` is the information at `x = −30 + 0.25·ix`, `b = −30 + 0.5·ib`. A refresh
+/// reads a cell's information from its fixed-point accumulators with one bilinear lookup, no
+/// exponential.
+#[derive(Debug)]
+pub(super) struct StateTable {
+    pub(super) values: Vec<f32>,
+}
+
+impl StateTable {
+    fn new(looks: &[Look; 2]) -> StateTable {
+        let mut values = Vec::with_capacity(2 * TABLE_A * TABLE_B);
+        for look in looks {
+            for ia in 0..TABLE_A {
+                let x = -30.0 + 0.25 * ia as f64;
+                for ib in 0..TABLE_B {
+                    let b: f64 = -30.0 + 0.5 * ib as f64;
+                    // Per unit of the larger of nothing's and a decoy's probability: nothing
+                    // e^−max(b,0), decoy e^(b − max(b,0)), target e^x.
+                    let m = b.max(0.0);
+                    let (n, d, t) = ((-m).exp(), (b - m).exp(), x.exp());
+                    let q = t / (n + d + t);
+                    let r = d / (n + d);
+                    values.push(look.target_information(q as f32, r as f32));
+                }
+            }
+        }
+        StateTable { values }
+    }
 }
 
 /// What one centre-weight look of a kind gives at a cell of one cover state.
@@ -88,7 +133,35 @@ impl KindGain {
             inv_noise2: (1.0 / (s.noise * s.noise)) as f32,
             mi,
             looks: [Look::new(s, false), Look::new(s, true)],
+            table: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The state table, built at first use; decomposers of the same sensor share it.
+    pub(super) fn table(&self) -> &StateTable {
+        self.table.get_or_init(|| {
+            type Key = [u32; 8];
+            type Built = Vec<(Key, std::sync::Arc<StateTable>)>;
+            static BUILT: std::sync::Mutex<Built> = std::sync::Mutex::new(Vec::new());
+            let l = &self.looks;
+            let key = [
+                l[0].target, l[0].decoy, l[0].nothing, l[0].inv_noise2, l[1].target, l[1].decoy, l[1].nothing, l[1].inv_noise2,
+            ]
+            .map(f32::to_bits);
+            let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some((_, t)) = built.iter().find(|(k, _)| *k == key) {
+                return t.clone();
+            }
+            let t = std::sync::Arc::new(StateTable::new(&self.looks));
+            built.push((key, t.clone()));
+            t
+        })
+    }
+
+    /// Reading precision per unit of the cell's own, in the open and under canopy.
+    #[inline]
+    pub(super) fn inv_noise2_by_cover(&self) -> [f32; 2] {
+        [self.looks[0].inv_noise2, self.looks[1].inv_noise2]
     }
 
     /// Information of one centre-weight look at a cell, from the cell's state: target

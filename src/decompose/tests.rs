@@ -281,3 +281,32 @@ fn canopy_and_flags_go_to_the_kind_that_sees_them() {
     // Under canopy the drone learns less of the field from a reading than in the open.
     assert!(ku.look_information(0.0, 0.0, 12.0, true).0 < 0.2 * ku.look_information(0.0, 0.0, 12.0, false).0);
 }
+
+/// The state table's lookup gives the information computed from the cell's probabilities.
+///
+/// At a handful of states across the table, in the open and under canopy, within 0.01 nats.
+#[test]
+fn the_state_table_matches_the_direct_information() {
+    let ugv = KindGain::new(&kind("ugv"));
+    let uav = KindGain::new(&kind("uav"));
+    for k in [&ugv, &uav] {
+        let table = &k.table().values;
+        // (a, b): a target's and a decoy's log-odds against nothing; the last two are past the
+        // table's range, and a target far more likely than a decoy there.
+        for (a, b) in [(-6.5, -6.5), (0.0, 0.0), (1.3, 2.2), (-2.0, 5.0), (4.1, -3.7), (-29.0, -29.0), (60.0, 29.0), (45.0, 40.0)] {
+            for covered in [false, true] {
+                let x: f64 = a - f64::max(b, 0.0);
+                let (ia, ib) = (((x.clamp(-30.0, 29.9) + 30.0) / 0.25) as usize, ((b.clamp(-30.0, 29.9) + 30.0) / 0.5) as usize);
+                let (fa, fb) = (((x.clamp(-30.0, 29.9) + 30.0) / 0.25 - ia as f64) as f32, ((b.clamp(-30.0, 29.9) + 30.0) / 0.5 - ib as f64) as f32);
+                let j = (usize::from(covered) * gain::TABLE_A + ia) * gain::TABLE_B + ib;
+                let b_ = gain::TABLE_B;
+                let got = (table[j] * (1.0 - fb) + table[j + 1] * fb) * (1.0 - fa) + (table[j + b_] * (1.0 - fb) + table[j + b_ + 1] * fb) * fa;
+                let m = f64::max(b, 0.0);
+                let (n, d, t) = ((-m).exp(), (b - m).exp(), x.exp());
+                let (q, r) = (t / (n + d + t), d / (n + d));
+                let (_, want) = k.look_information(q as f32, r as f32, 1.0, covered);
+                assert!((got - want).abs() < 0.01, "a {a} b {b} covered {covered}: {got} vs {want}");
+            }
+        }
+    }
+}
