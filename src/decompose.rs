@@ -447,6 +447,8 @@ struct LutCoords {
 
 impl LutCoords {
     /// The cells of `win` (the rest is left as it is).
+    // One index walks the accumulators and five outputs alike.
+    #[allow(clippy::needless_range_loop)]
     fn load(&mut self, belief: &Belief, win: Rect) {
         self.rich = belief.has_decoys() || !belief.cover().is_empty();
         if !self.rich {
