@@ -207,7 +207,7 @@ impl Belief {
     }
 
     /// This belief, learning the canopy from readings: each reading is fused by the cover it
-    /// reports ([`Measurement::cover`]), and the cells any reading showed under canopy are
+    /// reports (`Measurement::cover`), and the cells any reading showed under canopy are
     /// recorded (for planning; a cell never shown is taken to be open).
     ///
     /// Fusion still depends on each reading alone, so it stays exact and order-free; the record
