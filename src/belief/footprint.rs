@@ -37,20 +37,32 @@ crate::avx2_dispatch! {
             }
             .filter(|c| c.iter().any(|&c| c != 0));
             if let Some(cover) = cover {
+                // Each run of cells under one cover state is a row of its own, fused with that
+                // state's tables by the same vector loop (canopy comes in stands, so a row has few
+                // runs). The loop's rounding equals `round_to_i64` bit for bit.
                 let t = &sensor.covered;
-                for (j, &c) in cover.iter().enumerate() {
-                    let (i, o) = (base + j, o0 + j);
-                    let (p, pf, q, dq) = if c != 0 {
-                        (t.precision[o], t.precision_f[o], t.llr_quiet[o], t.decoy_quiet[o])
+                let mut j0 = 0;
+                while j0 < rw {
+                    let c = cover[j0];
+                    let j1 = cover[j0..].iter().position(|&x| x != c).map_or(rw, |n| j0 + n);
+                    let (i0, i1, oa, ob) = (base + j0, base + j1, o0 + j0, o0 + j1);
+                    let (sp, spf, sq, dq) = if c != 0 {
+                        (&t.precision[oa..ob], &t.precision_f[oa..ob], &t.llr_quiet[oa..ob], &t.decoy_quiet[oa..ob])
                     } else {
-                        (sensor.precision[o], sensor.precision_f[o], sensor.llr_quiet[o], sensor.decoy_quiet[o])
+                        (
+                            &sensor.precision[oa..ob],
+                            &sensor.precision_f[oa..ob],
+                            &sensor.llr_quiet[oa..ob],
+                            &sensor.decoy_quiet[oa..ob],
+                        )
                     };
-                    b.prec[i] += p;
-                    b.info[i] += round_to_i64(f64::from(z[j]) * pf);
-                    b.evidence[i] += q;
+                    add_row(&mut b.prec[i0..i1], &mut b.info[i0..i1], &mut b.evidence[i0..i1], sp, spf, sq, &z[j0..j1], small);
                     if decoys {
-                        b.decoy[i] += dq;
+                        for (d, &q) in b.decoy[i0..i1].iter_mut().zip(dq) {
+                            *d += q;
+                        }
                     }
+                    j0 = j1;
                 }
                 continue;
             }
