@@ -494,9 +494,8 @@ crate::avx2_dispatch! {
         l.frac.resize(n, 0.0);
         let c = f64::from(LOGODDS_CLAMP);
         let scale = (MI_LUT - 1) as f64 / (2.0 * c);
-        let Some((prior, evidence)) = belief.logodds_parts() else {
-            return;
-        };
+        // Loaded only for a belief without decoys, whose log-odds are `prior + evidence`.
+        let (prior, evidence, _, _) = belief.state_parts();
         for y in win.rows() {
             let span = y * w + win.x0 as usize..y * w + win.x1 as usize;
             for ((idx, fr), &e) in l.index[span.clone()]

@@ -43,8 +43,11 @@ pub struct Sensor {
     llr_alarm: Vec<f32>,
     /// Log-likelihood ratio of no alarm, per offset.
     llr_quiet: Vec<f32>,
-    /// The same tables for a cell under canopy, and a decoy's, in the open and under canopy.
-    covered: CoverTables,
+    /// A decoy's log-likelihood ratios of an alarm and of silence in the open, per offset.
+    decoy_alarm: Vec<f32>,
+    decoy_quiet: Vec<f32>,
+    /// Every table again for a cell under canopy.
+    covered: Likelihoods,
 }
 
 /// A sensor's per-offset tables for one cover state: reading precision, and the log-likelihood
@@ -61,15 +64,6 @@ pub struct Likelihoods {
     pub decoy_alarm: Vec<f32>,
     /// `ln P(quiet | decoy) / P(quiet | nothing)` per offset.
     pub decoy_quiet: Vec<f32>,
-}
-
-/// The tables [`Sensor`] keeps besides the open target ones, built once.
-#[derive(Debug, Clone, Default)]
-struct CoverTables {
-    /// Under canopy.
-    covered: Likelihoods,
-    /// Decoy ratios in the open (the precision and target entries are unused).
-    open_decoy: Likelihoods,
 }
 
 /// One reading of a footprint, as taken at a position.
@@ -129,7 +123,9 @@ impl Sensor {
             p_alarm_target: Vec::with_capacity(side * side),
             llr_alarm: Vec::with_capacity(side * side),
             llr_quiet: Vec::with_capacity(side * side),
-            covered: CoverTables::default(),
+            decoy_alarm: Vec::with_capacity(side * side),
+            decoy_quiet: Vec::with_capacity(side * side),
+            covered: Likelihoods::default(),
         };
         let pfa = cfg.false_alarm.max(1e-9);
         let seen_covered = 1.0 - cfg.occlusion;
@@ -148,17 +144,14 @@ impl Sensor {
                 let hidden = llr_pair(s.p_alarm(w * seen_covered), cfg.false_alarm);
                 let hidden_decoy = llr_pair(s.p_alarm(w * seen_covered * decoy), cfg.false_alarm);
                 let open_decoy = llr_pair(s.p_alarm(w * decoy), cfg.false_alarm);
+                s.decoy_alarm.push(open_decoy.0);
+                s.decoy_quiet.push(open_decoy.1);
                 let c = &mut s.covered;
-                c.covered.precision.push((w * seen_covered.max(MIN_SEEN) / (cfg.noise * cfg.noise)) as f32);
-                let (a, q) = hidden;
-                c.covered.target_alarm.push(a);
-                c.covered.target_quiet.push(q);
-                let (a, q) = hidden_decoy;
-                c.covered.decoy_alarm.push(a);
-                c.covered.decoy_quiet.push(q);
-                let (a, q) = open_decoy;
-                c.open_decoy.decoy_alarm.push(a);
-                c.open_decoy.decoy_quiet.push(q);
+                c.precision.push((w * seen_covered.max(MIN_SEEN) / (cfg.noise * cfg.noise)) as f32);
+                c.target_alarm.push(hidden.0);
+                c.target_quiet.push(hidden.1);
+                c.decoy_alarm.push(hidden_decoy.0);
+                c.decoy_quiet.push(hidden_decoy.1);
             }
         }
         s
@@ -166,13 +159,12 @@ impl Sensor {
 
     /// The tables of a cell under canopy.
     pub fn covered(&self) -> &Likelihoods {
-        &self.covered.covered
+        &self.covered
     }
 
     /// A decoy's log-likelihood ratios of an alarm and of silence in the open, per offset.
     pub fn open_decoy_llrs(&self) -> (&[f32], &[f32]) {
-        let d = &self.covered.open_decoy;
-        (&d.decoy_alarm, &d.decoy_quiet)
+        (&self.decoy_alarm, &self.decoy_quiet)
     }
 
     /// P(alarm) of a target seen at fraction `seen` of the centre weight, and of a decoy.

@@ -103,8 +103,7 @@ pub struct Belief {
     /// Per cell, the summed log-likelihood ratios of a decoy against nothing; empty when the
     /// world has no decoys, and the target state is then {nothing, target}.
     decoy: Vec<i64>,
-    prior_logodds: f64,
-    /// With decoys, `ln(π_T/π_N)` and `ln(π_D/π_N)`; without, unused.
+    /// `ln(π_T/π_N)` and `ln(π_D/π_N)`: without decoys, `π_N = 1 − π_T` and the second is −∞.
     target_vs_nothing: f64,
     decoy_vs_nothing: f64,
     /// Per cell, 1 under canopy: empty when no cell is known to be.
@@ -133,7 +132,6 @@ impl Belief {
             info: written_zeros(n),
             evidence: written_zeros(n),
             decoy: Vec::new(),
-            prior_logodds: logit(target_prior),
             target_vs_nothing: logit(target_prior),
             decoy_vs_nothing: f64::NEG_INFINITY,
             cover: Vec::new(),
@@ -297,7 +295,7 @@ impl Belief {
     #[inline]
     pub fn logodds_at(&self, i: usize) -> f64 {
         if self.decoy.is_empty() {
-            return self.prior_logodds + self.evidence[i] as f64 / LLR_SCALE;
+            return self.target_vs_nothing + self.evidence[i] as f64 / LLR_SCALE;
         }
         self.target_vs_nothing + self.evidence[i] as f64 / LLR_SCALE - softplus(self.decoy_logodds_at(i))
     }
@@ -325,14 +323,6 @@ impl Belief {
         let t = sigmoid(self.logodds_at(i));
         let d = sigmoid(self.decoy_logodds_at(i)) * (1.0 - t);
         [1.0 - t - d, d, t]
-    }
-
-    /// The prior log-odds and every cell's fixed-point evidence, for loops over the whole grid.
-    ///
-    /// Without decoys, log-odds are `prior + evidence / LLR_SCALE`; with them, `None`: use
-    /// [`Belief::logodds_at`].
-    pub fn logodds_parts(&self) -> Option<(f64, &[i64])> {
-        self.decoy.is_empty().then_some((self.prior_logodds, &self.evidence[..]))
     }
 
     /// Posterior probability of a target at `c`.

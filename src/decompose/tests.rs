@@ -310,3 +310,34 @@ fn the_state_table_matches_the_direct_information() {
         }
     }
 }
+
+/// A target the ground vehicle has confirmed many times over holds nothing more for it, though
+/// its look raised the decoy's odds past the table's range too.
+///
+/// Through the whole refresh: the accumulators placed on the table, and the gain read there.
+#[test]
+fn a_target_confirmed_past_the_tables_range_is_worth_nothing_more() {
+    let (w, h) = (32, 32);
+    let prior = Prior {
+        mean: Grid::filled(w, h, 0.2),
+        var: Grid::filled(w, h, 1.0 / 12.0),
+    };
+    let mut belief = Belief::new(&prior, 6.0 / 1024.0, 0.99).with_decoys(6.0 / 1024.0, 6.0 / 1024.0);
+    let kinds = [kind("uav"), kind("ugv")];
+    let ugv = crate::sensor::Sensor::new(&kinds[1].sensor);
+    let fs = crate::belief::FixedSensor::new(&ugv);
+    let at = Pos::new(16, 16);
+    let rect = ugv.footprint(at, w, h);
+    let j = ((at.y - rect.y0) as usize * rect.width() + (at.x - rect.x0) as usize) as u32;
+    for _ in 0..30 {
+        let m = crate::sensor::Measurement { pos: at, rect, readings: vec![0.2; rect.area()], alarms: vec![j], cover: vec![] };
+        belief.apply(&fs, &m);
+    }
+    let i = at.y as usize * w + at.x as usize;
+    assert!(belief.decoy_logodds_at(i) > 30.0 && belief.logodds_at(i) > 30.0);
+    let d = Decomposer::new(&kinds, &DecomposeConfig::default());
+    let pred = belief.predict(&Smoother::new(2.0), &mut PredictScratch::default());
+    let mut gain = Vec::new();
+    d.gain(1, &pred, &belief, &mut gain);
+    assert!(gain[i] < 0.05, "a confirmed target's gain: {}", gain[i]);
+}
