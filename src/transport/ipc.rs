@@ -87,7 +87,7 @@ use std::path::{Path as StdPath, PathBuf};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState, NodeView};
+use iceoryx2::node::{Node, NodeBuilder, NodeCleanupFailure, NodeState, NodeView};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -737,6 +737,11 @@ fn cleanup_dead_nodes_of(config: &Config) -> usize {
             let id = *view.id();
             match view.clone().try_remove_stale_resources() {
                 Ok(()) => true,
+                // Another process of the run (a peer, or the launcher) got there first.
+                Err(
+                    NodeCleanupFailure::ResourcesAlreadyCleanedUp
+                    | NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode,
+                ) => false,
                 Err(e) => {
                     tracing::warn!("cannot clean up dead iceoryx2 node {id:?}: {e:?}");
                     false
