@@ -151,6 +151,7 @@ impl<P: Policy> Team<P> {
             responsible: &maps.responsible,
             refreshed,
             owned_tiles: &[],
+            peer_tiles: &[],
             peers: &self.peers[a],
         };
         let mv = self.policies[a].select(black_box(&view), &mut self.rng);

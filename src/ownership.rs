@@ -4,48 +4,85 @@
 //!
 //! The responsible map ([`ResponsibleMap`]) gives every tile to a *kind*. Among the agents of that
 //! kind, each tile should have exactly one *owner*, and each agent a bounded bundle of tiles
-//! that are worth a lot to it and close by. This module computes that assignment; it is pure and
-//! synchronous (no tokio, no transport): the agent loop broadcasts [`BidVector`]s and feeds what
-//! it hears into an [`Ownership`].
+//! that are worth a lot to it and close by. This module is pure and synchronous (no tokio, no
+//! transport): the agent loop broadcasts [`Claims`] and feeds what it hears into an
+//! [`Ownership`].
 //!
-//! # How: a market with shared bids
+//! # Claims are the shared state
 //!
-//! 1. Every agent prices the tiles of its kind with [`compute_bids`]: a tile's value (the sum of
-//!    the kind's gain rate over its cells) discounted by the travel time to it, and keeps its
-//!    best [`OwnershipParams::max_bids`] tiles (bounded message size). It broadcasts that
-//!    [`BidVector`], stamped with the tick.
-//! 2. Every agent keeps the latest bid vector of every live peer of its kind ([`Ownership::observe`])
-//!    and runs the same centralised auction locally on its own bids plus its peers'
-//!    ([`Ownership::assign`]): the **sequential greedy** auction of [`sequential_greedy`] —
-//!    repeatedly award the highest remaining bid whose tile is free and whose bidder's bundle is
-//!    not full. This is the bundle-building phase of CBBA with the bids themselves as the shared
-//!    state instead of winning bids: agents that hold the same bid vectors compute the same
-//!    assignment, so with lossless sharing there are no conflicts at all. With lossy or delayed
-//!    links the views differ for a while and so may the assignments; [`conflicts`] and
-//!    [`orphans`] measure that, and the views re-converge as bid vectors get through.
+//! Every agent announces its **claims**: the tiles it means to search, each with its bid, stamped
+//! with the tick it made them (the claim's version). Every agent keeps, in a [`ClaimTable`], the
+//! latest claim set of each live agent of its kind, its own included, and reads the owner of a
+//! tile off the table: the best claim on it, by bid, then lower agent id. The table is a
+//! join-semilattice — per agent, the set with the greater `(tick, content)` wins — so merging is
+//! idempotent, commutative and associative, and two agents that hold the same claim sets agree on
+//! every owner whatever the order and the number of deliveries. This is the rule of the
+//! asynchronous consensus-based bundle algorithm (ACBBA): claims are timestamped, stale ones lose,
+//! and the winning bid decides between agents.
+//!
+//! A lost claim is **repaired by re-announcement**: each agent sends its whole claim set every
+//! `ownership.bid_every` ticks, with a new tick even when nothing changed, and does not wait for
+//! its bids to change. Because claims held rarely change (below), the set a peer still holds from
+//! an earlier round usually names the same tiles, so one lost message changes nobody's view.
+//!
+//! # Bundles that do not churn
+//!
+//! At its round an agent prices the tiles of its kind ([`compute_bids`]) and builds its next
+//! bundle ([`Ownership::rebid`]):
+//!
+//! - a tile it owns it keeps while its claim still beats every rival claim, and renews the claim
+//!   with its new bid if that is lower, else with the old one: a claim's bid never rises;
+//! - a tile another agent owns it takes only with a bid better by the margin
+//!   ([`OwnershipParams::margin`]): a held claim is worth keeping unless another bid is clearly
+//!   better, so agents that pass each other do not trade tiles back and forth;
+//! - a free tile it takes with any positive bid.
+//!
+//! The bundle is the best of these by bid, tiles it holds counted `1 + margin` times their bid
+//! (the same hysteresis within its own bundle), at most [`OwnershipParams::bundle`] tiles — or,
+//! if 0, the tiles of its kind over the live agents of its kind, rounded up.
+//!
+//! # Conflicts, and how they end quickly
+//!
+//! Under loss an agent can take a tile it believes free while a peer holds it (it missed the
+//! peer's claims), or outbid a peer that then misses the outbid. Three rules keep such a
+//! conflict short, or stop it from starting:
+//!
+//! - the claims an agent computes take effect at the next tick, when peers hear of them;
+//! - a **new claim stands** [`OwnershipParams::confirm`] ticks before its claimant counts the tile
+//!   as owned (and its policy acts on it);
+//! - an agent that hears a peer claim a tile it holds, with a worse bid, knows the peer missed
+//!   its claims and **re-announces at once**, on each of the next [`DEFENCES`] ticks
+//!   ([`Ownership::take_defence`]), not at its next round. Within the standing time the
+//!   challenger usually hears it, sees the better claim and drops the tile.
+//!
+//! Why a claim's bid never rises: with delayed links each agent sees its own fresh bid and the
+//! other's stale one. If two agents approaching a tile could each renew with a higher bid, each
+//! would beat the other's older, lower bid in its own view, and both would own the tile for as
+//! long as they approach. A bid that only falls cannot make that mistake: once the two have heard
+//! each other's claims they agree on the winner.
+//!
+//! Claims are not relayed: a receiver takes a claim set only from the agent it names (the
+//! transport authenticates the sender), so no member can speak for another.
 //!
 //! # Why it is deterministic
 //!
-//! The auction is a function of the *set* of bid vectors only. Bids are totally ordered: higher
-//! bid first (by [`f32::total_cmp`]; non-finite and negative bids are invalid and ignored), then
-//! lower agent id, then lower tile index, so there are no ties left to chance. All state is in
-//! `BTreeMap`s, sorted vectors and plain tables (no `HashMap`); nothing depends on hash order,
-//! arrival order or wall time.
-//! [`Ownership::observe`] keeps, per peer, the vector with the greatest `(tick, content)`, a
-//! join that does not depend on the order or multiplicity of deliveries.
+//! Everything is a function of the claim sets held: bids are totally ordered (higher bid by
+//! [`f32::total_cmp`], then lower agent id; non-finite and negative bids are invalid and ignored),
+//! all state is in `BTreeMap`s and sorted vectors, and nothing depends on hash order, arrival
+//! order or wall time.
 //!
 //! # What the time-to-live does
 //!
-//! A claim lives only as long as its bidder is heard: a peer whose latest bid vector is more than
-//! [`OwnershipParams::ttl`] ticks old is dropped by [`Ownership::expire`], and the next
-//! [`Ownership::assign`] re-auctions its tiles among the survivors. Messages that are already
-//! older than the TTL when they arrive are refused, so a late delivery cannot resurrect a dead
-//! peer.
+//! A claim set lives as long as its agent is heard: a peer whose latest set is more than
+//! [`OwnershipParams::ttl`] ticks old is dropped by [`Ownership::expire`], and its tiles become
+//! free for the survivors. Sets already older than the TTL when they arrive are refused, so a
+//! late delivery cannot resurrect a dead peer.
 //!
 //! # Team-level metrics
 //!
-//! [`conflicts`] (tiles claimed by two or more agents) and [`orphans`] (tiles of a kind with no
-//! live owner) are computed by the report from every agent's announced owned tiles.
+//! [`conflicts`] (tiles claimed by two or more agents) and [`orphans`] (tiles with no live owner)
+//! count the agents' announced owned tiles at one tick; [`metrics`] follows them over a run (how
+//! long conflicts last, how often tiles change hands) and measures duplicated coverage.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -55,39 +92,52 @@ use crate::config::ConfigError;
 use crate::decompose::ResponsibleMap;
 use crate::grid::Pos;
 
-mod auction;
+pub mod metrics;
+mod table;
 
-pub use auction::{bundle_capacity, sequential_greedy, Assignment};
-use auction::{greedy, Scratch};
+pub use metrics::{conflicts, orphans};
+pub use table::{better, ClaimTable};
+
+/// Re-announcements an agent makes, one per tick, after a peer challenged a tile it holds.
+pub const DEFENCES: u8 = 2;
 
 // ---------------------------------------------------------------------------------------------
 // Parameters
 // ---------------------------------------------------------------------------------------------
 
-/// Parameters of the ownership negotiation (a `[ownership]` table once wired into the scenario).
+/// Parameters of the ownership negotiation (the `[ownership]` table of the scenario).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct OwnershipParams {
-    /// Most tiles an agent bids on per bid vector (its best ones).
+    /// Most tiles an agent prices per round (its best ones).
     ///
-    /// This bounds the message size at 9 bytes per bid or fewer (bincode, varint tile index). A
-    /// tile that nobody bids on stays unowned, so this should be at least the tiles of a kind over
-    /// the agents of the kind. Default 64; 1..=4096.
+    /// A claim set holds at most this many tiles, which bounds the message size at 9 bytes per
+    /// tile or fewer (bincode, varint tile index). Default 64; 1..=4096.
     pub max_bids: usize,
     /// Bundle capacity: most tiles one agent may own.
     ///
-    /// 0 = automatic, ceil(tiles bid on / agents bidding), which spreads the tiles evenly.
-    /// Default 0; 0..=4096.
+    /// 0 = automatic, ceil(tiles of its kind / live agents of its kind), which spreads the tiles
+    /// evenly. Default 0; 0..=4096.
     pub bundle: usize,
     /// Time-to-live of a peer's claims, ticks.
     ///
-    /// A peer whose latest bid vector is older than this is dropped and its tiles re-negotiated.
+    /// A peer whose latest claim set is older than this is dropped and its tiles freed.
     /// Default 30; 1..=1,000,000.
     pub ttl: u64,
     /// Travel-time horizon, ticks: a tile this many ticks away bids half its value.
     ///
     /// See [`compute_bids`]. Default 50; >0..=1,000,000.
     pub horizon: f64,
+    /// Hysteresis: a tile another agent holds is taken only with a bid `1 + margin` times its.
+    ///
+    /// Default 1 (twice the bid); 0..=10.
+    pub margin: f64,
+    /// Ticks a new claim stands before its claimant counts the tile as owned.
+    ///
+    /// Long enough for a peer that holds the tile, and missed that it was taken, to object (see
+    /// [`Ownership::take_defence`]); the agent adds twice the link's configured delay and jitter.
+    /// Default 8; 0..=1000.
+    pub confirm: u64,
 }
 
 impl Default for OwnershipParams {
@@ -97,6 +147,8 @@ impl Default for OwnershipParams {
             bundle: 0,
             ttl: 30,
             horizon: 50.0,
+            margin: 1.0,
+            confirm: 8,
         }
     }
 }
@@ -108,6 +160,8 @@ impl From<&crate::config::OwnershipConfig> for OwnershipParams {
             bundle: c.bundle,
             ttl: c.ttl,
             horizon: c.horizon,
+            margin: c.margin,
+            confirm: c.confirm,
         }
     }
 }
@@ -131,27 +185,38 @@ impl OwnershipParams {
         if !(self.horizon > 0.0 && self.horizon <= 1e6) {
             return Err(err("horizon", ">0..=1000000", self.horizon.to_string()));
         }
+        if !(0.0..=10.0).contains(&self.margin) {
+            return Err(err("margin", "0..=10", self.margin.to_string()));
+        }
+        if self.confirm > 1000 {
+            return Err(err("confirm", "0..=1000", self.confirm.to_string()));
+        }
         Ok(())
     }
 }
 
 // ---------------------------------------------------------------------------------------------
-// Bids
+// Claims and bids
 // ---------------------------------------------------------------------------------------------
 
-/// One agent's bids on the tiles of its kind, as broadcast.
+/// One agent's claims on tiles of its kind, as broadcast: its bundle with its bids.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BidVector {
-    /// The bidder.
+pub struct Claims {
+    /// The claimant.
     pub agent: u32,
-    /// The bidder's kind index (the team's kind order).
+    /// The claimant's kind index (the team's kind order).
     pub kind: u16,
-    /// Tick at which the bids were computed; newer vectors replace older ones.
+    /// Tick at which the claims were made: the version; newer sets replace older ones.
     pub tick: u64,
     /// `(tile index, bid)` pairs sorted by tile index; the tile index is `ty * tiles_w + tx`.
     ///
-    /// Bids are finite and ≥ 0 (others are ignored by the auction).
-    pub bids: Vec<(u32, f32)>,
+    /// Bids are finite and ≥ 0 (others are ignored).
+    pub tiles: Vec<(u32, f32)>,
+}
+
+/// Whether a bid takes part: finite and ≥ 0.
+pub fn valid_bid(b: f32) -> bool {
+    b.is_finite() && b >= 0.0
 }
 
 /// The index of tile `t` in a tile grid `tiles_w` columns wide: `t.y * tiles_w + t.x`.
@@ -185,8 +250,9 @@ pub fn tiles_of_kind(map: &ResponsibleMap, kind: usize) -> Vec<u32> {
 ///
 /// The hyperbolic discount is chosen over `v − λ·t` because it is never negative (no clamping,
 /// which would create artificial ties at 0), is scale-free (the ratio of two bids depends only on
-/// values and travel times, not on the units of the gain rate, so one `horizon` suits every
-/// kind) and keeps nearer tiles strictly ahead of farther tiles of equal, positive value.
+/// values and travel times, not on the units of the gain rate, so one `horizon` and one `margin`
+/// suit every kind) and keeps nearer tiles strictly ahead of farther tiles of equal, positive
+/// value.
 ///
 /// Only the best [`OwnershipParams::max_bids`] tiles are kept (ties by lower tile index); the
 /// result is sorted by tile index. An unknown `kind` gives an empty vector.
@@ -198,7 +264,7 @@ pub fn compute_bids(
     map: &ResponsibleMap,
     params: &OwnershipParams,
     tick: u64,
-) -> BidVector {
+) -> Claims {
     let mut bids = Vec::new();
     if let Some(rate) = map.rate(kind) {
         let tw = map.tiles.width();
@@ -230,41 +296,58 @@ pub fn compute_bids(
         bids.truncate(keep);
         bids.sort_unstable_by_key(|b| b.0);
     }
-    BidVector {
+    Claims {
         agent,
         kind: kind as u16,
         tick,
-        bids,
+        tiles: bids,
     }
 }
 
 // ---------------------------------------------------------------------------------------------
+// One agent's state
+// ---------------------------------------------------------------------------------------------
 
-/// One agent's negotiation state: its own bids, its live peers' latest bids, the assignment.
+/// One agent's negotiation state: the claim sets it holds (its own among them) and their owners.
 #[derive(Debug, Clone)]
 pub struct Ownership {
     me: u32,
     kind: usize,
     params: OwnershipParams,
-    own: Option<BidVector>,
-    peers: BTreeMap<u32, BidVector>,
-    assignment: Assignment,
+    /// The other agents of its kind in the team, ascending.
+    roster: Vec<u32>,
+    table: ClaimTable,
+    /// Peers it has heard from at least once.
+    heard: BTreeSet<u32>,
+    /// The owner of every claimed tile in its view: tile → (agent, bid).
+    owners: BTreeMap<u32, (u32, f32)>,
     tiles_w: usize,
-    scratch: Scratch,
+    /// Re-announcements still due because a peer claimed a tile this agent holds with a worse
+    /// bid: that peer has not heard this agent's claims.
+    defend: u8,
+    /// Per own claimed tile, the tick it entered its claims (consecutive sets).
+    since: BTreeMap<u32, u64>,
+    /// The tick of the last [`Ownership::refresh`].
+    now: u64,
 }
 
 impl Ownership {
-    /// The state of agent `me` of kind index `kind`, knowing no bids yet.
-    pub fn new(me: u32, kind: usize, params: OwnershipParams) -> Self {
+    /// The state of agent `me` of kind index `kind`; `roster` lists the team's agents of its kind.
+    ///
+    /// `roster` may include `me`; it is the launcher's roster (the scenario), not who was heard.
+    pub fn new(me: u32, kind: usize, params: OwnershipParams, roster: &[u32]) -> Self {
         Self {
             me,
             kind,
             params,
-            own: None,
-            peers: BTreeMap::new(),
-            assignment: Assignment::default(),
+            roster: roster.iter().copied().filter(|&a| a != me).collect(),
+            table: ClaimTable::default(),
+            heard: BTreeSet::new(),
+            owners: BTreeMap::new(),
             tiles_w: 0,
-            scratch: Scratch::default(),
+            defend: 0,
+            since: BTreeMap::new(),
+            now: 0,
         }
     }
 
@@ -283,162 +366,215 @@ impl Ownership {
         &self.params
     }
 
-    /// Compute this agent's bids on `map`, adopt them and remember the tile-grid width.
+    /// The claim sets held, its own included.
+    pub fn table(&self) -> &ClaimTable {
+        &self.table
+    }
+
+    /// Take in a peer's claim set heard at tick `now`; returns whether it was stored.
     ///
-    /// The bids are computed by [`compute_bids`] and adopted by [`Ownership::set_own`]; the width
-    /// is for [`Ownership::owned`]. Returns the vector to broadcast.
-    pub fn bid(&mut self, pos: Pos, speed: u32, map: &ResponsibleMap, tick: u64) -> &BidVector {
+    /// Ignored: sets of another kind, of an agent not in the roster, echoes of this agent's own
+    /// id, sets already older than the TTL at `now` (so a late delivery cannot resurrect an
+    /// expired peer), and sets not newer than the one held (see [`ClaimTable::join`]).
+    pub fn observe(&mut self, claims: &Claims, now: u64) -> bool {
+        if usize::from(claims.kind) != self.kind
+            || claims.agent == self.me
+            || self.roster.binary_search(&claims.agent).is_err()
+        {
+            return false;
+        }
+        if now.saturating_sub(claims.tick) > self.params.ttl {
+            return false;
+        }
+        self.heard.insert(claims.agent);
+        let me = self.me;
+        let challenged = claims.tiles.iter().any(|&(t, b)| {
+            valid_bid(b) && self.owners.get(&t).is_some_and(|&o| o.0 == me && better(o, (claims.agent, b)))
+        });
+        if challenged {
+            self.defend = DEFENCES;
+        }
+        self.table.join(claims)
+    }
+
+    /// Whether its claims should go out again now, out of turn.
+    ///
+    /// A peer that claims a tile this agent holds, with a worse bid, has missed this agent's
+    /// claims: they are re-announced at each of the next [`DEFENCES`] ticks instead of waiting
+    /// for the next round, so the challenger drops the tile before it counts it as owned.
+    pub fn take_defence(&mut self) -> bool {
+        if self.defend == 0 {
+            return false;
+        }
+        self.defend -= 1;
+        true
+    }
+
+    /// Forget pending re-announcements (a round's announcement carries the claims anyway).
+    pub fn clear_defence(&mut self) {
+        self.defend = 0;
+    }
+
+    /// Drop the peers whose claims have expired at `now`; returns their ids, ascending.
+    ///
+    /// A peer expires when its latest set is more than [`OwnershipParams::ttl`] ticks older than
+    /// `now`. Its tiles are free at the next [`Ownership::refresh`]. Own claims never expire.
+    pub fn expire(&mut self, now: u64) -> Vec<u32> {
+        let ttl = self.params.ttl;
+        self.table.expire(self.me, |tick| now.saturating_sub(tick) > ttl)
+    }
+
+    /// Agents of its kind it counts as live at `now`: itself, the peers whose claims it holds,
+    /// and, within the first TTL of the run, the peers not heard from yet.
+    pub fn live_agents(&self, now: u64) -> usize {
+        let held = self.roster.iter().filter(|a| self.table.get(**a).is_some()).count();
+        let unheard = if now <= self.params.ttl {
+            self.roster.iter().filter(|a| !self.heard.contains(a)).count()
+        } else {
+            0
+        };
+        1 + held + unheard
+    }
+
+    /// The claims it makes at `tick`, standing at `pos` and moving `speed` cells per tick.
+    ///
+    /// Bids come from [`compute_bids`] on its own responsible map; the bundle is chosen with the
+    /// hysteresis of the module docs against the owners in its current view. The result is not
+    /// adopted: pass it to [`Ownership::adopt`] (the agent does so one tick later).
+    pub fn rebid(&mut self, pos: Pos, speed: u32, map: &ResponsibleMap, tick: u64) -> Claims {
         self.tiles_w = map.tiles.width();
-        let v = compute_bids(self.me, self.kind, pos, speed, map, &self.params, tick);
-        self.own.insert(v)
+        self.refresh(tick);
+        let bids = compute_bids(self.me, self.kind, pos, speed, map, &self.params, tick);
+        let capacity = if self.params.bundle > 0 {
+            self.params.bundle
+        } else {
+            let tiles = map
+                .tiles
+                .as_slice()
+                .iter()
+                .filter(|&&k| usize::from(k) == self.kind)
+                .count();
+            tiles.div_ceil(self.live_agents(tick))
+        };
+        let rivals = self.table.owners_except(self.me);
+        let keep = 1.0 + self.params.margin as f32;
+        let mut ranked: Vec<(f32, u32, f32)> = bids
+            .tiles
+            .iter()
+            .filter(|(_, b)| valid_bid(*b) && *b > 0.0)
+            .filter_map(|&(t, b)| {
+                let held = self.owners.get(&t).filter(|o| o.0 == self.me).map(|o| o.1);
+                // A renewed claim may lower its bid, never raise it: see the module docs.
+                let claim = held.map_or(b, |h| h.min(b));
+                let winnable = match rivals.get(&t) {
+                    None => true,
+                    Some(&r) if held.is_some() => better((self.me, claim), r),
+                    Some(&(_, rb)) => b > rb * keep,
+                };
+                winnable.then_some((if held.is_some() { b * keep } else { b }, t, claim))
+            })
+            .collect();
+        ranked.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        ranked.truncate(capacity);
+        let mut tiles: Vec<(u32, f32)> = ranked.into_iter().map(|(_, t, b)| (t, b)).collect();
+        tiles.sort_unstable_by_key(|c| c.0);
+        Claims {
+            agent: self.me,
+            kind: self.kind as u16,
+            tick,
+            tiles,
+        }
+    }
+
+    /// Adopt `claims` as its own claim set at tick `now` (its `agent` field is set to
+    /// [`Ownership::me`]).
+    pub fn adopt(&mut self, mut claims: Claims, now: u64) {
+        claims.agent = self.me;
+        claims.kind = self.kind as u16;
+        let before = std::mem::take(&mut self.since);
+        self.since = claims
+            .tiles
+            .iter()
+            .map(|&(t, _)| (t, before.get(&t).copied().unwrap_or(now)))
+            .collect();
+        self.table.join(&claims);
+    }
+
+    /// Its own claim set, if it made one.
+    pub fn own_claims(&self) -> Option<&Claims> {
+        self.table.get(self.me)
     }
 
     /// Set the tile-grid width (columns) used to turn tile indices into positions.
     ///
-    /// [`Ownership::owned`] uses it; [`Ownership::bid`] sets it from the map.
+    /// [`Ownership::rebid`] sets it from the map.
     pub fn set_tiles_width(&mut self, tiles_w: usize) {
         self.tiles_w = tiles_w;
     }
 
-    /// Adopt `bids` as this agent's own bids (its `agent` field is set to [`Ownership::me`]).
-    ///
-    /// Own bids never expire.
-    pub fn set_own(&mut self, mut bids: BidVector) {
-        bids.agent = self.me;
-        self.own = Some(bids);
+    /// Recompute the owners of the tiles from the claim sets held, at tick `now`.
+    pub fn refresh(&mut self, now: u64) {
+        self.owners = self.table.owners();
+        self.now = now;
     }
 
-    /// This agent's own bids, if set.
-    pub fn own_bids(&self) -> Option<&BidVector> {
-        self.own.as_ref()
+    /// Whether one of its claims is still within [`OwnershipParams::confirm`] ticks of being made
+    /// (then [`Ownership::refresh`] is due every tick until it settles).
+    pub fn unsettled(&self, now: u64) -> bool {
+        self.since.values().any(|&s| now < s.saturating_add(self.params.confirm))
     }
 
-    /// Take in a peer's bid vector heard at tick `now`.
-    ///
-    /// Returns whether it was stored.
-    ///
-    /// Ignored: vectors of another kind, echoes of this agent's own id, vectors already older
-    /// than the TTL at `now` (so a late delivery cannot resurrect an expired peer), and vectors
-    /// not newer than the one held. Between two vectors of the same tick the one with the greater
-    /// content is kept, so the outcome does not depend on the order of deliveries.
-    pub fn observe(&mut self, bids: &BidVector, now: u64) -> bool {
-        if usize::from(bids.kind) != self.kind || bids.agent == self.me {
-            return false;
-        }
-        if now.saturating_sub(bids.tick) > self.params.ttl {
-            return false;
-        }
-        match self.peers.get(&bids.agent) {
-            Some(held) if !newer(bids, held) => false,
-            _ => {
-                self.peers.insert(bids.agent, bids.clone());
-                true
-            }
-        }
+    /// The best claim on each claimed tile in its view, as of the last [`Ownership::refresh`].
+    pub fn owners(&self) -> &BTreeMap<u32, (u32, f32)> {
+        &self.owners
     }
 
-    /// Drop the peers whose bids have expired at `now`.
-    ///
-    /// A peer expires when its latest bid vector is more than [`OwnershipParams::ttl`] ticks older
-    /// than `now`. Returns their ids, ascending. Their tiles are re-auctioned by the next
-    /// [`Ownership::assign`].
-    pub fn expire(&mut self, now: u64) -> Vec<u32> {
-        let ttl = self.params.ttl;
-        let dead: Vec<u32> = self
-            .peers
-            .iter()
-            .filter(|(_, v)| now.saturating_sub(v.tick) > ttl)
-            .map(|(&a, _)| a)
-            .collect();
-        for a in &dead {
-            self.peers.remove(a);
-        }
-        dead
+    /// Whether it owns tile `t`: its claim is the best it knows of, and has stood for
+    /// [`OwnershipParams::confirm`] ticks, long enough for a peer that holds the tile to object.
+    fn owns(&self, t: u32, owner: u32) -> bool {
+        owner == self.me
+            && self
+                .since
+                .get(&t)
+                .is_some_and(|&s| self.now >= s.saturating_add(self.params.confirm))
     }
 
-    /// Recompute the assignment by [`sequential_greedy`].
-    ///
-    /// It runs over the own bids and the live peers' latest bids, with capacity
-    /// [`OwnershipParams::bundle`] or, if 0, the automatic [`bundle_capacity`]. O(B + P·log B) for
-    /// B bids of which P are examined (see [`sequential_greedy`]); reuses its buffers.
-    pub fn assign(&mut self) -> &Assignment {
-        let vectors = self.own.iter().chain(self.peers.values());
-        self.assignment = greedy(vectors, self.params.bundle, &mut self.scratch);
-        &self.assignment
-    }
-
-    /// The latest assignment (as of the last [`Ownership::assign`]).
-    pub fn assignment(&self) -> &Assignment {
-        &self.assignment
-    }
-
-    /// Indices of the tiles this agent owns under the latest assignment, ascending.
+    /// Indices of the tiles this agent owns in its view, ascending.
     pub fn owned_tiles(&self) -> Vec<u32> {
-        self.assignment.tiles_of(self.me)
-    }
-
-    /// Coordinates (tile grid) of the tiles this agent owns under the latest assignment.
-    ///
-    /// In tile index order. Empty while the tile-grid width is unknown (neither [`Ownership::bid`]
-    /// nor [`Ownership::set_tiles_width`] called).
-    pub fn owned(&self) -> Vec<Pos> {
-        if self.tiles_w == 0 {
-            return Vec::new();
-        }
-        self.owned_tiles()
-            .into_iter()
-            .map(|t| tile_pos(t, self.tiles_w))
+        self.owners
+            .iter()
+            .filter(|(&t, o)| self.owns(t, o.0))
+            .map(|(&t, _)| t)
             .collect()
     }
 
-    /// Ids of the peers whose bids are held (not expired), ascending; excludes this agent.
+    /// Coordinates (tile grid) of the tiles this agent owns, in tile index order.
+    ///
+    /// Empty while the tile-grid width is unknown.
+    pub fn owned(&self) -> Vec<Pos> {
+        self.positions(|t, a| self.owns(t, a))
+    }
+
+    /// Coordinates (tile grid) of the tiles a peer of its kind has the best claim on.
+    pub fn peer_owned(&self) -> Vec<Pos> {
+        self.positions(|_, a| a != self.me)
+    }
+
+    fn positions(&self, keep: impl Fn(u32, u32) -> bool) -> Vec<Pos> {
+        if self.tiles_w == 0 {
+            return Vec::new();
+        }
+        self.owners
+            .iter()
+            .filter(|(&t, o)| keep(t, o.0))
+            .map(|(&t, _)| tile_pos(t, self.tiles_w))
+            .collect()
+    }
+
+    /// Ids of the peers whose claims are held (not expired), ascending; excludes this agent.
     pub fn live_peers(&self) -> Vec<u32> {
-        self.peers.keys().copied().collect()
+        self.table.agents().filter(|&a| a != self.me).collect()
     }
-}
-
-/// Whether `a` supersedes `b`: a later tick, or the same tick and greater content.
-fn newer(a: &BidVector, b: &BidVector) -> bool {
-    a.tick.cmp(&b.tick).then_with(|| content_cmp(a, b)).is_gt()
-}
-
-/// A total order on bid lists: lexicographic by `(tile, bid)`, bids by [`f32::total_cmp`].
-fn content_cmp(a: &BidVector, b: &BidVector) -> std::cmp::Ordering {
-    for (x, y) in a.bids.iter().zip(&b.bids) {
-        let o = x.0.cmp(&y.0).then(x.1.total_cmp(&y.1));
-        if o.is_ne() {
-            return o;
-        }
-    }
-    a.bids.len().cmp(&b.bids.len())
-}
-
-// ---------------------------------------------------------------------------------------------
-// Team-level metrics
-// ---------------------------------------------------------------------------------------------
-
-/// Number of tiles claimed by two or more distinct agents.
-///
-/// `claims` holds each agent's announced owned tiles.
-pub fn conflicts(claims: &[(u32, Vec<u32>)]) -> usize {
-    let mut owners: BTreeMap<u32, BTreeSet<u32>> = BTreeMap::new();
-    for (a, tiles) in claims {
-        for &t in tiles {
-            owners.entry(t).or_default().insert(*a);
-        }
-    }
-    owners.values().filter(|s| s.len() >= 2).count()
-}
-
-/// Number of distinct tiles of `tiles_of_kind` that no agent in `live` claims.
-pub fn orphans(tiles_of_kind: &[u32], claims: &[(u32, Vec<u32>)], live: &BTreeSet<u32>) -> usize {
-    let owned: BTreeSet<u32> = claims
-        .iter()
-        .filter(|(a, _)| live.contains(a))
-        .flat_map(|(_, tiles)| tiles.iter().copied())
-        .collect();
-    let wanted: BTreeSet<u32> = tiles_of_kind.iter().copied().collect();
-    wanted.difference(&owned).count()
 }
 
 #[cfg(test)]

@@ -13,8 +13,10 @@ use serde::Serialize;
 use crate::config::{RuntimeMode, ScenarioConfig};
 use crate::figures::{self, Overlay, Palette, Series, TargetMark, Track};
 use crate::grid::{Grid, Pos};
-use crate::runtime::{RunRecord, TimelineRow};
+use crate::runtime::RunRecord;
 use crate::wire::DropCause;
+
+mod timeline;
 
 /// Errors writing a report.
 #[derive(Debug, thiserror::Error)]
@@ -97,12 +99,32 @@ pub struct ConsensusSummary {
 pub struct OwnershipSummary {
     /// Whether negotiation was on.
     pub enabled: bool,
+    /// Conflicts (tiles two live agents of one kind each believe they own) per tick, mean.
+    pub conflicts_mean: f64,
     /// Conflicts (tiles with two live owners) at the last tick.
     pub conflicts_final: usize,
     /// Most conflicts at any tick.
     pub conflicts_max: usize,
     /// Ticks with at least one conflict.
     pub ticks_with_conflicts: usize,
+    /// Conflicts seen: a tile's run of consecutive conflicting ticks is one.
+    pub conflicts_seen: usize,
+    /// How long a conflict lasted, ticks, median (one still open at the end counts to the end).
+    pub conflict_life_median: Option<f64>,
+    /// The same, 90th percentile.
+    pub conflict_life_p90: Option<f64>,
+    /// Hand-overs: a tile's sole owner became another agent.
+    pub handovers: u64,
+    /// Hand-overs per tile that had a sole owner at some tick.
+    pub handovers_per_tile: f64,
+    /// Fraction of footprint area on cells another agent of the looker's kind covered earlier.
+    ///
+    /// Measured with negotiation on or off, so the two can be compared.
+    pub duplicated_coverage: f64,
+    /// Bytes of ownership traffic (claim sets), all agents.
+    pub bytes: u64,
+    /// The same per agent per tick.
+    pub bytes_per_agent_tick: f64,
     /// Orphaned tiles at the last tick.
     pub orphans_final: usize,
     /// Per lost agent: its tiles and how many ticks until all had live owners.
@@ -288,9 +310,18 @@ impl Results {
             },
             ownership: OwnershipSummary {
                 enabled: sc.config.ownership.enabled,
+                conflicts_mean: r.claim_stats.conflicts_mean,
                 conflicts_final: r.timeline.last().map_or(0, |t| t.conflicts),
                 conflicts_max: r.timeline.iter().map(|t| t.conflicts).max().unwrap_or(0),
-                ticks_with_conflicts: r.timeline.iter().filter(|t| t.conflicts > 0).count(),
+                ticks_with_conflicts: r.claim_stats.ticks_with_conflicts,
+                conflicts_seen: r.claim_stats.conflicts_seen,
+                conflict_life_median: r.claim_stats.conflict_life_median,
+                conflict_life_p90: r.claim_stats.conflict_life_p90,
+                handovers: r.claim_stats.handovers,
+                handovers_per_tile: r.claim_stats.handovers_per_tile(),
+                duplicated_coverage: r.duplicated,
+                bytes: msgs.ownership_bytes,
+                bytes_per_agent_tick: msgs.ownership_bytes as f64 / (r.ticks.max(1) * sc.team_size() as u64) as f64,
                 orphans_final: r.timeline.last().map_or(0, |t| t.orphans),
                 reassignments: r.reassignments.clone(),
                 reassignment_latency_max: r
@@ -327,79 +358,11 @@ pub fn write(dir: &Path, record: &RunRecord) -> Result<Results, ReportError> {
     let results = Results::from_record(record);
     let path = dir.join("results.json");
     std::fs::write(&path, serde_json::to_string_pretty(&results)?).map_err(io_err(&path))?;
-    write_timeline(&dir.join("timeline.csv"), record)?;
+    timeline::write(&dir.join("timeline.csv"), record)?;
     if record.scenario.config.report.figures {
         write_figures(dir, record)?;
     }
     Ok(results)
-}
-
-/// Serialise a number with six decimals, as `timeline.csv` writes fractions and map errors.
-fn six_decimals<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    s.collect_str(&format_args!("{v:.6}"))
-}
-
-/// [`six_decimals`], or an empty field for none.
-fn six_decimals_opt<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
-    match v {
-        Some(v) => six_decimals(v, s),
-        None => s.serialize_none(),
-    }
-}
-
-/// One line of `timeline.csv`: a [`TimelineRow`], its columns named after the fields.
-#[derive(Serialize)]
-struct TimelineLine {
-    tick: u64,
-    #[serde(serialize_with = "six_decimals_opt")]
-    kl: Option<f64>,
-    #[serde(serialize_with = "six_decimals_opt")]
-    rmse: Option<f64>,
-    #[serde(serialize_with = "six_decimals")]
-    coverage: f64,
-    targets_marked: usize,
-    sent: u64,
-    delivered: u64,
-    dropped: u64,
-    repair_bytes: u64,
-    #[serde(serialize_with = "six_decimals_opt")]
-    divergence: Option<f64>,
-    agreeing: Option<usize>,
-    conflicts: usize,
-    orphans: usize,
-    live: usize,
-}
-
-impl From<&TimelineRow> for TimelineLine {
-    fn from(t: &TimelineRow) -> Self {
-        TimelineLine {
-            tick: t.tick,
-            kl: t.kl,
-            rmse: t.rmse,
-            coverage: t.coverage,
-            targets_marked: t.targets_marked,
-            sent: t.sent,
-            delivered: t.delivered,
-            dropped: t.dropped,
-            repair_bytes: t.repair_bytes,
-            divergence: t.divergence,
-            agreeing: t.agreeing,
-            conflicts: t.conflicts,
-            orphans: t.orphans,
-            live: t.live,
-        }
-    }
-}
-
-/// Write `timeline.csv`: a header from [`TimelineLine`]'s fields, then a line per tick.
-fn write_timeline(path: &Path, r: &RunRecord) -> Result<(), ReportError> {
-    let f = std::fs::File::create(path).map_err(io_err(path))?;
-    let mut out = csv::Writer::from_writer(f);
-    for t in &r.timeline {
-        out.serialize(TimelineLine::from(t))
-            .map_err(|e| io_err(path)(e.into()))?;
-    }
-    out.flush().map_err(io_err(path))
 }
 
 fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {

@@ -36,7 +36,7 @@ fn default_run_writes_results_timeline_and_figures() {
     assert!(r["agents"][0]["distance"].is_f64() && r["agents"][0]["belief_hash"].is_string());
     let timeline = std::fs::read_to_string(out.join("timeline.csv")).expect("timeline");
     assert!(timeline.starts_with(
-        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,conflicts,orphans,live"
+        "tick,kl,rmse,coverage,targets_marked,sent,delivered,dropped,repair_bytes,divergence,agreeing,conflicts,handovers,duplicated,orphans,live"
     ));
     assert_eq!(timeline.lines().count() as u64, r["ticks"].as_u64().unwrap_or(0) + 1);
     for f in [

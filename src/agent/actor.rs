@@ -150,8 +150,10 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                         let bytes = wire::encode_peer(msg)?;
                         a.mailbox.counters.sent += 1;
                         a.mailbox.counters.sent_bytes += bytes.len() as u64;
-                        if !matches!(msg.body, PeerBody::Observation(_)) {
-                            a.mailbox.counters.repair_bytes += bytes.len() as u64;
+                        match msg.body {
+                            PeerBody::Observation(_) => {}
+                            PeerBody::Claims(_) => a.mailbox.counters.ownership_bytes += bytes.len() as u64,
+                            _ => a.mailbox.counters.repair_bytes += bytes.len() as u64,
                         }
                         peers.publish(&bytes)?;
                     }

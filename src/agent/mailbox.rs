@@ -248,7 +248,7 @@ impl Mailbox {
         let own = match &msg.body {
             PeerBody::Observation(o) => o.agent == sender,
             PeerBody::Repair(obs) => obs.iter().all(|o| o.agent == sender),
-            PeerBody::Bids(b) => b.agent == sender,
+            PeerBody::Claims(b) => b.agent == sender,
             PeerBody::Digest(_) | PeerBody::Summary { .. } => true,
         };
         if !own {

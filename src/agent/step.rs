@@ -18,6 +18,17 @@ use crate::sensor::{Measurement, Observation, Sensor};
 use crate::wire::{self, FinalReport, Header, PeerBody, PeerMessage};
 use crate::world::Prior;
 
+/// The negotiation's parameters for an agent of the scenario `cfg`.
+///
+/// A new claim stands `ownership.confirm` ticks plus the round trip of the configured link (twice
+/// its delay and jitter, the most a claim and the holder's objection take to arrive): the link's
+/// nominal latency is part of the configuration every agent is given, not something it observes.
+fn ownership_params(cfg: &crate::config::ScenarioConfig) -> OwnershipParams {
+    let mut p = OwnershipParams::from(&cfg.ownership);
+    p.confirm += 2 * u64::from(cfg.comms.delay.saturating_add(cfg.comms.jitter));
+    p
+}
+
 /// What one step produces.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepOutput {
@@ -59,12 +70,15 @@ pub struct Agent {
     history: History,
     peers: PeerTable,
     owned_tiles: Vec<Pos>,
+    /// Tiles a peer of its kind owns, in its view.
+    peer_tiles: Vec<Pos>,
     ownership: Option<Ownership>,
     /// Fixed-point sum of own observations that fell out of the history, for summaries.
     evicted: Option<Belief>,
     summary_wanted: bool,
     summary_sent: Option<u64>,
-    pending_bids: Option<crate::ownership::BidVector>,
+    /// Claims made last tick, adopted at this one.
+    pending_claims: Option<crate::ownership::Claims>,
     /// Where it was and which move it chose last tick (for the border feedback).
     last_move: Option<(Pos, Move)>,
     /// The receive side.
@@ -114,11 +128,12 @@ impl Agent {
             history: History::new(if cfg.consensus.repair { cfg.consensus.history } else { 0 }),
             peers: PeerTable::new(),
             owned_tiles: Vec::new(),
+            peer_tiles: Vec::new(),
             ownership: cfg
                 .ownership
                 .enabled
-                .then(|| Ownership::new(id, spec.kind, OwnershipParams::from(&cfg.ownership))),
-            pending_bids: None,
+                .then(|| Ownership::new(id, spec.kind, ownership_params(cfg), &same)),
+            pending_claims: None,
             last_move: None,
             evicted: None,
             summary_wanted: false,
@@ -186,7 +201,7 @@ impl Agent {
         }
         let scenario = self.scenario.clone();
         let cs = &scenario.config.consensus;
-        let mut bids_changed = self.fuse_inbox(&scenario, tick, inbox, &mut marks);
+        let mut claims_changed = self.fuse_inbox(&scenario, tick, inbox, &mut marks);
         // Agents refresh in turn (agent `i` at ticks ≡ i mod `every`), so that a large team's
         // refreshes spread over the ticks instead of all landing on one.
         let every = u64::from(self.scenario.config.decompose.every);
@@ -197,33 +212,31 @@ impl Agent {
             self.last_refresh = Some(tick);
         }
         let spec = &scenario.kinds[self.kind];
-        let mut bids_out = None;
+        let mut claims_out = None;
         if let Some(o) = self.ownership.as_mut() {
             let oc = &scenario.config.ownership;
-            // Bids computed last tick take effect now, when the peers hear of them too, so that
-            // with lossless links every agent auctions over the same bids at the same tick.
-            if let Some(b) = self.pending_bids.take() {
-                o.set_own(b);
-                bids_changed = true;
+            // Claims made last tick take effect now, when the peers hear of them too, so that
+            // with lossless links no tile has two owners for a tick.
+            if let Some(c) = self.pending_claims.take() {
+                o.adopt(c, tick);
+                claims_changed = true;
             }
             let expired = o.expire(tick);
+            // Every round re-announces the whole claim set, changed or not: a peer that missed
+            // the last one hears it again.
             if tick % u64::from(oc.bid_every) == u64::from(self.id) % u64::from(oc.bid_every) {
-                let b = crate::ownership::compute_bids(
-                    self.id,
-                    self.kind,
-                    m.pos,
-                    spec.speed,
-                    &self.responsible,
-                    &o.params().clone(),
-                    tick,
-                );
-                o.set_tiles_width(self.responsible.tiles.width());
-                self.pending_bids = Some(b.clone());
-                bids_out = Some(b);
+                let c = o.rebid(m.pos, spec.speed, &self.responsible, tick);
+                self.pending_claims = Some(c.clone());
+                claims_out = Some(c);
+                o.clear_defence();
+            } else if o.take_defence() {
+                // A peer claimed a tile this agent holds with a worse bid: it missed these claims.
+                claims_out = o.own_claims().cloned();
             }
-            if bids_changed || !expired.is_empty() {
-                o.assign();
+            if claims_changed || !expired.is_empty() || o.unsettled(tick) {
+                o.refresh(tick);
                 self.owned_tiles = o.owned();
+                self.peer_tiles = o.peer_owned();
             }
         }
         let view = View {
@@ -241,6 +254,7 @@ impl Agent {
             responsible: &self.responsible,
             refreshed,
             owned_tiles: &self.owned_tiles,
+            peer_tiles: &self.peer_tiles,
             peers: &self.peers,
         };
         self.policy.learn(&feedback, &view);
@@ -267,8 +281,8 @@ impl Agent {
             }
             self.summary_wanted = false;
         }
-        if let Some(b) = bids_out {
-            outbox.push(PeerBody::Bids(b));
+        if let Some(c) = claims_out {
+            outbox.push(PeerBody::Claims(c));
         }
         if cs.repair {
             let repairs = self
@@ -313,15 +327,15 @@ impl Agent {
 
     /// Take in the delivered peer messages, in order.
     ///
-    /// Fuse their observations and note their senders, bids, digests and summaries; newly confirmed
-    /// cells go to `marks`. Returns whether a peer's bids changed.
+    /// Fuse their observations and note their senders, claims, digests and summaries; newly confirmed
+    /// cells go to `marks`. Returns whether a peer's claims changed.
     fn fuse_inbox(&mut self, scenario: &Scenario, tick: u64, inbox: &[PeerMessage], marks: &mut Vec<Pos>) -> bool {
-        let mut bids_changed = false;
+        let mut claims_changed = false;
         for (k, msg) in inbox.iter().enumerate() {
             self.fetch_ahead(&inbox[k + 1..]);
-            bids_changed |= self.take_message(scenario, tick, msg, marks);
+            claims_changed |= self.take_message(scenario, tick, msg, marks);
         }
-        bids_changed
+        claims_changed
     }
 
     /// Ask the memory system for what taking in the next messages will touch.
@@ -339,7 +353,7 @@ impl Agent {
         }
     }
 
-    /// Take in one delivered peer message; returns whether it changed a peer's bids.
+    /// Take in one delivered peer message; returns whether it changed a peer's claims.
     fn take_message(&mut self, scenario: &Scenario, tick: u64, msg: &PeerMessage, marks: &mut Vec<Pos>) -> bool {
         let cs = &scenario.config.consensus;
         let h = msg.header;
@@ -359,9 +373,9 @@ impl Agent {
                     marks.extend(self.fuse(o));
                 }
             }
-            PeerBody::Bids(b) => {
+            PeerBody::Claims(c) => {
                 if let Some(o) = self.ownership.as_mut() {
-                    return o.observe(b, tick);
+                    return o.observe(c, tick);
                 }
             }
             PeerBody::Digest(v) => {

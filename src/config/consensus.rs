@@ -51,6 +51,14 @@ pub struct OwnershipConfig {
     ///
     /// Default 50; >0..=1,000,000.
     pub horizon: f64,
+    /// Hysteresis: a tile another agent holds is taken only with a bid `1 + margin` times its,
+    /// and a held tile ranks `1 + margin` times its bid in its holder's bundle.
+    ///
+    /// Default 1 (twice the bid); 0..=10.
+    pub margin: f64,
+    /// Ticks a new claim stands before its claimant counts the tile as owned, so that a peer
+    /// holding it can object; agents add twice `comms.delay + comms.jitter`. Default 8; 0..=1000.
+    pub confirm: u64,
 }
 
 impl Default for OwnershipConfig {
@@ -62,6 +70,8 @@ impl Default for OwnershipConfig {
             bundle: 0,
             ttl: 30,
             horizon: 50.0,
+            margin: 1.0,
+            confirm: 8,
         }
     }
 }
@@ -101,5 +111,7 @@ pub(super) fn validate_ownership(o: &OwnershipConfig) -> Result<(), ConfigError>
     check_range("ownership.bundle", o.bundle as f64, 0.0, 4096.0, "0..=4096")?;
     check_range("ownership.ttl", o.ttl as f64, 1.0, 1e6, "1..=1000000")?;
     check_open_low("ownership.horizon", o.horizon, 0.0, 1e6, "0 < h <= 1000000")?;
+    check_range("ownership.margin", o.margin, 0.0, 10.0, "0..=10")?;
+    check_range("ownership.confirm", o.confirm as f64, 0.0, 1000.0, "0..=1000")?;
     Ok(())
 }

@@ -54,6 +54,18 @@ pub struct RunMetrics {
     pub false_marks: u64,
     /// Agents lost during the run.
     pub lost: usize,
+    /// Ownership: conflicting tiles per tick, mean.
+    pub conflicts_mean: f64,
+    /// Ownership: how long a conflict lasted, ticks, median; `None` without conflicts.
+    pub conflict_life_median: Option<f64>,
+    /// The same, 90th percentile.
+    pub conflict_life_p90: Option<f64>,
+    /// Ownership: hand-overs per tile that was ever owned.
+    pub handovers_per_tile: f64,
+    /// Fraction of footprint area on cells another agent of the looker's kind covered earlier.
+    pub duplicated: f64,
+    /// Bytes of ownership traffic per agent and tick.
+    pub ownership_bytes: f64,
 }
 
 /// One point of a run's map-error timeline.
@@ -98,6 +110,12 @@ pub fn metric_columns(budgets: &[u64]) -> Vec<String> {
         "dropped",
         "false_marks",
         "lost",
+        "conflicts_mean",
+        "conflict_life_median",
+        "conflict_life_p90",
+        "handovers_per_tile",
+        "duplicated",
+        "ownership_bytes",
     ] {
         c.push(s.into());
     }
@@ -142,6 +160,12 @@ impl RunMetrics {
             dropped: results.messages.dropped,
             false_marks: results.false_marks,
             lost: results.agents.iter().filter(|a| a.lost_at.is_some()).count(),
+            conflicts_mean: results.ownership.conflicts_mean,
+            conflict_life_median: results.ownership.conflict_life_median,
+            conflict_life_p90: results.ownership.conflict_life_p90,
+            handovers_per_tile: results.ownership.handovers_per_tile,
+            duplicated: results.ownership.duplicated_coverage,
+            ownership_bytes: results.ownership.bytes_per_agent_tick,
         }
     }
 
@@ -179,13 +203,19 @@ impl RunMetrics {
             self.dropped.to_string(),
             self.false_marks.to_string(),
             self.lost.to_string(),
+            self.conflicts_mean.to_string(),
+            opt_f(self.conflict_life_median),
+            opt_f(self.conflict_life_p90),
+            self.handovers_per_tile.to_string(),
+            self.duplicated.to_string(),
+            self.ownership_bytes.to_string(),
         ]);
         f
     }
 
     /// Parse the fields written by [`RunMetrics::fields`] for `budgets` budgets.
     pub fn parse(f: &[String], budgets: usize) -> Result<RunMetrics, String> {
-        let want = 17 + 2 * budgets;
+        let want = 23 + 2 * budgets;
         if f.len() != want {
             return Err(format!("{} metric fields, expected {want}", f.len()));
         }
@@ -225,6 +255,12 @@ impl RunMetrics {
             dropped: parse_num(next(), "dropped")?,
             false_marks: parse_num(next(), "false_marks")?,
             lost: parse_num(next(), "lost")?,
+            conflicts_mean: parse_num(next(), "conflicts_mean")?,
+            conflict_life_median: parse_opt(next(), "conflict_life_median")?,
+            conflict_life_p90: parse_opt(next(), "conflict_life_p90")?,
+            handovers_per_tile: parse_num(next(), "handovers_per_tile")?,
+            duplicated: parse_num(next(), "duplicated")?,
+            ownership_bytes: parse_num(next(), "ownership_bytes")?,
         })
     }
 }
@@ -333,6 +369,12 @@ mod tests {
             dropped: 2,
             false_marks: 0,
             lost: 1,
+            conflicts_mean: 0.25,
+            conflict_life_median: Some(2.0),
+            conflict_life_p90: None,
+            handovers_per_tile: 1.5,
+            duplicated: 0.125,
+            ownership_bytes: 20.0,
         };
         let f = m.fields();
         assert_eq!(f.len(), metric_columns(&[25, 50]).len());

@@ -51,6 +51,14 @@ pub struct PointStats {
     pub dropped: Option<f64>,
     /// Median false marks (marks by any agent on a cell without a target).
     pub false_marks: Option<f64>,
+    /// Median of the runs' mean conflicting tiles per tick (region ownership).
+    pub conflicts: Option<f64>,
+    /// Median of the runs' median conflict lives, ticks (runs with conflicts).
+    pub conflict_life: Option<f64>,
+    /// Median hand-overs per tile.
+    pub handovers: Option<f64>,
+    /// Median duplicated-coverage fraction.
+    pub duplicated: Option<f64>,
 }
 
 /// Whether the `p`-percentile of `n` values uses one of the top `censored`, the censored ones.
@@ -93,6 +101,10 @@ impl PointStats {
             delivered: med(&|m| Some(m.delivered as f64)),
             dropped: med(&|m| Some(m.dropped as f64)),
             false_marks: med(&|m| Some(m.false_marks as f64)),
+            conflicts: med(&|m| Some(m.conflicts_mean)),
+            conflict_life: med(&|m| m.conflict_life_median),
+            handovers: med(&|m| Some(m.handovers_per_tile)),
+            duplicated: med(&|m| Some(m.duplicated)),
         }
     }
 
@@ -113,6 +125,10 @@ impl PointStats {
             "delivered_median",
             "dropped_median",
             "false_marks_median",
+            "conflicts_median",
+            "conflict_life_median",
+            "handovers_per_tile_median",
+            "duplicated_median",
         ] {
             c.push(s.into());
         }
@@ -139,6 +155,10 @@ impl PointStats {
             self.delivered,
             self.dropped,
             self.false_marks,
+            self.conflicts,
+            self.conflict_life,
+            self.handovers,
+            self.duplicated,
         ] {
             f.push(num(v));
         }
@@ -306,6 +326,12 @@ mod tests {
             dropped: 0,
             false_marks: 0,
             lost: 0,
+            conflicts_mean: 0.0,
+            conflict_life_median: None,
+            conflict_life_p90: None,
+            handovers_per_tile: 0.0,
+            duplicated: 0.5,
+            ownership_bytes: 0.0,
         }
     }
 

@@ -1,86 +1,19 @@
-use super::auction::{key, valid_bid, Stream};
+use super::metrics::{ClaimTracker, DuplicateTracker};
 use super::*;
-use crate::grid::Grid;
+use crate::grid::{Grid, Rect};
 use proptest::prelude::*;
 
-fn bv(agent: u32, kind: u16, tick: u64, bids: &[(u32, f32)]) -> BidVector {
-    BidVector {
+fn cs(agent: u32, tick: u64, tiles: &[(u32, f32)]) -> Claims {
+    Claims {
         agent,
-        kind,
+        kind: 0,
         tick,
-        bids: bids.to_vec(),
+        tiles: tiles.to_vec(),
     }
 }
 
-fn params(bundle: usize, ttl: u64) -> OwnershipParams {
-    OwnershipParams {
-        bundle,
-        ttl,
-        ..OwnershipParams::default()
-    }
-}
-
-/// The literal definition: rescan every remaining eligible bid for the maximum, award, repeat.
-fn naive_greedy(bids: &[BidVector], capacity: usize) -> Assignment {
-    let mut owner = BTreeMap::new();
-    let mut load: BTreeMap<u32, usize> = BTreeMap::new();
-    loop {
-        let mut best: Option<(f32, u32, u32)> = None;
-        for v in bids {
-            if load.get(&v.agent).copied().unwrap_or(0) >= capacity {
-                continue;
-            }
-            for &(t, b) in &v.bids {
-                if !valid_bid(b) || owner.contains_key(&t) {
-                    continue;
-                }
-                let better = match best {
-                    None => true,
-                    Some((bb, ba, bt)) => b.total_cmp(&bb).then(ba.cmp(&v.agent)).then(bt.cmp(&t)).is_gt(),
-                };
-                if better {
-                    best = Some((b, v.agent, t));
-                }
-            }
-        }
-        match best {
-            None => break,
-            Some((_, a, t)) => {
-                owner.insert(t, a);
-                *load.entry(a).or_default() += 1;
-            }
-        }
-    }
-    Assignment { owner }
-}
-
-fn bid_value() -> impl Strategy<Value = f32> {
-    // Small integers force ties; the continuous range the general case.
-    prop_oneof![(0u8..4).prop_map(f32::from), 0.0f32..100.0]
-}
-
-/// 2–12 agents with distinct, non-dense ids, each bidding on a random subset of 1–64 tiles.
-fn bid_sets() -> impl Strategy<Value = Vec<BidVector>> {
-    (prop::collection::btree_set(0u32..1000, 2..=12), 1u32..=64).prop_flat_map(|(agents, ntiles)| {
-        let agents: Vec<u32> = agents.into_iter().collect();
-        let n = agents.len();
-        prop::collection::vec(
-            prop::collection::btree_map(0..ntiles, bid_value(), 0..=ntiles as usize),
-            n,
-        )
-        .prop_map(move |maps| {
-            agents
-                .iter()
-                .zip(maps)
-                .map(|(&a, m)| BidVector {
-                    agent: a,
-                    kind: 0,
-                    tick: 1,
-                    bids: m.into_iter().collect(),
-                })
-                .collect()
-        })
-    })
+fn params() -> OwnershipParams {
+    OwnershipParams::default()
 }
 
 /// A `tw × th` tile grid of `tile`-cell tiles with kinds `kinds(tx, ty)`.
@@ -103,296 +36,316 @@ fn map(
     }
 }
 
-// --- the auction ---------------------------------------------------------------------------
+// --- the claim table: a join-semilattice --------------------------------------------------
 
-#[test]
-fn greedy_hand_computed_three_agents_four_tiles() {
-    let bids = vec![
-        bv(0, 0, 1, &[(0, 10.0), (1, 9.0), (2, 8.0), (3, 1.0)]),
-        bv(1, 0, 1, &[(0, 10.0), (1, 3.0), (2, 2.0), (3, 5.0)]),
-        bv(2, 0, 1, &[(0, 1.0), (1, 1.0), (2, 7.0), (3, 4.0)]),
-    ];
-    assert_eq!(bundle_capacity(&bids, 0), 2); // ceil(4 / 3)
-                                              // (10, a0, t0) wins the tie with (10, a1, t0); (9, a0, t1) fills a0; (8, a0, t2) is
-                                              // skipped (a0 full); (7, a2, t2); (5, a1, t3) beats (4, a2, t3).
-    let a = sequential_greedy(&bids, 2);
-    let want: BTreeMap<u32, u32> = [(0, 0), (1, 0), (2, 2), (3, 1)].into_iter().collect();
-    assert_eq!(a.owner, want);
-    assert_eq!(a.tiles_of(0), vec![0, 1]);
-    assert_eq!(a.owner_of(3), Some(1));
-    assert_eq!(a.claims(), vec![(0, vec![0, 1]), (1, vec![3]), (2, vec![2])]);
-    // Capacity 1: a0 takes t0, a2 takes t2, a1 takes t3; everyone is then full, so t1 stays
-    // unassigned.
-    let a1 = sequential_greedy(&bids, 1);
-    let want1: BTreeMap<u32, u32> = [(0, 0), (2, 2), (3, 1)].into_iter().collect();
-    assert_eq!(a1.owner, want1);
+fn bid_value() -> impl Strategy<Value = f32> {
+    // Small integers force ties; the continuous range the general case.
+    prop_oneof![(0u8..4).prop_map(f32::from), 0.0f32..100.0]
 }
 
-#[test]
-fn greedy_ties_go_to_lower_agent_id_then_lower_tile() {
-    // Vectors deliberately out of agent order.
-    let bids = vec![
-        bv(9, 0, 1, &[(4, 5.0)]),
-        bv(3, 0, 1, &[(4, 5.0)]),
-        bv(7, 0, 1, &[(4, 5.0)]),
-    ];
-    assert_eq!(sequential_greedy(&bids, 1).owner_of(4), Some(3));
-    // One agent, two equal bids, room for one: the lower tile index.
-    let one = vec![bv(1, 0, 1, &[(2, 1.0), (6, 1.0)])];
-    assert_eq!(sequential_greedy(&one, 1).tiles_of(1), vec![2]);
-    // A higher bid beats a lower id.
-    let higher = vec![bv(0, 0, 1, &[(0, 1.0)]), bv(5, 0, 1, &[(0, 1.5)])];
-    assert_eq!(sequential_greedy(&higher, 1).owner_of(0), Some(5));
+/// Claim sets of agents 0..4 at ticks 0..4 (several versions of one agent among them), on
+/// tiles 0..8, sorted by tile as on the wire.
+fn claim_sets() -> impl Strategy<Value = Vec<Claims>> {
+    prop::collection::vec(
+        (0u32..4, 0u64..4, prop::collection::btree_map(0u32..8, bid_value(), 0..5)),
+        0..10,
+    )
+    .prop_map(|v| {
+        v.into_iter()
+            .map(|(a, t, m)| cs(a, t, &m.into_iter().collect::<Vec<_>>()))
+            .collect()
+    })
 }
 
-#[test]
-fn invalid_bids_are_ignored() {
-    let bids = vec![
-        bv(0, 0, 1, &[(0, f32::NAN), (1, -1.0), (2, f32::INFINITY)]),
-        bv(1, 0, 1, &[(0, 0.5), (1, 0.0), (2, -0.0)]),
-    ];
-    let a = sequential_greedy(&bids, 4);
-    assert_eq!(a.tiles_of(0), Vec::<u32>::new());
-    assert_eq!(a.tiles_of(1), vec![0, 1, 2]);
-    assert_eq!(bundle_capacity(&bids, 0), 3); // one valid bidder, three tiles
+fn table_of(sets: &[Claims]) -> ClaimTable {
+    let mut t = ClaimTable::default();
+    for c in sets {
+        t.join(c);
+    }
+    t
 }
 
-#[test]
-fn capacity_zero_or_no_bids_assigns_nothing() {
-    let bids = vec![bv(0, 0, 1, &[(0, 1.0)])];
-    assert!(sequential_greedy(&bids, 0).is_empty());
-    assert!(sequential_greedy(&[], 3).is_empty());
-    assert_eq!(bundle_capacity(&[], 0), 0);
-    assert_eq!(bundle_capacity(&bids, 5), 5);
-}
-
-#[test]
-fn sort_key_order_is_total_cmp_order() {
-    let vals = [0.0f32, -0.0, 1e-40, 1e-3, 0.5, 1.0, 2.0, 1e30, f32::MAX];
-    let norm = |v: f32| if v == 0.0 { 0.0 } else { v }; // −0 and +0 are the same bid
-    for &x in &vals {
-        for &y in &vals {
-            // Ascending key order is descending bid order.
-            assert_eq!(key(x, 0).cmp(&key(y, 0)), norm(y).total_cmp(&norm(x)), "{x} vs {y}");
+/// The definition of the owner of a tile: among the latest set of every agent (greatest tick,
+/// then greatest content), the claim with the highest bid, then the lowest agent id.
+fn owners_by_definition(sets: &[Claims]) -> BTreeMap<u32, (u32, f32)> {
+    let latest = table_of(sets);
+    let mut out = BTreeMap::new();
+    for t in 0..8u32 {
+        let mut best: Option<(u32, f32)> = None;
+        for c in latest.sets() {
+            for &(tile, b) in &c.tiles {
+                if tile == t && best.is_none_or(|x| b > x.1 || (b == x.1 && c.agent < x.0)) {
+                    best = Some((c.agent, b));
+                }
+            }
+        }
+        if let Some(b) = best {
+            out.insert(t, b);
         }
     }
-    assert!(key(1.0, 3) < key(1.0, 4), "then lower tile");
-    assert!(key(2.0, u32::MAX) < key(1.0, 0), "bid first");
-}
-
-#[test]
-fn stream_yields_keys_in_ascending_order() {
-    let mut keys: Vec<u64> = (0..257u64)
-        .map(|i| i.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 50)
-        .collect();
-    let mut want = keys.clone();
-    want.sort_unstable();
-    let mut st = Stream {
-        pos: 0,
-        sorted: 0,
-        end: keys.len(),
-        chunk: 3,
-        agent: 0,
-    };
-    let mut got = Vec::new();
-    while let Some(k) = st.peek(&mut keys) {
-        got.push(k);
-        st.pos += 1;
-    }
-    assert_eq!(got, want);
-}
-
-#[test]
-fn an_agent_split_over_two_vectors_shares_one_bundle() {
-    let bids = vec![
-        bv(1, 0, 1, &[(0, 5.0)]),
-        bv(2, 0, 1, &[(0, 1.0), (1, 1.0)]),
-        bv(1, 0, 1, &[(1, 4.0)]),
-    ];
-    let a = sequential_greedy(&bids, 1);
-    assert_eq!(a, naive_greedy(&bids, 1));
-    assert_eq!((a.owner_of(0), a.owner_of(1)), (Some(1), Some(2)));
+    out
 }
 
 proptest! {
     #[test]
-    fn greedy_matches_naive_reference(bids in bid_sets(), cap in 1usize..6) {
-        let naive = naive_greedy(&bids, cap);
-        prop_assert_eq!(&sequential_greedy(&bids, cap), &naive);
-        // Also with the automatic capacity, and with the buffers reused.
-        let mut scratch = Scratch::default();
-        let auto = bundle_capacity(&bids, 0);
-        prop_assert_eq!(&greedy(bids.iter(), 0, &mut scratch), &naive_greedy(&bids, auto));
-        prop_assert_eq!(&greedy(bids.iter(), cap, &mut scratch), &naive);
-        // Tile indices too large for the dense slot table take the sparse path.
-        let mut sparse = bids.clone();
-        for v in &mut sparse {
-            v.bids.iter_mut().for_each(|b| b.0 = b.0 * 100_003 + 7);
-        }
-        let spread = |a: &Assignment| Assignment {
-            owner: a.owner.iter().map(|(&t, &o)| (t * 100_003 + 7, o)).collect(),
-        };
-        prop_assert_eq!(sequential_greedy(&sparse, cap), spread(&naive));
+    fn merge_is_idempotent_commutative_and_associative(a in claim_sets(), b in claim_sets(), c in claim_sets()) {
+        let (ta, tb, tc) = (table_of(&a), table_of(&b), table_of(&c));
+        let mut aa = ta.clone();
+        aa.merge(&ta);
+        prop_assert_eq!(&aa, &ta);
+        let mut ab = ta.clone();
+        ab.merge(&tb);
+        let mut ba = tb.clone();
+        ba.merge(&ta);
+        prop_assert_eq!(&ab, &ba);
+        let mut ab_c = ab.clone();
+        ab_c.merge(&tc);
+        let mut bc = tb.clone();
+        bc.merge(&tc);
+        let mut a_bc = ta.clone();
+        a_bc.merge(&bc);
+        prop_assert_eq!(ab_c, a_bc);
     }
 
     #[test]
-    fn greedy_respects_capacity(bids in bid_sets(), cap in 1usize..6) {
-        let a = sequential_greedy(&bids, cap);
-        for (agent, tiles) in a.bundles() {
-            prop_assert!(tiles.len() <= cap, "agent {} owns {} > {}", agent, tiles.len(), cap);
+    fn the_best_bid_wins_whatever_the_order_and_repetition(sets in claim_sets(), seed in any::<u64>()) {
+        let want = owners_by_definition(&sets);
+        // Deliver in a shuffled order, some sets twice.
+        let mut order: Vec<Claims> = sets.iter().chain(sets.iter().step_by(2)).cloned().collect();
+        let mut r = crate::rng::stream(seed, crate::rng::Purpose::Policy, 0, 0, 0);
+        for i in (1..order.len()).rev() {
+            order.swap(i, rand::Rng::random_range(&mut r, 0..=i));
         }
-        // Every award is to a bidder of that tile.
-        for (&t, &agent) in &a.owner {
-            let v = bids.iter().find(|v| v.agent == agent).unwrap();
-            prop_assert!(v.bids.iter().any(|b| b.0 == t));
-        }
+        prop_assert_eq!(table_of(&order).owners(), want);
     }
+}
 
-    #[test]
-    fn greedy_assigns_every_bid_tile_when_capacity_suffices(
-        bids in bid_sets(),
-        n in 1usize..12,
-        ntiles in 1u32..64,
-        seed in any::<u64>(),
-    ) {
-        // Sparse bids, capacity ≥ the number of tiles: every tile with a bid is assigned.
-        let bid_tiles: BTreeSet<u32> = bids.iter().flat_map(|v| v.bids.iter().map(|b| b.0)).collect();
-        let a = sequential_greedy(&bids, bid_tiles.len().max(1));
-        prop_assert_eq!(a.owner.keys().copied().collect::<BTreeSet<_>>(), bid_tiles);
-        // Everyone bids on every tile and total capacity ≥ tiles (the automatic capacity):
-        // every tile is assigned.
-        let full: Vec<BidVector> = (0..n as u32)
-            .map(|a| BidVector {
-                agent: a,
-                kind: 0,
-                tick: 0,
-                bids: (0..ntiles).map(|t| (t, ((seed ^ u64::from(a * 64 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32)).collect(),
-            })
-            .collect();
-        let cap = bundle_capacity(&full, 0);
-        prop_assert!(cap * n >= ntiles as usize);
-        prop_assert_eq!(sequential_greedy(&full, cap).len(), ntiles as usize);
+#[test]
+fn a_newer_set_replaces_an_older_one_and_stale_ones_lose() {
+    let mut t = ClaimTable::default();
+    assert!(t.join(&cs(1, 5, &[(0, 3.0), (1, 1.0)])));
+    assert!(!t.join(&cs(1, 4, &[(2, 9.0)])), "an older version loses");
+    assert!(!t.join(&cs(1, 5, &[(0, 3.0), (1, 1.0)])), "the same set again changes nothing");
+    assert!(t.join(&cs(1, 6, &[(1, 0.5)])), "a newer one replaces it: tile 0 released");
+    assert_eq!(t.owners().get(&0), None);
+    assert_eq!(t.owners().get(&1), Some(&(1, 0.5)));
+    // Ties go to the lower id; invalid bids never own.
+    t.join(&cs(0, 6, &[(1, 0.5), (3, f32::NAN), (4, -1.0)]));
+    assert_eq!(t.owners().get(&1), Some(&(0, 0.5)));
+    assert_eq!(t.owners().get(&3), None);
+    assert_eq!(t.owners().get(&4), None);
+    assert_eq!(t.owners_except(0).get(&1), Some(&(1, 0.5)));
+    assert_eq!(t.expire(0, |tick| tick < 7), vec![1]);
+    assert_eq!(t.agents().collect::<Vec<_>>(), vec![0], "its own set never expires");
+}
+
+// --- one agent's negotiation ----------------------------------------------------------------
+
+/// Four 2 × 2 tiles in a row, all of kind 0, rate 1 everywhere.
+fn row_map() -> ResponsibleMap {
+    map(4, 1, 2, 1, |_, _| 0, |_, _| 1.0)
+}
+
+#[test]
+fn observe_takes_only_the_rosters_peers_of_its_kind_within_the_ttl() {
+    let mut o = Ownership::new(0, 0, params(), &[0, 1, 2]);
+    assert!(o.observe(&cs(1, 10, &[(0, 1.0)]), 10));
+    assert!(!o.observe(&cs(0, 11, &[(0, 1.0)]), 11), "its own id");
+    assert!(!o.observe(&cs(7, 11, &[(0, 1.0)]), 11), "not in the roster");
+    let other_kind = Claims { kind: 1, ..cs(2, 11, &[]) };
+    assert!(!o.observe(&other_kind, 11));
+    assert!(!o.observe(&cs(2, 1, &[(0, 1.0)]), 40), "older than the ttl on arrival");
+    assert!(!o.observe(&cs(1, 9, &[(1, 5.0)]), 12), "older than the set held");
+    assert_eq!(o.live_peers(), vec![1]);
+    assert_eq!(o.expire(40), Vec::<u32>::new());
+    assert_eq!(o.expire(41), vec![1], "silent for more than the ttl");
+}
+
+#[test]
+fn a_free_tile_is_taken_and_a_held_one_only_by_a_clearly_better_bid() {
+    let m = row_map();
+    // Agent 0 at the left end bids 4 / (1 + t / 50) on the four tiles.
+    let mut o = Ownership::new(0, 0, params(), &[0, 1]);
+    // Agent 1 holds tiles 0 and 1 with bids that agent 0 beats by less than, and more than, the
+    // margin (1: twice the bid).
+    o.observe(&cs(1, 0, &[(0, 2.5), (1, 1.5)]), 0);
+    let c = o.rebid(Pos::new(0, 0), 1, &m, 0);
+    let tiles: Vec<u32> = c.tiles.iter().map(|x| x.0).collect();
+    assert_eq!(tiles, vec![1, 2], "tile 0 kept by its holder, 1 outbid, 2 free; the bundle is 2 of 4 tiles");
+    // The bids are agent 0's own.
+    assert_eq!(c.tiles[0].1, compute_bids(0, 0, Pos::new(0, 0), 1, &m, &params(), 0).tiles[1].1);
+}
+
+#[test]
+fn a_held_tile_is_kept_while_its_claim_beats_every_rival() {
+    let m = row_map();
+    let p = OwnershipParams { bundle: 1, ..params() };
+    // Agent 0 holds tile 3 at 2.0; a rival claim at 1.0 (made without hearing of it) loses.
+    let mut o = Ownership::new(0, 0, p.clone(), &[0, 1]);
+    o.adopt(cs(0, 0, &[(3, 2.0)]), 1);
+    o.observe(&cs(1, 1, &[(3, 1.0)]), 1);
+    let c = o.rebid(Pos::new(6, 0), 1, &m, 2);
+    assert_eq!(c.tiles, vec![(3, 2.0)], "kept, at its old bid");
+    // A rival at 3.0 beats the claim: the tile is the rival's, and agent 0's new bid of 4 is not
+    // twice 3.0, so it takes tile 2 (bid 4 / (1 + 2 / 50)) instead.
+    o.observe(&cs(1, 2, &[(3, 3.0)]), 2);
+    let c = o.rebid(Pos::new(6, 0), 1, &m, 3);
+    assert_eq!(c.tiles.iter().map(|x| x.0).collect::<Vec<_>>(), vec![2]);
+    // A rival at 1.5 that took it while agent 0 was not heard: 4 is more than twice 1.5.
+    let mut o = Ownership::new(0, 0, p, &[0, 1]);
+    o.observe(&cs(1, 2, &[(3, 1.5)]), 2);
+    assert_eq!(o.rebid(Pos::new(6, 0), 1, &m, 3).tiles, vec![(3, 4.0)]);
+}
+
+#[test]
+fn a_renewed_claim_never_raises_its_bid() {
+    let m = row_map();
+    let mut o = Ownership::new(0, 0, OwnershipParams { bundle: 1, ..params() }, &[0]);
+    // Held at 1.0; from (6, 0) the new bid on tile 3 is 4: renewed at 1.0.
+    o.adopt(cs(0, 0, &[(3, 1.0)]), 1);
+    assert_eq!(o.rebid(Pos::new(6, 0), 1, &m, 1).tiles, vec![(3, 1.0)]);
+    // Held at 9.0 and now bidding 4: renewed at 4.
+    let mut o = Ownership::new(0, 0, OwnershipParams { bundle: 1, ..params() }, &[0]);
+    o.adopt(cs(0, 0, &[(3, 9.0)]), 1);
+    assert_eq!(o.rebid(Pos::new(6, 0), 1, &m, 1).tiles, vec![(3, 4.0)]);
+}
+
+#[test]
+fn a_held_tile_ranks_above_a_slightly_better_new_one() {
+    let m = row_map();
+    let mut o = Ownership::new(0, 0, OwnershipParams { bundle: 1, ..params() }, &[0]);
+    o.adopt(cs(0, 0, &[(1, 1.0)]), 1);
+    // From (0, 0) tile 0 bids 4 and tile 1 bids 4 / (1 + 2/50) ≈ 3.85: with the margin the
+    // held tile 1 ranks 7.7 and stays.
+    let c = o.rebid(Pos::new(0, 0), 1, &m, 1);
+    assert_eq!(c.tiles.iter().map(|x| x.0).collect::<Vec<_>>(), vec![1]);
+    let mut loose = Ownership::new(0, 0, OwnershipParams { bundle: 1, margin: 0.0, ..params() }, &[0]);
+    loose.adopt(cs(0, 0, &[(1, 1.0)]), 1);
+    let c = loose.rebid(Pos::new(0, 0), 1, &m, 1);
+    assert_eq!(c.tiles.iter().map(|x| x.0).collect::<Vec<_>>(), vec![0], "without hysteresis it swaps");
+}
+
+#[test]
+fn the_automatic_bundle_shares_the_tiles_among_the_live_agents() {
+    let m = map(4, 4, 2, 1, |_, _| 0, |_, _| 1.0);
+    let mut o = Ownership::new(0, 0, params(), &[0, 1, 2, 3]);
+    // Within the first ttl every roster member counts: 16 tiles / 4 agents.
+    assert_eq!(o.rebid(Pos::new(0, 0), 1, &m, 0).tiles.len(), 4);
+    // Past it, only the peers heard from: 16 / 2.
+    o.observe(&cs(1, 40, &[]), 40);
+    assert_eq!(o.live_agents(40), 2);
+    assert_eq!(o.rebid(Pos::new(0, 0), 1, &m, 40).tiles.len(), 8);
+}
+
+#[test]
+fn a_new_claim_counts_as_owned_only_after_it_stood() {
+    let mut o = Ownership::new(0, 0, OwnershipParams { confirm: 5, ..params() }, &[0, 1]);
+    o.set_tiles_width(4);
+    o.adopt(cs(0, 9, &[(2, 1.0)]), 10);
+    for now in 10..15 {
+        o.refresh(now);
+        assert!(o.owned_tiles().is_empty(), "tick {now}");
+        assert!(o.unsettled(now));
     }
+    o.refresh(15);
+    assert_eq!(o.owned_tiles(), vec![2]);
+    assert_eq!(o.owned(), vec![Pos::new(2, 0)]);
+    assert!(!o.unsettled(15));
+    // Renewed claims keep their standing; a tile added later stands on its own.
+    o.adopt(cs(0, 15, &[(2, 1.0), (3, 1.0)]), 16);
+    o.refresh(16);
+    assert_eq!(o.owned_tiles(), vec![2]);
+    // A better rival claim takes it at once, and the peer's tiles are known as the peer's.
+    o.observe(&cs(1, 16, &[(2, 5.0)]), 16);
+    o.refresh(16);
+    assert!(o.owned_tiles().is_empty());
+    assert_eq!(o.peer_owned(), vec![Pos::new(2, 0)]);
+}
 
-    #[test]
-    fn lossless_sharing_every_agent_matches_central_greedy(bids in bid_sets(), bundle in 0usize..4) {
-        let p = params(bundle, 30);
-        let central = sequential_greedy(&bids, bundle_capacity(&bids, bundle));
-        let mut claims = Vec::new();
-        for mine in &bids {
-            let mut o = Ownership::new(mine.agent, 0, p.clone());
-            o.set_own(mine.clone());
-            for peer in &bids {
-                o.observe(peer, 1);
+#[test]
+fn a_worse_claim_on_a_held_tile_is_answered_at_once() {
+    let mut o = Ownership::new(0, 0, params(), &[0, 1]);
+    o.adopt(cs(0, 0, &[(2, 3.0)]), 1);
+    o.refresh(1);
+    assert!(!o.take_defence());
+    // A better claim is no challenge: the peer has the tile.
+    o.observe(&cs(1, 1, &[(2, 4.0)]), 1);
+    assert!(!o.take_defence());
+    let mut o = Ownership::new(0, 0, params(), &[0, 1]);
+    o.adopt(cs(0, 0, &[(2, 3.0)]), 1);
+    o.refresh(1);
+    o.observe(&cs(1, 1, &[(2, 1.0)]), 1);
+    let answers = (0..5).filter(|_| o.take_defence()).count();
+    assert_eq!(answers, usize::from(DEFENCES));
+}
+
+/// Agents of one kind negotiating over links that lose and delay claims while they move: with
+/// lossless links no tile ever has two owners; with lossy ones conflicts are brief, and once the
+/// agents stand still and the links heal, the claims converge on one owner for every tile.
+#[test]
+fn agents_moving_over_lossy_links_converge_on_one_owner_per_tile() {
+    use rand::Rng as _;
+    let m = map(8, 8, 4, 1, |_, _| 0, |x, y| 1.0 + ((x * 7 + y * 13) % 5) as f32);
+    for (loss, delay) in [(0.0, 0), (0.5, 0), (0.3, 3)] {
+        let n = 4u32;
+        let roster: Vec<u32> = (0..n).collect();
+        let mut agents: Vec<Ownership> = roster.iter().map(|&a| Ownership::new(a, 0, params(), &roster)).collect();
+        let mut r = crate::rng::stream(7, crate::rng::Purpose::Policy, 99, 0, 0);
+        // In flight: (arrival tick, receiver, claims).
+        let mut flight: Vec<(u64, u32, Claims)> = Vec::new();
+        let mut pending: Vec<Option<Claims>> = vec![None; n as usize];
+        let mut conflict_ticks = 0;
+        let ticks = 300u64;
+        for tick in 0..ticks {
+            // Deliver what arrives now.
+            let (now, later): (Vec<_>, Vec<_>) = flight.drain(..).partition(|f| f.0 <= tick);
+            flight = later;
+            for (_, to, c) in now {
+                agents[to as usize].observe(&c, tick);
             }
-            prop_assert_eq!(o.live_peers().len(), bids.len() - 1);
-            prop_assert_eq!(o.assign(), &central);
-            claims.push((mine.agent, o.owned_tiles()));
+            let moving = tick < ticks - 60;
+            let loss = if moving { loss } else { 0.0 };
+            for a in 0..n as usize {
+                let o = &mut agents[a];
+                if let Some(c) = pending[a].take() {
+                    o.adopt(c, tick);
+                }
+                o.expire(tick);
+                let mut out = None;
+                if tick % 5 == a as u64 % 5 {
+                    // The agents circle the map; in the last 60 ticks they stand still.
+                    let t = if moving { tick } else { ticks - 60 };
+                    let pos = Pos::new(((t * 3 + a as u64 * 8) % 32) as i32, ((t + a as u64 * 8) % 32) as i32);
+                    let c = o.rebid(pos, 1, &m, tick);
+                    pending[a] = Some(c.clone());
+                    out = Some(c);
+                    o.clear_defence();
+                } else if o.take_defence() {
+                    out = o.own_claims().cloned();
+                }
+                o.refresh(tick);
+                if let Some(c) = out {
+                    for to in 0..n {
+                        if to != a as u32 && !r.random_bool(loss) {
+                            flight.push((tick + 1 + delay, to, c.clone()));
+                        }
+                    }
+                }
+            }
+            let claims: Vec<(u32, Vec<u32>)> = agents.iter().map(|o| (o.me(), o.owned_tiles())).collect();
+            let c = conflicts(&claims);
+            if loss == 0.0 && delay == 0 && tick < ticks - 60 {
+                assert_eq!(c, 0, "lossless, tick {tick}: {claims:?}");
+            }
+            conflict_ticks += usize::from(c > 0);
+            if tick == ticks - 1 {
+                assert_eq!(c, 0, "loss {loss}, delay {delay}: standing still, the claims converge");
+                let owned: usize = claims.iter().map(|c| c.1.len()).sum();
+                assert_eq!(owned, 64, "every tile has an owner: {claims:?}");
+            }
         }
-        prop_assert_eq!(conflicts(&claims), 0);
-        let live: BTreeSet<u32> = bids.iter().map(|v| v.agent).collect();
-        let assigned: Vec<u32> = central.owner.keys().copied().collect();
-        prop_assert_eq!(orphans(&assigned, &claims, &live), 0);
-        let union: usize = claims.iter().map(|c| c.1.len()).sum();
-        prop_assert_eq!(union, central.len());
+        assert!(conflict_ticks < ticks as usize / 4, "loss {loss}: {conflict_ticks} ticks with a conflict");
     }
-
-    #[test]
-    fn same_inputs_in_any_observation_order_give_the_same_assignment(
-        (bids, order_a, order_b) in bid_sets().prop_flat_map(|bids| {
-            // Every peer's vector is delivered three times (an older one, the current one, a
-            // same-tick rival with other content) among duplicates, in two random orders.
-            let mut deliveries = Vec::new();
-            for v in &bids[1..] {
-                let mut old = v.clone();
-                old.tick = 0;
-                old.bids.push((999, 50.0));
-                let mut rival = v.clone();
-                rival.bids.retain(|b| b.0 % 2 == 0);
-                deliveries.extend([old, v.clone(), rival, v.clone()]);
-            }
-            let a = Just(deliveries.clone()).prop_shuffle();
-            let b = Just(deliveries).prop_shuffle();
-            (Just(bids), a, b)
-        }),
-    ) {
-        let run = |order: &[BidVector]| {
-            let mut o = Ownership::new(bids[0].agent, 0, params(0, 30));
-            o.set_own(bids[0].clone());
-            for v in order {
-                o.observe(v, 1);
-            }
-            o.assign().clone()
-        };
-        prop_assert_eq!(run(&order_a), run(&order_b));
-    }
-}
-
-// --- negotiation state ---------------------------------------------------------------------
-
-#[test]
-fn silent_peer_expires_and_its_tiles_go_to_survivors() {
-    let mut o = Ownership::new(1, 0, params(0, 10));
-    o.set_tiles_width(2);
-    o.set_own(bv(1, 0, 0, &[(0, 9.0), (1, 8.0), (2, 1.0), (3, 1.0)]));
-    o.observe(&bv(2, 0, 0, &[(0, 1.0), (1, 1.0), (2, 2.0), (3, 2.0)]), 0);
-    o.observe(&bv(3, 0, 0, &[(2, 9.0), (3, 9.0)]), 0);
-    let before = o.assign().clone();
-    assert_eq!(before.tiles_of(3), vec![2, 3]);
-    assert_eq!(before.tiles_of(1), vec![0, 1]);
-    assert_eq!(o.owned(), vec![Pos::new(0, 0), Pos::new(1, 0)]);
-
-    // Peer 2 keeps talking, peer 3 falls silent.
-    o.set_own(bv(1, 0, 15, &[(0, 9.0), (1, 8.0), (2, 1.0), (3, 1.0)]));
-    assert!(o.observe(&bv(2, 0, 15, &[(0, 1.0), (1, 1.0), (2, 2.0), (3, 2.0)]), 15));
-    assert_eq!(o.expire(15), vec![3]);
-    assert_eq!(o.live_peers(), vec![2]);
-    let after = o.assign().clone();
-    assert_eq!(after.tiles_of(3), Vec::<u32>::new());
-    assert_eq!(after.tiles_of(2), vec![2, 3]);
-    assert_eq!(after.tiles_of(1), vec![0, 1]);
-    let live: BTreeSet<u32> = [1, 2].into_iter().collect();
-    assert_eq!(orphans(&[0, 1, 2, 3], &after.claims(), &live), 0);
-}
-
-#[test]
-fn peer_heard_within_ttl_is_kept() {
-    let mut o = Ownership::new(1, 0, params(0, 10));
-    o.set_own(bv(1, 0, 5, &[(0, 1.0)]));
-    assert!(o.observe(&bv(2, 0, 5, &[(1, 1.0)]), 5));
-    assert_eq!(o.expire(15), Vec::<u32>::new()); // age 10 = ttl: kept
-    assert_eq!(o.live_peers(), vec![2]);
-    assert_eq!(o.assign().owner_of(1), Some(2));
-    assert_eq!(o.expire(16), vec![2]); // age 11 > ttl: dropped
-    assert!(o.live_peers().is_empty());
-    assert_eq!(o.assign().owner_of(1), None);
-    // A late delivery of that old vector does not resurrect the peer.
-    assert!(!o.observe(&bv(2, 0, 5, &[(1, 1.0)]), 16));
-    assert!(o.live_peers().is_empty());
-}
-
-#[test]
-fn observe_keeps_only_newer_vectors() {
-    let mut o = Ownership::new(1, 0, params(0, 100));
-    assert!(o.observe(&bv(2, 0, 7, &[(0, 1.0)]), 7));
-    assert!(!o.observe(&bv(2, 0, 3, &[(0, 9.0)]), 8)); // older
-    assert!(!o.observe(&bv(2, 0, 7, &[(0, 1.0)]), 8)); // duplicate
-    assert_eq!(o.assign().owner_of(0), Some(2));
-    assert!(o.observe(&bv(2, 0, 8, &[(1, 1.0)]), 8)); // newer replaces: tile 0 is given up
-    assert_eq!(o.assign().owner_of(0), None);
-    assert_eq!(o.assign().owner_of(1), Some(2));
-    assert!(!o.observe(&bv(1, 0, 9, &[(5, 1.0)]), 9)); // own id echoed
-}
-
-#[test]
-fn bids_of_another_kind_are_ignored() {
-    let mut o = Ownership::new(1, 0, params(0, 30));
-    o.set_own(bv(1, 0, 1, &[(0, 1.0), (1, 1.0)]));
-    assert!(!o.observe(&bv(2, 1, 1, &[(0, 100.0), (1, 100.0)]), 1));
-    assert!(o.live_peers().is_empty());
-    let a = o.assign();
-    assert_eq!(a.tiles_of(1), vec![0, 1]);
-    assert_eq!(a.tiles_of(2), Vec::<u32>::new());
 }
 
 // --- bids ----------------------------------------------------------------------------------
@@ -404,17 +357,17 @@ fn compute_bids_only_on_tiles_of_the_agents_kind() {
     for kind in 0..2 {
         let v = compute_bids(7, kind, Pos::new(0, 0), 1, &m, &OwnershipParams::default(), 3);
         assert_eq!((v.agent, v.kind, v.tick), (7, kind as u16, 3));
-        let tiles: Vec<u32> = v.bids.iter().map(|b| b.0).collect();
+        let tiles: Vec<u32> = v.tiles.iter().map(|b| b.0).collect();
         assert_eq!(tiles, tiles_of_kind(&m, kind));
         assert_eq!(tiles.len(), 6);
         for t in tiles {
             assert_eq!(m.tile_kind(tile_pos(t, 4)), kind);
         }
-        assert!(v.bids.iter().all(|b| valid_bid(b.1)));
+        assert!(v.tiles.iter().all(|b| valid_bid(b.1)));
     }
     assert!(
         compute_bids(7, 5, Pos::new(0, 0), 1, &m, &OwnershipParams::default(), 3)
-            .bids
+            .tiles
             .is_empty()
     );
 }
@@ -429,17 +382,17 @@ fn compute_bids_prefers_the_nearer_tile_of_equal_value() {
     let v = compute_bids(0, 0, Pos::new(0, 0), 1, &m, &p, 0);
     // Value 4 (four cells at rate 1); tile 1's centre cell (2, 0) is 2 ticks away at speed 1:
     // 4 / (1 + 2 / 2) = 2.
-    assert_eq!(v.bids[0], (0, 4.0));
-    assert_eq!(v.bids[1], (1, 2.0));
-    for w in v.bids.windows(2) {
-        assert!(w[0].1 > w[1].1, "{:?}", v.bids);
+    assert_eq!(v.tiles[0], (0, 4.0));
+    assert_eq!(v.tiles[1], (1, 2.0));
+    for w in v.tiles.windows(2) {
+        assert!(w[0].1 > w[1].1, "{:?}", v.tiles);
     }
     // Faster agents discount distance less.
     let fast = compute_bids(0, 0, Pos::new(0, 0), 2, &m, &p, 0);
-    assert!(fast.bids[3].1 > v.bids[3].1);
+    assert!(fast.tiles[3].1 > v.tiles[3].1);
     // From the far end the order reverses.
     let far = compute_bids(0, 0, Pos::new(7, 0), 1, &m, &p, 0);
-    assert!(far.bids[3].1 > far.bids[0].1);
+    assert!(far.tiles[3].1 > far.tiles[0].1);
 }
 
 #[test]
@@ -450,37 +403,16 @@ fn compute_bids_keeps_at_most_max_bids_best_first() {
         ..OwnershipParams::default()
     };
     let v = compute_bids(0, 0, Pos::new(15, 0), 1, &m, &p, 0);
-    assert_eq!(v.bids.len(), 5);
-    assert!(v.bids.windows(2).all(|w| w[0].0 < w[1].0), "sorted by tile index");
+    assert_eq!(v.tiles.len(), 5);
+    assert!(v.tiles.windows(2).all(|w| w[0].0 < w[1].0), "sorted by tile index");
     let all = compute_bids(0, 0, Pos::new(15, 0), 1, &m, &OwnershipParams::default(), 0);
-    assert_eq!(all.bids.len(), 64);
-    let mut best = all.bids.clone();
+    assert_eq!(all.tiles.len(), 64);
+    let mut best = all.tiles.clone();
     best.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     let mut top: Vec<(u32, f32)> = best[..5].to_vec();
     top.sort_by_key(|b| b.0);
-    assert_eq!(v.bids, top);
+    assert_eq!(v.tiles, top);
 }
-
-#[test]
-fn ownership_bid_feeds_the_assignment() {
-    let m = map(2, 2, 4, 1, |_, _| 0, |_, _| 1.0);
-    let mut o = Ownership::new(3, 0, OwnershipParams::default());
-    let v = o.bid(Pos::new(7, 7), 1, &m, 4).clone();
-    assert_eq!(v.bids.len(), 4);
-    o.observe(
-        &compute_bids(4, 0, Pos::new(0, 0), 1, &m, &OwnershipParams::default(), 4),
-        4,
-    );
-    o.assign();
-    // Capacity ceil(4 / 2) = 2, tile centres (1, 1), (5, 1), (1, 5), (5, 5), value 16 each.
-    // Agent 4 at (0, 0) wins tile 0 (distance 1), agent 3 at (7, 7) tile 3 (distance 2);
-    // agent 4 bids 16 / 1.1 on tiles 1 and 2 against agent 3's 16 / 1.12, takes tile 1 and
-    // is full; agent 3 gets tile 2.
-    assert_eq!(o.owned(), vec![Pos::new(0, 1), Pos::new(1, 1)]);
-    assert_eq!(o.assignment().tiles_of(4), vec![0, 1]);
-}
-
-// --- metrics, parameters, encoding ---------------------------------------------------------
 
 #[test]
 fn conflicts_and_orphans_count_tiles() {
@@ -492,91 +424,76 @@ fn conflicts_and_orphans_count_tiles() {
     assert_eq!(orphans(&[0, 1, 2, 3, 4, 5, 6, 6], &claims, &live), 3);
 }
 
+// --- team metrics ---------------------------------------------------------------------------
+
+#[test]
+fn the_tracker_times_conflicts_and_counts_hand_overs() {
+    let mut t = ClaimTracker::default();
+    let c = |v: &[(usize, u32, &'static [u32])]| v.to_vec();
+    // Tick 0: agent 1 owns tile 0; tick 1-2 agent 2 also claims it (a conflict of 2 ticks);
+    // tick 3 agent 2 alone: one hand-over. Tile 5 of kind 1 is another kind's: no conflict
+    // with agent 1's tile 5 of kind 0.
+    assert_eq!(t.record(0, c(&[(0, 1, &[0, 5]), (1, 3, &[5])])).conflicts, 0);
+    assert_eq!(t.record(1, c(&[(0, 1, &[0]), (0, 2, &[0])])).conflicts, 1);
+    assert_eq!(t.record(2, c(&[(0, 1, &[0]), (0, 2, &[0])])).conflicts, 1);
+    let now = t.record(3, c(&[(0, 2, &[0])]));
+    assert_eq!((now.conflicts, now.handovers), (0, 1));
+    // A conflict still open at the end counts up to the end.
+    t.record(4, c(&[(0, 2, &[0]), (0, 1, &[0])]));
+    let s = t.finish(8);
+    assert_eq!(s.conflicts_seen, 2);
+    assert_eq!(s.conflict_life_median, Some(3.0)); // lives 2 and 4
+    assert_eq!(s.ticks_with_conflicts, 3);
+    assert!((s.conflicts_mean - 3.0 / 5.0).abs() < 1e-12);
+    assert_eq!(s.handovers, 1);
+    assert_eq!(s.tiles_owned, 3); // (0, 0), (0, 5), (1, 5)
+}
+
+#[test]
+fn duplicated_coverage_counts_cells_another_agent_of_the_kind_covered_earlier() {
+    let mut d = DuplicateTracker::new(2, 10, 10);
+    let r = |x0, y0, x1, y1| Rect { x0, y0, x1, y1 };
+    // Tick 0: agents 0 and 1 (kind 0) overlap on 2 cells; the same tick is not "earlier".
+    d.look(0, 0, r(0, 0, 2, 2));
+    d.look(0, 1, r(1, 0, 3, 2));
+    assert_eq!(d.end_tick(), 0.0);
+    // Tick 1: agent 0 again on its own cells (not duplicated), agent 2 of kind 1 anywhere (its
+    // kind never looked), agent 1 on agent 0's column x = 0 (2 of 4 cells duplicated).
+    d.look(0, 0, r(0, 0, 1, 2));
+    d.look(1, 2, r(0, 0, 3, 2));
+    d.look(0, 1, r(0, 0, 2, 2));
+    // Agent 1's cells: (0, y) agent 0's, (1, y) both agents' earlier: all 4 duplicated.
+    assert!((d.end_tick() - 4.0 / 12.0).abs() < 1e-12);
+    assert!((d.fraction() - 4.0 / 20.0).abs() < 1e-12);
+    // A kind that does not exist is ignored.
+    d.look(9, 0, r(0, 0, 1, 1));
+    assert_eq!(d.end_tick(), 0.0);
+}
+
 #[test]
 fn params_defaults_validation_and_serde() {
     let p: OwnershipParams = toml::from_str("").unwrap();
     assert_eq!(p, OwnershipParams::default());
     assert!(p.validate().is_ok());
     assert!(toml::from_str::<OwnershipParams>("tll = 3").is_err());
-    let bad = OwnershipParams { ttl: 0, ..p.clone() };
-    assert_eq!(bad.validate().unwrap_err().path, "ownership.ttl");
-    let bad = OwnershipParams {
-        horizon: f64::NAN,
-        ..p.clone()
-    };
-    assert_eq!(bad.validate().unwrap_err().path, "ownership.horizon");
-    let bad = OwnershipParams { max_bids: 0, ..p };
-    assert_eq!(bad.validate().unwrap_err().path, "ownership.max_bids");
+    for (bad, key) in [
+        (OwnershipParams { ttl: 0, ..p.clone() }, "ownership.ttl"),
+        (OwnershipParams { horizon: f64::NAN, ..p.clone() }, "ownership.horizon"),
+        (OwnershipParams { max_bids: 0, ..p.clone() }, "ownership.max_bids"),
+        (OwnershipParams { margin: -0.1, ..p.clone() }, "ownership.margin"),
+        (OwnershipParams { confirm: 1001, ..p.clone() }, "ownership.confirm"),
+    ] {
+        assert_eq!(bad.validate().unwrap_err().path, key);
+    }
 }
 
 #[test]
-fn bid_vector_round_trips() {
-    let v = bv(3, 1, 42, &[(0, 0.5), (7, 3.25)]);
+fn claims_round_trip() {
+    let v = cs(3, 42, &[(0, 0.5), (7, 3.25)]);
     let json = serde_json::to_string(&v).unwrap();
-    assert_eq!(serde_json::from_str::<BidVector>(&json).unwrap(), v);
+    assert_eq!(serde_json::from_str::<Claims>(&json).unwrap(), v);
     let cfg = bincode::config::standard();
     let bytes = bincode::serde::encode_to_vec(&v, cfg).unwrap();
-    let (back, _): (BidVector, usize) = bincode::serde::decode_from_slice(&bytes, cfg).unwrap();
+    let (back, _): (Claims, usize) = bincode::serde::decode_from_slice(&bytes, cfg).unwrap();
     assert_eq!(back, v);
-}
-
-/// Timing check, meaningful in release: `cargo test --release --lib ownership -- --ignored`.
-#[test]
-#[ignore]
-fn assign_16_agents_1024_tiles_is_cheap() {
-    let hash = |a: u32, t: u32| ((u64::from(a * 1024 + t)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40) as f32;
-    let m = map(32, 32, 4, 1, |_, _| 0, |x, y| 1.0 + ((x * 7 + y * 13) % 5) as f32);
-    let p = OwnershipParams {
-        max_bids: 1024,
-        ..OwnershipParams::default()
-    };
-    type Case<'a> = (&'a str, Box<dyn Fn(u32) -> BidVector + 'a>);
-    let cases: [Case; 3] = [
-        (
-            "independent random bids",
-            Box::new(|a| BidVector {
-                agent: a,
-                kind: 0,
-                tick: 1,
-                bids: (0..1024u32).map(|t| (t, hash(a, t))).collect(),
-            }),
-        ),
-        (
-            "identical bids (everyone wants the same tiles)",
-            Box::new(|a| BidVector {
-                agent: a,
-                kind: 0,
-                tick: 1,
-                bids: (0..1024u32).map(|t| (t, hash(0, t))).collect(),
-            }),
-        ),
-        (
-            "compute_bids, agents on a 4 x 4 lattice",
-            Box::new(|a| {
-                let pos = Pos::new((a % 4 * 32 + 16) as i32, (a / 4 * 32 + 16) as i32);
-                compute_bids(a, 0, pos, 1, &m, &p, 1)
-            }),
-        ),
-    ];
-    for (name, vec_of) in &cases {
-        let mut o = Ownership::new(0, 0, p.clone());
-        o.set_own(vec_of(0));
-        for a in 1..16 {
-            o.observe(&vec_of(a), 1);
-        }
-        assert_eq!(o.assign().len(), 1024);
-        // The fastest of many runs, to see through other load on the machine.
-        let per = (0..200)
-            .map(|_| {
-                let t0 = std::time::Instant::now();
-                std::hint::black_box(o.assign());
-                t0.elapsed()
-            })
-            .min()
-            .unwrap();
-        eprintln!("assign, 16 agents x 1024 tiles, {name}: {per:?} (fastest of 200)");
-        if !cfg!(debug_assertions) {
-            assert!(per < std::time::Duration::from_millis(1), "{per:?}");
-        }
-    }
 }

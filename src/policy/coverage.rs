@@ -154,6 +154,7 @@ pub(super) mod fixture {
                 responsible: &self.responsible,
                 refreshed: tick == 0,
                 owned_tiles: &[],
+                peer_tiles: &[],
                 peers: &self.peers,
             }
         }

@@ -2,8 +2,8 @@
 //!
 //! Whenever its maps are refreshed (or it reaches its goal), the agent scores every cell by its
 //! kind's gain rate, discounted by travel time, boosted where its kind is responsible (and in
-//! tiles it owns), and damped near peers' last known positions so that the team spreads out; it
-//! then heads for the best cell. Cells it has just covered are damped until the next refresh.
+//! tiles it owns), and damped near peers' last known positions and in tiles a peer of its kind
+//! owns, so that the team spreads out; it then heads for the best cell. Cells it has just covered are damped until the next refresh.
 
 use super::{Policy, View};
 use crate::grid::Move;
@@ -15,7 +15,9 @@ const TAU_TICKS: f32 = 8.0;
 /// Boost for cells of the agent's own responsibility.
 const OWN_KIND_BOOST: f32 = 2.0;
 /// Boost for cells in tiles the agent owns.
-const OWN_TILE_BOOST: f32 = 2.0;
+const OWN_TILE_BOOST: f32 = 4.0;
+/// Damping in tiles a peer of its kind owns: that peer will search them.
+const PEER_TILE: f32 = 0.25;
 /// Damping near a peer of the same kind, and of another kind.
 const PEER_SAME: f32 = 0.2;
 const PEER_OTHER: f32 = 0.7;
@@ -117,9 +119,11 @@ crate::avx2_dispatch! {
                 }
             }
         }
-        for t in view.owned_tiles {
-            for (x, y) in scored(view.responsible.tile_rect(*t)) {
-                weights[(y / stride) * ws + x / stride] *= OWN_TILE_BOOST;
+        for (tiles, factor) in [(view.owned_tiles, OWN_TILE_BOOST), (view.peer_tiles, PEER_TILE)] {
+            for t in tiles {
+                for (x, y) in scored(view.responsible.tile_rect(*t)) {
+                    weights[(y / stride) * ws + x / stride] *= factor;
+                }
             }
         }
         let speed = view.speed.max(1) as f32;

@@ -132,6 +132,8 @@ pub struct View<'a> {
     pub refreshed: bool,
     /// Tiles it owns (empty when ownership negotiation is off).
     pub owned_tiles: &'a [Pos],
+    /// Tiles a peer of its kind owns, as far as it has heard (empty when negotiation is off).
+    pub peer_tiles: &'a [Pos],
     /// Peers' last known states.
     pub peers: &'a PeerTable,
 }

@@ -4,6 +4,7 @@ use crate::belief::{map_error, Belief, FixedSensor, MapError, PredictScratch, Sm
 use crate::config::{FaultConfig, PriorKind, Scenario, StopRule};
 use crate::grid::Move;
 use crate::grid::{Grid, Pos, Rect};
+use crate::ownership::metrics::{ClaimTracker, DuplicateTracker};
 use crate::rng::{self, Purpose};
 use crate::sensor::{Measurement, Sensor};
 use crate::transport::{Endpoint, Member, Message};
@@ -124,6 +125,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut timeline = Vec::new();
     let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
     let mut claims: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+    let mut claim_tracker = ClaimTracker::default();
+    let mut duplicates = DuplicateTracker::new(scenario.kinds.len(), w, h);
     let mut reassignments: Vec<Reassignment> = Vec::new();
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
@@ -263,6 +266,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             };
             if !blind {
                 common.apply(&fixed[spec.kind], &m);
+                duplicates.look(spec.kind, a, m.rect);
             }
             for c in m.rect.cells() {
                 if !covered[c] {
@@ -421,16 +425,13 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             .collect();
         // Tiles are negotiated within a kind: a conflict is two live agents of one kind claiming
         // the same tile.
-        let conflicts: usize = (0..scenario.kinds.len())
-            .map(|k| {
-                let of_kind: Vec<(u32, Vec<u32>)> = live_claims
-                    .iter()
-                    .filter(|(a, _)| scenario.agents[*a as usize].kind == k)
-                    .cloned()
-                    .collect();
-                crate::ownership::conflicts(&of_kind)
-            })
-            .sum();
+        let now = claim_tracker.record(
+            tick,
+            live_claims
+                .iter()
+                .map(|(a, t)| (scenario.agents[*a as usize].kind, *a, t.as_slice())),
+        );
+        let duplicated = duplicates.end_tick();
         let mut orphans = 0;
         for r in reassignments.iter_mut() {
             let tiles = claims.get(&r.agent).cloned().unwrap_or_default();
@@ -442,7 +443,9 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         }
         let marked = marked_at.iter().filter(|m| m.is_some()).count();
         timeline.push(TimelineRow {
-            conflicts,
+            conflicts: now.conflicts,
+            handovers: now.handovers,
+            duplicated,
             orphans,
             tick,
             kl: last_error.map(|e| e.kl),
@@ -565,6 +568,8 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         common,
         claims,
         reassignments,
+        claim_stats: claim_tracker.finish(ticks),
+        duplicated: duplicates.fraction(),
         wall_seconds,
         startup_seconds,
         refused,

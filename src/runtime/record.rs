@@ -3,6 +3,7 @@
 use crate::belief::{Belief, MapError};
 use crate::config::Scenario;
 use crate::grid::{Grid, Pos};
+use crate::ownership::metrics::ClaimStats;
 use crate::wire::{DropCounts, FinalReport, MessageCounters};
 use crate::world::World;
 use std::collections::BTreeMap;
@@ -34,8 +35,13 @@ pub struct TimelineRow {
     pub divergence: Option<f64>,
     /// Sampled agents whose field belief equals the common map exactly (latest sample).
     pub agreeing: Option<usize>,
-    /// Tiles claimed by two or more live agents.
+    /// Tiles claimed by two or more live agents of one kind.
     pub conflicts: usize,
+    /// Tiles whose sole owner became another agent at this tick.
+    pub handovers: usize,
+    /// Fraction of this tick's footprint area on cells another agent of the looker's kind
+    /// covered at an earlier tick (0 without looks).
+    pub duplicated: f64,
     /// Tiles last claimed by a lost agent that no live agent claims yet.
     pub orphans: usize,
     /// Live agents.
@@ -108,6 +114,11 @@ pub struct RunRecord {
     /// Per such agent: when it was lost, how many tiles it held, and the tick by which every one of
     /// them had a live owner again.
     pub reassignments: Vec<Reassignment>,
+    /// Conflicts and hand-overs of the agents' announced tiles over the run.
+    pub claim_stats: ClaimStats,
+    /// Fraction of all footprint area on cells another agent of the looker's kind covered at an
+    /// earlier tick.
+    pub duplicated: f64,
     /// Wall time of the ticks, seconds.
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.

@@ -127,8 +127,10 @@ pub struct MessageCounters {
     pub delivered_bytes: u64,
     /// Peer observations it fused (each at most once).
     pub fused: u64,
-    /// Bytes of repair traffic it sent (digests and retransmissions).
+    /// Bytes of repair traffic it sent (digests, retransmissions and summaries).
     pub repair_bytes: u64,
+    /// Bytes of ownership traffic it sent (claim sets).
+    pub ownership_bytes: u64,
     /// Messages dropped at this receiver, by cause.
     pub dropped: DropCounts,
 }
@@ -212,6 +214,7 @@ impl MessageCounters {
         self.delivered_bytes += o.delivered_bytes;
         self.fused += o.fused;
         self.repair_bytes += o.repair_bytes;
+        self.ownership_bytes += o.ownership_bytes;
         for (k, v) in o.dropped.iter() {
             self.dropped.add(k, v);
         }

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use super::counters::MessageCounters;
 use super::digest::VersionVector;
 use crate::grid::{Move, Pos};
-use crate::ownership::BidVector;
+use crate::ownership::Claims;
 use crate::policy::Learned;
 use crate::sensor::{Measurement, Observation};
 
@@ -50,8 +50,8 @@ pub enum PeerBody {
     /// On the wire it opens with their numbers (the repair index), so that a receiver that has
     /// them all reads no further.
     Repair(Vec<Arc<Observation>>),
-    /// The sender's bids for region ownership.
-    Bids(BidVector),
+    /// The sender's claims on tiles (region ownership), re-announced every bid round.
+    Claims(Claims),
     /// A conservative summary of the sender's own observations that fell out of its history.
     ///
     /// It covers observations `0..covers`, rows `rows[0]..rows[1]` of the sender's fixed-point

@@ -25,14 +25,14 @@
 //! A header, the body's variant, then the body, each field in this order:
 //!
 //! - header: version `u8`; sender `u32`; seq `u64`; tick `u64`; pos.x, pos.y `i32`.
-//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 bids, 4 summary, 5 summary with decoys,
+//! - variant `u32`: 0 observation, 1 digest, 2 repair, 3 claims, 4 summary, 5 summary with decoys,
 //!   6 observation with cover, 7 repair with cover.
 //! - observation (0): one observation, as below.
 //! - digest (1): a byte block of 12-byte records, a whole number of them, each an agent `u32`
 //!   and a prefix `u64`, little-endian (not varints).
 //! - repair (2): the repair index, a length and that many `u64`s (the observations' numbers);
 //!   then a length and that many observations.
-//! - bids (3): agent `u32`; kind `u16`; tick `u64`; a length and that many pairs of a tile
+//! - claims (3): agent `u32`; kind `u16`; tick `u64`; a length and that many pairs of a tile
 //!   `u32` and a bid `f32`.
 //! - summary (4): covers `u64`; rows\[0\], rows\[1\] `u32`; then prec, info and evidence, each
 //!   a length and that many `i64`s.
@@ -69,7 +69,7 @@ use super::messages::{Header, PeerBody, PeerMessage, MAX_REPAIR};
 use super::{WireError, MAX_MESSAGE};
 use crate::grid::{Pos, Rect};
 use crate::le_block::LeItem;
-use crate::ownership::BidVector;
+use crate::ownership::Claims;
 use crate::sensor::{Measurement, Observation};
 
 /// Bytes of a message's start that hold its header and its body's variant.
@@ -88,8 +88,8 @@ pub(super) const OBSERVATION: u32 = 0;
 pub(super) const DIGEST: u32 = 1;
 /// The variant of a repair body.
 pub(super) const REPAIR: u32 = 2;
-/// The variant of a bids body.
-pub(super) const BIDS: u32 = 3;
+/// The variant of a claims body.
+pub(super) const CLAIMS: u32 = 3;
 /// The variant of a summary body.
 pub(super) const SUMMARY: u32 = 4;
 /// The variant of a summary body with decoy evidence.
@@ -139,13 +139,13 @@ pub fn encode_peer(msg: &PeerMessage) -> Result<Vec<u8>, WireError> {
                 w.observation(o, cover);
             }
         }
-        PeerBody::Bids(b) => {
-            w.varint(BIDS.into());
+        PeerBody::Claims(b) => {
+            w.varint(CLAIMS.into());
             w.varint(b.agent.into());
             w.varint(b.kind.into());
             w.varint(b.tick);
-            w.len(b.bids.len());
-            for &(tile, bid) in &b.bids {
+            w.len(b.tiles.len());
+            for &(tile, bid) in &b.tiles {
                 w.varint(tile.into());
                 w.0.extend_from_slice(&bid.to_le_bytes());
             }
@@ -189,7 +189,7 @@ fn capacity(body: &PeerBody) -> usize {
         PeerBody::Observation(o) => obs(o),
         PeerBody::Digest(v) => 9 + v.records().len(),
         PeerBody::Repair(all) => 18 + all.iter().map(|o| 9 + obs(o)).sum::<usize>(),
-        PeerBody::Bids(b) => 40 + 9 * b.bids.len(),
+        PeerBody::Claims(b) => 40 + 9 * b.tiles.len(),
         PeerBody::Summary {
             prec,
             info,
@@ -227,7 +227,7 @@ pub fn decode_peer(bytes: &[u8]) -> Result<PeerMessage, DropCause> {
             }
             PeerBody::Repair(obs)
         }
-        BIDS => PeerBody::Bids(r.bids()?),
+        CLAIMS => PeerBody::Claims(r.claims()?),
         SUMMARY => r.summary(false)?,
         SUMMARY_DECOYS => r.summary(true)?,
         _ => return Err(DropCause::Malformed),
@@ -484,23 +484,23 @@ impl<'a> Reader<'a> {
         self.len(LEAST_OBSERVATION)
     }
 
-    /// A bids body.
-    fn bids(&mut self) -> Result<BidVector, DropCause> {
+    /// A claims body.
+    fn claims(&mut self) -> Result<Claims, DropCause> {
         let agent = self.u32()?;
         let kind = self.u16()?;
         let tick = self.u64()?;
         let n = self.len(LEAST_BID)?;
-        let mut bids = Vec::with_capacity(n);
+        let mut tiles = Vec::with_capacity(n);
         for _ in 0..n {
             let tile = self.u32()?;
             let bid = f32::from_le_bytes(self.take::<4>()?);
-            bids.push((tile, bid));
+            tiles.push((tile, bid));
         }
-        Ok(BidVector {
+        Ok(Claims {
             agent,
             kind,
             tick,
-            bids,
+            tiles,
         })
     }
 

@@ -88,7 +88,7 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
             }
             Ok(())
         }
-        PeerBody::Bids(b) => {
+        PeerBody::Claims(b) => {
             if b.agent != h.sender {
                 return Err(DropCause::Forged);
             }
@@ -101,8 +101,8 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
             let t = scenario.config.decompose.tile;
             let tiles = (w.div_ceil(t) * hgt.div_ceil(t)) as u32;
             let mut last: Option<u32> = None;
-            for &(i, v) in &b.bids {
-                if i >= tiles || last.is_some_and(|l| i <= l) || b.bids.len() > 4096 {
+            for &(i, v) in &b.tiles {
+                if i >= tiles || last.is_some_and(|l| i <= l) || b.tiles.len() > 4096 {
                     return Err(DropCause::OutOfRange);
                 }
                 if !v.is_finite() || v < 0.0 {

@@ -6,7 +6,7 @@ use proptest::collection::vec;
 use proptest::prelude::*;
 
 use super::*;
-use crate::ownership::BidVector;
+use crate::ownership::Claims;
 
 /// The header of the fixed messages, each field past its one-byte form.
 const FIXED_HEADER: Header = Header {
@@ -109,12 +109,12 @@ fn fixed() -> Vec<(&'static str, PeerMessage, Vec<u8>)> {
             ]),
         ),
         (
-            "bids",
-            at(PeerBody::Bids(BidVector {
+            "claims",
+            at(PeerBody::Claims(Claims {
                 agent: 300,
                 kind: 1,
                 tick: 251,
-                bids: vec![(0, 0.5), (65_536, 2.0)],
+                tiles: vec![(0, 0.5), (65_536, 2.0)],
             })),
             with_header(&[
                 &[3, 251, 44, 1, 1, 251, 251, 0, 2],
@@ -148,7 +148,7 @@ fn floats(m: &PeerMessage) -> Vec<u32> {
     match &m.body {
         PeerBody::Observation(o) => obs(o),
         PeerBody::Repair(all) => all.iter().flat_map(|o| obs(o)).collect(),
-        PeerBody::Bids(b) => b.bids.iter().map(|p| p.1.to_bits()).collect(),
+        PeerBody::Claims(b) => b.tiles.iter().map(|p| p.1.to_bits()).collect(),
         PeerBody::Digest(_) | PeerBody::Summary { .. } => Vec::new(),
     }
 }
@@ -163,8 +163,8 @@ fn without_floats(m: &PeerMessage) -> PeerMessage {
     let body = match &m.body {
         PeerBody::Observation(o) => PeerBody::Observation(zero(o)),
         PeerBody::Repair(all) => PeerBody::Repair(all.iter().map(|o| zero(o)).collect()),
-        PeerBody::Bids(b) => PeerBody::Bids(BidVector {
-            bids: b.bids.iter().map(|&(t, _)| (t, 0.0)).collect(),
+        PeerBody::Claims(b) => PeerBody::Claims(Claims {
+            tiles: b.tiles.iter().map(|&(t, _)| (t, 0.0)).collect(),
             ..b.clone()
         }),
         other => other.clone(),
@@ -258,12 +258,12 @@ fn bodies() -> impl Strategy<Value = PeerBody> {
         observations().prop_map(|o| PeerBody::Observation(o.into())),
         vec((u32s(), u64s()), 0..20).prop_map(|p| PeerBody::Digest(VersionVector::from_pairs(&p))),
         vec(observations(), 0..4).prop_map(|v| PeerBody::Repair(v.into_iter().map(Arc::new).collect())),
-        (u32s(), u16s(), u64s(), vec((u32s(), f32s()), 0..20)).prop_map(|(agent, kind, tick, bids)| PeerBody::Bids(
-            BidVector {
+        (u32s(), u16s(), u64s(), vec((u32s(), f32s()), 0..20)).prop_map(|(agent, kind, tick, tiles)| PeerBody::Claims(
+            Claims {
                 agent,
                 kind,
                 tick,
-                bids
+                tiles
             }
         )),
         (
