@@ -279,9 +279,10 @@ pub fn compute_bids(
             if rect.is_empty() {
                 continue;
             }
-            let value: f64 = rect
-                .cells()
-                .map(|c| f64::from(rate.get(c).copied().unwrap_or(0.0)))
+            // Row by row over slices: a rebid sums every tile of its kind.
+            let (x0, x1) = (rect.x0.max(0) as usize, (rect.x1.max(0) as usize).min(rate.width()));
+            let value: f64 = (rect.y0.max(0) as usize..(rect.y1.max(0) as usize).min(rate.height()))
+                .map(|y| rate.row(y).get(x0..x1).map_or(0.0, |r| f64::from(r.iter().sum::<f32>())))
                 .sum();
             let value = if value.is_finite() { value.max(0.0) } else { 0.0 };
             let centre = Pos::new((rect.x0 + rect.x1 - 1) / 2, (rect.y0 + rect.y1 - 1) / 2);
@@ -319,8 +320,12 @@ pub struct Ownership {
     table: ClaimTable,
     /// Peers it has heard from at least once.
     heard: BTreeSet<u32>,
-    /// The owner of every claimed tile in its view: tile → (agent, bid).
-    owners: BTreeMap<u32, (u32, f32)>,
+    /// The best claim on every tile in its view, indexed by tile: (agent, bid).
+    owners: Vec<Option<(u32, f32)>>,
+    /// The best claim of another agent, per tile (a rebid's working table).
+    rivals: Vec<Option<(u32, f32)>>,
+    /// Whether the table changed since `owners` was computed.
+    stale: bool,
     tiles_w: usize,
     /// Re-announcements still due because a peer claimed a tile this agent holds with a worse
     /// bid: that peer has not heard this agent's claims.
@@ -343,7 +348,9 @@ impl Ownership {
             roster: roster.iter().copied().filter(|&a| a != me).collect(),
             table: ClaimTable::default(),
             heard: BTreeSet::new(),
-            owners: BTreeMap::new(),
+            owners: Vec::new(),
+            rivals: Vec::new(),
+            stale: false,
             tiles_w: 0,
             defend: 0,
             since: BTreeMap::new(),
@@ -389,12 +396,14 @@ impl Ownership {
         self.heard.insert(claims.agent);
         let me = self.me;
         let challenged = claims.tiles.iter().any(|&(t, b)| {
-            valid_bid(b) && self.owners.get(&t).is_some_and(|&o| o.0 == me && better(o, (claims.agent, b)))
+            valid_bid(b) && self.owner_of(t).is_some_and(|o| o.0 == me && better(o, (claims.agent, b)))
         });
         if challenged {
             self.defend = DEFENCES;
         }
-        self.table.join(claims)
+        let changed = self.table.join(claims);
+        self.stale |= changed;
+        changed
     }
 
     /// Whether its claims should go out again now, out of turn.
@@ -421,7 +430,9 @@ impl Ownership {
     /// `now`. Its tiles are free at the next [`Ownership::refresh`]. Own claims never expire.
     pub fn expire(&mut self, now: u64) -> Vec<u32> {
         let ttl = self.params.ttl;
-        self.table.expire(self.me, |tick| now.saturating_sub(tick) > ttl)
+        let dead = self.table.expire(self.me, |tick| now.saturating_sub(tick) > ttl);
+        self.stale |= !dead.is_empty();
+        dead
     }
 
     /// Agents of its kind it counts as live at `now`: itself, the peers whose claims it holds,
@@ -456,20 +467,21 @@ impl Ownership {
                 .count();
             tiles.div_ceil(self.live_agents(tick))
         };
-        let rivals = self.table.owners_except(self.me);
+        let mut rivals = std::mem::take(&mut self.rivals);
+        self.table.owners_except_into(self.me, &mut rivals);
         let keep = 1.0 + self.params.margin as f32;
         let mut ranked: Vec<(f32, u32, f32)> = bids
             .tiles
             .iter()
             .filter(|(_, b)| valid_bid(*b) && *b > 0.0)
             .filter_map(|&(t, b)| {
-                let held = self.owners.get(&t).filter(|o| o.0 == self.me).map(|o| o.1);
+                let held = self.owner_of(t).filter(|o| o.0 == self.me).map(|o| o.1);
                 // A renewed claim may lower its bid, never raise it: see the module docs.
                 let claim = held.map_or(b, |h| h.min(b));
-                let winnable = match rivals.get(&t) {
+                let winnable = match rivals.get(t as usize).copied().flatten() {
                     None => true,
-                    Some(&r) if held.is_some() => better((self.me, claim), r),
-                    Some(&(_, rb)) => b > rb * keep,
+                    Some(r) if held.is_some() => better((self.me, claim), r),
+                    Some((_, rb)) => b > rb * keep,
                 };
                 winnable.then_some((if held.is_some() { b * keep } else { b }, t, claim))
             })
@@ -478,6 +490,7 @@ impl Ownership {
         ranked.truncate(capacity);
         let mut tiles: Vec<(u32, f32)> = ranked.into_iter().map(|(_, t, b)| (t, b)).collect();
         tiles.sort_unstable_by_key(|c| c.0);
+        self.rivals = rivals;
         Claims {
             agent: self.me,
             kind: self.kind as u16,
@@ -497,7 +510,7 @@ impl Ownership {
             .iter()
             .map(|&(t, _)| (t, before.get(&t).copied().unwrap_or(now)))
             .collect();
-        self.table.join(&claims);
+        self.stale |= self.table.join(&claims);
     }
 
     /// Its own claim set, if it made one.
@@ -514,8 +527,16 @@ impl Ownership {
 
     /// Recompute the owners of the tiles from the claim sets held, at tick `now`.
     pub fn refresh(&mut self, now: u64) {
-        self.owners = self.table.owners();
+        if self.stale {
+            self.table.owners_into(&mut self.owners);
+            self.stale = false;
+        }
         self.now = now;
+    }
+
+    /// The best claim on tile `t` in its view, as of the last [`Ownership::refresh`].
+    pub fn owner_of(&self, t: u32) -> Option<(u32, f32)> {
+        self.owners.get(t as usize).copied().flatten()
     }
 
     /// Whether one of its claims is still within [`OwnershipParams::confirm`] ticks of being made
@@ -524,15 +545,10 @@ impl Ownership {
         self.since.values().any(|&s| now < s.saturating_add(self.params.confirm))
     }
 
-    /// The best claim on each claimed tile in its view, as of the last [`Ownership::refresh`].
-    pub fn owners(&self) -> &BTreeMap<u32, (u32, f32)> {
-        &self.owners
-    }
-
     /// Whether it owns tile `t`: its claim is the best it knows of, and has stood for
     /// [`OwnershipParams::confirm`] ticks, long enough for a peer that holds the tile to object.
-    fn owns(&self, t: u32, owner: u32) -> bool {
-        owner == self.me
+    fn owns(&self, t: u32) -> bool {
+        self.owner_of(t).is_some_and(|o| o.0 == self.me)
             && self
                 .since
                 .get(&t)
@@ -541,33 +557,29 @@ impl Ownership {
 
     /// Indices of the tiles this agent owns in its view, ascending.
     pub fn owned_tiles(&self) -> Vec<u32> {
-        self.owners
-            .iter()
-            .filter(|(&t, o)| self.owns(t, o.0))
-            .map(|(&t, _)| t)
-            .collect()
+        self.since.keys().copied().filter(|&t| self.owns(t)).collect()
     }
 
     /// Coordinates (tile grid) of the tiles this agent owns, in tile index order.
     ///
     /// Empty while the tile-grid width is unknown.
     pub fn owned(&self) -> Vec<Pos> {
-        self.positions(|t, a| self.owns(t, a))
+        if self.tiles_w == 0 {
+            return Vec::new();
+        }
+        self.owned_tiles().into_iter().map(|t| tile_pos(t, self.tiles_w)).collect()
     }
 
     /// Coordinates (tile grid) of the tiles a peer of its kind has the best claim on.
     pub fn peer_owned(&self) -> Vec<Pos> {
-        self.positions(|_, a| a != self.me)
-    }
-
-    fn positions(&self, keep: impl Fn(u32, u32) -> bool) -> Vec<Pos> {
         if self.tiles_w == 0 {
             return Vec::new();
         }
         self.owners
             .iter()
-            .filter(|(&t, o)| keep(t, o.0))
-            .map(|(&t, _)| tile_pos(t, self.tiles_w))
+            .enumerate()
+            .filter(|(_, o)| o.is_some_and(|o| o.0 != self.me))
+            .map(|(t, _)| tile_pos(t as u32, self.tiles_w))
             .collect()
     }
 

@@ -194,6 +194,12 @@ pub struct Results {
     pub messages: MessageSummary,
     /// Marks on cells without a target.
     pub false_marks: u64,
+    /// Per kind, the fraction of its footprint area under canopy; left out without canopy.
+    ///
+    /// Where ownership works, the kind responsible for the canopy tiles spends more of its
+    /// looks there.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub looks_under_canopy: BTreeMap<String, f64>,
     /// The common map and its repair.
     pub consensus: ConsensusSummary,
     /// Region ownership.
@@ -288,6 +294,15 @@ impl Results {
                 refused_by_world: r.refused.to_map(),
             },
             false_marks: r.false_marks,
+            looks_under_canopy: if sc.config.world.canopy.cover > 0.0 {
+                sc.kinds
+                    .iter()
+                    .zip(&r.looks_under_canopy)
+                    .map(|(k, &f)| (k.name.clone(), f))
+                    .collect()
+            } else {
+                BTreeMap::new()
+            },
             consensus: {
                 let common = r.common.field_hash();
                 let reference = r.common.predict(

@@ -55,13 +55,23 @@ impl ClaimStats {
 }
 
 /// Follows the agents' announced tiles tick by tick.
-#[derive(Debug, Clone, Default)]
+///
+/// Flat tables over (kind, tile), stamped by tick, so that a tick of 1,000 agents' claims costs
+/// one pass over them. Tiles outside the grid (which no honest agent announces) are ignored.
+#[derive(Debug, Clone)]
 pub struct ClaimTracker {
-    /// Open conflicts: (kind, tile) → first tick.
-    open: BTreeMap<(usize, u32), u64>,
+    tiles: usize,
+    /// Per (kind, tile): the tick + 1 at which it was last claimed, its first claimant then,
+    /// and whether a second agent claimed it too.
+    stamp: Vec<u64>,
+    first: Vec<u32>,
+    multi: Vec<bool>,
+    /// Per (kind, tile): the last sole owner.
+    owner: Vec<Option<u32>>,
+    /// Open conflicts: (kind, tile) index and first tick.
+    open: Vec<(usize, u64)>,
+    touched: Vec<usize>,
     lives: Vec<u64>,
-    /// Last sole owner of each (kind, tile).
-    owner: BTreeMap<(usize, u32), u32>,
     handovers: u64,
     conflict_ticks: u64,
     ticks_with_conflicts: usize,
@@ -69,38 +79,70 @@ pub struct ClaimTracker {
 }
 
 impl ClaimTracker {
+    /// A tracker for `kinds` kinds on a grid of `tiles` tiles.
+    pub fn new(kinds: usize, tiles: usize) -> Self {
+        let n = kinds * tiles;
+        Self {
+            tiles,
+            stamp: vec![0; n],
+            first: vec![0; n],
+            multi: vec![false; n],
+            owner: vec![None; n],
+            open: Vec::new(),
+            touched: Vec::new(),
+            lives: Vec::new(),
+            handovers: 0,
+            conflict_ticks: 0,
+            ticks_with_conflicts: 0,
+            ticks: 0,
+        }
+    }
+
     /// Take in tick `tick`'s announced tiles: `(kind, agent, tiles)` of every live agent.
     pub fn record<'a>(&mut self, tick: u64, claims: impl IntoIterator<Item = (usize, u32, &'a [u32])>) -> TickClaims {
-        let mut claimants: BTreeMap<(usize, u32), BTreeSet<u32>> = BTreeMap::new();
+        let now_stamp = tick + 1;
+        self.touched.clear();
         for (kind, agent, tiles) in claims {
             for &t in tiles {
-                claimants.entry((kind, t)).or_default().insert(agent);
+                let i = kind * self.tiles + t as usize;
+                if t as usize >= self.tiles || i >= self.stamp.len() {
+                    continue;
+                }
+                if self.stamp[i] != now_stamp {
+                    self.stamp[i] = now_stamp;
+                    self.first[i] = agent;
+                    self.multi[i] = false;
+                    self.touched.push(i);
+                } else if self.first[i] != agent {
+                    self.multi[i] = true;
+                }
             }
         }
         let mut now = TickClaims::default();
-        let mut conflicting = BTreeSet::new();
-        for (&key, agents) in &claimants {
-            if agents.len() >= 2 {
-                conflicting.insert(key);
-                self.open.entry(key).or_insert(tick);
-            } else if let Some(&a) = agents.first() {
-                if self.owner.insert(key, a).is_some_and(|before| before != a) {
+        let conflicting = |i: usize| self.stamp[i] == now_stamp && self.multi[i];
+        // Conflicts that ended at this tick.
+        let mut still = Vec::with_capacity(self.open.len());
+        for &(i, start) in &self.open {
+            if conflicting(i) {
+                still.push((i, start));
+            } else {
+                self.lives.push(tick - start);
+            }
+        }
+        for &i in &self.touched {
+            if self.multi[i] {
+                now.conflicts += 1;
+                if !still.iter().any(|o| o.0 == i) {
+                    still.push((i, tick));
+                }
+            } else {
+                let a = self.first[i];
+                if self.owner[i].replace(a).is_some_and(|before| before != a) {
                     now.handovers += 1;
                 }
             }
         }
-        let ended: Vec<(usize, u32)> = self
-            .open
-            .keys()
-            .filter(|k| !conflicting.contains(*k))
-            .copied()
-            .collect();
-        for k in ended {
-            if let Some(start) = self.open.remove(&k) {
-                self.lives.push(tick - start);
-            }
-        }
-        now.conflicts = conflicting.len();
+        self.open = still;
         self.handovers += now.handovers as u64;
         self.conflict_ticks += now.conflicts as u64;
         self.ticks_with_conflicts += usize::from(now.conflicts > 0);
@@ -111,7 +153,7 @@ impl ClaimTracker {
     /// The run's figures; `end` is the tick after the last one recorded.
     pub fn finish(&self, end: u64) -> ClaimStats {
         let mut lives: Vec<f64> = self.lives.iter().map(|&l| l as f64).collect();
-        lives.extend(self.open.values().map(|&s| end.saturating_sub(s) as f64));
+        lives.extend(self.open.iter().map(|&(_, s)| end.saturating_sub(s) as f64));
         lives.sort_by(f64::total_cmp);
         ClaimStats {
             conflicts_mean: if self.ticks == 0 {
@@ -124,7 +166,7 @@ impl ClaimTracker {
             conflict_life_median: crate::stats::percentile_of_sorted(&lives, 0.5),
             conflict_life_p90: crate::stats::percentile_of_sorted(&lives, 0.9),
             handovers: self.handovers,
-            tiles_owned: self.owner.len(),
+            tiles_owned: self.owner.iter().filter(|o| o.is_some()).count(),
         }
     }
 }

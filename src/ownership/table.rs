@@ -84,20 +84,43 @@ impl ClaimTable {
     }
 
     fn best(&self, count: impl Fn(u32) -> bool) -> BTreeMap<u32, (u32, f32)> {
-        let mut out: BTreeMap<u32, (u32, f32)> = BTreeMap::new();
+        let mut dense = Vec::new();
+        self.best_into(count, &mut dense);
+        dense
+            .iter()
+            .enumerate()
+            .filter_map(|(t, o)| o.map(|o| (t as u32, o)))
+            .collect()
+    }
+
+    /// [`ClaimTable::owners`] as a table indexed by tile (`None`: unclaimed), into `out`.
+    ///
+    /// `out` grows to the highest claimed tile index + 1. The agent's step uses this form: a
+    /// team's table holds every tile of a kind, and a plain table is rebuilt in microseconds.
+    pub fn owners_into(&self, out: &mut Vec<Option<(u32, f32)>>) {
+        self.best_into(|_| true, out);
+    }
+
+    /// [`ClaimTable::owners_except`] in the form of [`ClaimTable::owners_into`].
+    pub fn owners_except_into(&self, agent: u32, out: &mut Vec<Option<(u32, f32)>>) {
+        self.best_into(|a| a != agent, out);
+    }
+
+    fn best_into(&self, count: impl Fn(u32) -> bool, out: &mut Vec<Option<(u32, f32)>>) {
+        out.clear();
         for c in self.sets.values().filter(|c| count(c.agent)) {
             for &(t, b) in c.tiles.iter().filter(|x| valid_bid(x.1)) {
+                let t = t as usize;
+                if t >= out.len() {
+                    out.resize(t + 1, None);
+                }
                 let claim = (c.agent, b);
-                out.entry(t)
-                    .and_modify(|o| {
-                        if better(claim, *o) {
-                            *o = claim;
-                        }
-                    })
-                    .or_insert(claim);
+                match &mut out[t] {
+                    Some(o) if !better(claim, *o) => {}
+                    slot => *slot = Some(claim),
+                }
             }
         }
-        out
     }
 }
 

@@ -428,7 +428,7 @@ fn conflicts_and_orphans_count_tiles() {
 
 #[test]
 fn the_tracker_times_conflicts_and_counts_hand_overs() {
-    let mut t = ClaimTracker::default();
+    let mut t = ClaimTracker::new(2, 8);
     let c = |v: &[(usize, u32, &'static [u32])]| v.to_vec();
     // Tick 0: agent 1 owns tile 0; tick 1-2 agent 2 also claims it (a conflict of 2 ticks);
     // tick 3 agent 2 alone: one hand-over. Tile 5 of kind 1 is another kind's: no conflict

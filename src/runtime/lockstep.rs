@@ -125,8 +125,11 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut timeline = Vec::new();
     let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
     let mut claims: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
-    let mut claim_tracker = ClaimTracker::default();
+    let tile = cfg.decompose.tile.max(1);
+    let mut claim_tracker = ClaimTracker::new(scenario.kinds.len(), w.div_ceil(tile) * h.div_ceil(tile));
     let mut duplicates = DuplicateTracker::new(scenario.kinds.len(), w, h);
+    // Per kind: footprint cells looked at, and those under canopy.
+    let mut canopy_looks: Vec<(u64, u64)> = vec![(0, 0); scenario.kinds.len()];
     let mut reassignments: Vec<Reassignment> = Vec::new();
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
@@ -267,6 +270,9 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             if !blind {
                 common.apply(&fixed[spec.kind], &m);
                 duplicates.look(spec.kind, a, m.rect);
+                let under = m.rect.cells().filter(|&c| world.canopy[c] >= 0.5).count();
+                let k = &mut canopy_looks[spec.kind];
+                *k = (k.0 + m.rect.area() as u64, k.1 + under as u64);
             }
             for c in m.rect.cells() {
                 if !covered[c] {
@@ -570,6 +576,10 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         reassignments,
         claim_stats: claim_tracker.finish(ticks),
         duplicated: duplicates.fraction(),
+        looks_under_canopy: canopy_looks
+            .iter()
+            .map(|&(all, under)| if all == 0 { 0.0 } else { under as f64 / all as f64 })
+            .collect(),
         wall_seconds,
         startup_seconds,
         refused,

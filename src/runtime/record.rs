@@ -119,6 +119,8 @@ pub struct RunRecord {
     /// Fraction of all footprint area on cells another agent of the looker's kind covered at an
     /// earlier tick.
     pub duplicated: f64,
+    /// Per kind (team order), the fraction of its footprint area under canopy.
+    pub looks_under_canopy: Vec<f64>,
     /// Wall time of the ticks, seconds.
     pub wall_seconds: f64,
     /// Wall time from launch to the first tick, seconds.
