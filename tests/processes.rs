@@ -70,6 +70,20 @@ fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
     ]);
 }
 
+/// Region ownership over lossy, delayed links: the claims, the conflicts and hand-overs they
+/// make, and every metric derived from them are the same in both modes.
+#[test]
+fn tasks_and_processes_agree_with_ownership_under_loss_and_delay() {
+    same_results_in_both_modes(&[
+        "team[0].count=4",
+        "team[1].count=4",
+        "ownership.enabled=true",
+        "comms.loss=0.4",
+        "comms.delay=1",
+        "max_ticks=120",
+    ]);
+}
+
 #[test]
 fn a_run_of_64_agent_processes_completes() {
     let s = scenario_without_figures(&[

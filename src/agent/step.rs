@@ -21,11 +21,13 @@ use crate::world::Prior;
 /// The negotiation's parameters for an agent of the scenario `cfg`.
 ///
 /// A new claim stands `ownership.confirm` ticks plus the round trip of the configured link (twice
-/// its delay and jitter, the most a claim and the holder's objection take to arrive): the link's
-/// nominal latency is part of the configuration every agent is given, not something it observes.
+/// its delay and jitter, the most a claim and the holder's objection take to arrive), and claims
+/// sent before one of its own could arrive are no challenge: the link's nominal latency is part
+/// of the configuration every agent is given, not something it observes.
 fn ownership_params(cfg: &crate::config::ScenarioConfig) -> OwnershipParams {
     let mut p = OwnershipParams::from(&cfg.ownership);
-    p.confirm += 2 * u64::from(cfg.comms.delay.saturating_add(cfg.comms.jitter));
+    p.latency = u64::from(cfg.comms.delay.saturating_add(cfg.comms.jitter));
+    p.confirm += 2 * p.latency;
     p
 }
 
