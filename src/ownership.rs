@@ -449,10 +449,11 @@ impl Ownership {
         self.owners.get(t as usize).copied().flatten()
     }
 
-    /// Whether one of its claims is still within [`OwnershipParams::confirm`] ticks of being made
-    /// (then [`Ownership::refresh`] is due every tick until it settles).
+    /// Whether one of its claims has not yet stood [`OwnershipParams::confirm`] ticks at `now`, or
+    /// does so first at `now`: then [`Ownership::refresh`] is due at `now`, so that the tile counts
+    /// as owned from the tick it settles.
     pub fn unsettled(&self, now: u64) -> bool {
-        self.since.values().any(|&s| now < s.saturating_add(self.params.confirm))
+        self.since.values().any(|&s| now <= s.saturating_add(self.params.confirm))
     }
 
     /// Whether it owns tile `t`: its claim is the best it knows of, and has stood for

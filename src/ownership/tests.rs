@@ -247,10 +247,11 @@ fn a_new_claim_counts_as_owned_only_after_it_stood() {
         assert!(o.owned_tiles().is_empty(), "tick {now}");
         assert!(o.unsettled(now));
     }
+    assert!(o.unsettled(15), "a refresh is due at the tick it settles");
     o.refresh(15);
     assert_eq!(o.owned_tiles(), vec![2]);
     assert_eq!(o.owned(), vec![Pos::new(2, 0)]);
-    assert!(!o.unsettled(15));
+    assert!(!o.unsettled(16));
     // Renewed claims keep their standing; a tile added later stands on its own.
     o.adopt(cs(0, 15, &[(2, 1.0), (3, 1.0)]), 16);
     o.refresh(16);
