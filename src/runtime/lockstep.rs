@@ -130,6 +130,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut duplicates = DuplicateTracker::new(scenario.kinds.len(), w, h);
     // Per kind: footprint cells looked at, and those under canopy.
     let mut canopy_looks: Vec<(u64, u64)> = vec![(0, 0); scenario.kinds.len()];
+    let has_canopy = cfg.world.canopy.cover > 0.0;
     let mut reassignments: Vec<Reassignment> = Vec::new();
     let mut last_error: Option<MapError> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
@@ -270,9 +271,12 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             if !blind {
                 common.apply(&fixed[spec.kind], &m);
                 duplicates.look(spec.kind, a, m.rect);
-                let under = m.rect.cells().filter(|&c| world.canopy[c] >= 0.5).count();
-                let k = &mut canopy_looks[spec.kind];
-                *k = (k.0 + m.rect.area() as u64, k.1 + under as u64);
+                // Only a world with canopy reports it; without, every look is in the open.
+                if has_canopy {
+                    let under = m.rect.cells().filter(|&c| world.canopy[c] >= 0.5).count();
+                    let k = &mut canopy_looks[spec.kind];
+                    *k = (k.0 + m.rect.area() as u64, k.1 + under as u64);
+                }
             }
             for c in m.rect.cells() {
                 if !covered[c] {
