@@ -1,4 +1,5 @@
-//! Benchmarks of the coverage policies: the per-agent-step cost of `ergodic` and `hedac`.
+//! Benchmarks of the policies' agent-step: the coverage policies `ergodic` and `hedac`, and the
+//! TD policy (its network and its linear value function) against `greedy`.
 //!
 //! A team of 4 (2 uav, 2 ugv, the built-in kinds) steps round-robin on a generated world's field,
 //! used as the agents' predicted map, with its responsible map. Every agent-step calls
@@ -7,8 +8,13 @@
 //! deposits 4 footprints and runs its Gauss–Seidel sweeps. The maps are not refreshed during the
 //! step groups; the refresh (re-projecting or re-binning the target) is timed separately.
 //!
-//! `cargo bench --bench policy` runs the groups `ergodic_step`, `ergodic_refresh`, `hedac_step`
-//! and `hedac_refresh` twice: timed by the wall clock, and (groups suffixed `_cpu`) by the
+//! A TD step (`td_step`) computes the inputs of the nine candidate moves from the agent's view
+//! and values them, and learns from the previous move (SARSA(λ) with traces): everything a TD
+//! agent adds to a tick; `td_refresh` is the same on a tick that rebuilds its tables. The
+//! `greedy_step` group is the baseline the TD policy is held against.
+//!
+//! `cargo bench --bench policy` runs the groups `ergodic_step`, `ergodic_refresh`, `hedac_step`,
+//! `hedac_refresh`, `td_step`, `td_refresh` and `greedy_step` twice: timed by the wall clock, and (groups suffixed `_cpu`) by the
 //! thread's CPU clock, which a machine shared with other builds inflates much less — preemption
 //! is not counted. Then it prints their medians against the 125 µs reference. Results are
 //! recorded in `benches/README.md` ("Policies").
@@ -22,11 +28,13 @@ use criterion::{BenchmarkId, Criterion};
 
 use hetsearch::belief::{Belief, PredictScratch, Predicted, Smoother};
 use hetsearch::config::{
-    parse_kind, DecomposeConfig, ErgodicConfig, HedacConfig, KindConfig, WorldConfig, BUILTIN_KINDS,
+    parse_kind, DecomposeConfig, ErgodicConfig, HedacConfig, KindConfig, TdConfig, ValueKind, WorldConfig,
+    BUILTIN_KINDS,
 };
 use hetsearch::decompose::{Decomposer, ResponsibleMap};
 use hetsearch::grid::{Grid, Pos};
-use hetsearch::policy::{Band, Ergodic, Footprint, Hedac, PeerState, PeerTable, Policy, View};
+use hetsearch::policy::td::{fresh_network, Td, PRIOR};
+use hetsearch::policy::{Band, Ergodic, Feedback, Footprint, Greedy, Hedac, PeerState, PeerTable, Policy, View};
 use hetsearch::rng::{self, Purpose, Rng};
 use hetsearch::world::{Prior, World};
 
@@ -154,6 +162,12 @@ impl<P: Policy> Team<P> {
             peer_tiles: &[],
             peers: &self.peers[a],
         };
+        let fb = Feedback {
+            info_gain: 0.5,
+            footprint: 49,
+            ..Feedback::default()
+        };
+        self.policies[a].learn(&fb, &view);
         let mv = self.policies[a].select(black_box(&view), &mut self.rng);
         self.pos[a] = mv.apply(self.pos[a], self.speeds[a], maps.size, maps.size);
         self.next += 1;
@@ -255,6 +269,44 @@ fn hedac<M: Measurement>(c: &mut Criterion<M>, suffix: &str) {
     }
 }
 
+fn td<M: Measurement>(c: &mut Criterion<M>, suffix: &str) {
+    let kinds = [kind("uav"), kind("ugv")];
+    let size = 64;
+    let maps = Maps::new(size, &kinds);
+    let net = TdConfig::default();
+    let lin = TdConfig {
+        value: ValueKind::Linear,
+        ..TdConfig::default()
+    };
+    let network = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6);
+    let linear = |_k: usize| Td::linear(&lin, &PRIOR);
+    for (name, make) in [("network", &network as &dyn Fn(usize) -> Td), ("linear", &linear)] {
+        let mut team = Team::new(size, &kinds, make);
+        for _ in 0..8 {
+            team.step(&maps, true);
+        }
+        let mut g = c.benchmark_group(format!("td_step{suffix}"));
+        g.bench_function(BenchmarkId::from_parameter(format!("{name}_{size}x{size}")), |b| {
+            b.iter(|| team.step(&maps, false))
+        });
+        g.finish();
+        let mut g = c.benchmark_group(format!("td_refresh{suffix}"));
+        g.bench_function(BenchmarkId::from_parameter(format!("{name}_{size}x{size}")), |b| {
+            b.iter(|| team.step(&maps, true))
+        });
+        g.finish();
+    }
+    let mut team = Team::new(size, &kinds, |_| Greedy::default());
+    for _ in 0..8 {
+        team.step(&maps, true);
+    }
+    let mut g = c.benchmark_group(format!("greedy_step{suffix}"));
+    g.bench_function(BenchmarkId::from_parameter(format!("{size}x{size}")), |b| {
+        b.iter(|| team.step(&maps, false))
+    });
+    g.finish();
+}
+
 fn criterion_median(group: &str, id: &str) -> Option<f64> {
     let root = std::env::var_os("CRITERION_HOME")
         .map(PathBuf::from)
@@ -282,6 +334,11 @@ fn summary() {
         ("hedac_refresh", "50x50"),
         ("hedac_step", "256x256"),
         ("hedac_refresh", "256x256"),
+        ("td_step", "network_64x64"),
+        ("td_refresh", "network_64x64"),
+        ("td_step", "linear_64x64"),
+        ("td_refresh", "linear_64x64"),
+        ("greedy_step", "64x64"),
     ];
     let show = |ns: Option<f64>| match ns {
         Some(ns) => format!("{:>9.3} µs {:>7.0}x", ns / 1e3, REFERENCE_NS / ns),
@@ -312,6 +369,7 @@ fn main() {
         .measurement_time(Duration::from_secs(4));
     ergodic(&mut c, "");
     hedac(&mut c, "");
+    td(&mut c, "");
     c.final_summary();
     let mut c = Criterion::default()
         .with_measurement(ThreadCpuTime)
@@ -320,6 +378,7 @@ fn main() {
         .measurement_time(Duration::from_secs(4));
     ergodic(&mut c, "_cpu");
     hedac(&mut c, "_cpu");
+    td(&mut c, "_cpu");
     c.final_summary();
     summary();
 }

@@ -73,14 +73,32 @@ enum Command {
     /// Train the TD policy's models.
     ///
     /// N episodes of real runs on fresh worlds (world seeds 1,000,000 + SEED + episode, disjoint
-    /// from evaluation seeds), weights averaged per kind after each episode. Writes <kind>.bin per
-    /// TD kind and learning_curve.{csv,png}.
+    /// from evaluation seeds), in rounds of --batch episodes from the same weights, whose agents'
+    /// weights are then averaged per kind. Writes <kind>.bin per TD kind,
+    /// learning_curve.{csv,png}, learning_blocks.csv and a checkpoint to resume from.
     Train {
         /// Scenario file (TOML) with at least one `policy = "td"` team entry.
         config: PathBuf,
-        /// Episodes to run.
+        /// Episodes to run (per replica).
         #[arg(long)]
         episodes: u64,
+        /// Episodes per round: run from the same weights, then combined. The models depend on
+        /// it, not on --jobs.
+        #[arg(long, default_value_t = 2)]
+        batch: u64,
+        /// Episodes run at once. Default: one per core.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Independent trainings (replica r on training seed SEED + r·10⁹), for the curve's
+        /// band; replica 0's models are written at the top of --out.
+        #[arg(long, default_value_t = 1)]
+        replicas: u64,
+        /// Episodes per block of the learning curve.
+        #[arg(long, default_value_t = 10)]
+        block: u64,
+        /// Continue from OUT/checkpoint.bin if it is there.
+        #[arg(long)]
+        resume: bool,
         /// Output folder for the models and the learning curve.
         #[arg(long, default_value = "models")]
         out: PathBuf,
@@ -153,12 +171,30 @@ fn main() -> ExitCode {
         Command::Train {
             config,
             episodes,
+            batch,
+            jobs,
+            replicas,
+            block,
+            resume,
             out,
             seed,
             set,
             quiet,
         } => match load(Some(&config), &set) {
-            Ok(s) => train(s, episodes, seed, &out, quiet),
+            Ok(s) => {
+                let command = std::env::args().collect::<Vec<_>>().join(" ");
+                let opts = hetsearch::train::TrainOptions {
+                    episodes,
+                    seed,
+                    batch,
+                    jobs: jobs.unwrap_or_else(hetsearch::experiment::default_jobs),
+                    replicas,
+                    command,
+                    checkpoint: Some(out.join("checkpoint.bin")),
+                    resume,
+                };
+                train(s, &opts, block, &out, quiet)
+            }
             Err(code) => code,
         },
         Command::Compare(args) => hetsearch::experiment::compare_main(&args),
@@ -382,38 +418,61 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool, run_id: Option<Str
     ExitCode::SUCCESS
 }
 
-struct EpisodeBar(indicatif::ProgressBar);
+/// The training bar: episodes done, episodes per second, and the curve's last value.
+struct EpisodeBar {
+    bar: indicatif::ProgressBar,
+    started: std::time::Instant,
+    run: u64,
+    recent: std::collections::VecDeque<u64>,
+}
 
 impl hetsearch::train::TrainProgress for EpisodeBar {
+    fn start(&mut self, total: u64, done: u64) {
+        self.bar.set_length(total);
+        if done > 0 {
+            self.bar.println(format!("resuming after {done} episodes"));
+        }
+        self.started = std::time::Instant::now();
+    }
+
     fn episode(&mut self, row: &hetsearch::train::EpisodeRow) {
-        self.0.inc(1);
-        self.0.set_message(format!(
-            "last: {} ticks, {}/{} targets, reward {:.1}",
-            row.ticks, row.marked, row.targets, row.reward
+        self.run += 1;
+        if self.recent.len() == 20 {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(row.ticks);
+        let rate = self.run as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+        let mean = self.recent.iter().sum::<u64>() as f64 / self.recent.len() as f64;
+        self.bar.inc(1);
+        self.bar.set_message(format!(
+            "{rate:.2} episodes/s, mean ticks of the last {}: {mean:.0}",
+            self.recent.len()
         ));
     }
 }
 
-fn train(scenario: Scenario, episodes: u64, seed: u64, out: &Path, quiet: bool) -> ExitCode {
-    let rt = match runtime_for(&scenario) {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+fn train(scenario: Scenario, opts: &hetsearch::train::TrainOptions, block: u64, out: &Path, quiet: bool) -> ExitCode {
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        let b = indicatif::ProgressBar::new(episodes);
+        let b = indicatif::ProgressBar::new(0);
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{spinner} episode {pos}/{len} {wide_bar} {msg} [{elapsed_precise}]",
+                "{spinner} episode {pos}/{len} {wide_bar} {msg} [{elapsed_precise}, ETA {eta_precise}]",
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
+        b.enable_steady_tick(std::time::Duration::from_millis(200));
         b
     };
-    let mut progress = EpisodeBar(bar);
-    let outcome = rt.block_on(hetsearch::train::train(&scenario, episodes, seed, &mut progress));
-    progress.0.finish_and_clear();
+    let mut progress = EpisodeBar {
+        bar,
+        started: std::time::Instant::now(),
+        run: 0,
+        recent: std::collections::VecDeque::new(),
+    };
+    let outcome = hetsearch::train::train(&scenario, opts, &mut progress);
+    progress.bar.finish_and_clear();
     let outcome = match outcome {
         Ok(o) => o,
         Err(e) => {
@@ -421,7 +480,7 @@ fn train(scenario: Scenario, episodes: u64, seed: u64, out: &Path, quiet: bool) 
             return ExitCode::FAILURE;
         }
     };
-    let files = match hetsearch::train::write_outputs(out, &outcome) {
+    let files = match hetsearch::train::write_outputs(out, &outcome, block) {
         Ok(f) => f,
         Err(e) => {
             eprintln!("error: writing the training outputs: {e}");
@@ -429,29 +488,17 @@ fn train(scenario: Scenario, episodes: u64, seed: u64, out: &Path, quiet: bool) 
         }
     };
     if !quiet {
-        let c = &outcome.curve;
-        let mean = |rows: &[hetsearch::train::EpisodeRow]| {
-            rows.iter().map(|r| r.ticks as f64).sum::<f64>() / rows.len().max(1) as f64
-        };
-        let k = (c.len() / 5).max(1);
+        let rows = hetsearch::train::blocks(&outcome.curve, block);
+        let (first, last) = (rows.first(), rows.last());
         println!(
-            "{} episodes in {:.1} s; mean ticks: first {k} {:.0}, last {k} {:.0}; all targets marked in {}/{}",
-            c.len(),
+            "{} episodes in {:.1} s ({:.2} episodes/s); block mean ticks (median over {} replicas): first {}, last {}",
+            outcome.episodes_run,
             outcome.wall_seconds,
-            mean(&c[..k.min(c.len())]),
-            mean(&c[c.len().saturating_sub(k)..]),
-            c.iter().filter(|r| r.all_marked).count(),
-            c.len()
+            outcome.episodes_run as f64 / outcome.wall_seconds.max(1e-9),
+            outcome.models.len(),
+            first.map_or("-".into(), |b| format!("{:.0}", b.ticks_median)),
+            last.map_or("-".into(), |b| format!("{:.0}", b.ticks_median)),
         );
-        for (kind, m) in &outcome.models {
-            let w: Vec<String> = m
-                .features
-                .iter()
-                .zip(&m.weights)
-                .map(|(n, w)| format!("{n}={w:.3}"))
-                .collect();
-            println!("{kind}: {}", w.join(" "));
-        }
         for f in files {
             println!("wrote {}", f.display());
         }

@@ -1,19 +1,22 @@
 //! Trained TD models: one versioned file per agent kind.
 //!
-//! A [`TdModel`] is the weight vector of the TD policy for one kind, named by the
-//! [`FEATURE_SET`] it was trained with, plus the [`TrainingMeta`] that says how it was made
-//! (episodes, the world seeds it saw, a hash of the training scenario). The bytes on disk are
-//! produced and checked by [`encode_model`] and [`decode_model`], so the
-//! codec stays in `wire`. [`load`] reads a file and checks it against the kind it is meant for;
-//! [`save`] writes one. [`load_team`] loads a validated scenario's `team[i].model` files (config
-//! only resolves their paths), and [`load_entry`] one entry's, as an agent process does for its
-//! own; their error, [`TeamModelError`], names the key as a config error would.
+//! A [`TdModel`] is the value function of the TD policy for one kind: its [`Architecture`] (the
+//! linear function over the [`FEATURE_SET`] hand features, or the network over the
+//! [`INPUT_SET`] egocentric view with its hidden width), its parameters, and the
+//! [`TrainingMeta`] that says how it was made (episodes, the world seeds it saw, the command, a
+//! hash of the training scenario). The bytes on disk are produced and checked by
+//! [`encode_model`] and [`decode_model`]. [`load`] reads a file and checks it against the kind
+//! and the `[td]` architecture it is meant for; [`save`] writes one. [`load_team`] loads a
+//! validated scenario's `team[i].model` files (config only resolves their paths), and
+//! [`load_entry`] one entry's, as an agent process does for its own; their error,
+//! [`TeamModelError`], names the key as a config error would.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, Scenario};
+use crate::config::{ConfigError, Scenario, TdConfig, ValueKind};
+use crate::policy::td::{Mlp, INPUTS, INPUT_SET};
 
 /// Identifier of the feature vector the TD policy computes per candidate move.
 ///
@@ -40,6 +43,9 @@ pub const FEATURE_NAMES: [&str; FEATURES] = [
 /// Number of features, and of weights in a model.
 pub const FEATURES: usize = 13;
 
+/// The parameter count of every architecture is bounded by the learned-weights report.
+const _: () = assert!(INPUTS * 64 + 2 * 64 + 1 <= crate::policy::MAX_WEIGHTS);
+
 /// The first world seed training uses; evaluation uses seeds below it.
 ///
 /// Evaluation (e.g. `compare`) counts from 1 upward, so a trained model never saw an evaluation
@@ -57,6 +63,10 @@ pub struct TrainingMeta {
     pub config_hash: u64,
     /// The `--seed` the training was started with.
     pub train_seed: u64,
+    /// Episodes run from the same weights before they were combined (`--batch`).
+    pub batch: u64,
+    /// The command that trained it, as typed (arguments joined by spaces); empty if unknown.
+    pub command: String,
 }
 
 impl TrainingMeta {
@@ -68,54 +78,118 @@ impl TrainingMeta {
     }
 }
 
-/// The TD policy's weights for one kind.
+/// The shape of a model's value function.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Architecture {
+    /// `w·φ` over named hand features.
+    Linear {
+        /// The feature set, [`FEATURE_SET`].
+        feature_set: String,
+        /// The feature names, [`FEATURE_NAMES`].
+        features: Vec<String>,
+    },
+    /// One hidden tanh layer over an input layout.
+    Network {
+        /// The input layout, [`INPUT_SET`].
+        input_set: String,
+        /// Inputs per move, [`INPUTS`].
+        inputs: u32,
+        /// Hidden units.
+        hidden: u32,
+    },
+}
+
+impl Architecture {
+    /// The architecture this build computes for `[td]` settings `td`.
+    pub fn for_config(td: &TdConfig) -> Architecture {
+        match td.value {
+            ValueKind::Linear => Architecture::Linear {
+                feature_set: FEATURE_SET.to_string(),
+                features: FEATURE_NAMES.iter().map(|s| s.to_string()).collect(),
+            },
+            ValueKind::Network => Architecture::Network {
+                input_set: INPUT_SET.to_string(),
+                inputs: INPUTS as u32,
+                hidden: td.hidden,
+            },
+        }
+    }
+
+    /// Its parameter count.
+    pub fn params(&self) -> usize {
+        match self {
+            Architecture::Linear { features, .. } => features.len(),
+            Architecture::Network { inputs, hidden, .. } => Mlp::param_count(*inputs as usize, *hidden as usize),
+        }
+    }
+
+    /// A one-line description, e.g. `network td-ego-v1 (72 inputs, 32 hidden)`.
+    pub fn describe(&self) -> String {
+        match self {
+            Architecture::Linear { feature_set, features } => {
+                format!("linear {feature_set} ({} features)", features.len())
+            }
+            Architecture::Network {
+                input_set,
+                inputs,
+                hidden,
+            } => format!("network {input_set} ({inputs} inputs, {hidden} hidden)"),
+        }
+    }
+}
+
+/// The TD policy's value function for one kind.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TdModel {
     /// The kind's name (`uav`, `ugv`, ...).
     pub kind: String,
-    /// The feature set, [`FEATURE_SET`].
-    pub feature_set: String,
-    /// The feature names, [`FEATURE_NAMES`].
-    pub features: Vec<String>,
-    /// One weight per feature.
+    /// The value function's shape.
+    pub arch: Architecture,
+    /// Its parameters: one weight per feature, or the network's flattened parameters.
     pub weights: Vec<f64>,
     /// How it was trained.
     pub meta: TrainingMeta,
 }
 
 impl TdModel {
-    /// A model of `kind` with these weights.
-    pub fn new(kind: &str, weights: Vec<f64>, meta: TrainingMeta) -> TdModel {
+    /// A model of `kind` with this architecture and these parameters.
+    pub fn new(kind: &str, arch: Architecture, weights: Vec<f64>, meta: TrainingMeta) -> TdModel {
         TdModel {
             kind: kind.to_string(),
-            feature_set: FEATURE_SET.to_string(),
-            features: FEATURE_NAMES.iter().map(|s| s.to_string()).collect(),
+            arch,
             weights,
             meta,
         }
     }
 
-    /// Check that the model fits this build's feature set and `kind`.
-    pub fn check(&self, kind: &str) -> Result<(), ModelError> {
+    /// A linear model of `kind` over this build's hand features.
+    pub fn linear(kind: &str, weights: Vec<f64>, meta: TrainingMeta) -> TdModel {
+        let td = TdConfig {
+            value: ValueKind::Linear,
+            ..TdConfig::default()
+        };
+        TdModel::new(kind, Architecture::for_config(&td), weights, meta)
+    }
+
+    /// Check that the model is for `kind` and has the architecture `td` asks for.
+    pub fn check(&self, kind: &str, td: &TdConfig) -> Result<(), ModelError> {
         if self.kind != kind {
             return Err(ModelError::WrongKind {
                 found: self.kind.clone(),
                 expected: kind.to_string(),
             });
         }
-        if self.feature_set != FEATURE_SET
-            || self.features.len() != FEATURES
-            || self.features.iter().zip(FEATURE_NAMES).any(|(a, b)| a != b)
-        {
+        let want = Architecture::for_config(td);
+        if self.arch != want {
             return Err(ModelError::Features {
-                found: format!("{} ({} features)", self.feature_set, self.features.len()),
-                expected: format!("{FEATURE_SET} ({FEATURES} features)"),
+                found: self.arch.describe(),
+                expected: want.describe(),
             });
         }
-        if self.weights.len() != FEATURES {
+        if self.weights.len() != want.params() {
             return Err(ModelError::Features {
-                found: format!("{} weights", self.weights.len()),
-                expected: format!("{FEATURES} weights"),
+                found: format!("{} parameters", self.weights.len()),
+                expected: format!("{} parameters", want.params()),
             });
         }
         if self.weights.iter().any(|w| !w.is_finite()) {
@@ -158,8 +232,8 @@ pub enum ModelError {
         /// Kind of the team entry.
         expected: String,
     },
-    /// Another feature set or feature count.
-    #[error("feature mismatch: the model has {found}; this build computes {expected}")]
+    /// Another architecture, input layout, size or parameter count.
+    #[error("architecture mismatch: the model is {found}; the scenario's [td] asks for {expected}")]
     Features {
         /// What the file has.
         found: String,
@@ -168,14 +242,14 @@ pub enum ModelError {
     },
 }
 
-/// Read a model file and check it against `kind`.
-pub fn load(path: &Path, kind: &str) -> Result<TdModel, ModelError> {
+/// Read a model file and check it against `kind` and the `[td]` settings `td`.
+pub fn load(path: &Path, kind: &str, td: &TdConfig) -> Result<TdModel, ModelError> {
     let bytes = std::fs::read(path).map_err(|e| ModelError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
     let m = decode_model(&bytes)?;
-    m.check(kind)?;
+    m.check(kind, td)?;
     Ok(m)
 }
 
@@ -231,7 +305,7 @@ pub fn load_entry(scenario: &Scenario, entry: usize) -> Result<Option<TdModel>, 
         .iter()
         .find(|a| a.team == entry)
         .map_or("", |a| scenario.kinds[a.kind].name.as_str());
-    load(path, kind)
+    load(path, kind, &scenario.config.td)
         .map(Some)
         .map_err(|source| TeamModelError { entry, file, source })
 }
@@ -264,10 +338,12 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 pub const MODEL_MAGIC: [u8; 8] = *b"HSTDMODL";
 
 /// Version of the model file layout.
-pub const MODEL_VERSION: u16 = 1;
+///
+/// Version 2 added the architecture (version 1 held linear weights only).
+pub const MODEL_VERSION: u16 = 2;
 
 /// Largest model file, bytes.
-pub const MAX_MODEL: usize = 64 * 1024;
+pub const MAX_MODEL: usize = 256 * 1024;
 
 fn model_config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<MAX_MODEL>()
@@ -321,8 +397,16 @@ pub fn decode_model(bytes: &[u8]) -> Result<TdModel, ModelError> {
 mod tests {
     use super::*;
 
+    /// The `[td]` settings of a linear value function.
+    fn lin() -> TdConfig {
+        TdConfig {
+            value: ValueKind::Linear,
+            ..TdConfig::default()
+        }
+    }
+
     fn model() -> TdModel {
-        TdModel::new(
+        TdModel::linear(
             "uav",
             (0..FEATURES).map(|i| i as f64 * 0.25 - 1.0).collect(),
             TrainingMeta {
@@ -330,6 +414,8 @@ mod tests {
                 seeds: [1_000_000, 1_000_002],
                 config_hash: 0xfeed,
                 train_seed: 0,
+                batch: 2,
+                command: "hetsearch train x".into(),
             },
         )
     }
@@ -341,7 +427,7 @@ mod tests {
         let m = model();
         let bytes = save(&path, &m).expect("save");
         assert_eq!(&bytes[..8], b"HSTDMODL");
-        assert_eq!(load(&path, "uav").expect("load"), m);
+        assert_eq!(load(&path, "uav", &lin()).expect("load"), m);
         assert_eq!(encode_model(&m).expect("encode"), bytes, "encoding is stable");
     }
 
@@ -355,13 +441,13 @@ mod tests {
         let path = dir.path().join("m.bin");
         let good = encode_model(&model()).expect("encode");
         std::fs::write(&path, &good).expect("write");
-        assert!(matches!(load(&path, "ugv"), Err(ModelError::WrongKind { .. })));
+        assert!(matches!(load(&path, "ugv", &lin()), Err(ModelError::WrongKind { .. })));
 
         let mut other_version = good.clone();
         other_version[8] = 9; // the version's varint follows the 8 magic bytes
         assert!(matches!(
             decode_model(&other_version),
-            Err(ModelError::Version { found: 9, expected: 1 })
+            Err(ModelError::Version { found: 9, expected: 2 })
         ));
 
         let mut magic = good.clone();
@@ -381,20 +467,27 @@ mod tests {
 
         let mut short = model();
         short.weights.pop();
-        let err = short.check("uav").expect_err("12 weights");
+        let err = short.check("uav", &lin()).expect_err("12 weights");
         assert!(matches!(err, ModelError::Features { .. }), "{err}");
         let mut renamed = model();
-        renamed.features.pop();
-        assert!(matches!(renamed.check("uav"), Err(ModelError::Features { .. })));
+        if let Architecture::Linear { features, .. } = &mut renamed.arch {
+            features.pop();
+        }
+        assert!(matches!(renamed.check("uav", &lin()), Err(ModelError::Features { .. })));
         let mut other_set = model();
-        other_set.feature_set = "td-moves-v0".into();
-        assert!(matches!(other_set.check("uav"), Err(ModelError::Features { .. })));
+        if let Architecture::Linear { feature_set, .. } = &mut other_set.arch {
+            *feature_set = "td-moves-v0".into();
+        }
+        assert!(matches!(
+            other_set.check("uav", &lin()),
+            Err(ModelError::Features { .. })
+        ));
         let mut nan = model();
         nan.weights[0] = f64::NAN;
-        assert!(matches!(nan.check("uav"), Err(ModelError::Corrupt(_))));
+        assert!(matches!(nan.check("uav", &lin()), Err(ModelError::Corrupt(_))));
 
         assert!(matches!(
-            load(&dir.path().join("none.bin"), "uav"),
+            load(&dir.path().join("none.bin"), "uav", &lin()),
             Err(ModelError::Io { .. })
         ));
     }
@@ -408,13 +501,13 @@ mod tests {
     fn team_model_is_loaded_and_checked_against_the_kind() {
         let dir = tempfile::tempdir().expect("tempdir");
         let weights = vec![0.5; FEATURES];
-        let m = TdModel::new("uav", weights.clone(), TrainingMeta::default());
+        let m = TdModel::linear("uav", weights.clone(), TrainingMeta::default());
         save(&dir.path().join("models/uav.bin"), &m).expect("save");
         let text = TEAM.replace(
             "kind = \"uav\"\ncount = 2",
             "kind = \"uav\"\ncount = 2\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
         );
-        let s = Scenario::from_toml(&text, dir.path(), &[]).expect("valid");
+        let s = Scenario::from_toml(&text, dir.path(), &["td.value=\"linear\"".into()]).expect("valid");
         let models = load_team(&s).expect("loads");
         assert_eq!(models.len(), 2);
         assert_eq!(models[0].as_ref().map(|m| &m.weights), Some(&weights));
@@ -425,7 +518,7 @@ mod tests {
             "kind = \"ugv\"\ncount = 1",
             "kind = \"ugv\"\ncount = 1\npolicy = \"td\"\nmodel = \"models/uav.bin\"",
         );
-        let s = Scenario::from_toml(&wrong, dir.path(), &[]).expect("the config is valid");
+        let s = Scenario::from_toml(&wrong, dir.path(), &["td.value=\"linear\"".into()]).expect("the config is valid");
         let err = ConfigError::from(load_team(&s).expect_err("a uav model for ugvs"));
         assert_eq!(err.path, "team[1].model");
         assert!(err.message.contains("kind `uav`, not `ugv`"), "{err}");
@@ -454,6 +547,52 @@ mod tests {
         let config = ConfigError::from(err);
         assert_eq!(config.path, "team[0].model");
         assert_eq!(config.to_string(), line, "prints as the config error");
+    }
+
+    /// A network model is refused, in one line naming what differs, by a scenario asking for
+    /// another width, for the linear function, or for another input layout; a model file of
+    /// another version is named as such.
+    #[test]
+    fn a_model_of_another_architecture_or_version_is_refused() {
+        let td = TdConfig::default();
+        let arch = Architecture::for_config(&td);
+        let net = TdModel::new("ugv", arch.clone(), vec![0.1; arch.params()], TrainingMeta::default());
+        net.check("ugv", &td).expect("fits the default [td]");
+        let narrow = TdConfig {
+            hidden: 16,
+            ..TdConfig::default()
+        };
+        let err = net.check("ugv", &narrow).expect_err("another width").to_string();
+        assert_eq!(
+            err,
+            format!("architecture mismatch: the model is network {INPUT_SET} ({INPUTS} inputs, 32 hidden); the scenario's [td] asks for network {INPUT_SET} ({INPUTS} inputs, 16 hidden)")
+        );
+        let err = net.check("ugv", &lin()).expect_err("linear").to_string();
+        assert!(err.contains("asks for linear td-moves-v1 (13 features)"), "{err}");
+        let mut inputs = net.clone();
+        inputs.arch = Architecture::Network {
+            input_set: "td-ego-v0".into(),
+            inputs: 40,
+            hidden: 32,
+        };
+        let err = inputs.check("ugv", &td).expect_err("another input set").to_string();
+        assert!(err.contains("td-ego-v0 (40 inputs, 32 hidden)"), "{err}");
+        let mut short = net.clone();
+        short.weights.pop();
+        assert!(short
+            .check("ugv", &td)
+            .expect_err("one short")
+            .to_string()
+            .contains("parameters"));
+
+        // A version 1 file (the linear weights this build no longer reads).
+        let mut v1 = encode_model(&net).expect("encode");
+        v1[8] = 1;
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("old.bin");
+        std::fs::write(&path, &v1).expect("write");
+        let err = load(&path, "ugv", &td).expect_err("version 1").to_string();
+        assert_eq!(err, "model format version 1; this build reads version 2");
     }
 
     #[test]

@@ -200,6 +200,9 @@ pub struct Results {
     /// looks there.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub looks_under_canopy: BTreeMap<String, f64>,
+    /// Per kind, the share of its agents' ticks spent where their own responsible maps give
+    /// their kind (as each agent believed, not the truth).
+    pub time_in_own_region: BTreeMap<String, f64>,
     /// The common map and its repair.
     pub consensus: ConsensusSummary,
     /// Region ownership.
@@ -303,6 +306,20 @@ impl Results {
             } else {
                 BTreeMap::new()
             },
+            time_in_own_region: sc
+                .kinds
+                .iter()
+                .enumerate()
+                .filter_map(|(k, spec)| {
+                    let (acted, inside) = sc
+                        .agents
+                        .iter()
+                        .filter(|a| a.kind == k)
+                        .filter_map(|a| r.finals.get(a.id as usize)?.as_ref())
+                        .fold((0u64, 0u64), |(t, i), f| (t + f.ticks_acted, i + f.ticks_in_region));
+                    (acted > 0).then(|| (spec.name.clone(), inside as f64 / acted as f64))
+                })
+                .collect(),
             consensus: {
                 let common = r.common.field_hash();
                 let reference = r.common.predict(

@@ -46,6 +46,8 @@ pub enum Purpose {
     Canopy = 13,
     /// Decoy placement.
     Decoys = 14,
+    /// A fresh TD network's weights (kind).
+    Init = 15,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.

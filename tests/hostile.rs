@@ -164,6 +164,8 @@ fn final_report(agent: u32) -> Vec<u8> {
             observations_fused: 1 << 40,
             messages: MessageCounters::default(),
             learned: None,
+            ticks_acted: 1,
+            ticks_in_region: 1 << 40,
         }),
     })
     .expect("encode")

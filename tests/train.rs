@@ -1,12 +1,13 @@
-//! TD training and TD runs end to end: reproducible models, the learning curve, the default
-//! scenario under the TD policy.
+//! TD training and TD runs end to end: models that do not depend on the job count, checkpoints
+//! that resume to the same models, the learning curve, frozen and learning agents, the shipped
+//! models.
 
 mod common;
 
-use common::{runtime, scenario, Scenario};
-use hetsearch::model::{self, FEATURES, TRAINING_SEED_BASE};
-use hetsearch::policy::td::PRIOR;
-use hetsearch::train;
+use common::{scenario, Scenario};
+use hetsearch::model::{self, Architecture, TRAINING_SEED_BASE};
+use hetsearch::policy::td::{fresh_network, PRIOR};
+use hetsearch::train::{self, TrainOptions};
 
 fn tiny() -> Scenario {
     scenario(&[
@@ -20,66 +21,160 @@ fn tiny() -> Scenario {
     ])
 }
 
-/// Training twice from the same seed writes byte-identical models, and the learning curve.
+fn opts(episodes: u64, jobs: usize) -> TrainOptions {
+    TrainOptions {
+        episodes,
+        seed: 5,
+        batch: 2,
+        jobs,
+        replicas: 2,
+        command: "hetsearch train tiny".into(),
+        checkpoint: None,
+        resume: false,
+    }
+}
+
+fn model_bytes(dir: &std::path::Path) -> Vec<Vec<u8>> {
+    ["uav.bin", "ugv.bin", "replica-1/uav.bin", "replica-1/ugv.bin"]
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).expect("model file"))
+        .collect()
+}
+
+/// One job or two, the same settings give byte-identical models; the curve, its blocks over
+/// replicas and its figure are written, and the models record how they were made.
 #[test]
-fn training_is_reproducible_and_writes_the_curve() {
-    let rt = runtime();
+fn training_gives_the_same_models_whatever_the_job_count() {
     let s = tiny();
     let mut bytes = Vec::new();
-    for _ in 0..2 {
+    for jobs in [1, 2] {
         let dir = tempfile::tempdir().expect("tempdir");
-        let outcome = rt.block_on(train::train(&s, 2, 5, &mut ())).expect("train");
-        let files = train::write_outputs(dir.path(), &outcome).expect("write");
-        assert_eq!(files.len(), 4, "{files:?}");
+        let outcome = train::train(&s, &opts(4, jobs), &mut ()).expect("train");
+        assert_eq!(outcome.episodes_run, 8);
+        let files = train::write_outputs(dir.path(), &outcome, 2).expect("write");
+        assert_eq!(files.len(), 7, "{files:?}");
         let mut curve = csv::Reader::from_path(dir.path().join("learning_curve.csv")).expect("csv");
         let header: Vec<String> = curve.headers().expect("header").iter().map(String::from).collect();
-        assert_eq!(header[..3], ["episode", "world_seed", "ticks"]);
+        assert_eq!(header[..4], ["replica", "episode", "world_seed", "ticks"]);
         let rows: Vec<csv::StringRecord> = curve.records().collect::<Result<_, _>>().expect("rows");
-        assert_eq!(rows.len(), 2, "{rows:?}");
+        assert_eq!(rows.len(), 8, "{rows:?}");
+        assert_eq!(&rows[0][2], (TRAINING_SEED_BASE + 5).to_string().as_str());
+        // Replica 1 trains on its own worlds.
         assert_eq!(
-            (&rows[0][0], &rows[0][1]),
-            ("0", (TRAINING_SEED_BASE + 5).to_string().as_str())
+            &rows[4][2],
+            (TRAINING_SEED_BASE + 5 + train::REPLICA_STRIDE).to_string().as_str()
         );
+        let blocks = csv::Reader::from_path(dir.path().join("learning_blocks.csv"))
+            .expect("blocks")
+            .records()
+            .count();
+        assert_eq!(blocks, 2);
         assert!(dir.path().join("learning_curve.png").metadata().expect("png").len() > 1000);
-        let uav = model::load(&dir.path().join("uav.bin"), "uav").expect("uav model");
-        assert_eq!(uav.meta.episodes, 2);
-        assert_eq!(uav.meta.seeds, [TRAINING_SEED_BASE + 5, TRAINING_SEED_BASE + 6]);
+        let uav = model::load(&dir.path().join("uav.bin"), "uav", &s.config.td).expect("uav model");
+        assert_eq!(uav.meta.episodes, 4);
+        assert_eq!(uav.meta.seeds, [TRAINING_SEED_BASE + 5, TRAINING_SEED_BASE + 8]);
+        assert_eq!(uav.meta.batch, 2);
+        assert_eq!(uav.meta.command, "hetsearch train tiny");
         assert!(!uav.meta.overlaps(1, 20), "training never sees evaluation seeds");
-        assert_eq!(uav.weights.len(), FEATURES);
-        assert_ne!(uav.weights, PRIOR.to_vec(), "the weights learned something");
-        model::load(&dir.path().join("ugv.bin"), "ugv").expect("ugv model");
-        bytes.push((
-            std::fs::read(dir.path().join("uav.bin")).expect("read"),
-            std::fs::read(dir.path().join("ugv.bin")).expect("read"),
-        ));
+        assert_eq!(uav.arch, Architecture::for_config(&s.config.td));
+        let fresh = fresh_network(5, 0, s.config.td.hidden as usize).params();
+        assert_ne!(uav.weights, fresh, "training from scratch moved the weights");
+        bytes.push(model_bytes(dir.path()));
     }
-    assert_eq!(bytes[0], bytes[1], "same seed, same model bytes");
+    assert_eq!(bytes[0], bytes[1], "one job and two: the same model bytes");
+    assert_ne!(bytes[0][0], bytes[0][2], "replicas are independent trainings");
 }
 
-/// A scenario without TD agents has nothing to train.
+/// A training of two episodes, resumed from its checkpoint to four, ends with the models and
+/// the curve of one run of four; a checkpoint of another training is refused.
 #[test]
-fn training_without_td_agents_is_an_error() {
-    let s = scenario(&[]);
-    let err = runtime()
-        .block_on(train::train(&s, 1, 0, &mut ()))
-        .expect_err("greedy only");
-    assert!(matches!(err, train::TrainError::NoTd), "{err}");
-}
+fn a_resumed_training_ends_with_the_models_of_an_uninterrupted_one() {
+    let s = tiny();
+    let whole = train::train(&s, &opts(4, 2), &mut ()).expect("train");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let ckpt = dir.path().join("checkpoint.bin");
+    let with_ckpt = |episodes: u64, resume: bool| TrainOptions {
+        checkpoint: Some(ckpt.clone()),
+        resume,
+        ..opts(episodes, 1)
+    };
+    let first = train::train(&s, &with_ckpt(2, false), &mut ()).expect("first half");
+    assert_eq!(first.episodes_run, 4);
+    let saved = train::Checkpoint::load(&ckpt).expect("readable").expect("saved");
+    assert!(saved.replicas.iter().all(|r| r.done == 2));
+    let resumed = train::train(&s, &with_ckpt(4, true), &mut ()).expect("resume");
+    assert_eq!(resumed.episodes_run, 4, "only the second half runs");
+    assert_eq!(resumed.models, whole.models);
+    assert_eq!(resumed.curve, whole.curve);
+    // Without --resume the checkpoint is ignored and the training starts over.
+    let over = train::train(&s, &with_ckpt(2, false), &mut ()).expect("again");
+    assert_eq!(over.episodes_run, 4);
 
-/// The TD policy, from its hand prior, finds every target of the default scenario; its agents
-/// report finite learned weights.
-#[test]
-fn td_on_the_default_scenario_marks_every_target() {
-    let r = common::run(scenario(&[
+    let other = scenario(&[
+        "world.width=24",
+        "world.height=24",
+        "world.targets=3",
+        "max_ticks=120",
         "team[0].policy=\"td\"",
         "team[1].policy=\"td\"",
         "report.figures=false",
+    ]);
+    let err = train::train(&other, &with_ckpt(4, true), &mut ()).expect_err("another scenario");
+    assert!(err.to_string().contains("another scenario"), "{err}");
+    std::fs::write(&ckpt, b"HSTDCKPT-garbage").expect("write");
+    let err = train::train(&s, &with_ckpt(4, true), &mut ()).expect_err("corrupt");
+    assert!(err.to_string().starts_with(&format!("{}: ", ckpt.display())), "{err}");
+}
+
+/// A scenario without TD agents has nothing to train; zero episodes or batch is refused.
+#[test]
+fn training_without_td_agents_or_episodes_is_an_error() {
+    let err = train::train(&scenario(&[]), &opts(1, 1), &mut ()).expect_err("greedy only");
+    assert!(matches!(err, train::TrainError::NoTd), "{err}");
+    let err = train::train(&tiny(), &TrainOptions { batch: 0, ..opts(1, 1) }, &mut ()).expect_err("batch 0");
+    assert_eq!(err.to_string(), "--batch must be at least 1");
+}
+
+/// With `td.learn = false` an agent's weights are the ones it started from; learning, they move.
+#[test]
+fn frozen_td_agents_keep_their_weights_and_learning_ones_do_not() {
+    for learn in [false, true] {
+        let r = common::run(scenario(&[
+            "world.width=24",
+            "world.height=24",
+            "world.targets=2",
+            "max_ticks=80",
+            "team[0].policy=\"td\"",
+            "team[1].policy=\"td\"",
+            &format!("td.learn={learn}"),
+            "report.figures=false",
+        ]));
+        for a in &r.scenario.agents {
+            let l = r.finals[a.id as usize]
+                .as_ref()
+                .and_then(|f| f.learned.as_ref())
+                .expect("learned weights");
+            let start = fresh_network(r.scenario.config.seed, a.kind, 32).params();
+            assert_eq!(l.weights == start, !learn, "agent {} learn {learn}", a.id);
+            assert_eq!(l.updates > 0, learn);
+        }
+    }
+}
+
+/// The hand prior (the linear value function without a model) finds every target of the default
+/// scenario, and reports finite weights.
+#[test]
+fn td_with_the_hand_prior_marks_every_target() {
+    let r = common::run(scenario(&[
+        "team[0].policy=\"td\"",
+        "team[1].policy=\"td\"",
+        "td.value=\"linear\"",
+        "report.figures=false",
     ]));
     assert!(r.ticks_to_mark_all().is_some(), "all marked: {:?}", r.marked_at);
-    assert!(r.lost.iter().all(|l| l.is_none()));
     for f in r.finals.iter() {
         let l = f.as_ref().and_then(|f| f.learned.as_ref()).expect("learned weights");
-        assert_eq!(l.weights.len(), FEATURES);
+        assert_eq!(l.weights.len(), PRIOR.len());
         assert!(l.updates > 0 && l.weights.iter().all(|w| w.is_finite()));
     }
 }

@@ -83,6 +83,9 @@ pub struct Agent {
     pending_claims: Option<crate::ownership::Claims>,
     /// Where it was and which move it chose last tick (for the border feedback).
     last_move: Option<(Pos, Move)>,
+    /// Ticks acted, and of those the ticks it stood where its own responsible map gives its kind.
+    acted: u64,
+    in_region: u64,
     /// The receive side.
     pub mailbox: Mailbox,
 }
@@ -137,6 +140,8 @@ impl Agent {
                 .then(|| Ownership::new(id, spec.kind, ownership_params(cfg), &same)),
             pending_claims: None,
             last_move: None,
+            acted: 0,
+            in_region: 0,
             evicted: None,
             summary_wanted: false,
             summary_sent: None,
@@ -259,6 +264,8 @@ impl Agent {
             peer_tiles: &self.peer_tiles,
             peers: &self.peers,
         };
+        self.acted += 1;
+        self.in_region += u64::from(self.responsible.kind_at(m.pos) == self.kind);
         self.policy.learn(&feedback, &view);
         let mv = self.policy.select(&view, &mut self.rng);
         self.last_move = Some((m.pos, mv));
@@ -458,6 +465,8 @@ impl Agent {
             observations_fused: self.fused.len(),
             messages: self.mailbox.counters.clone(),
             learned: self.policy.learned(),
+            ticks_acted: self.acted,
+            ticks_in_region: self.in_region,
         }
     }
 

@@ -49,7 +49,7 @@ pub use kinds::{load_kind, parse_kind, KindConfig, SensorConfig, BUILTIN_KINDS};
 pub use overrides::apply_override;
 pub use report::ReportConfig;
 pub use runtime::{RuntimeConfig, RuntimeMode, StopRule, SINGLE_THREAD_TEAM};
-pub use td::{RewardConfig, TdConfig, TraceKind};
+pub use td::{RewardConfig, TdConfig, TraceKind, ValueKind};
 pub use team::{PolicyKind, TeamConfig};
 pub use world::{CanopyConfig, PriorKind, StartKind, WorldConfig};
 

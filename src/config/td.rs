@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::check::{check_open_low, check_prob, check_range};
 use super::ConfigError;
 
-/// TD(λ) learning parameters (`[td]`): SARSA(λ) with linear move values.
+/// TD(λ) learning parameters (`[td]`): SARSA(λ) over the value of each candidate move.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TdConfig {
@@ -27,12 +27,19 @@ pub struct TdConfig {
     pub epsilon_decay: f64,
     /// Floor ε never decays below, a probability. Default 0.01; 0..=epsilon.
     pub epsilon_min: f64,
-    /// Eligibility traces: `accumulating` (e ← γλe + φ) or `replacing` (e ← max(γλe, φ)).
+    /// Eligibility traces: `accumulating` (e ← γλe + ∇q) or `replacing` (e ← max(γλe, φ)).
     ///
-    /// Default `accumulating`.
+    /// Default `accumulating`. The network's traces always accumulate (a gradient has no
+    /// natural cap); `replacing` applies to the linear value function.
     pub trace: TraceKind,
     /// Learn online during the run. Default true; false runs the model's weights frozen.
     pub learn: bool,
+    /// The value function: `network` (a small neural network over the agent's egocentric,
+    /// multi-resolution view of its own maps) or `linear` (weights over 13 hand-made features,
+    /// started from the hand prior without a model). Default `network`.
+    pub value: ValueKind,
+    /// Hidden units of the network value function. Default 32; 1..=64.
+    pub hidden: u32,
     /// Reward weights (`[td.reward]`). Default: [`RewardConfig::default`].
     pub reward: RewardConfig,
 }
@@ -48,7 +55,29 @@ impl Default for TdConfig {
             epsilon_min: 0.01,
             trace: TraceKind::Accumulating,
             learn: true,
+            value: ValueKind::Network,
+            hidden: 32,
             reward: RewardConfig::default(),
+        }
+    }
+}
+
+/// Which function approximates the value of a move.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ValueKind {
+    /// One hidden tanh layer over the egocentric view (`policy::td::inputs`).
+    Network,
+    /// Linear in 13 hand-made features of the move (`policy::td::linear`).
+    Linear,
+}
+
+impl ValueKind {
+    /// The name in config files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ValueKind::Network => "network",
+            ValueKind::Linear => "linear",
         }
     }
 }
@@ -116,6 +145,7 @@ pub fn validate(t: &TdConfig) -> Result<(), ConfigError> {
     check_prob("td.epsilon", t.epsilon)?;
     check_open_low("td.epsilon_decay", t.epsilon_decay, 0.0, 1.0, "0 < d <= 1")?;
     check_range("td.epsilon_min", t.epsilon_min, 0.0, t.epsilon, "0..=td.epsilon")?;
+    check_range("td.hidden", f64::from(t.hidden), 1.0, 64.0, "1..=64")?;
     let r = &t.reward;
     for (key, v) in [
         ("td.reward.region", r.region),

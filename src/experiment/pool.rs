@@ -120,10 +120,37 @@ pub fn run_jobs<T, E, S, D>(
     workers: usize,
     summarise: S,
     progress: &mut dyn PoolProgress,
-    mut on_done: D,
+    on_done: D,
 ) -> Result<(), E>
 where
     T: Send,
+    S: Fn(&RunRecord) -> T + Sync,
+    D: FnMut(usize, Result<T, JobFailure>) -> Result<(), E>,
+{
+    run_jobs_with(
+        jobs,
+        workers,
+        |s: &Arc<Scenario>| run_one(s.clone()),
+        summarise,
+        progress,
+        on_done,
+    )
+}
+
+/// [`run_jobs`] over any jobs, each run by `run` (training runs its episodes with models in
+/// memory).
+pub fn run_jobs_with<J, T, E, R, S, D>(
+    jobs: &[J],
+    workers: usize,
+    run: R,
+    summarise: S,
+    progress: &mut dyn PoolProgress,
+    mut on_done: D,
+) -> Result<(), E>
+where
+    J: Sync,
+    T: Send,
+    R: Fn(&J) -> Result<RunRecord, JobFailure> + Sync,
     S: Fn(&RunRecord) -> T + Sync,
     D: FnMut(usize, Result<T, JobFailure>) -> Result<(), E>,
 {
@@ -138,16 +165,15 @@ where
     let result = std::thread::scope(|scope| {
         for _ in 0..workers.clamp(1, jobs.len()) {
             let tx = tx.clone();
-            let (next, stop, summarise) = (&next, &stop, &summarise);
+            let (next, stop, summarise, run) = (&next, &stop, &summarise, &run);
             scope.spawn(move || loop {
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
                 let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(scenario) = jobs.get(i) else { break };
-                let scenario = scenario.clone();
+                let Some(job) = jobs.get(i) else { break };
                 let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                    run_one(scenario).map(|record| summarise(&record))
+                    run(job).map(|record| summarise(&record))
                 }))
                 .unwrap_or_else(|panic| {
                     let message = panic

@@ -200,7 +200,10 @@ pub fn build(
     model: Option<&TdModel>,
 ) -> Result<Box<dyn Policy>, PolicyError> {
     match kind {
-        PolicyKind::Td => Ok(Box::new(Td::for_agent(scenario, model))),
+        PolicyKind::Td => {
+            let kind = scenario.agents.get(id as usize).map_or(0, |a| a.kind);
+            Ok(Box::new(Td::for_agent(scenario, kind, model)))
+        }
         PolicyKind::Ergodic => Ok(Box::new(Ergodic::for_agent(scenario, id))),
         PolicyKind::Hedac => Ok(Box::new(Hedac::for_agent(scenario, id))),
         PolicyKind::Greedy => Ok(Box::new(Greedy::default())),
@@ -209,13 +212,14 @@ pub fn build(
     }
 }
 
-/// Most weights a [`Learned`] report may carry.
-pub const MAX_WEIGHTS: usize = 64;
+/// Most weights a [`Learned`] report may carry: a network of the largest `td.hidden` fits.
+pub const MAX_WEIGHTS: usize = 8192;
 
 /// A learning policy's state at the end of a run, for training across episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Learned {
-    /// Final weights, one per feature (at most [`MAX_WEIGHTS`]).
+    /// Final weights: one per feature, or the network's flattened parameters (at most
+    /// [`MAX_WEIGHTS`]).
     pub weights: Vec<f64>,
     /// Total reward the agent earned in the run.
     pub reward: f64,

@@ -493,6 +493,11 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 if report.learned.as_ref().is_some_and(|l| !l.is_valid()) {
                     report.learned = None;
                 }
+                // More ticks in its region than it acted is not a count: none is kept.
+                if report.ticks_in_region > report.ticks_acted {
+                    report.ticks_in_region = 0;
+                    report.ticks_acted = 0;
+                }
                 finals[agent as usize] = Some(*report);
             }
             Some(Action::MapRows {

@@ -128,6 +128,10 @@ pub struct FinalReport {
     pub messages: MessageCounters,
     /// What a learning policy learned (the TD policy's weights); `None` for other policies.
     pub learned: Option<Learned>,
+    /// Ticks it acted.
+    pub ticks_acted: u64,
+    /// Of those, the ticks it stood where its own responsible map gives its kind.
+    pub ticks_in_region: u64,
 }
 
 /// A message from an agent to the world.
