@@ -5,7 +5,7 @@ Each ARM is `LABEL=CONFIG[;KEY=VALUE;...]`: a scenario file and `--set` override
 on the same world seeds (tasks mode, release build, `hetsearch run`), two runs at a time. Prints
 per arm the median ticks to mark every target (a run that did not counts at `max_ticks`), the
 share that marked all, false marks, and per kind the share of time in its own responsible region
-and of looks under canopy; then, against the first arm, the ratio of medians with a paired
+and of looks under canopy; then the first arm's median over each other arm's, with a paired
 bootstrap 95% interval (seeds resampled together, 2,000 draws, fixed generator seed).
 
     benches/td_eval.py --seeds 2000001 40 --out runs/eval.csv \\
@@ -90,11 +90,11 @@ def main():
         for r in rs:
             rows.append({"arm": label, **{k: r[k] for k in ("seed", "ticks", "all_marked", "false_marks")},
                          "region": json.dumps(r["region"]), "canopy": json.dumps(r["canopy"])})
-    base = arms[0][0]
+    first = arms[0][0]
     rng = random.Random(12345)
-    b = [results[(base, s)]["ticks"] for s in seeds]
-    for label, _, _ in arms[1:]:
-        x = [results[(label, s)]["ticks"] for s in seeds]
+    x = [results[(first, s)]["ticks"] for s in seeds]
+    for base, _, _ in arms[1:]:
+        b = [results[(base, s)]["ticks"] for s in seeds]
         ratio = median(x) / median(b)
         draws = []
         for _ in range(2000):
@@ -102,7 +102,7 @@ def main():
             draws.append(median([x[i] for i in idx]) / median([b[i] for i in idx]))
         draws.sort()
         wins = sum(xi < bi for xi, bi in zip(x, b))
-        print(f"{label} / {base}: ratio of medians {ratio:.3f}, 95% CI {draws[49]:.3f}-{draws[1949]:.3f}; "
+        print(f"{first} / {base}: ratio of medians {ratio:.3f}, 95% CI {draws[49]:.3f}-{draws[1949]:.3f}; "
               f"faster on {wins}/{len(seeds)} seeds")
     if a.out:
         os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)

@@ -182,7 +182,11 @@ fn main() -> ExitCode {
             quiet,
         } => match load(Some(&config), &set) {
             Ok(s) => {
-                let command = std::env::args().collect::<Vec<_>>().join(" ");
+                // The command as a user would type it: the program's name, not its path.
+                let command = std::iter::once("hetsearch".to_string())
+                    .chain(std::env::args().skip(1))
+                    .collect::<Vec<_>>()
+                    .join(" ");
                 let opts = hetsearch::train::TrainOptions {
                     episodes,
                     seed,

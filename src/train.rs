@@ -28,7 +28,7 @@
 //! folder, the others' under `replica-<r>/`) and the learning curve (CSV and PNG).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 

@@ -178,3 +178,148 @@ fn td_with_the_hand_prior_marks_every_target() {
         assert!(l.updates > 0 && l.weights.iter().all(|w| w.is_finite()));
     }
 }
+
+/// A TD agent holds each chosen move `td.hold` ticks: away from the border, every heading
+/// lasts a multiple of the hold (the same move may be chosen again).
+#[test]
+fn td_agents_hold_each_chosen_move() {
+    for hold in [1u32, 4] {
+        let r = common::run(scenario(&[
+            "world.width=32",
+            "world.height=32",
+            "world.targets=2",
+            "max_ticks=120",
+            "team[0].policy=\"td\"",
+            "team[1].policy=\"td\"",
+            "td.epsilon=0.5",
+            "td.epsilon_min=0.5",
+            &format!("td.hold={hold}"),
+            "report.figures=false",
+        ]));
+        let (w, h) = (32, 32);
+        let mut short = 0;
+        for (a, traj) in r.trajectories.iter().enumerate() {
+            let speed = r.scenario.kinds[r.scenario.agents[a].kind].speed as i32;
+            let steps: Vec<(i32, i32)> = traj.windows(2).map(|p| (p[1].x - p[0].x, p[1].y - p[0].y)).collect();
+            // Runs of one step vector, and where each ended.
+            let mut i = 0;
+            while i < steps.len() {
+                let mut j = i;
+                while j + 1 < steps.len() && steps[j + 1] == steps[i] {
+                    j += 1;
+                }
+                let len = (j - i + 1) as u32;
+                let end = traj[j + 1];
+                // Near the border a held move may be clipped (and then looks like another
+                // step) or would leave the grid: the hold may end there.
+                let at_border = end.x < speed || end.y < speed || end.x >= w - speed || end.y >= h - speed;
+                // A run shorter than the hold ends at the border or at the end of the run, or
+                // is followed by the same move chosen again (runs then are multiples).
+                if len % hold != 0 && !at_border && j + 1 < steps.len() {
+                    panic!("agent {a}: a heading of {len} ticks with hold {hold} at {end:?}: {steps:?}");
+                }
+                short += usize::from(len < hold);
+                i = j + 1;
+            }
+        }
+        if hold == 1 {
+            assert_eq!(short, 0);
+        }
+    }
+}
+
+/// The shipped default models load, find every target of a held-out world, and do it sooner
+/// than the untrained network they started from.
+#[test]
+fn the_shipped_models_find_every_target_sooner_than_a_fresh_network() {
+    let config = common::manifest_path("configs/default-td.toml");
+    let text = std::fs::read_to_string(&config).expect("config");
+    let dir = config.parent().expect("folder");
+    let set = ["seed=3".to_string(), "report.figures=false".to_string()];
+    let s = Scenario::from_toml(&text, dir, &set).expect("valid");
+    let trained = common::run(s)
+        .ticks_to_mark_all()
+        .expect("the shipped models mark every target");
+    // The same scenario without the model lines: the default with TD agents.
+    let fresh = common::run(scenario(&[
+        "seed=3",
+        "team[0].policy=\"td\"",
+        "team[1].policy=\"td\"",
+        "report.figures=false",
+    ]))
+    .ticks_to_mark_all();
+    assert!(fresh.is_none_or(|t| t > trained), "trained {trained}, fresh {fresh:?}");
+}
+
+/// `hetsearch train` from the command line: models, curve and checkpoint; `--resume` runs only
+/// the episodes still to do; a model of another width is refused when a run loads it, in one
+/// line naming the file and what differs.
+#[test]
+fn train_command_writes_models_resumes_and_a_mismatched_model_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("m");
+    let bin = env!("CARGO_BIN_EXE_hetsearch");
+    let config = common::manifest_path("configs/default.toml");
+    let args = |episodes: &str| {
+        let mut a: Vec<String> = vec![
+            "train".into(),
+            config.display().to_string(),
+            "--episodes".into(),
+            episodes.into(),
+        ];
+        for s in [
+            "world.width=24",
+            "world.height=24",
+            "world.targets=2",
+            "max_ticks=100",
+            "team[0].policy=\"td\"",
+            "team[1].policy=\"td\"",
+        ] {
+            a.push("--set".into());
+            a.push(s.into());
+        }
+        a.extend(["--batch".into(), "1".into(), "--out".into(), out.display().to_string()]);
+        a
+    };
+    let run = |a: Vec<String>| std::process::Command::new(bin).args(a).output().expect("runs");
+    let first = run(args("2"));
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    for f in [
+        "uav.bin",
+        "ugv.bin",
+        "learning_curve.csv",
+        "learning_blocks.csv",
+        "learning_curve.png",
+        "checkpoint.bin",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let mut again = args("3");
+    again.push("--resume".into());
+    let second = run(again);
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    let stdout = String::from_utf8_lossy(&second.stdout);
+    assert!(stdout.starts_with("1 episodes in"), "{stdout}");
+    let m = model::decode_model(&std::fs::read(out.join("uav.bin")).expect("read")).expect("decodes");
+    assert_eq!(m.meta.episodes, 3);
+    assert!(m.meta.command.starts_with("hetsearch train "), "{}", m.meta.command);
+
+    let refused = std::process::Command::new(bin)
+        .args(["run", &config.display().to_string(), "-q", "--out"])
+        .arg(dir.path().join("run"))
+        .args(["--set", "world.width=24", "--set", "world.height=24"])
+        .args(["--set", "team[0].policy=\"td\"", "--set", "td.hidden=16"])
+        .args(["--set", &format!("team[0].model=\"{}\"", out.join("uav.bin").display())])
+        .output()
+        .expect("runs");
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("team[0].model:")
+            && err.contains("uav.bin")
+            && err.contains("32 hidden")
+            && err.contains("16 hidden"),
+        "{err}"
+    );
+}

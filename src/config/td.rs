@@ -40,6 +40,13 @@ pub struct TdConfig {
     pub value: ValueKind,
     /// Hidden units of the network value function. Default 32; 1..=64.
     pub hidden: u32,
+    /// Ticks a chosen move is held before the agent chooses again (a semi-Markov step: the
+    /// held ticks' rewards are one transition). Default 5; 1 chooses every tick; 1..=100. A move
+    /// that would leave the grid ends the hold.
+    ///
+    /// benches/README.md ("Training") records why 5: held moves stop a per-tick chooser's
+    /// dithering between near-equal values.
+    pub hold: u32,
     /// Reward weights (`[td.reward]`). Default: [`RewardConfig::default`].
     pub reward: RewardConfig,
 }
@@ -57,6 +64,7 @@ impl Default for TdConfig {
             learn: true,
             value: ValueKind::Network,
             hidden: 32,
+            hold: 5,
             reward: RewardConfig::default(),
         }
     }
@@ -146,6 +154,7 @@ pub fn validate(t: &TdConfig) -> Result<(), ConfigError> {
     check_open_low("td.epsilon_decay", t.epsilon_decay, 0.0, 1.0, "0 < d <= 1")?;
     check_range("td.epsilon_min", t.epsilon_min, 0.0, t.epsilon, "0..=td.epsilon")?;
     check_range("td.hidden", f64::from(t.hidden), 1.0, 64.0, "1..=64")?;
+    check_range("td.hold", f64::from(t.hold), 1.0, 100.0, "1..=100")?;
     let r = &t.reward;
     for (key, v) in [
         ("td.reward.region", r.region),

@@ -72,8 +72,16 @@ pub struct Td {
     epsilon_min: f64,
     learn: bool,
     reward: RewardConfig,
-    /// The reward of the last move, once `learn` ran.
-    pending: Option<f64>,
+    /// Ticks a chosen move is held (at least 1), and the move held now with its ticks left.
+    hold: u32,
+    held: Option<(usize, u32)>,
+    /// The current segment's reward discounted to its start, its ticks, and `γ^ticks`.
+    segment: f64,
+    segment_ticks: u32,
+    segment_discount: f64,
+    gamma: f64,
+    /// The maps were refreshed on a held tick: rebuild what depends on them at the next choice.
+    stale: bool,
     trail: VecDeque<Pos>,
     total_reward: f64,
     updates: u64,
@@ -130,11 +138,23 @@ impl Td {
             epsilon_min: config.epsilon_min,
             learn: config.learn,
             reward: config.reward.clone(),
-            pending: None,
+            hold: config.hold.max(1),
+            held: None,
+            segment: 0.0,
+            segment_ticks: 0,
+            segment_discount: 1.0,
+            gamma: config.gamma,
+            stale: false,
             trail: VecDeque::with_capacity(TRAIL),
             total_reward: 0.0,
             updates: 0,
         }
+    }
+
+    /// Hold each chosen move `ticks` ticks (at least 1).
+    pub fn holding(mut self, ticks: u32) -> Td {
+        self.hold = ticks.max(1);
+        self
     }
 
     /// The policy of an agent of kind `kind` whose team entry's model is `model`.
@@ -143,7 +163,7 @@ impl Td {
     /// ([`crate::model::load_entry`]); one that still does not fit is ignored, as if absent.
     pub fn for_agent(scenario: &Scenario, kind: usize, model: Option<&TdModel>) -> Td {
         let td = &scenario.config.td;
-        match td.value {
+        let policy = match td.value {
             ValueKind::Linear => {
                 let w = model
                     .filter(|m| m.weights.len() == PRIOR.len())
@@ -158,7 +178,8 @@ impl Td {
                 let w = &scenario.config.world;
                 Td::network(td, net, scenario.config.max_ticks, w.targets)
             }
-        }
+        };
+        policy.holding(td.hold)
     }
 
     /// The current weights (the network's flattened parameters).
@@ -194,6 +215,12 @@ impl Td {
     /// each.
     fn evaluate(&mut self, view: &View<'_>) -> [f64; 9] {
         let mut q = [0.0; 9];
+        if std::mem::take(&mut self.stale) {
+            match &mut self.value {
+                Value::Linear { hand, .. } => hand.invalidate(),
+                Value::Network { ego, .. } => ego.invalidate(),
+            }
+        }
         match &mut self.value {
             Value::Linear { sarsa, hand, phis, .. } => {
                 **phis = hand.features(view, &self.trail);
@@ -228,8 +255,33 @@ impl Td {
     }
 }
 
+impl Td {
+    fn remember(&mut self, pos: Pos) {
+        if self.trail.len() == TRAIL {
+            self.trail.pop_front();
+        }
+        self.trail.push_back(pos);
+    }
+
+    fn started(&self) -> bool {
+        match &self.value {
+            Value::Linear { prev, .. } => prev.is_some(),
+            Value::Network { prev, .. } => prev.is_some(),
+        }
+    }
+}
+
 impl Policy for Td {
     fn select(&mut self, view: &View<'_>, rng: &mut Rng) -> Move {
+        if let Some((c, left)) = self.held {
+            let mv = Move::ALL[c];
+            if left > 0 && !mv.leaves_grid(view.pos, view.speed, view.width, view.height) {
+                self.held = Some((c, left - 1));
+                self.stale |= view.refreshed;
+                self.remember(view.pos);
+                return mv;
+            }
+        }
         let q = self.evaluate(view);
         let explore = rng.random::<f64>() < self.next_epsilon();
         let choice = if explore {
@@ -243,47 +295,42 @@ impl Policy for Td {
             }
             best.1
         };
-        let pending = self.pending.take();
+        // The segment that ends now: its discounted reward and length.
+        let (r, ticks) = (self.segment, self.segment_ticks);
+        (self.segment, self.segment_ticks, self.segment_discount) = (0.0, 0, 1.0);
+        let learn = self.learn && ticks > 0;
         match &mut self.value {
             Value::Linear { sarsa, phis, prev, .. } => {
-                if self.learn {
-                    if let (Some(p), Some(r)) = (prev.as_ref(), pending) {
-                        sarsa.update(p, r, Some(&phis[choice]));
-                        self.updates += 1;
-                    }
+                if let (true, Some(p)) = (learn, prev.as_ref()) {
+                    sarsa.update_held(p, r, Some(&phis[choice]), ticks);
+                    self.updates += 1;
                 }
                 *prev = Some(phis[choice]);
             }
             Value::Network { sarsa, x, prev, .. } => {
-                if self.learn {
-                    if let (Some(p), Some(r)) = (prev.as_ref(), pending) {
-                        sarsa.update(&p[..], r, Some(q[choice]));
-                        self.updates += 1;
-                    }
+                if let (true, Some(p)) = (learn, prev.as_ref()) {
+                    sarsa.update_held(&p[..], r, Some(q[choice]), ticks);
+                    self.updates += 1;
                 }
                 let mut col = prev.take().unwrap_or_else(|| Box::new([0.0; INPUTS]));
                 col.copy_from_slice(x.column(choice).as_slice());
                 *prev = Some(col);
             }
         }
-        if self.trail.len() == TRAIL {
-            self.trail.pop_front();
-        }
-        self.trail.push_back(view.pos);
+        self.held = Some((choice, self.hold - 1));
+        self.remember(view.pos);
         Move::ALL[choice]
     }
 
     fn learn(&mut self, feedback: &Feedback, view: &View<'_>) {
-        let started = match &self.value {
-            Value::Linear { prev, .. } => prev.is_some(),
-            Value::Network { prev, .. } => prev.is_some(),
-        };
-        if !started {
+        if !self.started() {
             return;
         }
         let r = self.reward(feedback, view);
         self.total_reward += r;
-        self.pending = Some(r);
+        self.segment += self.segment_discount * r;
+        self.segment_discount *= self.gamma;
+        self.segment_ticks += 1;
     }
 
     fn wants_information(&self) -> bool {

@@ -133,6 +133,12 @@ impl Ego {
         }
     }
 
+    /// Rebuild the tables at the next call: the maps were refreshed on a tick the inputs were not
+    /// computed.
+    pub fn invalidate(&mut self) {
+        self.built = false;
+    }
+
     fn rebuild(&mut self, view: &View<'_>) {
         let (w, h) = (view.width, view.height);
         let positive = |v: f32| if v.is_finite() && v > 0.0 { v } else { 0.0 };

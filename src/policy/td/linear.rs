@@ -94,14 +94,25 @@ impl LinearSarsa {
     /// with features `next` (`None` at the end of an episode). Decays the trace by γλ and takes
     /// in `phi`, computes `δ = r + γ·w·next − w·phi` and moves `w` by `α·δ·e`.
     pub fn update(&mut self, phi: &[f64], r: f64, next: Option<&[f64]>) -> f64 {
-        let decay = self.gamma * self.lambda;
+        self.update_held(phi, r, next, 1)
+    }
+
+    /// [`LinearSarsa::update`] for a move held `ticks` ticks: `r` is the segment's reward
+    /// discounted to its start, the next value is discounted by `γ^ticks` and the trace decays by
+    /// `(γλ)^ticks`.
+    pub fn update_held(&mut self, phi: &[f64], r: f64, next: Option<&[f64]>, ticks: u32) -> f64 {
+        let (mut discount, mut decay) = (1.0, 1.0);
+        for _ in 0..ticks.max(1) {
+            discount *= self.gamma;
+            decay *= self.gamma * self.lambda;
+        }
         for (e, &x) in self.e.iter_mut().zip(phi) {
             *e = match self.trace {
                 TraceKind::Accumulating => decay * *e + x,
                 TraceKind::Replacing => (decay * *e).max(x),
             };
         }
-        let delta = r + next.map_or(0.0, |n| self.gamma * self.value(n)) - self.value(phi);
+        let delta = r + next.map_or(0.0, |n| discount * self.value(n)) - self.value(phi);
         for (w, e) in self.w.iter_mut().zip(&self.e) {
             *w += self.alpha * delta * e;
         }
@@ -123,6 +134,11 @@ pub struct HandFeatures {
 }
 
 impl HandFeatures {
+    /// Forget the normalisers: the maps were refreshed on a tick the features were not computed.
+    pub fn invalidate(&mut self) {
+        self.scale = None;
+    }
+
     /// The features of all nine moves ([`Move::ALL`] order) from the agent's view.
     pub fn features(&mut self, view: &View<'_>, trail: &VecDeque<Pos>) -> [Features; 9] {
         let (w, h) = (view.width, view.height);

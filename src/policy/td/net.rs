@@ -147,16 +147,27 @@ impl NetSarsa {
     /// From the move with input `x`, reward `r`, to the next chosen move whose value under the
     /// current weights is `next` (`None` at the end of an episode).
     pub fn update(&mut self, x: &[f64], r: f64, next: Option<f64>) -> f64 {
+        self.update_held(x, r, next, 1)
+    }
+
+    /// [`NetSarsa::update`] for a move held `ticks` ticks (a semi-Markov step): `r` is the
+    /// segment's reward discounted to its start, the next value is discounted by `γ^ticks` and
+    /// the traces decay by `(γλ)^ticks`.
+    pub fn update_held(&mut self, x: &[f64], r: f64, next: Option<f64>, ticks: u32) -> f64 {
+        let (mut discount, mut decay) = (1.0, 1.0);
+        for _ in 0..ticks.max(1) {
+            discount *= self.gamma;
+            decay *= self.gamma * self.lambda;
+        }
         let n = &self.net;
         let xv = DVector::from_column_slice(x);
         let mut h = &n.w1 * &xv;
         h += &n.b1;
         h.apply(|v| *v = v.tanh());
         let q = n.w2.dot(&h) + n.b2;
-        let delta = r + next.map_or(0.0, |v| self.gamma * v) - q;
+        let delta = r + next.map_or(0.0, |v| discount * v) - q;
         // ∂q/∂b₁ = w₂ ⊙ (1 − h²); ∂q/∂W₁ = that ⊗ x; ∂q/∂w₂ = h; ∂q/∂b₂ = 1.
         let g1 = n.w2.zip_map(&h, |w, h| w * (1.0 - h * h));
-        let decay = self.gamma * self.lambda;
         let e = &mut self.e;
         e.w1.ger(1.0, &g1, &xv, decay);
         e.b1 *= decay;
