@@ -8,9 +8,11 @@
 //! deposits 4 footprints and runs its Gauss–Seidel sweeps. The maps are not refreshed during the
 //! step groups; the refresh (re-projecting or re-binning the target) is timed separately.
 //!
-//! A TD step (`td_step`) computes the inputs of the nine candidate moves from the agent's view
-//! and values them, and learns from the previous move (SARSA(λ) with traces): everything a TD
-//! agent adds to a tick; `td_refresh` is the same on a tick that rebuilds its tables. The
+//! A TD step (`td_step`) on a decision tick computes the inputs of the nine candidate moves from
+//! the agent's view, values them, and learns from the previous move (SARSA(λ) with traces):
+//! everything a TD agent adds to a tick. With the default hold of 5 ticks, four steps in five
+//! only keep the move (`network`, `linear`); `*_hold1` decides every step. `td_refresh` is the
+//! same on a tick that rebuilds the tables. The
 //! `greedy_step` group is the baseline the TD policy is held against.
 //!
 //! `cargo bench --bench policy` runs the groups `ergodic_step`, `ergodic_refresh`, `hedac_step`,
@@ -278,9 +280,17 @@ fn td<M: Measurement>(c: &mut Criterion<M>, suffix: &str) {
         value: ValueKind::Linear,
         ..TdConfig::default()
     };
-    let network = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6);
-    let linear = |_k: usize| Td::linear(&lin, &PRIOR);
-    for (name, make) in [("network", &network as &dyn Fn(usize) -> Td), ("linear", &linear)] {
+    let network = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6).holding(net.hold);
+    // Every step a decision: the inputs of nine moves, their values and a SARSA(λ) update.
+    let decide = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6).holding(1);
+    let linear = |_k: usize| Td::linear(&lin, &PRIOR).holding(lin.hold);
+    let linear_decide = |_k: usize| Td::linear(&lin, &PRIOR).holding(1);
+    for (name, make) in [
+        ("network", &network as &dyn Fn(usize) -> Td),
+        ("network_hold1", &decide),
+        ("linear", &linear),
+        ("linear_hold1", &linear_decide),
+    ] {
         let mut team = Team::new(size, &kinds, make);
         for _ in 0..8 {
             team.step(&maps, true);
@@ -336,8 +346,12 @@ fn summary() {
         ("hedac_refresh", "256x256"),
         ("td_step", "network_64x64"),
         ("td_refresh", "network_64x64"),
+        ("td_step", "network_hold1_64x64"),
+        ("td_refresh", "network_hold1_64x64"),
         ("td_step", "linear_64x64"),
         ("td_refresh", "linear_64x64"),
+        ("td_step", "linear_hold1_64x64"),
+        ("td_refresh", "linear_hold1_64x64"),
         ("greedy_step", "64x64"),
     ];
     let show = |ns: Option<f64>| match ns {

@@ -41,9 +41,9 @@
 //! - [`runtime`]: the world's lockstep loop, supervision, tasks and processes modes.
 //! - `figures`: PNG figures like a paper's: maps, overlays, line charts.
 //! - [`report`]: `results.json`, `timeline.csv` and the run's figures.
-//! - [`train`]: training TD models over episodes of real runs on fresh worlds.
 //! - [`experiment`]: many runs in parallel — `compare` (policies on held-out seeds) and `sweep`
-//!   (resumable parameter sweeps with scaling fits).
+//!   (resumable parameter sweeps with scaling fits) — on its job pool.
+//! - [`train`]: training TD models over episodes of real runs on fresh worlds, on that pool.
 //!
 //! # The API
 //!

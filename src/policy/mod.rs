@@ -214,6 +214,7 @@ pub fn build(
 
 /// Most weights a [`Learned`] report may carry: a network of the largest `td.hidden` fits.
 pub const MAX_WEIGHTS: usize = 8192;
+const _: () = assert!(crate::model::network_params(crate::model::INPUTS, 64) <= MAX_WEIGHTS);
 
 /// A learning policy's state at the end of a run, for training across episodes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

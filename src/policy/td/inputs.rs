@@ -39,8 +39,8 @@ use crate::belief::{sigmoid, softplus};
 use crate::grid::{Move, Pos, Rect};
 use crate::policy::View;
 
-/// Name of this input layout; a model trained on another cannot be used.
-pub const INPUT_SET: &str = "td-ego-v1";
+pub use crate::model::{INPUTS, INPUT_SET};
+
 /// Map channels per box.
 pub const CHANNELS: usize = 8;
 /// Boxes per move.
@@ -51,8 +51,8 @@ pub const EXTRAS: usize = 10;
 const GOAL_TAU_TICKS: f64 = 8.0;
 /// Damping of a goal cell within a peer of its kind's footprint.
 const GOAL_PEER_DAMP: f64 = 0.2;
-/// Inputs per move.
-pub const INPUTS: usize = POINTS * CHANNELS + EXTRAS;
+// The layout the model files name.
+const _: () = assert!(INPUTS == POINTS * CHANNELS + EXTRAS);
 
 /// The channels' names, in input order within a box.
 pub const CHANNEL_NAMES: [&str; CHANNELS] = [
@@ -65,6 +65,10 @@ pub const CHANNEL_NAMES: [&str; CHANNELS] = [
     "peers_other",
     "trail",
 ];
+
+/// Sentinels of a cell's target probability: marked, and without evidence (the prior's).
+const MARKED: f64 = -1.0;
+const PRIOR: f64 = -2.0;
 
 /// The maps' channels with a summed-area table.
 const MAPS: usize = 5;
@@ -113,6 +117,8 @@ pub struct Ego {
     targets: f64,
     /// The information goal and the target goal of the last refresh.
     goals: [Option<Pos>; 2],
+    /// Per cell, the target probability at the last refresh (or a sentinel).
+    probs: Vec<f64>,
 }
 
 /// One box: its centre and side.
@@ -169,14 +175,23 @@ impl Ego {
         // Marked targets are found: they leave the expected count.
         let mut marked: Vec<usize> = b.marked().iter().map(|c| c.y as usize * w + c.x as usize).collect();
         marked.sort_unstable();
-        st.build(w, h, |i| {
+        // Each cell's target probability once, for the table and the target goal: MARKED for a
+        // marked cell, PRIOR for one without evidence.
+        let probs = &mut self.probs;
+        probs.clear();
+        probs.extend((0..w * h).map(|i| {
             if marked.binary_search(&i).is_ok() {
-                0.0
+                MARKED
             } else if ev[i] == 0 && dv.get(i).is_none_or(|&d| d == 0) {
-                prior
+                PRIOR
             } else {
-                sigmoid(b.logodds_at(i)) as f32
+                sigmoid(b.logodds_at(i))
             }
+        }));
+        st.build(w, h, |i| match probs[i] {
+            MARKED => 0.0,
+            PRIOR => prior,
+            p => p as f32,
         });
         sg.build(w, h, |i| {
             let c = Pos::new((i % w) as i32, (i / w) as i32);
@@ -187,7 +202,7 @@ impl Ego {
             }
         });
         sc.build(w, h, |i| cover.get(i).map_or(0.0, |&c| f32::from(c.min(1))));
-        self.goals = goals(view, rate.map(|r| (r.as_slice(), rs)), &marked, prior, ev, dv);
+        self.goals = goals(view, rate.map(|r| (r.as_slice(), rs)), &self.probs, prior);
         self.built = true;
     }
 
@@ -385,14 +400,7 @@ fn heading(pos: Pos, mv: Move, goal: Option<Pos>) -> f64 {
 
 /// The refresh's two goals: the best travel-discounted information-gain cell, and the best
 /// travel-discounted unmarked-target cell, both damped within a peer of its kind's footprint.
-fn goals(
-    view: &View<'_>,
-    rate: Option<(&[f32], f32)>,
-    marked: &[usize],
-    prior: f32,
-    ev: &[i64],
-    dv: &[i64],
-) -> [Option<Pos>; 2] {
+fn goals(view: &View<'_>, rate: Option<(&[f32], f32)>, probs: &[f64], prior: f32) -> [Option<Pos>; 2] {
     let (w, h) = (view.width, view.height);
     let speed = f64::from(view.speed.max(1));
     let r = view.radius.max(1);
@@ -402,7 +410,6 @@ fn goals(
         .filter(|p| p.kind == view.kind)
         .map(|p| Rect::around(p.pos, r, w, h))
         .collect();
-    let b = view.belief;
     // Large grids: every other cell; a goal only needs to be roughly right.
     let stride = if w * h > 128 * 128 { 2 } else { 1 };
     let mut best = [(0.0f64, None); 2];
@@ -426,9 +433,9 @@ fn goals(
                     best[0] = (v * disc, Some(c));
                 }
             }
-            let has_evidence = ev[i] != 0 || dv.get(i).is_some_and(|&d| d != 0);
-            if has_evidence && marked.binary_search(&i).is_err() {
-                let p = sigmoid(b.logodds_at(i));
+            // Unmarked cells with evidence only (the sentinels are negative).
+            let p = probs[i];
+            if p >= 0.0 {
                 if p > f64::from(prior) && p * disc > best[1].0 {
                     best[1] = (p * disc, Some(c));
                 }

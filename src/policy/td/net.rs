@@ -32,7 +32,7 @@ pub struct Mlp {
 impl Mlp {
     /// Parameters of a network with `inputs` inputs and `hidden` hidden units.
     pub fn param_count(inputs: usize, hidden: usize) -> usize {
-        hidden * inputs + 2 * hidden + 1
+        crate::model::network_params(inputs, hidden)
     }
 
     /// A network with small random weights drawn from `rng`.
