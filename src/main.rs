@@ -181,6 +181,10 @@ fn main() -> ExitCode {
             set,
             quiet,
         } => match load(Some(&config), &set) {
+            Ok(_) if block == 0 => {
+                eprintln!("error: command line: --block: 0 is out of range; allowed at least 1");
+                ExitCode::FAILURE
+            }
             Ok(s) => {
                 // The command as a user would type it: the program's name, not its path.
                 let command = std::iter::once("hetsearch".to_string())

@@ -255,6 +255,7 @@ pub fn train(
         ("--episodes", opts.episodes),
         ("--batch", opts.batch),
         ("--replicas", opts.replicas),
+        ("--jobs", opts.jobs as u64),
     ] {
         if v == 0 {
             return Err(TrainError::Zero(name));
@@ -318,6 +319,19 @@ pub fn train(
             }
             if saved.replicas.len() as u64 != opts.replicas {
                 return Err(differs("--replicas"));
+            }
+            // Decodable is not sound: every kind's weights must fit its architecture.
+            let fits = saved.replicas.iter().all(|r| {
+                r.weights.len() == arch.len()
+                    && r.weights.iter().all(|(k, w)| {
+                        arch.get(k).is_some_and(|a| a.params() == w.len()) && w.iter().all(|v| v.is_finite())
+                    })
+            });
+            if !fits {
+                return Err(TrainError::Checkpoint {
+                    path: path.clone(),
+                    message: "corrupt: weights that do not fit the architecture".into(),
+                });
             }
             state = saved;
         }

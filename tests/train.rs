@@ -121,6 +121,16 @@ fn a_resumed_training_ends_with_the_models_of_an_uninterrupted_one() {
     ]);
     let err = train::train(&other, &with_ckpt(4, true), &mut ()).expect_err("another scenario");
     assert!(err.to_string().contains("another scenario"), "{err}");
+    // A decodable checkpoint whose weights do not fit the network is refused too.
+    let mut bad = train::Checkpoint::load(&ckpt).expect("readable").expect("saved");
+    for r in &mut bad.replicas {
+        for w in r.weights.values_mut() {
+            w.pop();
+        }
+    }
+    bad.save(&ckpt).expect("save");
+    let err = train::train(&s, &with_ckpt(4, true), &mut ()).expect_err("short weights");
+    assert!(err.to_string().contains("do not fit the architecture"), "{err}");
     std::fs::write(&ckpt, b"HSTDCKPT-garbage").expect("write");
     let err = train::train(&s, &with_ckpt(4, true), &mut ()).expect_err("corrupt");
     assert!(err.to_string().starts_with(&format!("{}: ", ckpt.display())), "{err}");
@@ -133,6 +143,8 @@ fn training_without_td_agents_or_episodes_is_an_error() {
     assert!(matches!(err, train::TrainError::NoTd), "{err}");
     let err = train::train(&tiny(), &TrainOptions { batch: 0, ..opts(1, 1) }, &mut ()).expect_err("batch 0");
     assert_eq!(err.to_string(), "--batch must be at least 1");
+    let err = train::train(&tiny(), &opts(1, 0), &mut ()).expect_err("no jobs");
+    assert_eq!(err.to_string(), "--jobs must be at least 1");
 }
 
 /// With `td.learn = false` an agent's weights are the ones it started from; learning, they move.
@@ -215,7 +227,7 @@ fn td_agents_hold_each_chosen_move() {
                 let at_border = end.x < speed || end.y < speed || end.x >= w - speed || end.y >= h - speed;
                 // A run shorter than the hold ends at the border or at the end of the run, or
                 // is followed by the same move chosen again (runs then are multiples).
-                if len % hold != 0 && !at_border && j + 1 < steps.len() {
+                if !len.is_multiple_of(hold) && !at_border && j + 1 < steps.len() {
                     panic!("agent {a}: a heading of {len} ticks with hold {hold} at {end:?}: {steps:?}");
                 }
                 short += usize::from(len < hold);

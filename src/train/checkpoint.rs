@@ -12,7 +12,7 @@ use crate::model::Architecture;
 /// The saved state of a training between rounds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
-    /// Fingerprint of the scenario ([`config_hash`]).
+    /// Fingerprint of the scenario ([`super::config_hash`]).
     pub config_hash: u64,
     /// `--seed`.
     pub seed: u64,

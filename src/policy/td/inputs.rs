@@ -435,10 +435,8 @@ fn goals(view: &View<'_>, rate: Option<(&[f32], f32)>, probs: &[f64], prior: f32
             }
             // Unmarked cells with evidence only (the sentinels are negative).
             let p = probs[i];
-            if p >= 0.0 {
-                if p > f64::from(prior) && p * disc > best[1].0 {
-                    best[1] = (p * disc, Some(c));
-                }
+            if p >= 0.0 && p > f64::from(prior) && p * disc > best[1].0 {
+                best[1] = (p * disc, Some(c));
             }
         }
     }
