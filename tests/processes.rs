@@ -59,6 +59,40 @@ fn tasks_and_processes_agree_when_the_canopy_is_learnt() {
     ]);
 }
 
+/// TD agents on the shipped models, learning online under loss: each agent process loads its
+/// model itself, and the results and every agent's learned weights are the same as in tasks
+/// mode.
+#[test]
+fn tasks_and_processes_agree_with_td_agents_learning_online() {
+    let s = common::load(
+        "configs/default-td.toml",
+        &[
+            "comms.loss=0.3",
+            "comms.delay=1",
+            "max_ticks=120",
+            "report.figures=false",
+        ],
+    );
+    let t = common::run(s.clone());
+    let p = run_processes(s, &Launch::new(exe()));
+    assert_eq!(comparable(&t), comparable(&p), "the same results.json");
+    let learned = |r: &hetsearch::RunRecord| -> Vec<Vec<f64>> {
+        r.finals
+            .iter()
+            .map(|f| {
+                f.as_ref()
+                    .and_then(|f| f.learned.as_ref())
+                    .expect("learned")
+                    .weights
+                    .clone()
+            })
+            .collect()
+    };
+    let (lt, lp) = (learned(&t), learned(&p));
+    assert_eq!(lt, lp, "the same learned weights");
+    assert!(lt.iter().all(|w| w.len() == 2_433), "network weights");
+}
+
 #[test]
 fn tasks_and_processes_agree_with_16_agents_under_loss_and_delay() {
     same_results_in_both_modes(&[
