@@ -316,7 +316,9 @@ impl Results {
                         .iter()
                         .filter(|a| a.kind == k)
                         .filter_map(|a| r.finals.get(a.id as usize)?.as_ref())
-                        .fold((0u64, 0u64), |(t, i), f| (t + f.ticks_acted, i + f.ticks_in_region));
+                        .fold((0u64, 0u64), |(t, i), f| {
+                            (t.saturating_add(f.ticks_acted), i.saturating_add(f.ticks_in_region))
+                        });
                     (acted > 0).then(|| (spec.name.clone(), inside as f64 / acted as f64))
                 })
                 .collect(),

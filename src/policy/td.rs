@@ -1,9 +1,11 @@
 //! TD learning: each agent values its candidate moves and learns those values from its own
 //! experience by SARSA(λ).
 //!
-//! Every tick the [`Td`] policy describes each of the nine moves (at the kind's speed) from the
-//! agent's own [`View`] only, values them, and picks the best, or with probability ε a random
-//! one. The value function is `[td] value`:
+//! At each decision the [`Td`] policy describes each of the nine moves (at the kind's speed) from
+//! the agent's own [`View`] only, values them, and picks the best, or with probability ε a random
+//! one; it then holds that move `td.hold` ticks (fewer if the move would leave the grid), and
+//! learns from the held ticks as one semi-Markov transition (their rewards discounted to its
+//! start, the next value by `γ^ticks`). The value function is `[td] value`:
 //!
 //! - `network` (default): a one-hidden-layer network ([`net`]) over an egocentric,
 //!   multi-resolution view of the agent's own maps ([`inputs`]), learned by SARSA(λ) with traces

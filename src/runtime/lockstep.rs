@@ -493,8 +493,9 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 if report.learned.as_ref().is_some_and(|l| !l.is_valid()) {
                     report.learned = None;
                 }
-                // More ticks in its region than it acted is not a count: none is kept.
-                if report.ticks_in_region > report.ticks_acted {
+                // More ticks in its region than it acted, or more acted than the run lasted, is not
+                // a count: none is kept.
+                if report.ticks_in_region > report.ticks_acted || report.ticks_acted > ticks.saturating_add(1) {
                     report.ticks_in_region = 0;
                     report.ticks_acted = 0;
                 }
