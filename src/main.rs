@@ -13,7 +13,7 @@ use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
 
-use hetsearch::config::{ConfigError, FaultConfig, RuntimeMode, Scenario};
+use hetsearch::config::{FaultConfig, RuntimeMode, Scenario};
 use hetsearch::runtime::{self, Progress};
 
 /// Heterogeneous multi-agent search: decentralised agents, lossy links, consensus.
@@ -320,17 +320,8 @@ fn with_faults(
 /// A file that cannot be used is the config's error, reported before anything runs (the runs read
 /// the files again).
 fn load(config: Option<&Path>, set: &[String]) -> Result<Scenario, ExitCode> {
-    let result = match config {
-        Some(p) => Scenario::load(p, set),
-        None => Scenario::default_with(set),
-    };
-    let result = result.and_then(|s| match hetsearch::model::load_team(&s) {
-        Ok(_) => Ok(s),
-        Err(e) => Err(ConfigError::from(e)),
-    });
-    result.map_err(|e| {
-        let origin = config.map_or("default scenario".to_string(), |p| p.display().to_string());
-        eprintln!("error: {origin}: {e}");
+    hetsearch::model::load_scenario(config, set).map_err(|e| {
+        eprintln!("error: {e}");
         ExitCode::from(2)
     })
 }

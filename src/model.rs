@@ -287,6 +287,34 @@ impl From<TeamModelError> for ConfigError {
     }
 }
 
+/// A scenario that cannot be used, as the CLI names it: `ORIGIN: KEY: MESSAGE`, one line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{origin}: {error}")]
+pub struct LoadError {
+    /// The scenario file, or `default scenario`.
+    pub origin: String,
+    /// The key and what is wrong with it.
+    pub error: ConfigError,
+}
+
+/// The scenario file `config` (or the embedded default) with the `KEY=VALUE` overrides `set`,
+/// validated, its team's model files read and checked: what `hetsearch run` loads.
+pub fn load_scenario(config: Option<&Path>, set: &[String]) -> Result<Scenario, LoadError> {
+    let result = match config {
+        Some(p) => Scenario::load(p, set),
+        None => Scenario::default_with(set),
+    };
+    result
+        .and_then(|s| match load_team(&s) {
+            Ok(_) => Ok(s),
+            Err(e) => Err(ConfigError::from(e)),
+        })
+        .map_err(|error| LoadError {
+            origin: config.map_or("default scenario".to_string(), |p| p.display().to_string()),
+            error,
+        })
+}
+
 /// The TD model of every team entry of a validated scenario, `None` where an entry names none.
 ///
 /// Each file is read from the path validation resolved ([`Scenario::model_files`]) and checked
