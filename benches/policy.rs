@@ -280,10 +280,10 @@ fn td<M: Measurement>(c: &mut Criterion<M>, suffix: &str) {
         value: ValueKind::Linear,
         ..TdConfig::default()
     };
-    let network = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6).holding(net.hold);
+    let network = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6);
     // Every step a decision: the inputs of nine moves, their values and a SARSA(λ) update.
     let decide = |k: usize| Td::network(&net, fresh_network(1, k, net.hidden as usize), 3000, 6).holding(1);
-    let linear = |_k: usize| Td::linear(&lin, &PRIOR).holding(lin.hold);
+    let linear = |_k: usize| Td::linear(&lin, &PRIOR);
     let linear_decide = |_k: usize| Td::linear(&lin, &PRIOR).holding(1);
     for (name, make) in [
         ("network", &network as &dyn Fn(usize) -> Td),

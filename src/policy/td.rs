@@ -165,7 +165,7 @@ impl Td {
     /// ([`crate::model::load_entry`]); one that still does not fit is ignored, as if absent.
     pub fn for_agent(scenario: &Scenario, kind: usize, model: Option<&TdModel>) -> Td {
         let td = &scenario.config.td;
-        let policy = match td.value {
+        match td.value {
             ValueKind::Linear => {
                 let w = model
                     .filter(|m| m.weights.len() == PRIOR.len())
@@ -180,8 +180,7 @@ impl Td {
                 let w = &scenario.config.world;
                 Td::network(td, net, scenario.config.max_ticks, w.targets)
             }
-        };
-        policy.holding(td.hold)
+        }
     }
 
     /// The current weights (the network's flattened parameters).

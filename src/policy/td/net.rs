@@ -16,8 +16,8 @@ use rand::Rng as _;
 
 use crate::rng::Rng;
 
-/// Largest TD error one update applies, in reward units: above a confirmation's reward (20 by
-/// default, at most 1000), so it bounds only what a diverging value would do.
+/// Largest TD error one update applies, in reward units: above a confirmation's default reward
+/// (20), so that with the default weights it bounds only what a diverging value would do.
 pub const DELTA_CLIP: f64 = 100.0;
 
 /// A one-hidden-layer perceptron with a scalar output.
