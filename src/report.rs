@@ -11,12 +11,15 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::config::{RuntimeMode, ScenarioConfig};
-use crate::figures::{self, Overlay, Palette, Series, TargetMark, Track};
-use crate::grid::{Grid, Pos};
+use crate::figures;
+use crate::grid::Pos;
 use crate::runtime::RunRecord;
 use crate::wire::DropCause;
 
+mod plots;
 mod timeline;
+
+pub use plots::ground_truth_pixels;
 
 /// Errors writing a report.
 #[derive(Debug, thiserror::Error)]
@@ -394,200 +397,7 @@ pub fn write(dir: &Path, record: &RunRecord) -> Result<Results, ReportError> {
     std::fs::write(&path, serde_json::to_string_pretty(&results)?).map_err(io_err(&path))?;
     timeline::write(&dir.join("timeline.csv"), record)?;
     if record.scenario.config.report.figures {
-        write_figures(dir, record)?;
+        plots::write_figures(dir, record)?;
     }
     Ok(results)
-}
-
-fn write_figures(dir: &Path, r: &RunRecord) -> Result<(), ReportError> {
-    let sc = &r.scenario;
-    let fig = |name: &str, res: Result<(), figures::FigureError>| {
-        res.map_err(|source| ReportError::Figure {
-            name: name.to_string(),
-            source,
-        })
-    };
-    let tracks: Vec<Track> = sc
-        .agents
-        .iter()
-        .map(|a| Track {
-            label: format!("{} {}", sc.kinds[a.kind].name, a.id),
-            color: figures::category_color(a.kind),
-            points: &r.trajectories[a.id as usize],
-        })
-        .collect();
-    let targets: Vec<TargetMark> = r
-        .world
-        .targets
-        .iter()
-        .zip(&r.marked_at)
-        .map(|(&pos, m)| TargetMark {
-            pos,
-            found: m.is_some(),
-        })
-        .collect();
-    // Decoys, marked or not, and any other cell marked without a target.
-    let decoys: Vec<TargetMark> = r
-        .world
-        .decoys
-        .iter()
-        .map(|&pos| TargetMark {
-            pos,
-            found: r.false_marked.contains_key(&pos),
-        })
-        .chain(
-            r.false_marked
-                .keys()
-                .filter(|p| !r.world.has_decoy[**p])
-                .map(|&pos| TargetMark { pos, found: true }),
-        )
-        .collect();
-    let cover = (r.scenario.config.world.canopy.cover > 0.0).then_some(&r.world.canopy);
-    let overlay = |tracks, targets| Overlay {
-        tracks,
-        targets,
-        decoys: &decoys,
-        cover,
-    };
-    fig(
-        "ground_truth",
-        figures::heatmap_over(
-            &dir.join("ground_truth.png"),
-            if cover.is_some() || !decoys.is_empty() {
-                "Ground truth: field, canopy, targets, decoys and trajectories"
-            } else {
-                "Ground truth, trajectories and targets"
-            },
-            &r.world.field,
-            Palette::Viridis,
-            &overlay(&tracks, &targets),
-        ),
-    )?;
-    if let Some((id, maps)) = r.maps.iter().next() {
-        fig(
-            "predicted_mean",
-            figures::heatmap(
-                &dir.join("predicted_mean.png"),
-                &format!("Predicted mean (agent {id})"),
-                &maps.mean,
-                Palette::Viridis,
-                &[],
-                &targets,
-            ),
-        )?;
-        fig(
-            "predicted_var",
-            figures::heatmap(
-                &dir.join("predicted_var.png"),
-                &format!("Predicted variance (agent {id})"),
-                &maps.var,
-                Palette::Magma,
-                &[],
-                &[],
-            ),
-        )?;
-        let labels: Vec<String> = sc.kinds.iter().map(|k| k.name.clone()).collect();
-        let resp: Grid<u32> = maps.responsible.map(|&k| u32::from(k));
-        fig(
-            "responsible",
-            figures::category_map_over(
-                &dir.join("responsible.png"),
-                &format!("Responsible map (agent {id})"),
-                &resp,
-                &labels,
-                &overlay(&tracks, &targets),
-            ),
-        )?;
-    }
-    let kl: Vec<(f64, f64)> = r
-        .timeline
-        .iter()
-        .filter_map(|t| t.kl.map(|k| (t.tick as f64, k)))
-        .collect();
-    let rmse: Vec<(f64, f64)> = r
-        .timeline
-        .iter()
-        .filter_map(|t| t.rmse.map(|k| (t.tick as f64, k)))
-        .collect();
-    fig(
-        "map_error",
-        figures::line_chart(
-            &dir.join("map_error.png"),
-            "Map error over time",
-            "tick",
-            "error",
-            &[
-                Series {
-                    label: "KL (nats)".into(),
-                    color: figures::category_color(0),
-                    points: &kl,
-                    band: &[],
-                },
-                Series {
-                    label: "RMSE".into(),
-                    color: figures::category_color(1),
-                    points: &rmse,
-                    band: &[],
-                },
-            ],
-            false,
-        ),
-    )?;
-    if sc.config.ownership.enabled && !r.claims.is_empty() {
-        let t = sc.config.decompose.tile;
-        let (w, h) = (r.world.width(), r.world.height());
-        let tw = w.div_ceil(t);
-        let mut owner = Grid::filled(w, h, u32::MAX);
-        for (&a, tiles) in &r.claims {
-            if r.lost[a as usize].is_some() {
-                continue;
-            }
-            for &ti in tiles {
-                let (tx, ty) = ((ti as usize % tw) * t, (ti as usize / tw) * t);
-                for y in ty..(ty + t).min(h) {
-                    for x in tx..(tx + t).min(w) {
-                        owner[Pos::new(x as i32, y as i32)] = a;
-                    }
-                }
-            }
-        }
-        let labels: Vec<String> = sc
-            .agents
-            .iter()
-            .map(|a| format!("{} {}", sc.kinds[a.kind].name, a.id))
-            .collect();
-        fig(
-            "ownership",
-            figures::category_map(
-                &dir.join("ownership.png"),
-                "Region ownership (final claims)",
-                &owner,
-                &labels,
-                &tracks,
-                &targets,
-            ),
-        )?;
-    }
-    let div: Vec<(f64, f64)> = r
-        .timeline
-        .iter()
-        .filter_map(|t| t.divergence.map(|d| (t.tick as f64, d)))
-        .collect();
-    fig(
-        "divergence",
-        figures::line_chart(
-            &dir.join("divergence.png"),
-            "Largest divergence from the common map",
-            "tick",
-            "RMS difference of predicted means",
-            &[Series {
-                label: "max over sampled agents".into(),
-                color: figures::category_color(2),
-                points: &div,
-                band: &[],
-            }],
-            false,
-        ),
-    )?;
-    Ok(())
 }

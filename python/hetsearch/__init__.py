@@ -1,12 +1,16 @@
-"""hetsearch from Python: runs and comparisons of heterogeneous multi-agent search.
+"""hetsearch from Python: a PettingZoo environment, runs and comparisons of heterogeneous
+multi-agent search.
+
+    >>> env = hetsearch.parallel_env()      # a PettingZoo ParallelEnv: see hetsearch.env
 
     >>> import hetsearch
     >>> r = hetsearch.run(overrides={"comms.loss": 0.3}, seed=4)
     >>> r["ticks_to_mark_all"]
 
 `overrides` are keys exactly as `hetsearch run --set` takes them, with Python values: strings
-become TOML strings, booleans and numbers TOML literals (`{"team[0].policy": "td",
-"team[0].count": 4}`). A bad key or value raises `ValueError` with the CLI's one-line message.
+become TOML strings, booleans and numbers TOML literals, lists arrays and dicts inline tables
+(`{"team[0].policy": "td", "team[0].count": 4, "faults": [{"kind": "kill", "agent": 1, "tick": 9}]}`).
+A bad key or value raises `ValueError` with the CLI's one-line message.
 """
 
 import csv
@@ -15,7 +19,7 @@ import os
 
 from . import _hetsearch
 
-__all__ = ["run", "compare", "set_args"]
+__all__ = ["run", "compare", "set_args", "parallel_env", "MOVES"]
 
 
 def _toml_value(v):
@@ -28,7 +32,10 @@ def _toml_value(v):
         return json.dumps(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ValueError(f"override value {v!r}: expected a string, a number, a boolean or a list of them")
+    if isinstance(v, dict):
+        # An inline table; its keys are bare or quoted TOML keys.
+        return "{ " + ", ".join(f"{json.dumps(str(k))} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise ValueError(f"override value {v!r}: expected a string, a number, a boolean, or a list or dict of them")
 
 
 def set_args(overrides):
@@ -73,3 +80,6 @@ def compare(config=None, *, policies=(), seeds=10, seed_base=1, teams=("mixed",)
     with open(os.path.join(os.fspath(out), "compare.csv"), newline="") as f:
         rows = list(csv.DictReader(f))
     return {"table": table, "rows": rows}
+
+
+from .env import MOVES, parallel_env  # noqa: E402  (it imports this module's helpers)

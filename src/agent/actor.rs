@@ -5,20 +5,101 @@
 
 use std::sync::Arc;
 
-use super::{Agent, AgentError, Intake};
-use crate::config::Scenario;
-use crate::grid::Grid;
+use tokio::sync::{mpsc, oneshot};
+
+use super::{Agent, AgentError, Intake, Sensed};
+use crate::config::{RewardConfig, Scenario};
+use crate::grid::{Grid, Move};
 use crate::model::TdModel;
+use crate::policy::observation::{observe, ObsLayout};
 use crate::transport::{Endpoint, WORLD};
-use crate::wire::{self, Action, Control, DropCause, DropCounts, PeerBody};
+use crate::wire::{self, Action, Control, DropCause, DropCounts, MessageCounters, PeerBody};
 use crate::world::Prior;
+
+/// What a piloted agent tells its pilot at each decision point: its observation, the reward of
+/// its last move, and its traffic so far.
+#[derive(Debug)]
+pub struct Decision {
+    /// The agent's id.
+    pub agent: u32,
+    /// The tick it decides at.
+    pub tick: u64,
+    /// Its observation's window ([`ObsLayout::window_len`] elements).
+    pub window: Vec<f32>,
+    /// Its observation's vector ([`ObsLayout::vector_len`] elements).
+    pub vector: Vec<f32>,
+    /// The reward of its last move ([`crate::policy::reward`]).
+    pub reward: f64,
+    /// Its messages: sent, delivered, dropped by cause.
+    pub counters: MessageCounters,
+}
+
+/// What a pilot tells a piloted agent waiting at its decision point.
+#[derive(Debug)]
+pub enum Command {
+    /// Take this move and finish the tick.
+    Move(Move),
+    /// Answer with the move the agent's own policy would choose, and keep waiting.
+    Suggest(oneshot::Sender<Move>),
+}
+
+/// The channels of an agent whose moves come from outside (the Python environment's caller).
+///
+/// At each decision point the agent sends a [`Decision`] and waits for [`Command`]s until a
+/// move; peers, consensus and the link model are those of every other agent.
+pub struct Pilot {
+    /// The observation's shape.
+    pub layout: ObsLayout,
+    /// The reward's weights.
+    pub reward: RewardConfig,
+    /// Where its decisions go.
+    pub decisions: mpsc::UnboundedSender<Decision>,
+    /// Where its commands come from.
+    pub commands: mpsc::UnboundedReceiver<Command>,
+}
+
+impl Pilot {
+    /// Report the decision point of `sensed` and wait for the move; `Err` when the pilot is gone.
+    async fn decide(&mut self, a: &mut Agent, sensed: &Sensed) -> Result<Move, AgentError> {
+        let mut window = vec![0.0; self.layout.window_len()];
+        let mut vector = vec![0.0; self.layout.vector_len()];
+        let view = a.view(sensed);
+        observe(&self.layout, &view, &mut window, &mut vector);
+        let decision = Decision {
+            agent: a.id(),
+            tick: sensed.tick,
+            window,
+            vector,
+            reward: crate::policy::reward(&self.reward, &sensed.feedback, &view),
+            counters: a.mailbox.counters.clone(),
+        };
+        self.decisions.send(decision).map_err(|_| AgentError::PilotGone)?;
+        loop {
+            match self.commands.recv().await.ok_or(AgentError::PilotGone)? {
+                Command::Move(mv) => return Ok(mv),
+                Command::Suggest(reply) => {
+                    let _ = reply.send(a.choose(sensed));
+                }
+            }
+        }
+    }
+}
 
 /// Agent `id`, built from `prior`, whose grids are then let go.
 ///
 /// The belief holds what it needs of them, and they are not kept for the agent's lifetime (half a
 /// MiB each at 256×256).
-fn build(scenario: &Arc<Scenario>, id: u32, model: Option<&TdModel>, prior: &mut Prior) -> Result<Agent, AgentError> {
-    let agent = Agent::new(scenario.clone(), id, prior, model)?;
+fn build(
+    scenario: &Arc<Scenario>,
+    id: u32,
+    model: Option<&TdModel>,
+    prior: &mut Prior,
+    piloted: bool,
+) -> Result<Agent, AgentError> {
+    let mut agent = Agent::new(scenario.clone(), id, prior, model)?;
+    if piloted {
+        agent = agent.piloted();
+    }
     *prior = Prior {
         mean: Grid::filled(0, 0, 0.0),
         var: Grid::filled(0, 0, 0.0),
@@ -69,7 +150,8 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
 ///
 /// `control` subscribes to this agent's control topic and publishes on the actions topic;
 /// `peers` publishes and subscribes on the peer topic, and `intake` takes in what it received.
-/// With `prior = "given"` the world first sends the a-priori map in row chunks.
+/// With `prior = "given"` the world first sends the a-priori map in row chunks. With a `pilot`,
+/// the moves come from it ([`Pilot`]) instead of the agent's policy.
 pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
     scenario: Arc<Scenario>,
     id: u32,
@@ -77,6 +159,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
     mut control: C,
     mut peers: P,
     mut intake: I,
+    mut pilot: Option<Pilot>,
 ) -> Result<(), AgentError> {
     let (w, h) = (scenario.config.world.width, scenario.config.world.height);
     let b = &scenario.config.belief;
@@ -89,7 +172,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
         // Nothing more to wait for: the agent is built before it says hello, so that its
         // allocation is start-up, not its first tick (a 1,000-agent team at 256×256 writes
         // 1.5 GiB of beliefs).
-        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
+        agent = Some(build(&scenario, id, model.as_ref(), &mut prior, pilot.is_some())?);
     }
     control.publish(&wire::encode(&Action::Hello {
         version: wire::VERSION,
@@ -134,7 +217,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     ..
                 } => {
                     if agent.is_none() {
-                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
+                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior, pilot.is_some())?);
                     }
                     let Some(a) = agent.as_mut() else { continue };
                     last_tick = tick;
@@ -145,7 +228,14 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
                     peers.take_rejected().count_into(&mut a.mailbox.counters.dropped);
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
-                    let out = a.step(tick, &measurement, &inbox);
+                    let out = match pilot.as_mut() {
+                        None => a.step(tick, &measurement, &inbox),
+                        Some(p) => {
+                            let sensed = a.sense(tick, &measurement, &inbox);
+                            let mv = p.decide(a, &sensed).await?;
+                            a.act(sensed, mv)
+                        }
+                    };
                     for msg in &out.outbox {
                         let bytes = wire::encode_peer(msg)?;
                         a.mailbox.counters.sent += 1;
@@ -176,7 +266,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                 }
                 Control::Stop { .. } => {
                     if agent.is_none() {
-                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior)?);
+                        agent = Some(build(&scenario, id, model.as_ref(), &mut prior, pilot.is_some())?);
                     }
                     if let Some(a) = agent.as_mut() {
                         // What peers sent at the last tick is in by now (they publish before they

@@ -13,14 +13,15 @@
 //!   runs in tasks or in processes alike (`actor.rs`).
 
 mod actor;
+mod gain;
 mod intake;
 mod mailbox;
 mod step;
 
-pub use actor::run_agent;
+pub use actor::{run_agent, Command, Decision, Pilot};
 pub use intake::{BySegment, EachMessage, Intake};
 pub use mailbox::{Incoming, Mailbox, PeerSlots, SharedParse};
-pub use step::{Agent, StepOutput};
+pub use step::{Agent, Sensed, StepOutput};
 
 use crate::policy;
 use crate::transport::TransportError;
@@ -41,6 +42,9 @@ pub enum AgentError {
     /// The world closed before the run ended.
     #[error("the world went away")]
     WorldGone,
+    /// The pilot of a piloted agent went away.
+    #[error("the pilot went away")]
+    PilotGone,
 }
 
 #[cfg(test)]

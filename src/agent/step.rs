@@ -4,6 +4,7 @@
 
 use std::sync::Arc;
 
+use super::gain::{footprint_state, information_gained};
 use super::{AgentError, Mailbox};
 use crate::belief::{Belief, FixedSensor, PredictScratch, Predicted, Smoother};
 use crate::config::Scenario;
@@ -50,6 +51,48 @@ thread_local! {
     static PREDICT_SCRATCH: std::cell::RefCell<PredictScratch> = std::cell::RefCell::new(PredictScratch::default());
 }
 
+/// The first half of a tick, kept until the move is chosen ([`Agent::sense`], [`Agent::act`]).
+#[derive(Debug)]
+pub struct Sensed {
+    /// The tick.
+    pub tick: u64,
+    /// Where the agent is.
+    pub pos: Pos,
+    sensing: bool,
+    refreshed: bool,
+    own: Arc<Observation>,
+    marks: Vec<Pos>,
+    claims_out: Option<crate::ownership::Claims>,
+    /// What its last move led to: the raw material of a reward.
+    pub feedback: Feedback,
+}
+
+/// The agent's [`View`] at the decision point of `$sensed`, borrowing its fields one by one (so
+/// that its policy can be borrowed mutably beside it).
+macro_rules! view_of {
+    ($a:expr, $sensed:expr) => {{
+        let spec = &$a.scenario.kinds[$a.kind];
+        View {
+            id: $a.id,
+            tick: $sensed.tick,
+            pos: $sensed.pos,
+            kind: $a.kind,
+            speed: spec.speed,
+            radius: spec.sensor.radius as i32,
+            rank: $a.rank,
+            width: $a.belief.width(),
+            height: $a.belief.height(),
+            belief: &$a.belief,
+            predicted: &$a.predicted,
+            responsible: &$a.responsible,
+            refreshed: $sensed.refreshed,
+            owned_tiles: &$a.owned_tiles,
+            peer_tiles: &$a.peer_tiles,
+            peers: &$a.peers,
+        }
+    }};
+}
+
 /// An agent: its kind, belief, maps, policy and message state.
 pub struct Agent {
     id: u32,
@@ -86,6 +129,9 @@ pub struct Agent {
     /// Ticks acted, and of those the ticks it stood where its own responsible map gives its kind.
     acted: u64,
     in_region: u64,
+    /// Whether its moves come from outside ([`Agent::piloted`]): its feedback then always carries
+    /// the information gained.
+    piloted: bool,
     /// The receive side.
     pub mailbox: Mailbox,
 }
@@ -142,12 +188,25 @@ impl Agent {
             last_move: None,
             acted: 0,
             in_region: 0,
+            piloted: false,
             evicted: None,
             summary_wanted: false,
             summary_sent: None,
             mailbox: Mailbox::new(scenario.clone(), id),
             scenario,
         })
+    }
+
+    /// This agent, with its moves chosen from outside: its feedback then always carries the
+    /// information gained, which a reward needs whatever its own policy wants.
+    pub fn piloted(mut self) -> Agent {
+        self.piloted = true;
+        self
+    }
+
+    /// Its kind index.
+    pub fn kind(&self) -> usize {
+        self.kind
     }
 
     /// This agent's id.
@@ -170,12 +229,25 @@ impl Agent {
         &self.responsible
     }
 
-    /// One tick of the agent.
+    /// One tick of the agent: [`Agent::sense`], then its policy's move, then [`Agent::act`].
     ///
     /// Fuse the own measurement and the delivered peer messages, answer digests, refresh the maps
     /// when due, choose a move, and emit the observation (and digests and repairs) for the peers.
     /// An empty measurement (sensing off) is neither fused nor sent.
     pub fn step(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> StepOutput {
+        let sensed = self.sense(tick, m, inbox);
+        let mv = self.choose(&sensed);
+        self.act(sensed, mv)
+    }
+
+    /// The first half of a tick: everything before the move is chosen.
+    ///
+    /// Fuse the own measurement and the delivered peer messages, refresh the maps when due, run
+    /// the ownership round, and let the policy learn from what its last move led to. The agent is
+    /// then at its decision point: [`Agent::view`] is what it knows, [`Agent::choose`] what its
+    /// policy would do, and [`Agent::act`] finishes the tick with a move from anywhere (an
+    /// environment's caller drives a piloted agent this way).
+    pub fn sense(&mut self, tick: u64, m: &Measurement, inbox: &[PeerMessage]) -> Sensed {
         let mut marks = Vec::new();
         let sensing = !m.rect.is_empty();
         let spec = &self.scenario.kinds[self.kind];
@@ -194,10 +266,7 @@ impl Agent {
         });
         if sensing {
             self.fused.insert(self.id, own.number);
-            let before = self
-                .policy
-                .wants_information()
-                .then(|| footprint_state(&self.belief, m.rect));
+            let before = (self.piloted || self.policy.wants_information()).then(|| footprint_state(&self.belief, m.rect));
             let confirmed = self.belief.apply(&self.sensors[self.kind], m);
             if let Some(before) = before {
                 feedback.info_gain = information_gained(&before, &footprint_state(&self.belief, m.rect));
@@ -207,7 +276,6 @@ impl Agent {
             marks.extend(confirmed);
         }
         let scenario = self.scenario.clone();
-        let cs = &scenario.config.consensus;
         let mut claims_changed = self.fuse_inbox(&scenario, tick, inbox, &mut marks);
         // Agents refresh in turn (agent `i` at ticks ≡ i mod `every`), so that a large team's
         // refreshes spread over the ticks instead of all landing on one.
@@ -246,29 +314,48 @@ impl Agent {
                 self.peer_tiles = o.peer_owned();
             }
         }
-        let view = View {
-            id: self.id,
-            tick,
-            pos: m.pos,
-            kind: self.kind,
-            speed: spec.speed,
-            radius: spec.sensor.radius as i32,
-            rank: self.rank,
-            width: self.belief.width(),
-            height: self.belief.height(),
-            belief: &self.belief,
-            predicted: &self.predicted,
-            responsible: &self.responsible,
-            refreshed,
-            owned_tiles: &self.owned_tiles,
-            peer_tiles: &self.peer_tiles,
-            peers: &self.peers,
-        };
         self.acted += 1;
         self.in_region += u64::from(self.responsible.kind_at(m.pos) == self.kind);
+        let sensed = Sensed {
+            tick,
+            pos: m.pos,
+            sensing,
+            refreshed,
+            own,
+            marks,
+            claims_out,
+            feedback,
+        };
+        let view = view_of!(self, sensed);
         self.policy.learn(&feedback, &view);
-        let mv = self.policy.select(&view, &mut self.rng);
-        self.last_move = Some((m.pos, mv));
+        sensed
+    }
+
+    /// What the agent knows at its decision point after [`Agent::sense`].
+    pub fn view(&self, sensed: &Sensed) -> View<'_> {
+        view_of!(self, sensed)
+    }
+
+    /// The move its own policy chooses at the decision point (from its random stream).
+    pub fn choose(&mut self, sensed: &Sensed) -> Move {
+        let view = view_of!(self, sensed);
+        self.policy.select(&view, &mut self.rng)
+    }
+
+    /// The second half of a tick: take move `mv`, and emit the observation, digests and repairs.
+    pub fn act(&mut self, sensed: Sensed, mv: Move) -> StepOutput {
+        let Sensed {
+            tick,
+            sensing,
+            own,
+            mut marks,
+            claims_out,
+            pos,
+            ..
+        } = sensed;
+        let scenario = self.scenario.clone();
+        let cs = &scenario.config.consensus;
+        self.last_move = Some((pos, mv));
         let mut outbox = Vec::new();
         if sensing {
             if let Some(old) = self.history.push(own.clone(), tick) {
@@ -315,7 +402,7 @@ impl Agent {
                     sender: self.id,
                     seq: self.seq,
                     tick,
-                    pos: m.pos,
+                    pos,
                 };
                 self.seq += 1;
                 PeerMessage { header, body }
@@ -478,38 +565,6 @@ impl Agent {
     pub fn refresh_predicted(&mut self) {
         self.predict_changed(self.belief.dirty());
     }
-}
-
-/// Per footprint cell: field precision and target probability.
-fn footprint_state(b: &Belief, rect: crate::grid::Rect) -> Vec<(f64, f64)> {
-    rect.cells()
-        .map(|c| (1.0 / b.posterior(c).var, b.target_probability(c)))
-        .collect()
-}
-
-/// Nats gained between two footprint states.
-///
-/// Per cell, the field's entropy reduction `½·ln(Λ'/Λ)` plus the target belief's divergence
-/// KL(q' ‖ q) — which, unlike an entropy difference, never counts an alarm (a rise in q) as lost
-/// information.
-fn information_gained(before: &[(f64, f64)], after: &[(f64, f64)]) -> f64 {
-    let kl = |a: f64, b: f64| {
-        let (a, b) = (a.clamp(1e-12, 1.0 - 1e-12), b.clamp(1e-12, 1.0 - 1e-12));
-        a * (a / b).ln() + (1.0 - a) * ((1.0 - a) / (1.0 - b)).ln()
-    };
-    before
-        .iter()
-        .zip(after)
-        .map(|(&(p0, q0), &(p1, q1))| {
-            let field = if p0 > 0.0 && p1 > 0.0 {
-                0.5 * (p1 / p0).ln()
-            } else {
-                0.0
-            };
-            field.max(0.0) + kl(q1, q0).max(0.0)
-        })
-        .filter(|g| g.is_finite())
-        .sum()
 }
 
 /// A summary of `ev`'s accumulators (own observations `0..covers`) in row chunks.

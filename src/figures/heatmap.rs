@@ -6,7 +6,7 @@ use plotters::drawing::DrawingAreaErrorKind;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos as TextPos, VPos};
 
-use super::canvas::{ensure_font, font, render_to_file, rgb3, text_width, Area, Axis};
+use super::canvas::{ensure_font, font, render_to_buffer, render_to_file, rgb3, text_width, Area, Axis};
 use super::category::NO_CLASS;
 use super::color::{palette_lut, NAN_GREY};
 use super::map::{draw_map_body, map_layout, MapLayout, MAP_MIN_BAR_H, MAP_RIGHT_PAD, SIDE_FONT};
@@ -63,6 +63,16 @@ pub fn heatmap_over(path: &Path, title: &str, grid: &Grid<f32>, palette: Palette
     render_to_file(path, layout.size, |root| {
         draw_heatmap(root, &layout, title, grid, &plan, overlay)
     })
+}
+
+/// [`heatmap_over`] into memory: `(width, height, pixels)`, row-major RGB, 3 bytes a pixel.
+///
+/// A categorical palette is drawn as a continuous one (no legend).
+pub fn heatmap_pixels(title: &str, grid: &Grid<f32>, palette: Palette, overlay: &Overlay) -> Result<(u32, u32, Vec<u8>), FigureError> {
+    let plan = HeatPlan::new(grid, palette);
+    let layout = map_layout(grid.width(), grid.height(), plan.side_width(), MAP_MIN_BAR_H);
+    let pixels = render_to_buffer(layout.size, |root| draw_heatmap(root, &layout, title, grid, &plan, overlay))?;
+    Ok((layout.size.0, layout.size.1, pixels))
 }
 
 const BAR_W: u32 = 20;

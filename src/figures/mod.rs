@@ -59,7 +59,7 @@ use crate::grid::{Grid, Pos};
 pub use category::{category_map, category_map_over};
 pub use charts::{box_plot, line_chart, loglog_fit};
 pub use color::category_color;
-pub use heatmap::{heatmap, heatmap_over};
+pub use heatmap::{heatmap, heatmap_over, heatmap_pixels};
 
 /// An agent's trajectory, drawn over a map as a polyline through the cell centres.
 #[derive(Debug, Clone)]

@@ -14,6 +14,7 @@ mod ergodic;
 mod greedy;
 mod hedac;
 mod lawnmower;
+pub mod observation;
 mod random;
 pub mod td;
 
@@ -154,6 +155,33 @@ pub struct Feedback {
     pub confirmed: usize,
     /// Whether its last move tried to leave the grid (and was clipped).
     pub bumped: bool,
+}
+
+/// The reward of a tick under the weights `w` (the `[td.reward]` keys): region, measurement,
+/// boundary and step terms.
+///
+/// `region·r + info·g + confirm·c − boundary·b − step`, where `r` is +1 in a cell its kind is
+/// responsible for (+1 more in a tile it owns) and −1 in another kind's, `g` the information its
+/// own measurement gained per footprint cell, `c` the targets it confirmed, and `b` 1 when its
+/// last move tried to leave the grid. The TD policy learns from it; the Python environment hands
+/// it to an outside learner.
+pub fn reward(w: &crate::config::RewardConfig, fb: &Feedback, view: &View<'_>) -> f64 {
+    let mut region = if view.responsible.kind_at(view.pos) == view.kind {
+        1.0
+    } else {
+        -1.0
+    };
+    if !view.owned_tiles.is_empty() && view.owned_tiles.contains(&view.responsible.tile_of(view.pos)) {
+        region += 1.0;
+    }
+    let info = if fb.footprint > 0 {
+        fb.info_gain / fb.footprint as f64
+    } else {
+        0.0
+    };
+    w.region * region + w.info * info + w.confirm * fb.confirmed as f64
+        - if fb.bumped { w.boundary } else { 0.0 }
+        - w.step
 }
 
 /// A search strategy.

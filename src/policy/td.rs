@@ -193,23 +193,7 @@ impl Td {
 
     /// The reward of a tick: region, measurement, boundary and step terms.
     pub fn reward(&self, fb: &Feedback, view: &View<'_>) -> f64 {
-        let w = &self.reward;
-        let mut region = if view.responsible.kind_at(view.pos) == view.kind {
-            1.0
-        } else {
-            -1.0
-        };
-        if !view.owned_tiles.is_empty() && view.owned_tiles.contains(&view.responsible.tile_of(view.pos)) {
-            region += 1.0;
-        }
-        let info = if fb.footprint > 0 {
-            fb.info_gain / fb.footprint as f64
-        } else {
-            0.0
-        };
-        w.region * region + w.info * info + w.confirm * fb.confirmed as f64
-            - if fb.bumped { w.boundary } else { 0.0 }
-            - w.step
+        super::reward(&self.reward, fb, view)
     }
 
     /// The values of the nine moves this tick ([`Move::ALL`] order), and what the learner keeps of

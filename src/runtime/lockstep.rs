@@ -14,8 +14,11 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
+mod assembly;
+
 use super::record::{mean_error, rms_difference, sampled_agents};
 use super::{AgentMaps, Progress, Reassignment, RunError, RunRecord, Supervisor, TimelineRow};
+use assembly::{Assembly, Part};
 
 /// The action in `m`, if it decodes and names the member that published it.
 ///
@@ -38,55 +41,12 @@ fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
     Some(action)
 }
 
-/// One [`Action::MapRows`] message's rows.
-struct Part<'a> {
-    rows: [u32; 2],
-    mean: &'a [f32],
-    var: &'a [f32],
-    responsible: &'a [u8],
-    precision: &'a [f32],
-}
-
-/// Per-agent snapshot rows being assembled.
-#[derive(Debug, Default)]
-struct Assembly {
-    rows: usize,
-    mean: Vec<f32>,
-    var: Vec<f32>,
-    responsible: Vec<u8>,
-    precision: Vec<f32>,
-}
-
-impl Assembly {
-    fn add(&mut self, w: usize, h: usize, part: Part<'_>) {
-        let Part {
-            rows,
-            mean,
-            var,
-            responsible: resp,
-            precision: prec,
-        } = part;
-        let (y0, y1) = (rows[0] as usize, rows[1] as usize);
-        if y0 >= y1 || y1 > h || mean.len() != (y1 - y0) * w {
-            return;
-        }
-        if self.mean.len() != w * h {
-            self.mean = vec![0.0; w * h];
-        }
-        self.mean[y0 * w..y1 * w].copy_from_slice(mean);
-        if var.len() == mean.len() {
-            self.var.resize(w * h, 0.0);
-            self.var[y0 * w..y1 * w].copy_from_slice(var);
-        }
-        if resp.len() == mean.len() {
-            self.responsible.resize(w * h, 0);
-            self.responsible[y0 * w..y1 * w].copy_from_slice(resp);
-        }
-        if prec.len() == mean.len() {
-            self.precision.resize(w * h, 0.0);
-            self.precision[y0 * w..y1 * w].copy_from_slice(prec);
-        }
-        self.rows += y1 - y0;
+/// Sleep until `at`; with `timed` false, forever.
+async fn sleep_or_never(at: tokio::time::Instant, timed: bool) {
+    if timed {
+        tokio::time::sleep_until(at).await;
+    } else {
+        std::future::pending::<()>().await;
     }
 }
 
@@ -224,6 +184,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let start = Instant::now();
     let startup_seconds = start.duration_since(launched).as_secs_f64();
     let every = u64::from(cfg.report.every);
+    let timed = supervisor.deadlines();
     let mut ticks = 0u64;
     for tick in 0..cfg.max_ticks {
         ticks = tick + 1;
@@ -293,6 +254,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             controls[a as usize].publish(&wire::encode(&msg)?)?;
             waiting.insert(a);
         }
+        progress.measured(tick, &waiting.iter().copied().collect::<Vec<u32>>());
         let mut moves: BTreeMap<u32, Move> = BTreeMap::new();
         let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
         let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();
@@ -355,6 +317,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     waiting.remove(&d);
                     moves.remove(&d);
                     lost[d as usize] = Some((tick, "exited".into()));
+                    progress.lost(tick, d);
                     tracing::warn!(agent = d, tick, "agent exited; the run goes on without it");
                 }
             }
@@ -364,10 +327,11 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             tokio::select! {
                 r = actions.readable() => r?,
                 Some(d) = deaths.recv() => dead.push(d),
-                _ = tokio::time::sleep_until(tick_deadline) => {
+                _ = sleep_or_never(tick_deadline, timed) => {
                     for &a in &waiting {
                         live.remove(&a);
                         lost[a as usize] = Some((tick, format!("missed the {} ms deadline", cfg.runtime.deadline_ms)));
+                        progress.lost(tick, a);
                         tracing::warn!(agent = a, tick, "agent missed its deadline; declared lost");
                     }
                     waiting.clear();
@@ -452,6 +416,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             }
         }
         let marked = marked_at.iter().filter(|m| m.is_some()).count();
+        progress.moved(tick, &pos, &marked_at);
         timeline.push(TimelineRow {
             conflicts: now.conflicts,
             handovers: now.handovers,

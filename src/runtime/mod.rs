@@ -8,6 +8,7 @@
 //! is marked or at `max_ticks`. [`tasks::run`] runs agents as tokio tasks over the in-process
 //! transport.
 
+pub mod episode;
 mod lockstep;
 pub mod processes;
 mod record;
@@ -46,12 +47,31 @@ pub enum RunError {
 pub trait Supervisor: Send {
     /// Kill agent `id` now (a fault on purpose).
     fn kill(&mut self, id: u32);
+
+    /// Whether an agent that misses `runtime.deadline_ms` is declared lost. Default: yes.
+    ///
+    /// An environment whose caller paces the run (the Python environment waits for its
+    /// learner's actions, however long it thinks) says no.
+    fn deadlines(&self) -> bool {
+        true
+    }
 }
 
 /// Progress callbacks, e.g. a progress bar. The no-op implementation is `()`.
 pub trait Progress: Send {
     /// Called after each tick with the number of targets marked so far.
     fn tick(&mut self, _tick: u64, _marked: usize) {}
+
+    /// Called when the world has sent tick `tick`'s measurements, with the agents it now waits for.
+    fn measured(&mut self, _tick: u64, _waiting: &[u32]) {}
+
+    /// Called when the world declares agent `agent` lost (its task or process ended, or it missed
+    /// the deadline) during tick `tick`.
+    fn lost(&mut self, _tick: u64, _agent: u32) {}
+
+    /// Called after each tick's moves with every agent's position and, per target, the tick it
+    /// was first marked at (the truth: for figures of a run under way, never for an agent).
+    fn moved(&mut self, _tick: u64, _positions: &[crate::grid::Pos], _marked_at: &[Option<u64>]) {}
 }
 
 impl Progress for () {}

@@ -233,7 +233,7 @@ pub async fn agent_main(run_id: &str, id: u32, key: RunKey, scenario: Scenario) 
     let control = net.endpoint(Member::Agent(id), Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Member::Agent(id), Some(Topic::Peers), Some(Topic::Peers))?;
     let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;
-    run_agent(scenario, id, model, control, peers, EachMessage)
+    run_agent(scenario, id, model, control, peers, EachMessage, None)
         .await
         .map_err(|e| RunError::Launch(format!("agent {id}: {e}")))
 }

@@ -8,7 +8,7 @@ use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
 use super::{drive, Progress, RunError, RunRecord, Supervisor};
-use crate::agent::{run_agent, BySegment, Intake, PeerSlots};
+use crate::agent::{run_agent, BySegment, Intake, PeerSlots, Pilot};
 use crate::config::Scenario;
 use crate::model::{self, TdModel};
 use crate::transport::local::LocalNetwork;
@@ -26,6 +26,7 @@ pub fn sizing(scenario: &Scenario) -> Sizing {
 
 struct TaskSupervisor {
     handles: BTreeMap<u32, JoinHandle<()>>,
+    deadlines: bool,
 }
 
 impl Supervisor for TaskSupervisor {
@@ -34,6 +35,10 @@ impl Supervisor for TaskSupervisor {
             tracing::info!(agent = id, "fault: aborting the agent's task");
             h.abort();
         }
+    }
+
+    fn deadlines(&self) -> bool {
+        self.deadlines
     }
 }
 
@@ -90,6 +95,39 @@ where
     N: Network,
     I: Intake<N::Endpoint> + Clone + 'static,
 {
+    // Progress reaches the caller through a channel, once per tick.
+    let (tick_tx, mut ticks) = mpsc::unbounded_channel();
+    let pilots = (0..scenario.team_size()).map(|_| None).collect();
+    let mut world = spawn(scenario, models, net, intake, pilots, Forward(tick_tx), true)?;
+    loop {
+        tokio::select! {
+            biased;
+            Some((tick, marked)) = ticks.recv() => progress.tick(tick, marked),
+            r = &mut world => {
+                return r.map_err(|e| RunError::Launch(format!("the world's task failed: {e}")))?;
+            }
+        }
+    }
+}
+
+/// Spawn a run's agents and world on the current tokio runtime; the handle yields its record.
+///
+/// Agent `i` is piloted when `pilots[i]` is given. `progress` is the world task's; with
+/// `deadlines` false no agent is declared lost for missing `runtime.deadline_ms`.
+pub(super) fn spawn<N, I, P>(
+    scenario: Arc<Scenario>,
+    models: &[Option<TdModel>],
+    net: N,
+    intake: I,
+    mut pilots: Vec<Option<Pilot>>,
+    mut progress: P,
+    deadlines: bool,
+) -> Result<JoinHandle<Result<RunRecord, RunError>>, RunError>
+where
+    N: Network,
+    I: Intake<N::Endpoint> + Clone + 'static,
+    P: Progress + 'static,
+{
     let launched = Instant::now();
     let n = scenario.team_size();
     let mut controls = Vec::with_capacity(n);
@@ -99,7 +137,8 @@ where
     let mut actions = net.endpoint(Member::World, None, Some(Topic::Actions))?;
     let (death_tx, mut deaths) = mpsc::unbounded_channel();
     let mut handles = BTreeMap::new();
-    for i in 0..n as u32 {
+    pilots.resize_with(n, || None);
+    for (i, pilot) in (0..n as u32).zip(pilots) {
         let control = net.endpoint(Member::Agent(i), Some(Topic::Actions), Some(Topic::Control(i)))?;
         let peers = net.endpoint(Member::Agent(i), Some(Topic::Peers), Some(Topic::Peers))?;
         let sc = scenario.clone();
@@ -110,7 +149,7 @@ where
             // Dropped when the task ends, however it ends (returned, failed, aborted): the world
             // learns of the death at once instead of waiting for a deadline.
             let _notice = DeathNotice { id: i, tx };
-            if let Err(e) = run_agent(sc, i, model, control, peers, intake).await {
+            if let Err(e) = run_agent(sc, i, model, control, peers, intake, pilot).await {
                 tracing::warn!(agent = i, error = %e, "agent stopped");
             }
         });
@@ -119,18 +158,15 @@ where
     drop(death_tx);
     // The world is a task like the agents, so that on a pool of workers an agent's act wakes it
     // on a worker instead of waking the thread that awaits the run (a thread wake-up per act).
-    // Progress reaches the caller through a channel, once per tick.
-    let (tick_tx, mut ticks) = mpsc::unbounded_channel();
-    let sc = scenario.clone();
-    let mut world = tokio::spawn(async move {
-        let mut supervisor = TaskSupervisor { handles };
+    Ok(tokio::spawn(async move {
+        let mut supervisor = TaskSupervisor { handles, deadlines };
         let record = drive(
-            &sc,
+            &scenario,
             &mut controls,
             &mut actions,
             &mut deaths,
             &mut supervisor,
-            &mut Forward(tick_tx),
+            &mut progress,
             launched,
         )
         .await;
@@ -138,16 +174,7 @@ where
             h.abort();
         }
         record
-    });
-    loop {
-        tokio::select! {
-            biased;
-            Some((tick, marked)) = ticks.recv() => progress.tick(tick, marked),
-            r = &mut world => {
-                return r.map_err(|e| RunError::Launch(format!("the world's task failed: {e}")))?;
-            }
-        }
-    }
+    }))
 }
 
 /// Progress of the world's task, sent on to the caller.

@@ -8,8 +8,9 @@
 use serde::{Deserialize, Serialize};
 
 /// Why a message was rejected or not delivered; every cause is counted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, strum::IntoStaticStr)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum DropCause {
     /// Bytes that do not decode (garbage, truncated, trailing bytes).
     Malformed,
@@ -74,6 +75,11 @@ impl DropCause {
         DropCause::Replayed,
         DropCause::Evicted,
     ];
+
+    /// Its name, as `results.json` spells it (`"loss"`, `"unknown_sender"`, …).
+    pub fn name(self) -> &'static str {
+        self.into()
+    }
 
     /// The cause's place in [`DropCause::ALL`] (and in the order of causes).
     pub const fn index(self) -> usize {

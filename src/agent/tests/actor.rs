@@ -69,7 +69,7 @@ async fn control_from_a_non_world_or_off_the_grid_is_refused_and_the_agent_goes_
     let peers = net
         .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
         .expect("peers");
-    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage));
+    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage, None));
     assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
 
     let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
