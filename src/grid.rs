@@ -41,8 +41,82 @@ impl Pos {
     }
 }
 
-/// An axis-aligned window of cells `[x0, x1) × [y0, y1)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// A region as a few windows: what a belief changed since its maps were last refreshed.
+///
+/// A window added is merged with every one it overlaps or touches; past [`Patches::MAX`]
+/// windows, with the one whose union grows least. So agents far apart leave a window each, where
+/// one bounding window would cover the map between them.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Patches {
+    rects: Vec<Rect>,
+}
+
+impl Patches {
+    /// Most windows kept apart.
+    pub const MAX: usize = 16;
+
+    /// No cell.
+    pub fn new() -> Patches {
+        Patches::default()
+    }
+
+    /// Add window `r`.
+    pub fn add(&mut self, r: Rect) {
+        if r.is_empty() {
+            return;
+        }
+        let mut r = r;
+        while let Some(i) = self.rects.iter().position(|q| q.touches(&r)) {
+            r = r.union(&self.rects.swap_remove(i));
+        }
+        if self.rects.len() == Self::MAX {
+            let growth = |q: &Rect| q.union(&r).area() - q.area();
+            if let Some(i) = (0..self.rects.len()).min_by_key(|&i| growth(&self.rects[i])) {
+                let q = self.rects.swap_remove(i);
+                return self.add(r.union(&q));
+            }
+        }
+        self.rects.push(r);
+    }
+
+    /// Whether the region holds no cell.
+    pub fn is_empty(&self) -> bool {
+        self.rects.is_empty()
+    }
+
+    /// Its windows.
+    pub fn rects(&self) -> &[Rect] {
+        &self.rects
+    }
+
+    /// The smallest window holding the region.
+    pub fn bounds(&self) -> Rect {
+        self.rects.iter().fold(Rect::default(), |a, r| a.union(r))
+    }
+
+    /// Its windows grown by `r` cells on every side (clipped to the grid), with any two merged
+    /// whose union is no larger than both apart: the windows a change's reach needs recomputed,
+    /// without computing a cell twice where one larger window costs no more.
+    pub fn grown(&self, r: i32, width: usize, height: usize) -> Vec<Rect> {
+        let mut out: Vec<Rect> = self.rects.iter().map(|q| q.grow(r, width, height)).collect();
+        'merge: loop {
+            for i in 0..out.len() {
+                for j in i + 1..out.len() {
+                    let u = out[i].union(&out[j]);
+                    if u.area() <= out[i].area() + out[j].area() {
+                        out[i] = u;
+                        out.swap_remove(j);
+                        continue 'merge;
+                    }
+                }
+            }
+            return out;
+        }
+    }
+}
+
+/// An axis-aligned window of cells `[x0, x1) × [y0, y1)`; the default holds no cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub struct Rect {
     /// First column.
     pub x0: i32,
@@ -83,6 +157,16 @@ impl Rect {
     /// Whether the window holds no cell.
     pub fn is_empty(&self) -> bool {
         self.area() == 0
+    }
+
+    /// Whether the two windows share a cell or an edge.
+    pub fn touches(&self, other: &Rect) -> bool {
+        !self.is_empty()
+            && !other.is_empty()
+            && self.x0 <= other.x1
+            && other.x0 <= self.x1
+            && self.y0 <= other.y1
+            && other.y0 <= self.y1
     }
 
     /// The smallest window holding both.
@@ -358,6 +442,56 @@ impl Move {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn rect(x0: i32, y0: i32, x1: i32, y1: i32) -> Rect {
+        Rect { x0, y0, x1, y1 }
+    }
+
+    #[test]
+    fn patches_keep_windows_far_apart_and_merge_those_that_touch() {
+        let mut p = Patches::new();
+        p.add(rect(0, 0, 4, 4));
+        p.add(rect(20, 20, 24, 24));
+        p.add(Rect::default());
+        assert_eq!(p.rects(), &[rect(0, 0, 4, 4), rect(20, 20, 24, 24)]);
+        // Touching the first (a shared edge) and then bridging to the second: one window.
+        p.add(rect(4, 0, 6, 2));
+        assert_eq!(p.rects().len(), 2);
+        p.add(rect(5, 1, 21, 21));
+        assert_eq!(p.rects(), &[rect(0, 0, 24, 24)]);
+        assert_eq!(p.bounds(), rect(0, 0, 24, 24));
+    }
+
+    #[test]
+    fn patches_past_the_cap_merge_where_the_union_grows_least_and_cover_every_cell() {
+        let mut p = Patches::new();
+        let added: Vec<Rect> = (0..40)
+            .map(|i| rect(3 * i, 5 * (i % 7), 3 * i + 2, 5 * (i % 7) + 2))
+            .collect();
+        for &r in &added {
+            p.add(r);
+        }
+        assert!(p.rects().len() <= Patches::MAX);
+        for r in &added {
+            for c in r.cells() {
+                assert!(p.rects().iter().any(|q| q.contains(c)), "cell {c:?} lost");
+            }
+        }
+    }
+
+    #[test]
+    fn grown_patches_merge_only_where_one_window_costs_no_more() {
+        let mut p = Patches::new();
+        p.add(rect(10, 10, 12, 12));
+        p.add(rect(14, 10, 16, 12));
+        p.add(rect(50, 50, 52, 52));
+        // Grown by 3, the first two overlap almost whole and merge; the third stays apart.
+        let g = p.grown(3, 64, 64);
+        assert_eq!(g.len(), 2);
+        assert!(g.contains(&rect(7, 7, 19, 15)));
+        assert!(g.contains(&rect(47, 47, 55, 55)));
+        assert!(Patches::new().grown(3, 64, 64).is_empty());
+    }
 
     #[test]
     fn rect_around_clips_at_borders() {

@@ -534,14 +534,7 @@ fn timestamp() -> String {
 /// It has `runtime.threads` workers, 0 meaning one per core. A runtime that cannot start is a clear
 /// error.
 fn runtime_for(scenario: &Scenario) -> Result<tokio::runtime::Runtime, ExitCode> {
-    let threads = match scenario.config.runtime.threads {
-        // In processes mode this process runs only the world (and the reapers): one thread
-        // polls the agents' acts itself instead of handing each wake-up across threads.
-        _ if scenario.config.runtime.mode == RuntimeMode::Processes => 1,
-        0 if scenario.team_size() <= hetsearch::config::SINGLE_THREAD_TEAM => 1,
-        0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
-        n => n,
-    };
+    let threads = hetsearch::runtime::worker_threads(scenario);
     let mut builder = if threads == 1 {
         tokio::runtime::Builder::new_current_thread()
     } else {

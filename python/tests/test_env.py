@@ -184,3 +184,14 @@ def test_bad_scenarios_and_arguments_raise_the_cli_message():
         hetsearch.parallel_env(render_mode="human")
     with pytest.raises(ValueError, match="seed"):
         hetsearch.parallel_env().reset(seed=-2)
+
+
+def test_the_random_agents_example_runs_an_episode():
+    import subprocess
+    import sys
+
+    example = os.path.join(ROOT, "python", "examples", "random_agents.py")
+    out = subprocess.run([sys.executable, example, "--seed", "2", "--controlled", "uav"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "agents: ['uav_0', 'uav_1']" in out
+    assert "ticks: " in out and "uav_1: return" in out

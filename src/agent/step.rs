@@ -520,10 +520,12 @@ impl Agent {
     /// Only the region the belief changed in since the last refresh can differ, so only that
     /// region, grown by the smoother's and the footprints' reach, is recomputed; the result is
     /// bit-identical to recomputing both maps whole (the maps are whole-map exact from `Agent::new`
-    /// on).
+    /// on). The region is a few windows ([`crate::grid::Patches`]): agents far apart each leave
+    /// one, and the map between them is not recomputed. Every window's predicted map is brought
+    /// up to date before any responsible map is, which reads the predicted map around it.
     fn refresh_maps(&mut self) {
         let changed = self.belief.take_dirty();
-        if let Some(win) = self.predict_changed(changed) {
+        for win in self.predict_changed(&changed) {
             self.decomposer
                 .decompose_window(&self.predicted, &self.belief, &mut self.responsible, win);
         }
@@ -531,15 +533,14 @@ impl Agent {
 
     /// Recompute the predicted map where a change confined to `changed` reaches.
     ///
-    /// Returns that window (`None` when nothing changed).
-    fn predict_changed(&mut self, changed: crate::grid::Rect) -> Option<crate::grid::Rect> {
-        if changed.is_empty() {
-            return None;
-        }
+    /// Returns the windows recomputed (none when nothing changed).
+    fn predict_changed(&mut self, changed: &crate::grid::Patches) -> Vec<crate::grid::Rect> {
         let (w, h) = (self.belief.width(), self.belief.height());
-        let win = changed.grow(self.smoother.radius() as i32, w, h);
-        PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
-        Some(win)
+        let wins = changed.grown(self.smoother.radius() as i32, w, h);
+        for &win in &wins {
+            PREDICT_SCRATCH.with_borrow_mut(|s| self.belief.predict_window(&self.smoother, s, &mut self.predicted, win));
+        }
+        wins
     }
 
     /// The final report (belief hash and counters), with the maps refreshed for the last time.
@@ -563,7 +564,8 @@ impl Agent {
     /// since the last refresh is recomputed; the change stays pending for the next refresh of both
     /// maps.
     pub fn refresh_predicted(&mut self) {
-        self.predict_changed(self.belief.dirty());
+        let changed = self.belief.dirty().clone();
+        self.predict_changed(&changed);
     }
 }
 

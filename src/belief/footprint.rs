@@ -102,7 +102,7 @@ crate::avx2_dispatch! {
                 newly.push(c);
             }
         }
-        b.dirty = b.dirty.union(&rect);
+        b.dirty.add(rect);
         b.updates += 1;
         newly
     }

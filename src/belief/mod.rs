@@ -10,7 +10,7 @@
 
 use std::collections::BTreeSet;
 
-use crate::grid::{Grid, Pos, Rect};
+use crate::grid::{Grid, Patches, Pos, Rect};
 use crate::kernel::{self, Kernel1d, Scratch};
 use crate::rng::mix64;
 use crate::sensor::Measurement;
@@ -113,7 +113,7 @@ pub struct Belief {
     cover_from_readings: bool,
     confirm_logodds: f64,
     marked: BTreeSet<Pos>,
-    dirty: Rect,
+    dirty: Patches,
     updates: u64,
 }
 
@@ -138,12 +138,7 @@ impl Belief {
             cover_from_readings: false,
             confirm_logodds: logit(confirm),
             marked: BTreeSet::new(),
-            dirty: Rect {
-                x0: 0,
-                y0: 0,
-                x1: 0,
-                y1: 0,
-            },
+            dirty: Patches::new(),
             updates: 0,
         }
     }
@@ -388,21 +383,13 @@ impl Belief {
     }
 
     /// The region changed since the last [`Belief::take_dirty`], left in place.
-    pub fn dirty(&self) -> Rect {
-        self.dirty
+    pub fn dirty(&self) -> &Patches {
+        &self.dirty
     }
 
     /// The region changed since the last [`Belief::take_dirty`].
-    pub fn take_dirty(&mut self) -> Rect {
-        std::mem::replace(
-            &mut self.dirty,
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: 0,
-                y1: 0,
-            },
-        )
+    pub fn take_dirty(&mut self) -> Patches {
+        std::mem::take(&mut self.dirty)
     }
 
     /// Number of measurements fused so far.
@@ -457,7 +444,7 @@ impl Belief {
             }
         }
         if changed > 0 {
-            self.dirty = self.dirty.union(&Rect {
+            self.dirty.add(Rect {
                 x0: 0,
                 y0: y0 as i32,
                 x1: self.width as i32,

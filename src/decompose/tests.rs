@@ -196,10 +196,12 @@ proptest::proptest! {
                 let m = sensors[k].measure(&world, at, &mut rng);
                 belief.apply(&fixed[k], &m);
             }
-            let changed = belief.take_dirty();
-            if !changed.is_empty() {
-                let win = changed.grow(smoother.radius() as i32, w, h);
+            // As an agent refreshes: every window's predicted map first, then the decompositions.
+            let wins = belief.take_dirty().grown(smoother.radius() as i32, w, h);
+            for &win in &wins {
                 belief.predict_window(&smoother, &mut scratch, &mut pred, win);
+            }
+            for &win in &wins {
                 d.decompose_window(&pred, &belief, &mut resp, win);
                 for (dk, map) in keeping.iter().zip(kept.iter_mut()) {
                     dk.decompose_window(&pred, &belief, map, win);

@@ -126,25 +126,45 @@ pub fn observe(layout: &ObsLayout, view: &View<'_>, window: &mut [f32], vector: 
     // The window's part inside the grid, in grid cells.
     let (x0, x1) = ((view.pos.x - r).max(0), (view.pos.x + r).min(w - 1));
     let (y0, y1) = ((view.pos.y - r).max(0), (view.pos.y + r).min(h - 1));
-    for (ci, &ch) in layout.channels.iter().enumerate() {
-        let out = &mut window[ci * plane..(ci + 1) * plane];
-        if ch == Channel::Peers || ch == Channel::Owned {
-            continue;
-        }
-        for y in y0..=y1 {
-            let row = ((y - view.pos.y + r) as usize) * side;
-            for x in x0..=x1 {
-                let c = Pos { x, y };
-                let i = y as usize * view.width + x as usize;
-                out[row + (x - view.pos.x + r) as usize] = match ch {
-                    Channel::Target => view.belief.target_probability(c) as f32,
-                    Channel::Variance => view.predicted.var.as_slice()[i],
-                    Channel::GainRate => rate.map_or(0.0, |g| g.as_slice()[i].max(0.0)),
-                    Channel::Responsible => f32::from(view.responsible.kind_at(c) == view.kind),
-                    Channel::Canopy => cover.get(i).map_or(0.0, |&v| f32::from(v)),
-                    Channel::Inside => 1.0,
-                    Channel::Peers | Channel::Owned => 0.0,
-                };
+    if x0 <= x1 && y0 <= y1 {
+        let (wx0, wx1) = (x0 as usize, x1 as usize + 1);
+        let at = (x0 - view.pos.x + r) as usize;
+        for (ci, &ch) in layout.channels.iter().enumerate() {
+            let out = &mut window[ci * plane..(ci + 1) * plane];
+            for y in y0..=y1 {
+                let row = ((y - view.pos.y + r) as usize) * side + at;
+                let out = &mut out[row..row + (wx1 - wx0)];
+                let map = y as usize * view.width;
+                let span = map + wx0..map + wx1;
+                match ch {
+                    Channel::Target => {
+                        for (o, x) in out.iter_mut().zip(wx0..wx1) {
+                            *o = view.belief.target_probability(Pos { x: x as i32, y }) as f32;
+                        }
+                    }
+                    Channel::Variance => out.copy_from_slice(&view.predicted.var.as_slice()[span]),
+                    Channel::GainRate => {
+                        if let Some(g) = rate {
+                            for (o, &v) in out.iter_mut().zip(&g.as_slice()[span]) {
+                                *o = v.max(0.0);
+                            }
+                        }
+                    }
+                    Channel::Responsible => {
+                        for (o, &k) in out.iter_mut().zip(&view.responsible.cells.as_slice()[span]) {
+                            *o = f32::from(usize::from(k) == view.kind);
+                        }
+                    }
+                    Channel::Canopy => {
+                        if let Some(c) = cover.get(span) {
+                            for (o, &v) in out.iter_mut().zip(c) {
+                                *o = f32::from(v);
+                            }
+                        }
+                    }
+                    Channel::Inside => out.fill(1.0),
+                    Channel::Peers | Channel::Owned => {}
+                }
             }
         }
     }

@@ -1,9 +1,10 @@
 //! One run stepped from outside: some agents' moves come from a caller, one decision point per
 //! call. This is what the Python environment drives.
 //!
-//! An [`Episode`] is a tasks-mode run on a tokio runtime of its own, which runs only while the
-//! caller is inside [`Episode::start`], [`Episode::step`] or [`Episode::suggest`]: between calls
-//! the whole run stands still. The world, the agents the caller does not drive, peers, the link
+//! An [`Episode`] is a tasks-mode run on a tokio runtime of its own (with the worker threads
+//! `hetsearch run` would use). The run goes on only as far as the piloted agents' next decision
+//! point: every other task then waits for them, while the caller thinks. The world, the agents the
+//! caller does not drive, peers, the link
 //! model and consensus are exactly those of `hetsearch run`; a piloted agent differs only in where
 //! its move comes from ([`crate::agent::Pilot`]). Nothing waits on the wall clock for a piloted
 //! agent: the caller may think as long as it likes (no agent is lost to `runtime.deadline_ms`).
@@ -156,7 +157,16 @@ impl Episode {
             return Err(EpisodeError::UnknownAgent(bad, n));
         }
         let scenario = Arc::new(scenario);
-        let runtime = tokio::runtime::Builder::new_current_thread()
+        // The runtime `hetsearch run` would use; the results do not depend on it.
+        let threads = super::worker_threads(&scenario);
+        let mut builder = if threads == 1 {
+            tokio::runtime::Builder::new_current_thread()
+        } else {
+            let mut b = tokio::runtime::Builder::new_multi_thread();
+            b.worker_threads(threads);
+            b
+        };
+        let runtime = builder
             .enable_all()
             .build()
             .map_err(|e| RunError::Launch(format!("cannot start the tokio runtime: {e}")))?;

@@ -76,6 +76,21 @@ pub trait Progress: Send {
 
 impl Progress for () {}
 
+/// The worker threads a run of `scenario` uses in this process: `runtime.threads`, where 0 means
+/// one for a team of at most [`crate::config::SINGLE_THREAD_TEAM`] agents (the lockstep hand-offs
+/// between threads cost more than they gain) and one per core above.
+///
+/// In processes mode this process runs only the world (and the reapers): one thread polls the
+/// agents' acts itself instead of handing each wake-up across threads.
+pub fn worker_threads(scenario: &crate::config::Scenario) -> usize {
+    match scenario.config.runtime.threads {
+        _ if scenario.config.runtime.mode == crate::config::RuntimeMode::Processes => 1,
+        0 if scenario.team_size() <= crate::config::SINGLE_THREAD_TEAM => 1,
+        0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
+        n => n,
+    }
+}
+
 /// Run `future` to completion on a fresh current-thread tokio runtime, timers and I/O enabled.
 ///
 /// This is how synchronous code (the experiment pool's workers, training driven from a plain
