@@ -1,7 +1,9 @@
 """The PettingZoo environment: PettingZoo's own API and seed tests, the CLI's run when Python
 takes the configured policy's moves, and bad input."""
 
+import json
 import os
+import subprocess
 
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 import hetsearch
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CLI = os.environ.get("HETSEARCH_CLI", os.path.join(ROOT, "target", "debug", "hetsearch"))
 THREE_KINDS = os.path.join(ROOT, "configs", "three-kinds.toml")
 WALL_CLOCK = {"wall_seconds", "ticks_per_second", "startup_seconds"}
 # Three kinds on a non-square grid, over lossy, delayed links of limited range.
@@ -19,6 +22,17 @@ LOSSY = {"world.width": 56, "world.height": 40, "comms.loss": 0.3, "comms.delay"
 
 def comparable(r):
     return {k: v for k, v in r.items() if k not in WALL_CLOCK}
+
+
+def cli_results(tmp_path, config, over, seed):
+    """results.json of `hetsearch run` of the scenario with `over` as --set flags."""
+    out = tmp_path / f"cli-{seed}"
+    args = [CLI, "run", *([config] if config else []), "--seed", str(seed), "--out", str(out), "-q"]
+    for flag in hetsearch.set_args(over):
+        args += ["--set", flag]
+    subprocess.run(args, check=True)
+    with open(out / "results.json") as f:
+        return json.load(f)
 
 
 def test_pettingzoo_api_on_the_default_scenario():
@@ -49,21 +63,22 @@ def play_suggested(env, seed):
     return r
 
 
-def test_greedy_moves_driven_from_python_give_the_cli_run():
+def test_greedy_moves_driven_from_python_give_the_cli_run(tmp_path):
     over = {"comms.loss": 0.3, "team[0].policy": "greedy", "team[1].policy": "greedy", "report.figures": False}
+    cli = comparable(cli_results(tmp_path, None, over, 7))
     for controlled in (None, ["uav", 3]):
         env = hetsearch.parallel_env(overrides=over, controlled=controlled)
         r = play_suggested(env, 7)
         assert r["ticks_to_mark_all"] is not None
-        assert comparable(r) == comparable(hetsearch.run(overrides=over, seed=7))
+        assert comparable(r) == cli
 
 
-def test_three_kinds_driven_from_python_give_the_cli_run():
+def test_three_kinds_driven_from_python_give_the_cli_run(tmp_path):
     over = dict(LOSSY, **{"team[1].policy": "greedy", "report.figures": False})
     env = hetsearch.parallel_env(THREE_KINDS, overrides=over, controlled=["beam", "uav_0", 2])
     assert env.possible_agents == ["uav_0", "ugv_2", "beam_4"]
     r = play_suggested(env, 3)
-    assert comparable(r) == comparable(hetsearch.run(THREE_KINDS, overrides=over, seed=3))
+    assert comparable(r) == comparable(cli_results(tmp_path, THREE_KINDS, over, 3))
 
 
 def test_observations_have_the_documented_shapes_and_stay_valid():
