@@ -36,19 +36,19 @@ def cli_results(tmp_path, config, over, seed):
 
 
 def test_pettingzoo_api_on_the_default_scenario():
-    parallel_api_test(hetsearch.parallel_env(overrides={"max_ticks": 300}), num_cycles=400)
+    parallel_api_test(hetsearch.parallel_env(), num_cycles=1000)
 
 
 def test_pettingzoo_api_on_three_kinds_non_square_and_lossy():
-    parallel_api_test(hetsearch.parallel_env(THREE_KINDS, overrides=LOSSY), num_cycles=500)
+    parallel_api_test(hetsearch.parallel_env(THREE_KINDS, overrides=LOSSY), num_cycles=1000)
 
 
 def test_pettingzoo_seed_test_on_the_default_scenario():
-    parallel_seed_test(lambda: hetsearch.parallel_env(overrides={"max_ticks": 200}), num_cycles=100)
+    parallel_seed_test(hetsearch.parallel_env)
 
 
 def test_pettingzoo_seed_test_on_three_kinds_non_square_and_lossy():
-    parallel_seed_test(lambda: hetsearch.parallel_env(THREE_KINDS, overrides=LOSSY), num_cycles=100)
+    parallel_seed_test(lambda: hetsearch.parallel_env(THREE_KINDS, overrides=LOSSY))
 
 
 def play_suggested(env, seed):

@@ -3,11 +3,11 @@
 //!
 //! An [`Episode`] is a tasks-mode run on a tokio runtime of its own (with the worker threads
 //! `hetsearch run` would use). The run goes on only as far as the piloted agents' next decision
-//! point: every other task then waits for them, while the caller thinks. The world, the agents the
-//! caller does not drive, peers, the link
-//! model and consensus are exactly those of `hetsearch run`; a piloted agent differs only in where
-//! its move comes from (the agent's pilot, in `agent`). Nothing waits on the wall clock for a piloted
-//! agent: the caller may think as long as it likes (no agent is lost to `runtime.deadline_ms`).
+//! point: every other task then waits for them while the caller thinks. The world, the agents the
+//! caller does not drive, peers, the link model and consensus are exactly those of `hetsearch
+//! run`; a piloted agent differs only in where its move comes from (its pilot, in `agent`).
+//! Nothing waits on the wall clock for a piloted agent: the caller may think as long as it likes
+//! (no agent is lost to `runtime.deadline_ms`).
 
 use std::sync::{Arc, Mutex};
 
