@@ -17,6 +17,7 @@ mod gain;
 mod intake;
 mod mailbox;
 mod step;
+mod summary;
 
 pub use actor::{run_agent, Command, Decision, Pilot};
 pub use intake::{BySegment, EachMessage, Intake};

@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use super::{observation, setup, setup_with};
-use crate::agent::step::summary_chunks;
+use crate::agent::summary::summary_chunks;
 use crate::agent::Agent;
 use crate::belief::{Belief, FixedSensor, PredictScratch};
 use crate::decompose::Decomposer;
