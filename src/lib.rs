@@ -49,11 +49,12 @@
 //!
 //! A library user loads a scenario ([`Scenario::load`] or [`Scenario::from_toml`]), runs it
 //! ([`run_tasks`] in one process, [`run_processes`] with agents as OS processes) and reads the
-//! [`RunRecord`] or its [`Results`]; writes a search strategy by implementing [`Policy`] over the
-//! agent's own [`View`]; plugs in a transport by implementing [`Endpoint`] and [`Network`]; trains
-//! TD models ([`train`]) and compares policies or sweeps parameters ([`experiment`]). The modules
-//! below the API (the stages' insides: sensor models, consensus, the wire format, ...) are
-//! private to the crate.
+//! [`RunRecord`] or its [`Results`]; steps a run from outside, some agents' moves given one
+//! decision point at a time ([`runtime::episode::Episode`], what the Python environment drives);
+//! writes a search strategy by implementing [`Policy`] over the agent's own [`View`]; plugs in a
+//! transport by implementing [`Endpoint`] and [`Network`]; trains TD models ([`train`]) and
+//! compares policies or sweeps parameters ([`experiment`]). The modules below the API (the stages'
+//! insides: sensor models, consensus, the wire format, ...) are private to the crate.
 
 // Without `internals`, what only the crate's tests, benches and reference implementations (the
 // exact GP, the report's fusion rules) use is unused in the build; with it, all of it is public.
