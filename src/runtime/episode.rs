@@ -68,6 +68,29 @@ pub struct AgentStep {
     pub traffic: Traffic,
 }
 
+impl From<Decision> for AgentStep {
+    fn from(d: Decision) -> AgentStep {
+        let c = &d.counters;
+        let traffic = Traffic {
+            sent: c.sent,
+            delivered: c.delivered,
+            fused: c.fused,
+            dropped: c
+                .dropped
+                .iter()
+                .map(|(cause, n)| (cause.name().to_string(), n))
+                .collect(),
+        };
+        AgentStep {
+            tick: d.tick,
+            window: d.window,
+            vector: d.vector,
+            reward: d.reward,
+            traffic,
+        }
+    }
+}
+
 /// What the world reports as it goes, for the episode.
 #[derive(Debug)]
 enum Event {
@@ -95,7 +118,7 @@ struct Watch {
 }
 
 impl Progress for Watch {
-    fn measured(&mut self, tick: u64, waiting: &[u32]) {
+    fn measured(&mut self, tick: u64, waiting: &std::collections::BTreeSet<u32>) {
         let at: Vec<usize> = waiting
             .iter()
             .filter_map(|&a| self.piloted.get(a as usize).copied().flatten())
@@ -372,23 +395,7 @@ impl Episode {
                                 w.retain(|&j| j != i);
                             }
                         }
-                        latest[i] = Some(AgentStep {
-                            tick: d.tick,
-                            window: d.window,
-                            vector: d.vector,
-                            reward: d.reward,
-                            traffic: Traffic {
-                                sent: d.counters.sent,
-                                delivered: d.counters.delivered,
-                                fused: d.counters.fused,
-                                dropped: d
-                                    .counters
-                                    .dropped
-                                    .iter()
-                                    .map(|(c, n)| (c.name().to_string(), n))
-                                    .collect(),
-                            },
-                        });
+                        latest[i] = Some(AgentStep::from(d));
                     }
                     r = &mut *world => return Some(r),
                 }

@@ -254,7 +254,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             controls[a as usize].publish(&wire::encode(&msg)?)?;
             waiting.insert(a);
         }
-        progress.measured(tick, &waiting.iter().copied().collect::<Vec<u32>>());
+        progress.measured(tick, &waiting);
         let mut moves: BTreeMap<u32, Move> = BTreeMap::new();
         let mut marks: BTreeMap<u32, Vec<Pos>> = BTreeMap::new();
         let mut snaps: BTreeMap<u32, Assembly> = BTreeMap::new();

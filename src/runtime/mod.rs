@@ -63,7 +63,7 @@ pub trait Progress: Send {
     fn tick(&mut self, _tick: u64, _marked: usize) {}
 
     /// Called when the world has sent tick `tick`'s measurements, with the agents it now waits for.
-    fn measured(&mut self, _tick: u64, _waiting: &[u32]) {}
+    fn measured(&mut self, _tick: u64, _waiting: &std::collections::BTreeSet<u32>) {}
 
     /// Called when the world declares agent `agent` lost (its task or process ended, or it missed
     /// the deadline) during tick `tick`.
