@@ -39,9 +39,15 @@ enum Command {
         /// Override any key, e.g. --set comms.loss=0.3 --set team[0].count=4.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Override runtime.mode.
-        #[arg(long, value_parser = ["tasks", "processes"])]
+        /// Override runtime.mode (`hosts` needs --hosts, and a build with `--features zenoh`).
+        #[arg(long, value_parser = ["tasks", "processes", "hosts"])]
         mode: Option<String>,
+        /// Hosts mode: the hosts file saying where each agent runs.
+        #[arg(long, value_name = "HOSTS.toml")]
+        hosts: Option<PathBuf>,
+        /// Hosts mode: override runtime.listen, the zenoh endpoint the world listens on.
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
         /// No progress bar and no summary.
         #[arg(long, short)]
         quiet: bool,
@@ -69,6 +75,37 @@ enum Command {
         /// The agent's id.
         #[arg(long)]
         id: u32,
+        /// Hosts mode: the host the agent runs on (its host's services of the run).
+        #[arg(long)]
+        host: Option<String>,
+    },
+    /// Run one host's bridge of a hosts-mode run: its agents' topics to zenoh and back.
+    ///
+    /// Started by the launcher through the host's exec prefix; reads the run key and the scenario
+    /// on standard input, as an agent does. Stops on SIGTERM.
+    #[command(hide = true)]
+    Bridge {
+        /// The run id.
+        #[arg(long)]
+        run_id: String,
+        /// This host's name in the hosts file.
+        #[arg(long)]
+        host: String,
+        /// This host's zenoh endpoint, e.g. tcp/10.77.0.2:7447.
+        #[arg(long)]
+        listen: String,
+        /// An endpoint to connect to: the world's, and every other host's.
+        #[arg(long)]
+        connect: Vec<String>,
+        /// The other hosts' names, whose bridges this one waits for: a,b,c.
+        #[arg(long, value_delimiter = ',')]
+        others: Vec<String>,
+        /// The agents on this host: 0,1,2.
+        #[arg(long, value_delimiter = ',', required = true)]
+        agents: Vec<u32>,
+        /// zenoh's lease, milliseconds.
+        #[arg(long)]
+        lease_ms: Option<u64>,
     },
     /// Train the TD policy's models.
     ///
@@ -142,6 +179,8 @@ fn main() -> ExitCode {
             seed,
             mut set,
             mode,
+            hosts,
+            listen,
             quiet,
             run_id,
             kill,
@@ -154,6 +193,9 @@ fn main() -> ExitCode {
             if let Some(m) = mode {
                 set.push(format!("runtime.mode=\"{m}\""));
             }
+            if let Some(l) = listen {
+                set.push(format!("runtime.listen={}", toml::Value::String(l)));
+            }
             let scenario = match load(config.as_deref(), &set) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -165,9 +207,26 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            run(scenario, out, quiet, run_id)
+            run(scenario, out, quiet, run_id, hosts)
         }
-        Command::Agent { run_id, id } => agent(&run_id, id),
+        Command::Agent { run_id, id, host } => agent(&run_id, id, host.as_deref()),
+        Command::Bridge {
+            run_id,
+            host,
+            listen,
+            connect,
+            others,
+            agents,
+            lease_ms,
+        } => bridge(BridgeFlags {
+            run_id,
+            host,
+            listen,
+            connect,
+            others,
+            agents,
+            lease_ms,
+        }),
         Command::Train {
             config,
             episodes,
@@ -230,18 +289,82 @@ fn main() -> ExitCode {
     }
 }
 
-fn agent(run_id: &str, id: u32) -> ExitCode {
+/// The run key and the scenario, from standard input (as a launcher hands them).
+fn child_input(who: &str) -> Result<(hetsearch::transport::auth::RunKey, Scenario), ExitCode> {
     let mut input = Vec::new();
     if let Err(e) = std::io::Read::read_to_end(&mut std::io::stdin(), &mut input) {
-        eprintln!("error: agent {id}: reading the scenario: {e}");
-        return ExitCode::FAILURE;
+        eprintln!("error: {who}: reading the scenario: {e}");
+        return Err(ExitCode::FAILURE);
     }
-    let (key, scenario) = match runtime::processes::read_input(&input) {
+    runtime::processes::read_input(&input).map_err(|e| {
+        eprintln!("error: {who}: standard input: {e}");
+        ExitCode::from(2)
+    })
+}
+
+/// `hetsearch bridge`'s flags.
+struct BridgeFlags {
+    run_id: String,
+    host: String,
+    listen: String,
+    connect: Vec<String>,
+    others: Vec<String>,
+    agents: Vec<u32>,
+    lease_ms: Option<u64>,
+}
+
+#[cfg(feature = "zenoh")]
+fn bridge(f: BridgeFlags) -> ExitCode {
+    let who = format!("bridge {}", f.host);
+    let (key, scenario) = match child_input(&who) {
         Ok(read) => read,
+        Err(code) => return code,
+    };
+    // zenoh needs a multi-thread runtime; two workers carry a host's traffic.
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
         Err(e) => {
-            eprintln!("error: agent {id}: standard input: {e}");
-            return ExitCode::from(2);
+            eprintln!("error: {who}: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
         }
+    };
+    let args = runtime::hosts::BridgeArgs {
+        run_id: f.run_id,
+        host: f.host,
+        listen: f.listen,
+        connect: f.connect,
+        others: f.others,
+        agents: f.agents,
+        lease_ms: f.lease_ms,
+    };
+    match rt.block_on(runtime::hosts::bridge_main(args, key, scenario)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn bridge(f: BridgeFlags) -> ExitCode {
+    let _ = (f.run_id, f.listen, f.connect, f.others, f.agents, f.lease_ms);
+    eprintln!("error: bridge {}: {NO_ZENOH}", f.host);
+    ExitCode::from(2)
+}
+
+/// The error of hosts mode in a build without zenoh.
+#[cfg(not(feature = "zenoh"))]
+const NO_ZENOH: &str = "runtime.mode: \"hosts\" needs hetsearch built with `--features zenoh`; allowed here: tasks, processes";
+
+fn agent(run_id: &str, id: u32, host: Option<&str>) -> ExitCode {
+    let (key, scenario) = match child_input(&format!("agent {id}")) {
+        Ok(read) => read,
+        Err(code) => return code,
     };
     let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(rt) => rt,
@@ -250,7 +373,7 @@ fn agent(run_id: &str, id: u32) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match rt.block_on(runtime::processes::agent_main(run_id, id, key, scenario)) {
+    match rt.block_on(runtime::processes::agent_main(run_id, id, host, key, scenario)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
@@ -337,13 +460,34 @@ impl Progress for Bar {
     }
 }
 
-fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool, run_id: Option<String>) -> ExitCode {
+fn run(
+    scenario: Scenario,
+    out: Option<PathBuf>,
+    quiet: bool,
+    run_id: Option<String>,
+    hosts: Option<PathBuf>,
+) -> ExitCode {
+    let mode = scenario.config.runtime.mode;
+    let hosts = match (mode, hosts) {
+        (RuntimeMode::Hosts, None) => {
+            eprintln!("error: runtime.mode: \"hosts\" needs a hosts file: --hosts HOSTS.toml");
+            return ExitCode::from(2);
+        }
+        (RuntimeMode::Hosts, Some(path)) => match load_hosts(&path, scenario.team_size()) {
+            Ok(h) => Some(h),
+            Err(code) => return code,
+        },
+        (_, Some(_)) => {
+            eprintln!("error: --hosts: only for runtime.mode = \"hosts\" (--mode hosts)");
+            return ExitCode::from(2);
+        }
+        (_, None) => None,
+    };
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(timestamp()));
     let rt = match runtime_for(&scenario) {
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    let mode = scenario.config.runtime.mode;
     let targets = scenario.config.world.targets;
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
@@ -371,6 +515,7 @@ fn run(scenario: Scenario, out: Option<PathBuf>, quiet: bool, run_id: Option<Str
                 }
                 Err(e) => Err(runtime::RunError::Launch(format!("cannot find this executable: {e}"))),
             },
+            RuntimeMode::Hosts => run_hosts(scenario.clone(), hosts, run_id, &mut progress).await,
         }
     });
     progress.0.finish_and_clear();
@@ -546,4 +691,53 @@ fn runtime_for(scenario: &Scenario) -> Result<tokio::runtime::Runtime, ExitCode>
         eprintln!("error: cannot start the tokio runtime: {e}");
         ExitCode::FAILURE
     })
+}
+
+/// The hosts file at `path`, checked for a team of `team`.
+#[cfg(feature = "zenoh")]
+type Hosts = runtime::hosts::HostsFile;
+#[cfg(not(feature = "zenoh"))]
+type Hosts = ();
+
+#[cfg(feature = "zenoh")]
+fn load_hosts(path: &std::path::Path, team: usize) -> Result<Hosts, ExitCode> {
+    runtime::hosts::HostsFile::load(path, team).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })
+}
+
+#[cfg(not(feature = "zenoh"))]
+fn load_hosts(_path: &std::path::Path, _team: usize) -> Result<Hosts, ExitCode> {
+    eprintln!("error: {NO_ZENOH}");
+    Err(ExitCode::from(2))
+}
+
+#[cfg(feature = "zenoh")]
+async fn run_hosts(
+    scenario: Arc<Scenario>,
+    hosts: Option<Hosts>,
+    run_id: Option<String>,
+    progress: &mut dyn Progress,
+) -> Result<runtime::RunRecord, runtime::RunError> {
+    let hosts = hosts.ok_or_else(|| runtime::RunError::Launch("hosts mode without a hosts file".into()))?;
+    let exe = std::env::current_exe()
+        .map_err(|e| runtime::RunError::Launch(format!("cannot find this executable: {e}")))?;
+    let launch = runtime::hosts::Launch {
+        exe,
+        run_id: run_id.unwrap_or_else(runtime::processes::fresh_run_id),
+        hosts,
+    };
+    tracing::info!(run_id = %launch.run_id, hosts = launch.hosts.host.len(), "launching over hosts");
+    runtime::hosts::run(scenario, &launch, progress).await
+}
+
+#[cfg(not(feature = "zenoh"))]
+async fn run_hosts(
+    _scenario: Arc<Scenario>,
+    _hosts: Option<Hosts>,
+    _run_id: Option<String>,
+    _progress: &mut dyn Progress,
+) -> Result<runtime::RunRecord, runtime::RunError> {
+    Err(runtime::RunError::Launch(NO_ZENOH.into()))
 }

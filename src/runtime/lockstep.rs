@@ -186,8 +186,16 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let every = u64::from(cfg.report.every);
     let timed = supervisor.deadlines();
     let mut ticks = 0u64;
+    let pace = Duration::from_millis(cfg.runtime.tick_ms);
+    let mut tick_started = tokio::time::Instant::now();
     for tick in 0..cfg.max_ticks {
         ticks = tick + 1;
+        if !pace.is_zero() {
+            if tick > 0 {
+                tokio::time::sleep_until(tick_started + pace).await;
+            }
+            tick_started = tokio::time::Instant::now();
+        }
         for f in &cfg.faults {
             if let FaultConfig::Kill { agent, tick: t } = f {
                 if *t == tick && live.contains(&(*agent as u32)) {

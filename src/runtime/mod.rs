@@ -9,6 +9,8 @@
 //! transport.
 
 pub mod episode;
+#[cfg(feature = "zenoh")]
+pub mod hosts;
 mod lockstep;
 pub mod processes;
 mod record;
@@ -85,6 +87,8 @@ impl Progress for () {}
 pub fn worker_threads(scenario: &crate::config::Scenario) -> usize {
     match scenario.config.runtime.threads {
         _ if scenario.config.runtime.mode == crate::config::RuntimeMode::Processes => 1,
+        // zenoh refuses a current-thread runtime; the world needs no more than two workers.
+        _ if scenario.config.runtime.mode == crate::config::RuntimeMode::Hosts => 2,
         0 if scenario.team_size() <= crate::config::SINGLE_THREAD_TEAM => 1,
         0 => std::thread::available_parallelism().map_or(2, |n| n.get()),
         n => n,

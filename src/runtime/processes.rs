@@ -182,13 +182,13 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
 }
 
 /// SIGINT and SIGTERM, registered when created.
-struct Shutdown {
+pub(crate) struct Shutdown {
     int: tokio::signal::unix::Signal,
     term: tokio::signal::unix::Signal,
 }
 
 impl Shutdown {
-    fn install() -> Result<Self, RunError> {
+    pub(crate) fn install() -> Result<Self, RunError> {
         use tokio::signal::unix::{signal, SignalKind};
         let err = |e: std::io::Error| RunError::Launch(format!("installing signal handlers: {e}"));
         Ok(Self {
@@ -198,7 +198,7 @@ impl Shutdown {
     }
 
     /// Resolves on Ctrl-C or SIGTERM.
-    async fn recv(&mut self) {
+    pub(crate) async fn recv(&mut self) {
         tokio::select! {
             _ = self.int.recv() => {}
             _ = self.term.recv() => {}
@@ -215,8 +215,25 @@ pub fn read_input(input: &[u8]) -> Result<(RunKey, Scenario), String> {
     Ok((RunKey::from_bytes(*key), scenario))
 }
 
+/// The sizing of a host's iceoryx2 services in hosts mode: the team's, with one more reader of
+/// the peers topic (the host's bridge).
+pub fn host_sizing(scenario: &Scenario) -> crate::transport::Sizing {
+    let mut s = tasks::sizing(scenario);
+    s.agents += 1;
+    s
+}
+
 /// The child side: agent `id` of run `run_id`, holding the run's `key`.
-pub async fn agent_main(run_id: &str, id: u32, key: RunKey, scenario: Scenario) -> Result<(), RunError> {
+///
+/// With `host`, the agent is on that host of a hosts-mode run, and opens the host's domain of the
+/// run's services ([`ipc::host_domain`]), sized by [`host_sizing`].
+pub async fn agent_main(
+    run_id: &str,
+    id: u32,
+    host: Option<&str>,
+    key: RunKey,
+    scenario: Scenario,
+) -> Result<(), RunError> {
     // Die with the launcher, so that a killed launcher leaves no agents behind.
     // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag on this process.
     unsafe {
@@ -229,7 +246,10 @@ pub async fn agent_main(run_id: &str, id: u32, key: RunKey, scenario: Scenario) 
             scenario.team_size()
         )));
     }
-    let net = IpcNetwork::new(run_id, tasks::sizing(&scenario), key)?;
+    let net = match host {
+        None => IpcNetwork::new(run_id, tasks::sizing(&scenario), key)?,
+        Some(h) => IpcNetwork::in_domain(run_id, &ipc::host_domain(run_id, h), host_sizing(&scenario), key)?,
+    };
     let control = net.endpoint(Member::Agent(id), Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Member::Agent(id), Some(Topic::Peers), Some(Topic::Peers))?;
     let model = model::load_entry(&scenario, scenario.agents[id as usize].team)?;

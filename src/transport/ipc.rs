@@ -200,6 +200,11 @@ fn prefix_config(prefix: &str) -> Result<Config, TransportError> {
     Ok(config)
 }
 
+/// The domain of run `run_id` on host `host`: what names that host's files of the run.
+pub fn host_domain(run_id: &str, host: &str) -> String {
+    format!("{run_id}@{host}")
+}
+
 /// The iceoryx2 configuration of a run: iceoryx2's defaults with the run's file prefix.
 pub fn run_config(run_id: &str) -> Result<Config, TransportError> {
     prefix_config(&run_prefix(run_id))
@@ -219,6 +224,8 @@ pub struct IpcNetwork {
 
 struct IpcInner {
     run_id: String,
+    /// Names the run's files: the run id, or a host's domain of it ([`host_domain`]).
+    domain: String,
     key: RunKey,
     config: Config,
     sizing: Sizing,
@@ -242,7 +249,17 @@ impl IpcNetwork {
     /// Services are created by [`IpcNetwork::create_services`] or on first use by whichever process
     /// comes first; every process of the run must pass the same `sizing`.
     pub fn new(run_id: &str, sizing: Sizing, key: RunKey) -> Result<Self, TransportError> {
-        let config = run_config(run_id)?;
+        Self::in_domain(run_id, run_id, sizing, key)
+    }
+
+    /// Like [`IpcNetwork::new`], with the files of `domain` instead of the run id's.
+    ///
+    /// The services' names and keys are the run's, so frames sealed here verify in the run's
+    /// other domains; the files (`/dev/shm`, `/tmp/iceoryx2`) are the domain's, so two domains of
+    /// one run on one machine (hosts that are network namespaces) never share a service. The
+    /// clean-up functions ([`remove_run_services`], [`run_files`]) take the domain.
+    pub fn in_domain(run_id: &str, domain: &str, sizing: Sizing, key: RunKey) -> Result<Self, TransportError> {
+        let config = run_config(domain)?;
         let node = NodeBuilder::new()
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -251,6 +268,7 @@ impl IpcNetwork {
         Ok(IpcNetwork {
             inner: Arc::new(IpcInner {
                 run_id: run_id.to_owned(),
+                domain: domain.to_owned(),
                 key,
                 config,
                 sizing,
@@ -331,18 +349,21 @@ impl IpcNetwork {
     /// The launcher calls it before it starts any member, so a run's services are never ones
     /// another process made with its own limits. They live as long as the returned value.
     pub fn create_services(&self, agents: u32) -> Result<Services, TransportError> {
+        self.create_topics([Topic::Peers, Topic::Actions].into_iter().chain((0..agents).map(Topic::Control)))
+    }
+
+    /// Create the services of `topics`, failing if any exists already (see
+    /// [`IpcNetwork::create_services`]).
+    pub fn create_topics(&self, topics: impl IntoIterator<Item = Topic>) -> Result<Services, TransportError> {
         let guard = self.inner.node.lock().unwrap_or_else(PoisonError::into_inner);
         let node = guard.as_ref().ok_or(TransportError::Closed)?;
-        let topics = [Topic::Peers, Topic::Actions]
-            .into_iter()
-            .chain((0..agents).map(Topic::Control));
         let mut services = Services { held: Vec::new() };
         for t in topics {
             services
                 .held
                 .push((self.open_pubsub(node, t, true)?, self.open_event(node, t, true)?));
         }
-        owner_only(&run_prefix(&self.inner.run_id));
+        owner_only(&run_prefix(&self.inner.domain));
         Ok(services)
     }
 }
@@ -585,28 +606,21 @@ impl std::fmt::Debug for IpcEndpoint {
     }
 }
 
-impl Endpoint for IpcEndpoint {
-    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > self.max_message {
-            return Err(TransportError::TooLarge {
-                size: bytes.len(),
-                limit: self.max_message,
-            });
-        }
-        let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
-        p.seq += 1;
-        p.frame.resize(bytes.len() + auth::TRAILER, 0);
-        p.key.seal_into(bytes, p.member, p.seq, &mut p.frame);
-        let sample = p.publisher.loan_slice_uninit(p.frame.len()).map_err(|e| {
+impl PubSide {
+    /// Send `frame` (sealed) and wake the subscribers.
+    fn send(&mut self, frame: Option<&[u8]>) -> Result<(), TransportError> {
+        let frame = frame.unwrap_or(&self.frame);
+        let sample = self.publisher.loan_slice_uninit(frame.len()).map_err(|e| {
             TransportError::backend(
                 "loan shared-memory sample (every sample of the publisher's pool is held by its subscribers)",
                 e,
             )
         })?;
         sample
-            .write_from_slice(&p.frame)
+            .write_from_slice(frame)
             .send()
             .map_err(|e| TransportError::backend("send sample", e))?;
+        let p = self;
         // Wake the subscribers. A failed wake-up does not undo the send: the sample is queued and
         // the next wake-up (or a drain) finds it.
         match p.skip_listener {
@@ -626,8 +640,30 @@ impl Endpoint for IpcEndpoint {
         }
         Ok(())
     }
+}
 
-    fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
+impl IpcEndpoint {
+    /// Publish a frame another member sealed, as it is (a bridge forwarding it from another
+    /// host). The caller has verified it; receivers verify it again.
+    pub fn publish_frame(&mut self, frame: &[u8]) -> Result<(), TransportError> {
+        if frame.len() > self.max_message + auth::TRAILER {
+            return Err(TransportError::TooLarge {
+                size: frame.len(),
+                limit: self.max_message + auth::TRAILER,
+            });
+        }
+        let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
+        p.send(Some(frame))
+    }
+
+    /// Hand every verified, fresh frame to `f` with its origin and sequence number.
+    ///
+    /// Like [`Endpoint::drain`], but with the whole frame, to forward as it is.
+    pub fn drain_frames(&mut self, f: &mut dyn FnMut(Origin, u64, &[u8])) -> Result<usize, TransportError> {
+        self.drain_opened(&mut |frame, opened| f(opened.origin, opened.seq, frame))
+    }
+
+    fn drain_opened(&mut self, f: &mut dyn FnMut(&[u8], auth::Opened<'_>)) -> Result<usize, TransportError> {
         let s = self.sub.as_mut().ok_or(TransportError::NotOpened("subscriber"))?;
         let mut handed = 0;
         // iceoryx2 hands out the first connection's samples while it has any, so a publisher
@@ -657,13 +693,35 @@ impl Endpoint for IpcEndpoint {
                 }
                 Admit::Fresh { missed } => s.rejected.evicted += missed,
             }
-            f(Message {
-                origin: frame.origin,
-                bytes: frame.bytes,
-            });
+            f(sample.payload(), frame);
             handed += 1;
         }
         Ok(handed)
+    }
+}
+
+impl Endpoint for IpcEndpoint {
+    fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        if bytes.len() > self.max_message {
+            return Err(TransportError::TooLarge {
+                size: bytes.len(),
+                limit: self.max_message,
+            });
+        }
+        let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
+        p.seq += 1;
+        p.frame.resize(bytes.len() + auth::TRAILER, 0);
+        p.key.seal_into(bytes, p.member, p.seq, &mut p.frame);
+        p.send(None)
+    }
+
+    fn drain(&mut self, f: &mut dyn FnMut(Message<'_>)) -> Result<usize, TransportError> {
+        self.drain_opened(&mut |_, opened| {
+            f(Message {
+                origin: opened.origin,
+                bytes: opened.bytes,
+            })
+        })
     }
 
     async fn readable(&mut self) -> Result<(), TransportError> {

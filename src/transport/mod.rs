@@ -5,9 +5,10 @@
 //! publish, hands received bytes to a callback without copying ([`Endpoint::drain`]), and can be
 //! awaited until something may be drained ([`Endpoint::readable`]).
 //!
-//! Two networks implement the traits: [`local::LocalNetwork`] (in one process; agents as tokio
-//! tasks) and [`ipc::IpcNetwork`] (iceoryx2 shared memory; agents as OS processes). One
-//! conformance suite (`tests/transport_conformance.rs`) runs against both. A new transport
+//! Three networks implement the traits: `local::LocalNetwork` (in one process; agents as tokio
+//! tasks), `ipc::IpcNetwork` (iceoryx2 shared memory; agents as OS processes) and, with the
+//! `zenoh` feature, `zenoh::ZenohNetwork` (between hosts). One conformance suite
+//! (`tests/transport_conformance.rs`) runs against all three. A new transport
 //! implements [`Network::endpoint`] and the four methods of [`Endpoint`] — publish, drain, wait,
 //! say who it is — and passes that suite; nothing else in the crate asks more of it. A transport
 //! between processes also vouches for who published each message (see [`Origin`]), and reports
@@ -25,6 +26,8 @@ pub mod auth;
 pub mod ipc;
 pub mod link;
 pub mod local;
+#[cfg(feature = "zenoh")]
+pub mod zenoh;
 
 use std::future::Future;
 
