@@ -359,7 +359,8 @@ fn bridge(f: BridgeFlags) -> ExitCode {
 
 /// The error of hosts mode in a build without zenoh.
 #[cfg(not(feature = "zenoh"))]
-const NO_ZENOH: &str = "runtime.mode: \"hosts\" needs hetsearch built with `--features zenoh`; allowed here: tasks, processes";
+const NO_ZENOH: &str =
+    "runtime.mode: \"hosts\" needs hetsearch built with `--features zenoh`; allowed here: tasks, processes";
 
 fn agent(run_id: &str, id: u32, host: Option<&str>) -> ExitCode {
     let (key, scenario) = match child_input(&format!("agent {id}")) {
@@ -721,8 +722,8 @@ async fn run_hosts(
     progress: &mut dyn Progress,
 ) -> Result<runtime::RunRecord, runtime::RunError> {
     let hosts = hosts.ok_or_else(|| runtime::RunError::Launch("hosts mode without a hosts file".into()))?;
-    let exe = std::env::current_exe()
-        .map_err(|e| runtime::RunError::Launch(format!("cannot find this executable: {e}")))?;
+    let exe =
+        std::env::current_exe().map_err(|e| runtime::RunError::Launch(format!("cannot find this executable: {e}")))?;
     let launch = runtime::hosts::Launch {
         exe,
         run_id: run_id.unwrap_or_else(runtime::processes::fresh_run_id),

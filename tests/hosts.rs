@@ -35,7 +35,11 @@ fn ip(args: &[&str]) -> Result<(), String> {
     if out.status.success() {
         Ok(())
     } else {
-        Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
     }
 }
 
@@ -74,7 +78,9 @@ impl Lab {
     /// A veth from `ns` (named `inner`, with `addr`) to the switch's bridge `bridge`.
     fn wire(&self, ns: &str, inner: &str, outer: &str, bridge: &str, addr: &str) -> Result<(), String> {
         let sw = self.ns("sw");
-        ip(&["-n", ns, "link", "add", inner, "type", "veth", "peer", "name", outer, "netns", &sw])?;
+        ip(&[
+            "-n", ns, "link", "add", inner, "type", "veth", "peer", "name", outer, "netns", &sw,
+        ])?;
         ip(&["-n", &sw, "link", "set", outer, "master", bridge, "up"])?;
         ip(&["-n", ns, "addr", "add", addr, "dev", inner])?;
         ip(&["-n", ns, "link", "set", inner, "up"])
@@ -135,7 +141,15 @@ impl Lab {
 
     /// Take host `name`'s link to the peer network down, or bring it back up.
     fn peer_link(&self, name: &str, up: bool) {
-        ip(&["-n", &self.ns(name), "link", "set", "p0", if up { "up" } else { "down" }]).expect("set link");
+        ip(&[
+            "-n",
+            &self.ns(name),
+            "link",
+            "set",
+            "p0",
+            if up { "up" } else { "down" },
+        ])
+        .expect("set link");
     }
 
     /// The pids of the processes in host `name`'s namespace.
@@ -192,7 +206,10 @@ fn output_of(mut child: Child, secs: u64) -> Output {
         if Instant::now() > deadline {
             let _ = child.kill();
             let out = child.wait_with_output().expect("output");
-            panic!("the run did not end within {secs} s: {}", String::from_utf8_lossy(&out.stderr));
+            panic!(
+                "the run did not end within {secs} s: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -248,7 +265,12 @@ fn losing_a_host_loses_its_agents_and_the_others_finish() {
     };
     let id = run_id("lose");
     let out = lab.dir.path().join("out");
-    let set = ["max_ticks=400", "runtime.stop=\"max_ticks\"", "runtime.tick_ms=10", "runtime.deadline_ms=1500"];
+    let set = [
+        "max_ticks=400",
+        "runtime.stop=\"max_ticks\"",
+        "runtime.tick_ms=10",
+        "runtime.deadline_ms=1500",
+    ];
     let child = spawn(lab.run_command(&out, &id, &set, ""));
     // Wait until host b's bridge and its two agents run, and some ticks have passed.
     common::wait_until("host b's processes", 60, || lab.pids("b").len() >= 3);
@@ -263,7 +285,11 @@ fn losing_a_host_loses_its_agents_and_the_others_finish() {
         .iter()
         .map(|a| !a["lost_at"].is_null())
         .collect();
-    assert_eq!(lost, [false, false, true, true], "host b's agents, and only they, are lost");
+    assert_eq!(
+        lost,
+        [false, false, true, true],
+        "host b's agents, and only they, are lost"
+    );
     assert_eq!(r["ticks"], 400, "the others finish the run");
     assert_clean(&id, &lab);
 }
@@ -289,12 +315,31 @@ fn a_partition_of_a_host_heals_and_consensus_converges_again() {
     lab.peer_link("a", true);
     let o = output_of(child, 120);
     common::assert_success(&o, "hosts run with a partition");
-    let t = timeline(&out);
-    let peak = t.iter().filter_map(|&(_, d)| d).fold(0.0f64, f64::max);
-    let last = t.iter().rev().find_map(|&(_, d)| d).expect("a divergence sample");
-    assert!(peak > 0.01, "the partition made beliefs diverge (peak {peak})");
-    assert!(last < peak / 10.0, "consensus converged again: last {last}, peak {peak}");
     let r = read_json(&out.join("results.json"));
+    assert!(
+        r["messages"]["dropped_by_cause"]["evicted"].as_u64().unwrap_or(0) > 0,
+        "the link was cut: receivers missed frames ({})",
+        r["messages"]
+    );
+    // Past the start-up transient, the partition drives beliefs apart far more than the same
+    // run without it (tasks mode, lossless); after it heals they agree again.
+    let late_peak = |t: &[(u64, Option<f64>)]| t.iter().filter(|x| x.0 >= 100).filter_map(|x| x.1).fold(0.0, f64::max);
+    let cut = timeline(&out);
+    let mut all = vec!["report.figures=false"];
+    all.extend(&set[..3]);
+    let reference = common::run(common::scenario(&all));
+    let whole: Vec<(u64, Option<f64>)> = reference.timeline.iter().map(|t| (t.tick, t.divergence)).collect();
+    let (peak, calm) = (late_peak(&cut), late_peak(&whole));
+    let last = cut.iter().rev().find_map(|&(_, d)| d).expect("a divergence sample");
+    eprintln!("partition: late peak divergence {peak}, without it {calm}; last {last}");
+    assert!(
+        peak > 2.0 * calm,
+        "the partition made beliefs diverge: peak {peak}, without it {calm}"
+    );
+    assert!(
+        last < peak / 10.0,
+        "consensus converged again: last {last}, peak {peak}"
+    );
     assert!(
         r["agents"].as_array().unwrap().iter().all(|a| a["lost_at"].is_null()),
         "no agent lost: the world reached every host throughout"
@@ -326,6 +371,9 @@ fn a_host_unreachable_at_start_is_named_after_the_timeout() {
         "it names host b and the timeout: {err}"
     );
     assert!(started.elapsed() >= Duration::from_secs(2), "after the timeout");
-    assert!(lab.pids("a").is_empty() && lab.pids("b").is_empty(), "no bridge is left running");
+    assert!(
+        lab.pids("a").is_empty() && lab.pids("b").is_empty(),
+        "no bridge is left running"
+    );
     assert_clean(&id, &lab);
 }

@@ -123,11 +123,13 @@ mod zenoh_pair {
 
     impl ZenohPair {
         pub fn open(run_id: &str, sizing: Sizing) -> Self {
-            let rt = tokio::runtime::Builder::new_multi_thread()
-                .worker_threads(1)
-                .enable_all()
-                .build()
-                .unwrap();
+            let rt = || {
+                tokio::runtime::Builder::new_multi_thread()
+                    .worker_threads(1)
+                    .enable_all()
+                    .build()
+                    .unwrap()
+            };
             let endpoint = format!("tcp/127.0.0.1:{}", free_port());
             let settings = |listen: Vec<String>, connect: Vec<String>| SessionSettings {
                 listen,
@@ -135,16 +137,24 @@ mod zenoh_pair {
                 lease_ms: None,
                 max_message: sizing.max_message,
             };
-            let (a, b) = rt.block_on(async {
-                let a = open_session(&settings(vec![endpoint.clone()], vec![])).await.unwrap();
-                let b = open_session(&settings(vec![], vec![endpoint])).await.unwrap();
-                // Linked before anything is declared.
-                let start = Instant::now();
-                while b.info().peers_zid().await.next().is_none() {
-                    assert!(start.elapsed() < DEADLINE, "the two sessions never linked");
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
-                (a, b)
+            // On a thread of its own: a test may already be inside a runtime.
+            let (a, b) = std::thread::scope(|scope| {
+                scope
+                    .spawn(|| {
+                        rt().block_on(async {
+                            let a = open_session(&settings(vec![endpoint.clone()], vec![])).await.unwrap();
+                            let b = open_session(&settings(vec![], vec![endpoint])).await.unwrap();
+                            // Linked before anything is declared.
+                            let start = Instant::now();
+                            while b.info().peers_zid().await.next().is_none() {
+                                assert!(start.elapsed() < DEADLINE, "the two sessions never linked");
+                                tokio::time::sleep(Duration::from_millis(10)).await;
+                            }
+                            (a, b)
+                        })
+                    })
+                    .join()
+                    .expect("opening the sessions")
             });
             let net = |s| ZenohNetwork::new(s, run_id, sizing, key()).unwrap();
             ZenohPair {
@@ -176,7 +186,10 @@ mod zenoh_pair {
                     if replies.recv().is_ok() {
                         break;
                     }
-                    assert!(start.elapsed() < DEADLINE, "a subscription never reached the other session");
+                    assert!(
+                        start.elapsed() < DEADLINE,
+                        "a subscription never reached the other session"
+                    );
                     std::thread::sleep(Duration::from_millis(5));
                 }
             }
@@ -382,10 +395,10 @@ mod checks {
             }
             seq = round_end;
             received += drain_settled(&mut sub, &mut |m| {
-                    let (o, m) = (m.origin, m.bytes);
-                    let (p, s) = parse(m);
-                    assert_eq!(origins[&o], p);
-                    assert_eq!(next[p as usize], s, "publisher {p}: out of order or lost");
+                let (o, m) = (m.origin, m.bytes);
+                let (p, s) = parse(m);
+                assert_eq!(origins[&o], p);
+                assert_eq!(next[p as usize], s, "publisher {p}: out of order or lost");
                 next[p as usize] += 1;
             });
         }
@@ -429,11 +442,11 @@ mod checks {
         for (me, e) in eps.iter_mut().enumerate() {
             let mut next = vec![0u32; n];
             let got = drain_settled(e, &mut |m| {
-                    let (o, m) = (m.origin, m.bytes);
-                    let (p, s) = parse(m);
-                    assert_ne!(p as usize, me, "received own message");
-                    assert_eq!(index[&o], p as usize, "origin does not match the publisher");
-                    assert_eq!(next[p as usize], s);
+                let (o, m) = (m.origin, m.bytes);
+                let (p, s) = parse(m);
+                assert_ne!(p as usize, me, "received own message");
+                assert_eq!(index[&o], p as usize, "origin does not match the publisher");
+                assert_eq!(next[p as usize], s);
                 next[p as usize] += 1;
             });
             assert_eq!(got, (n - 1) * per_endpoint as usize, "endpoint {me}");

@@ -215,7 +215,12 @@ struct HostsSupervisor {
 impl Supervisor for HostsSupervisor {
     fn kill(&mut self, id: u32) {
         tracing::info!(agent = id, "fault: SIGKILL to the agent's process");
-        let pid = self.pids.lock().unwrap_or_else(PoisonError::into_inner).get(&id).copied();
+        let pid = self
+            .pids
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(&id)
+            .copied();
         kill(pid.flatten(), libc::SIGKILL);
     }
 }
@@ -286,7 +291,16 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         if let Some(l) = launch.hosts.lease_ms {
             args.extend(["--lease-ms".into(), l.to_string()]);
         }
-        let started = start_on(host, &launch.exe, &args, &input, h as u32, &bridge_tx, &mut bridge_reapers).await?;
+        let started = start_on(
+            host,
+            &launch.exe,
+            &args,
+            &input,
+            h as u32,
+            &bridge_tx,
+            &mut bridge_reapers,
+        )
+        .await?;
         bridges.push(started.pid);
     }
     drop(bridge_tx);
@@ -295,8 +309,7 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     let timeout = Duration::from_millis(cfg.runtime.connect_timeout_ms);
     let until = tokio::time::Instant::now() + timeout;
     let mut tokens = Tokens::new(run_id);
-    let stop_bridges = |bridges: &[Option<u32>]| bridges.iter().for_each(|&p| kill(p, libc::SIGKILL));
-    loop {
+    let ready: Result<(), RunError> = loop {
         let linked = linked_peers(&session).await;
         let waiting: Vec<&Host> = hosts
             .iter()
@@ -307,40 +320,40 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
             })
             .collect();
         if waiting.is_empty() {
-            break;
+            break Ok(());
         }
         tokio::select! {
             Some(ev) = tokens_rx.recv() => tokens.take(ev),
             Some((h, status)) = bridge_exits.recv() => {
-                stop_bridges(&bridges);
                 let host = &hosts[h as usize];
-                return Err(RunError::Launch(format!(
+                break Err(RunError::Launch(format!(
                     "host {}: its bridge exited ({status}) before the host was ready",
                     host.name
                 )));
             }
             _ = tokio::time::sleep(Duration::from_millis(50)) => {}
             _ = tokio::time::sleep_until(until) => {
-                stop_bridges(&bridges);
-                let names: Vec<String> = waiting
-                    .iter()
-                    .map(|h| {
-                        let up = tokens.zid(&format!("up/{}", h.name)).is_some();
-                        let why = if up { "connected to the world, not to every other host" } else { "never connected" };
-                        format!("{} ({}, {why})", h.name, h.listen)
-                    })
-                    .collect();
-                return Err(RunError::Launch(format!(
+                // A host that never came up holds the others back: name it alone.
+                let up = |h: &Host| tokens.zid(&format!("up/{}", h.name)).is_some_and(|z| linked.contains(z));
+                let down: Vec<&Host> = waiting.iter().copied().filter(|h| !up(h)).collect();
+                let (culprits, why) = if down.is_empty() {
+                    (waiting, "linked to the world, not to every other host")
+                } else {
+                    (down, "never linked to the world")
+                };
+                let names: Vec<String> = culprits.iter().map(|h| format!("{} ({}, {why})", h.name, h.listen)).collect();
+                break Err(RunError::Launch(format!(
                     "host {} not ready after {} ms (runtime.connect_timeout_ms)",
                     names.join(", host "),
                     cfg.runtime.connect_timeout_ms
                 )));
             }
-            _ = shutdown.recv() => {
-                stop_bridges(&bridges);
-                return Err(RunError::Interrupted);
-            }
+            _ = shutdown.recv() => break Err(RunError::Interrupted),
         }
+    };
+    if let Err(e) = ready {
+        stop_hosts(&bridges, bridge_reapers, hosts, run_id).await;
+        return Err(e);
     }
     tracing::info!(hosts = hosts.len(), "every host is ready; starting the agents");
 
@@ -359,7 +372,9 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
                 host.name.clone(),
             ];
             let started = start_on(host, &launch.exe, &args, &input, i, &death_tx, &mut reapers).await?;
-            pids.lock().unwrap_or_else(PoisonError::into_inner).insert(i, started.pid);
+            pids.lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .insert(i, started.pid);
         }
     }
     drop(death_tx);
@@ -404,15 +419,24 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     // From here on a bridge that exits was told to.
     watcher.abort();
     let _ = watcher.await;
-    for &pid in &bridges {
-        kill(pid, libc::SIGTERM);
-    }
-    reap(bridge_reapers, Duration::from_secs(5), || stop_bridges(&bridges)).await;
+    stop_hosts(&bridges, bridge_reapers, hosts, run_id).await;
     drop(controls);
     drop(actions);
     drop(net);
     let _ = session.close().await;
-    // Hosts on this machine (network namespaces, `exec = []`) leave nothing behind either.
+    result
+}
+
+/// Stop the bridges (SIGTERM, then SIGKILL after 5 s), reap them, and remove what the hosts on
+/// this machine (network namespaces, `exec = []`) left of the run.
+async fn stop_hosts(bridges: &[Option<u32>], reapers: Vec<tokio::task::JoinHandle<()>>, hosts: &[Host], run_id: &str) {
+    for &pid in bridges {
+        kill(pid, libc::SIGTERM);
+    }
+    reap(reapers, Duration::from_secs(5), || {
+        bridges.iter().for_each(|&p| kill(p, libc::SIGKILL))
+    })
+    .await;
     for host in hosts {
         let domain = ipc::host_domain(run_id, &host.name);
         if !ipc::run_files(&domain).is_empty() {
@@ -420,7 +444,6 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
             let _ = ipc::remove_run_services(&domain);
         }
     }
-    result
 }
 
 /// Wait up to `grace` for every reaper; then `kill` the rest, and wait for them.

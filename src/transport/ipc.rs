@@ -349,7 +349,11 @@ impl IpcNetwork {
     /// The launcher calls it before it starts any member, so a run's services are never ones
     /// another process made with its own limits. They live as long as the returned value.
     pub fn create_services(&self, agents: u32) -> Result<Services, TransportError> {
-        self.create_topics([Topic::Peers, Topic::Actions].into_iter().chain((0..agents).map(Topic::Control)))
+        self.create_topics(
+            [Topic::Peers, Topic::Actions]
+                .into_iter()
+                .chain((0..agents).map(Topic::Control)),
+        )
     }
 
     /// Create the services of `topics`, failing if any exists already (see

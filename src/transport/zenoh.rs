@@ -91,7 +91,11 @@ pub fn session_config(settings: &SessionSettings) -> Result<::zenoh::Config, Tra
     let max = (settings.max_message + auth::TRAILER + 4096).max(65_536);
     set(&mut c, "transport/link/rx/max_message_size", max.to_string())?;
     // No timestamps, no admin space: nothing of the run but its topics on the wire.
-    set(&mut c, "timestamping/enabled", "{ router: false, peer: false, client: false }".into())?;
+    set(
+        &mut c,
+        "timestamping/enabled",
+        "{ router: false, peer: false, client: false }".into(),
+    )?;
     set(&mut c, "adminspace/enabled", "false".into())?;
     Ok(c)
 }

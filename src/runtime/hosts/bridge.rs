@@ -111,7 +111,9 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
     let n = scenario.team_size();
     let host = &args.host;
     if let Some(a) = args.agents.iter().find(|&&a| a as usize >= n) {
-        return Err(RunError::Launch(format!("bridge {host}: agent {a} is not in a team of {n}")));
+        return Err(RunError::Launch(format!(
+            "bridge {host}: agent {a} is not in a team of {n}"
+        )));
     }
     let mut shutdown = Shutdown::install()?;
     let run_id = &args.run_id;
@@ -166,7 +168,11 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
     for &i in &local {
         let from = z.endpoint(Member::World, None, Some(Topic::Control(i)))?;
         let to = ipc_net.endpoint(Member::World, Some(Topic::Control(i)), None)?;
-        forwarders.push(tokio::spawn(zenoh_to_ipc(from, BTreeMap::from([(WORLD, to)]), refused.clone())));
+        forwarders.push(tokio::spawn(zenoh_to_ipc(
+            from,
+            BTreeMap::from([(WORLD, to)]),
+            refused.clone(),
+        )));
     }
 
     // Up once subscribed; ready once linked to the world and every other host that is up.
@@ -190,7 +196,9 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
         if ready.is_none() {
             let linked = linked_peers(&session).await;
             let wanted = std::iter::once("world".to_owned()).chain(args.others.iter().map(|o| format!("up/{o}")));
-            let all = wanted.into_iter().all(|w| tokens.zid(&w).is_some_and(|z| linked.contains(z)));
+            let all = wanted
+                .into_iter()
+                .all(|w| tokens.zid(&w).is_some_and(|z| linked.contains(z)));
             if all {
                 ready = Some(declare(format!("ready/{host}")).await?);
                 tracing::debug!(%host, "bridge ready");

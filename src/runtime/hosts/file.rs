@@ -98,7 +98,9 @@ impl HostsFile {
         }
         if let Some(w) = &self.world {
             if !valid_endpoint(w) {
-                return Err(format!("world: {w:?} is not a zenoh endpoint; allowed PROTOCOL/ADDRESS"));
+                return Err(format!(
+                    "world: {w:?} is not a zenoh endpoint; allowed PROTOCOL/ADDRESS"
+                ));
             }
         }
         if let Some(l) = self.lease_ms {
@@ -140,7 +142,9 @@ impl HostsFile {
             }
         }
         if let Some(missing) = (0..team as u32).find(|a| !placed.contains_key(a)) {
-            return Err(format!("host: agent {missing} is on no host; every agent 0..{team} must be on one"));
+            return Err(format!(
+                "host: agent {missing} is on no host; every agent 0..{team} must be on one"
+            ));
         }
         Ok(())
     }
@@ -179,16 +183,32 @@ mod tests {
     #[test]
     fn bad_files_name_the_key() {
         let cases = [
-            (TWO.replace("[2, 3]", "[2, 1]"), 4, "host[1].agents: agent 1 is also on host \"a\""),
+            (
+                TWO.replace("[2, 3]", "[2, 1]"),
+                4,
+                "host[1].agents: agent 1 is also on host \"a\"",
+            ),
             (TWO.replace("[2, 3]", "[2]"), 4, "host: agent 3 is on no host"),
-            (TWO.to_string(), 3, "host[1].agents: agent 3 is not in the team; allowed 0..=2"),
-            (TWO.replace("\"b\"", "\"a\""), 4, "host[1].name: \"a\" is also host[0]'s name"),
+            (
+                TWO.to_string(),
+                3,
+                "host[1].agents: agent 3 is not in the team; allowed 0..=2",
+            ),
+            (
+                TWO.replace("\"b\"", "\"a\""),
+                4,
+                "host[1].name: \"a\" is also host[0]'s name",
+            ),
             (TWO.replace("\"b\"", "\"b/c\""), 4, "host[1].name"),
             (TWO.replace("tcp/10.77.0.3:7447", "nowhere"), 4, "host[1].listen"),
             (format!("lease_ms = 5\n{TWO}"), 4, "lease_ms: 5 is out of range"),
             (format!("world = \"x\"\n{TWO}"), 4, "world:"),
             (String::new(), 4, "host: no [[host]] entries"),
-            (TWO.replace("agents = [0, 1]", "agents = [0, 1]\nport = 3"), 4, "unknown field `port`"),
+            (
+                TWO.replace("agents = [0, 1]", "agents = [0, 1]\nport = 3"),
+                4,
+                "unknown field `port`",
+            ),
         ];
         for (text, team, want) in cases {
             let e = HostsFile::parse(&text, team).unwrap_err();
