@@ -106,6 +106,10 @@ enum Command {
         /// zenoh's lease, milliseconds.
         #[arg(long)]
         lease_ms: Option<u64>,
+        /// Stop after this long without a link to the world, milliseconds (a bridge started by
+        /// hand; without it the bridge runs until SIGTERM).
+        #[arg(long)]
+        linger_ms: Option<u64>,
     },
     /// Train the TD policy's models.
     ///
@@ -218,6 +222,7 @@ fn main() -> ExitCode {
             others,
             agents,
             lease_ms,
+            linger_ms,
         } => bridge(BridgeFlags {
             run_id,
             host,
@@ -226,6 +231,7 @@ fn main() -> ExitCode {
             others,
             agents,
             lease_ms,
+            linger_ms,
         }),
         Command::Train {
             config,
@@ -311,6 +317,7 @@ struct BridgeFlags {
     others: Vec<String>,
     agents: Vec<u32>,
     lease_ms: Option<u64>,
+    linger_ms: Option<u64>,
 }
 
 #[cfg(feature = "zenoh")]
@@ -340,6 +347,7 @@ fn bridge(f: BridgeFlags) -> ExitCode {
         others: f.others,
         agents: f.agents,
         lease_ms: f.lease_ms,
+        linger_ms: f.linger_ms,
     };
     match rt.block_on(runtime::hosts::bridge_main(args, key, scenario)) {
         Ok(()) => ExitCode::SUCCESS,
@@ -352,7 +360,15 @@ fn bridge(f: BridgeFlags) -> ExitCode {
 
 #[cfg(not(feature = "zenoh"))]
 fn bridge(f: BridgeFlags) -> ExitCode {
-    let _ = (f.run_id, f.listen, f.connect, f.others, f.agents, f.lease_ms);
+    let _ = (
+        f.run_id,
+        f.listen,
+        f.connect,
+        f.others,
+        f.agents,
+        f.lease_ms,
+        f.linger_ms,
+    );
     eprintln!("error: bridge {}: {NO_ZENOH}", f.host);
     ExitCode::from(2)
 }
@@ -516,7 +532,7 @@ fn run(
                 }
                 Err(e) => Err(runtime::RunError::Launch(format!("cannot find this executable: {e}"))),
             },
-            RuntimeMode::Hosts => run_hosts(scenario.clone(), hosts, run_id, &mut progress).await,
+            RuntimeMode::Hosts => run_hosts(scenario.clone(), hosts, run_id, &out, &mut progress).await,
         }
     });
     progress.0.finish_and_clear();
@@ -719,6 +735,7 @@ async fn run_hosts(
     scenario: Arc<Scenario>,
     hosts: Option<Hosts>,
     run_id: Option<String>,
+    out: &Path,
     progress: &mut dyn Progress,
 ) -> Result<runtime::RunRecord, runtime::RunError> {
     let hosts = hosts.ok_or_else(|| runtime::RunError::Launch("hosts mode without a hosts file".into()))?;
@@ -728,6 +745,7 @@ async fn run_hosts(
         exe,
         run_id: run_id.unwrap_or_else(runtime::processes::fresh_run_id),
         hosts,
+        inputs: out.join("hosts"),
     };
     tracing::info!(run_id = %launch.run_id, hosts = launch.hosts.host.len(), "launching over hosts");
     runtime::hosts::run(scenario, &launch, progress).await
@@ -738,6 +756,7 @@ async fn run_hosts(
     _scenario: Arc<Scenario>,
     _hosts: Option<Hosts>,
     _run_id: Option<String>,
+    _out: &Path,
     _progress: &mut dyn Progress,
 ) -> Result<runtime::RunRecord, runtime::RunError> {
     Err(runtime::RunError::Launch(NO_ZENOH.into()))

@@ -11,180 +11,15 @@
 #![cfg(feature = "zenoh")]
 
 mod common;
+#[path = "common/netns.rs"]
+mod netns;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use common::{exe, read_json};
-
-/// A set of network namespaces: a switch, the world, and hosts.
-struct Lab {
-    prefix: String,
-    namespaces: Vec<String>,
-    hosts: Vec<(String, Vec<u32>)>,
-    dir: tempfile::TempDir,
-}
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-const WORLD_ADDR: &str = "10.78.0.1";
-
-impl Lab {
-    /// A lab with these hosts (name, agents), or `None` (the test is skipped) without the rights.
-    fn new(test: &str, hosts: &[(&str, &[u32])]) -> Option<Lab> {
-        static N: AtomicUsize = AtomicUsize::new(0);
-        let prefix = format!("hs{}x{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed));
-        let mut lab = Lab {
-            prefix: prefix.clone(),
-            namespaces: Vec::new(),
-            hosts: hosts.iter().map(|(n, a)| (n.to_string(), a.to_vec())).collect(),
-            dir: tempfile::tempdir().expect("tempdir"),
-        };
-        if let Err(e) = lab.add_ns("sw") {
-            eprintln!("SKIPPED {test}: cannot make network namespaces here (needs root): {e}");
-            return None;
-        }
-        lab.build().unwrap_or_else(|e| panic!("{test}: building the lab: {e}"));
-        Some(lab)
-    }
-
-    fn ns(&self, name: &str) -> String {
-        format!("{}-{name}", self.prefix)
-    }
-
-    fn add_ns(&mut self, name: &str) -> Result<(), String> {
-        let ns = self.ns(name);
-        ip(&["netns", "add", &ns])?;
-        self.namespaces.push(ns.clone());
-        ip(&["-n", &ns, "link", "set", "lo", "up"])
-    }
-
-    /// A veth from `ns` (named `inner`, with `addr`) to the switch's bridge `bridge`.
-    fn wire(&self, ns: &str, inner: &str, outer: &str, bridge: &str, addr: &str) -> Result<(), String> {
-        let sw = self.ns("sw");
-        ip(&[
-            "-n", ns, "link", "add", inner, "type", "veth", "peer", "name", outer, "netns", &sw,
-        ])?;
-        ip(&["-n", &sw, "link", "set", outer, "master", bridge, "up"])?;
-        ip(&["-n", ns, "addr", "add", addr, "dev", inner])?;
-        ip(&["-n", ns, "link", "set", inner, "up"])
-    }
-
-    fn build(&mut self) -> Result<(), String> {
-        let sw = self.ns("sw");
-        for br in ["brc", "brp"] {
-            ip(&["-n", &sw, "link", "add", br, "type", "bridge"])?;
-            ip(&["-n", &sw, "link", "set", br, "up"])?;
-        }
-        self.add_ns("w")?;
-        self.wire(&self.ns("w"), "c0", "cw", "brc", &format!("{WORLD_ADDR}/24"))?;
-        let hosts = self.hosts.clone();
-        for (i, (name, _)) in hosts.iter().enumerate() {
-            self.add_ns(name)?;
-            let ns = self.ns(name);
-            self.wire(&ns, "c0", &format!("c{i}"), "brc", &format!("10.78.0.{}/24", 10 + i))?;
-            self.wire(&ns, "p0", &format!("p{i}"), "brp", &format!("10.77.0.{}/24", 10 + i))?;
-        }
-        Ok(())
-    }
-
-    /// The hosts file: each host in its namespace, its bridge on the peer network.
-    fn hosts_file(&self, extra: &str) -> PathBuf {
-        let mut text = format!("{extra}\n");
-        for (i, (name, agents)) in self.hosts.iter().enumerate() {
-            let list: Vec<String> = agents.iter().map(u32::to_string).collect();
-            text.push_str(&format!(
-                "[[host]]\nname = \"{name}\"\nexec = [\"ip\", \"netns\", \"exec\", \"{}\"]\nlisten = \"tcp/10.77.0.{}:7447\"\nagents = [{}]\n\n",
-                self.ns(name),
-                10 + i,
-                list.join(", ")
-            ));
-        }
-        let path = self.dir.path().join("hosts.toml");
-        std::fs::write(&path, text).expect("write hosts file");
-        path
-    }
-
-    /// `hetsearch run` in the world's namespace, over the lab's hosts.
-    fn run_command(&self, out: &Path, run_id: &str, set: &[&str], extra: &str) -> Command {
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.ns("w")])
-            .arg(exe())
-            .args(["run", "--mode", "hosts", "-q", "--run-id", run_id])
-            .arg("--hosts")
-            .arg(self.hosts_file(extra))
-            .args(["--listen", &format!("tcp/{WORLD_ADDR}:7447")])
-            .arg("--out")
-            .arg(out)
-            .args(["--set", "report.figures=false"]);
-        for s in set {
-            c.args(["--set", s]);
-        }
-        c
-    }
-
-    /// Take host `name`'s link to the peer network down, or bring it back up.
-    fn peer_link(&self, name: &str, up: bool) {
-        ip(&[
-            "-n",
-            &self.ns(name),
-            "link",
-            "set",
-            "p0",
-            if up { "up" } else { "down" },
-        ])
-        .expect("set link");
-    }
-
-    /// The pids of the processes in host `name`'s namespace.
-    fn pids(&self, name: &str) -> Vec<i32> {
-        let out = Command::new("ip")
-            .args(["netns", "pids", &self.ns(name)])
-            .output()
-            .expect("ip netns pids");
-        String::from_utf8_lossy(&out.stdout)
-            .split_whitespace()
-            .filter_map(|p| p.parse().ok())
-            .collect()
-    }
-
-    fn kill_all_in(&self, name: &str) {
-        for pid in self.pids(name) {
-            // SAFETY: kill(2) on pids of the lab's own namespace.
-            unsafe {
-                libc::kill(pid, libc::SIGKILL);
-            }
-        }
-    }
-}
-
-impl Drop for Lab {
-    fn drop(&mut self) {
-        let names: Vec<String> = self.hosts.iter().map(|(n, _)| n.clone()).chain(["w".into()]).collect();
-        for n in &names {
-            self.kill_all_in(n);
-        }
-        for ns in self.namespaces.iter().rev() {
-            let _ = ip(&["netns", "del", ns]);
-        }
-    }
-}
+use netns::{ip, Lab};
 
 fn run_id(test: &str) -> String {
     format!("hosts-{}-{test}", std::process::id())
@@ -220,7 +55,11 @@ fn spawn(mut c: Command) -> Child {
 }
 
 /// results.json without wall-clock keys, the mode, or the runtime section.
-fn comparable(mut v: serde_json::Value) -> serde_json::Value {
+///
+/// The value goes through JSON text first, as a results.json read back does (serde_json reads
+/// some floats back one unit in the last place off), so a file and a record compare equal.
+fn comparable(v: serde_json::Value) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(&v.to_string()).expect("json");
     if let Some(o) = v.as_object_mut() {
         for k in hetsearch::report::WALL_CLOCK_KEYS {
             o.remove(k);
@@ -231,6 +70,29 @@ fn comparable(mut v: serde_json::Value) -> serde_json::Value {
         }
     }
     v
+}
+
+/// Asserts `a == b`, naming the keys that differ and their values.
+fn assert_same(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    if a == b {
+        return;
+    }
+    let (Some(x), Some(y)) = (a.as_object(), b.as_object()) else {
+        panic!("{what}: {a} != {b}");
+    };
+    let diff: Vec<String> = x
+        .keys()
+        .chain(y.keys())
+        .filter(|k| x.get(*k) != y.get(*k))
+        .map(|k| {
+            format!(
+                "{k}: {} != {}",
+                x.get(k).map_or("-".into(), |v| v.to_string()),
+                y.get(k).map_or("-".into(), |v| v.to_string())
+            )
+        })
+        .collect();
+    panic!("{what}: {}", diff.join("; "));
 }
 
 fn timeline(out: &Path) -> Vec<(u64, Option<f64>)> {
@@ -248,13 +110,13 @@ fn a_lossless_run_over_two_hosts_equals_tasks_mode() {
     let set = ["max_ticks=150", "comms.delay=1"];
     let id = run_id("equal");
     let out = lab.dir.path().join("out");
-    let o = output_of(spawn(lab.run_command(&out, &id, &set, "")), 120);
+    let o = output_of(spawn(lab.run_command(&exe(), &out, &id, &set, "")), 120);
     common::assert_success(&o, "hosts run");
     let hosts = comparable(read_json(&out.join("results.json")));
     let mut all = vec!["report.figures=false"];
     all.extend(set);
     let tasks = comparable(common::comparable(&common::run(common::scenario(&all))));
-    assert_eq!(hosts, tasks, "hosts and tasks modes give the same results.json");
+    assert_same(&hosts, &tasks, "hosts and tasks modes give the same results.json");
     assert_clean(&id, &lab);
 }
 
@@ -271,7 +133,7 @@ fn losing_a_host_loses_its_agents_and_the_others_finish() {
         "runtime.tick_ms=10",
         "runtime.deadline_ms=1500",
     ];
-    let child = spawn(lab.run_command(&out, &id, &set, ""));
+    let child = spawn(lab.run_command(&exe(), &out, &id, &set, ""));
     // Wait until host b's bridge and its two agents run, and some ticks have passed.
     common::wait_until("host b's processes", 60, || lab.pids("b").len() >= 3);
     std::thread::sleep(Duration::from_millis(1000));
@@ -302,24 +164,27 @@ fn a_partition_of_a_host_heals_and_consensus_converges_again() {
     let id = run_id("partition");
     let out = lab.dir.path().join("out");
     let set = [
-        "max_ticks=700",
+        "max_ticks=1200",
         "runtime.stop=\"max_ticks\"",
         "runtime.tick_ms=10",
         "report.every=10",
     ];
-    let child = spawn(lab.run_command(&out, &id, &set, "lease_ms = 1000"));
+    let child = spawn(lab.run_command(&exe(), &out, &id, &set, ""));
     common::wait_until("the agents", 60, || lab.pids("b").len() >= 3);
-    std::thread::sleep(Duration::from_millis(1500));
+    // Ticks of 10 ms: the cut lands well inside the run whatever the start-up takes.
+    std::thread::sleep(Duration::from_millis(3000));
     lab.peer_link("a", false);
-    std::thread::sleep(Duration::from_millis(2500));
+    std::thread::sleep(Duration::from_millis(3000));
     lab.peer_link("a", true);
     let o = output_of(child, 120);
     common::assert_success(&o, "hosts run with a partition");
     let r = read_json(&out.join("results.json"));
     assert!(
         r["messages"]["dropped_by_cause"]["evicted"].as_u64().unwrap_or(0) > 0,
-        "the link was cut: receivers missed frames ({})",
-        r["messages"]
+        "the link was cut: receivers missed frames ({}; agents {}; {})",
+        r["messages"],
+        r["agents"],
+        String::from_utf8_lossy(&o.stderr)
     );
     // Past the start-up transient, the partition drives beliefs apart far more than the same
     // run without it (tasks mode, lossless); after it heals they agree again.
@@ -359,7 +224,7 @@ fn a_host_unreachable_at_start_is_named_after_the_timeout() {
     let out = lab.dir.path().join("out");
     let started = Instant::now();
     let o = output_of(
-        spawn(lab.run_command(&out, &id, &["runtime.connect_timeout_ms=2000"], "")),
+        spawn(lab.run_command(&exe(), &out, &id, &["runtime.connect_timeout_ms=2000"], "")),
         60,
     );
     let err = String::from_utf8_lossy(&o.stderr);
@@ -375,5 +240,179 @@ fn a_host_unreachable_at_start_is_named_after_the_timeout() {
         lab.pids("a").is_empty() && lab.pids("b").is_empty(),
         "no bridge is left running"
     );
+    assert_clean(&id, &lab);
+}
+
+/// Plays an outsider on the network when `HETSEARCH_OUTSIDER` is set (`ENDPOINT,ENDPOINT RUN_ID
+/// SECONDS`): a zenoh peer without the run key that publishes garbage and frames sealed with
+/// another key on every topic of the run, and replays every frame it overhears. Returns at once
+/// otherwise.
+#[test]
+fn outsider_helper() {
+    let Ok(spec) = std::env::var(OUTSIDER_ENV) else {
+        return;
+    };
+    use hetsearch::transport::auth::RunKey;
+    use hetsearch::transport::zenoh::{open_session, SessionSettings};
+    use hetsearch::transport::{Member, Topic};
+    use zenoh::Wait as _;
+    let parts: Vec<&str> = spec.split_whitespace().collect();
+    let (connect, run, secs) = (parts[0], parts[1], parts[2].parse::<u64>().unwrap());
+    let rt = common::runtime();
+    rt.block_on(async {
+        let session = open_session(&SessionSettings {
+            listen: vec![],
+            connect: connect.split(',').map(String::from).collect(),
+            lease_ms: None,
+            max_message: 65_536,
+        })
+        .await
+        .unwrap();
+        let topics: Vec<Topic> = [Topic::Peers, Topic::Actions]
+            .into_iter()
+            .chain((0..4).map(Topic::Control))
+            .collect();
+        let names: Vec<String> = topics.iter().map(|t| t.service_name(run)).collect();
+        // Replay what it overhears on the actions and peers topics.
+        let (tx, mut heard) = tokio::sync::mpsc::unbounded_channel::<(String, Vec<u8>)>();
+        let mut subs = Vec::new();
+        for name in &names[..2] {
+            let tx = tx.clone();
+            let key = name.clone();
+            subs.push(
+                session
+                    .declare_subscriber(name.clone())
+                    .allowed_origin(zenoh::sample::Locality::Remote)
+                    .callback(move |s: zenoh::sample::Sample| {
+                        let _ = tx.send((key.clone(), s.payload().to_bytes().into_owned()));
+                    })
+                    .await
+                    .unwrap(),
+            );
+        }
+        let wrong = RunKey::from_bytes([0x5a; RunKey::LEN]);
+        let until = Instant::now() + Duration::from_secs(secs);
+        let mut seq = 0;
+        let (mut sent, mut replayed) = (0u64, 0u64);
+        while Instant::now() < until {
+            seq += 1;
+            for name in &names {
+                let forged = wrong.topic(name).seal(&[1, 2, 3, 4], Member::Agent(0), seq);
+                let world = wrong.topic(name).seal(&[9; 40], Member::World, seq);
+                for bytes in [vec![0u8; 3], vec![0xff; 200], forged, world] {
+                    let _ = session.put(name.clone(), bytes).wait();
+                    sent += 1;
+                }
+            }
+            for _ in 0..64 {
+                let Ok((name, frame)) = heard.try_recv() else { break };
+                let _ = session.put(name, frame).wait();
+                replayed += 1;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        let peers = session.info().peers_zid().await.count();
+        eprintln!("outsider: {sent} forged, {replayed} replayed, linked to {peers} peers");
+        drop(subs);
+        let _ = session.close().await;
+    });
+}
+
+const OUTSIDER_ENV: &str = "HETSEARCH_OUTSIDER";
+
+#[test]
+fn an_outsider_on_the_network_changes_nothing_and_is_counted() {
+    let Some(lab) = Lab::new("outsider", &[("a", &[0, 1]), ("b", &[2, 3])]) else {
+        return;
+    };
+    let id = run_id("outsider");
+    let out = lab.dir.path().join("out");
+    let set = ["max_ticks=300", "runtime.stop=\"max_ticks\"", "runtime.tick_ms=10"];
+    let run = spawn(lab.run_command(&exe(), &out, &id, &set, ""));
+    // The outsider sits in host a's namespace, next to a member, and reaches the world and
+    // host b's bridge.
+    common::wait_until("the agents", 60, || lab.pids("b").len() >= 3);
+    let outsider = Command::new("ip")
+        .args(["netns", "exec", &lab.ns("a")])
+        .arg(std::env::current_exe().unwrap())
+        .args(["--exact", "outsider_helper", "--nocapture", "--test-threads=1"])
+        .env(
+            OUTSIDER_ENV,
+            format!("tcp/{}:7447,tcp/10.77.0.11:7447 {id} 2", netns::WORLD_ADDR),
+        )
+        .output()
+        .expect("outsider");
+    let said = String::from_utf8_lossy(&outsider.stderr);
+    assert!(outsider.status.success(), "outsider: {said}");
+    let o = output_of(run, 120);
+    common::assert_success(&o, "hosts run with an outsider");
+    let mut r = read_json(&out.join("results.json"));
+    let refused = r["messages"]["refused_by_world"].clone();
+    assert!(
+        refused["unauthenticated"].as_u64().unwrap_or(0) > 0 && refused["replayed"].as_u64().unwrap_or(0) > 0,
+        "the world counted the outsider's actions as unauthenticated and replayed: {refused} ({said})"
+    );
+    r["messages"].as_object_mut().unwrap().remove("refused_by_world");
+    let mut all = vec!["report.figures=false"];
+    all.extend(&set[..2]);
+    let tasks = comparable(common::comparable(&common::run(common::scenario(&all))));
+    assert_same(&comparable(r), &tasks, "nothing the outsider sent reached a member");
+    assert_clean(&id, &lab);
+}
+
+#[test]
+fn a_host_started_by_hand_with_the_printed_commands_joins() {
+    let Some(mut lab) = Lab::new("by_hand", &[("a", &[0, 1]), ("b", &[2, 3])]) else {
+        return;
+    };
+    lab.manual.push("b".into());
+    let id = run_id("byhand");
+    let out = lab.dir.path().join("out");
+    let set = ["max_ticks=100", "runtime.connect_timeout_ms=30000"];
+    let mut run = lab
+        .run_command(&exe(), &out, &id, &set, "lease_ms = 2000")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // The launcher prints what to run on host b: run those lines there, as a person would.
+    use std::io::BufRead as _;
+    let stderr = run.stderr.take().unwrap();
+    let mut lines = std::io::BufReader::new(stderr).lines();
+    let mut said = Vec::new();
+    let mut commands = Vec::new();
+    while commands.len() < 3 {
+        let line = lines.next().expect("the launcher's commands").unwrap();
+        if let Some(c) = line.strip_prefix("    ") {
+            commands.push(c.to_string());
+        }
+        said.push(line);
+    }
+    assert!(said.iter().any(|l| l.starts_with("host b: start by hand")), "{said:?}");
+    let by_hand: Vec<Child> = commands
+        .iter()
+        .map(|c| {
+            Command::new("ip")
+                .args(["netns", "exec", &lab.ns("b"), "sh", "-c", c])
+                .spawn()
+                .expect("a command by hand")
+        })
+        .collect();
+    let rest = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>().join("\n"));
+    let o = output_of(run, 120);
+    let rest = rest.join().unwrap();
+    assert!(o.status.success(), "the run with host b by hand: {}: {rest}", o.status);
+    for mut c in by_hand {
+        let status = c.wait().unwrap();
+        assert!(
+            status.success(),
+            "a process started by hand exits cleanly at the end: {status}"
+        );
+    }
+    let r = comparable(read_json(&out.join("results.json")));
+    let mut all = vec!["report.figures=false"];
+    all.extend(&set[..1]);
+    let tasks = comparable(common::comparable(&common::run(common::scenario(&all))));
+    assert_same(&r, &tasks, "the same results as tasks mode");
     assert_clean(&id, &lab);
 }

@@ -165,6 +165,17 @@ mod zenoh_pair {
         }
     }
 
+    impl ZenohPair {
+        /// One of the two sessions, to act as an outsider on it.
+        pub fn session(&self, i: usize) -> &zenoh::Session {
+            self.nets[i].session()
+        }
+
+        pub fn run_id(&self) -> &str {
+            &self.run_id
+        }
+    }
+
     impl Network for ZenohPair {
         type Endpoint = ZenohEndpoint;
 
@@ -196,6 +207,30 @@ mod zenoh_pair {
             Ok(e)
         }
     }
+}
+
+/// zenoh only: what anyone on the network puts on a run's key expression is refused and counted.
+#[cfg(feature = "zenoh")]
+#[test]
+fn zenoh_refuses_and_counts_what_is_not_sealed_with_the_run_key() {
+    use zenoh::Wait as _;
+    let pair = zenoh_pair::ZenohPair::open(&run_id("refuse"), sizing(2, 64, 8));
+    let mut sub = pair.endpoint(member(), None, Some(Topic::Actions)).unwrap();
+    let mut good = pair.endpoint(member(), Some(Topic::Actions), None).unwrap();
+    let outsider = pair.session(1);
+    let name = Topic::Actions.service_name(pair.run_id());
+    let wrong = RunKey::from_bytes([9; RunKey::LEN]).topic(&name);
+    for seq in 1..=5 {
+        outsider.put(name.clone(), vec![0u8; 7]).wait().unwrap();
+        outsider
+            .put(name.clone(), wrong.seal(b"hi", Member::Agent(0), seq))
+            .wait()
+            .unwrap();
+    }
+    good.publish(b"member").unwrap();
+    let got = drain_all(&mut sub);
+    assert_eq!(got, vec![(good.origin(), b"member".to_vec())]);
+    assert_eq!(sub.take_rejected().unauthenticated, 10);
 }
 
 #[cfg(feature = "zenoh")]

@@ -63,7 +63,7 @@ use crate::transport::auth::RunKey;
 use crate::transport::ipc::{self, IpcNetwork};
 use crate::transport::zenoh::{self as zn, SessionSettings, ZenohNetwork};
 use crate::transport::{Member, Network, Topic, TransportError};
-pub use file::{Host, HostsError, HostsFile};
+pub use file::{Host, HostsError, HostsFile, Start};
 
 mod bridge;
 pub use bridge::{bridge_main, BridgeArgs};
@@ -77,6 +77,8 @@ pub struct Launch {
     pub run_id: String,
     /// Where the agents run.
     pub hosts: HostsFile,
+    /// Where the input files of hosts started by hand are written (`start = "manual"`).
+    pub inputs: PathBuf,
 }
 
 /// The liveliness key expressions of a run.
@@ -283,13 +285,26 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
             "--connect".into(),
             world_endpoint.clone(),
         ];
-        for other in hosts.iter().filter(|o| o.name != host.name) {
+        let others: Vec<&Host> = hosts.iter().filter(|o| o.name != host.name).collect();
+        for other in &others {
             args.extend(["--connect".into(), other.listen.clone()]);
+        }
+        if !others.is_empty() {
+            let names: Vec<&str> = others.iter().map(|o| o.name.as_str()).collect();
+            args.extend(["--others".into(), names.join(",")]);
         }
         let agents: Vec<String> = host.agents.iter().map(u32::to_string).collect();
         args.extend(["--agents".into(), agents.join(",")]);
         if let Some(l) = launch.hosts.lease_ms {
             args.extend(["--lease-ms".into(), l.to_string()]);
+        }
+        if host.start == Start::Manual {
+            // No launcher stops it: it stops once the world is gone for three leases.
+            let linger = 3 * launch.hosts.lease_ms.unwrap_or(10_000);
+            args.extend(["--linger-ms".into(), linger.to_string()]);
+            print_manual(host, &launch.exe, &args, &launch.inputs, &input, run_id)?;
+            bridges.push(None);
+            continue;
         }
         let started = start_on(
             host,
@@ -361,16 +376,11 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     let pids: Arc<Mutex<BTreeMap<u32, Option<u32>>>> = Arc::default();
     let mut reapers = Vec::new();
     for host in hosts {
+        if host.start == Start::Manual {
+            continue;
+        }
         for &i in &host.agents {
-            let args: Vec<String> = vec![
-                "agent".into(),
-                "--run-id".into(),
-                run_id.into(),
-                "--id".into(),
-                i.to_string(),
-                "--host".into(),
-                host.name.clone(),
-            ];
+            let args = agent_args(run_id, i, &host.name);
             let started = start_on(host, &launch.exe, &args, &input, i, &death_tx, &mut reapers).await?;
             pids.lock()
                 .unwrap_or_else(PoisonError::into_inner)
@@ -425,6 +435,52 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     drop(net);
     let _ = session.close().await;
     result
+}
+
+/// `hetsearch agent`'s flags for agent `id` on `host`.
+fn agent_args(run_id: &str, id: u32, host: &str) -> Vec<String> {
+    ["agent", "--run-id", run_id, "--id", &id.to_string(), "--host", host]
+        .map(String::from)
+        .to_vec()
+}
+
+/// For a host started by hand: write its input file (owner-only) and print the commands.
+fn print_manual(
+    host: &Host,
+    exe: &std::path::Path,
+    bridge: &[String],
+    dir: &std::path::Path,
+    input: &[u8],
+    run_id: &str,
+) -> Result<(), RunError> {
+    use std::io::Write as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let fail = |e: std::io::Error| RunError::Launch(format!("host {}: writing its input file: {e}", host.name));
+    std::fs::create_dir_all(dir).map_err(fail)?;
+    let path = dir.join(format!("{}.input", host.name));
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&path)
+        .map_err(fail)?;
+    f.write_all(input).map_err(fail)?;
+    let exe = host.exe.as_deref().unwrap_or(exe).display().to_string();
+    let file = path.display();
+    let mut lines = vec![format!(
+        "host {}: start by hand; copy {file} there (it holds the run key: keep it private) and run, bridge first:",
+        host.name
+    )];
+    lines.push(format!("    {exe} {} < {file}", bridge.join(" ")));
+    for &i in &host.agents {
+        lines.push(format!(
+            "    {exe} {} < {file}",
+            agent_args(run_id, i, &host.name).join(" ")
+        ));
+    }
+    eprintln!("{}", lines.join("\n"));
+    Ok(())
 }
 
 /// Stop the bridges (SIGTERM, then SIGKILL after 5 s), reap them, and remove what the hosts on

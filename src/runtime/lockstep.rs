@@ -101,7 +101,12 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     // Hello: every agent is connected before tick 0, so no early message is lost. Only the
     // agent itself can say its hello (see `admit`).
     let mut waiting: BTreeSet<u32> = live.clone();
-    let hello_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(10));
+    // Across hosts, agents may be started by hand: they have as long as the hosts had.
+    let mut hello_wait = deadline.max(Duration::from_secs(10));
+    if cfg.runtime.mode == crate::config::RuntimeMode::Hosts {
+        hello_wait = hello_wait.max(Duration::from_millis(cfg.runtime.connect_timeout_ms));
+    }
+    let hello_deadline = tokio::time::Instant::now() + hello_wait;
     while !waiting.is_empty() {
         actions.drain(&mut |m| {
             if let Some(Action::Hello { agent, .. }) = admit(m, &mut refused) {

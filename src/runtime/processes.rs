@@ -248,7 +248,23 @@ pub async fn agent_main(
     }
     let net = match host {
         None => IpcNetwork::new(run_id, tasks::sizing(&scenario), key)?,
-        Some(h) => IpcNetwork::in_domain(run_id, &ipc::host_domain(run_id, h), host_sizing(&scenario), key)?,
+        Some(h) => {
+            let net = IpcNetwork::in_domain(run_id, &ipc::host_domain(run_id, h), host_sizing(&scenario), key)?;
+            // The host's bridge creates the services; an agent started by hand may come first.
+            let topics = [Topic::Peers, Topic::Actions, Topic::Control(id)];
+            let wait = Duration::from_millis(scenario.config.runtime.connect_timeout_ms);
+            let until = Instant::now() + wait;
+            while !net.topics_exist(&topics)? {
+                if Instant::now() > until {
+                    return Err(RunError::Launch(format!(
+                        "agent {id}: host {h} has no bridge after {} ms (runtime.connect_timeout_ms): start its bridge first",
+                        wait.as_millis()
+                    )));
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            net
+        }
     };
     let control = net.endpoint(Member::Agent(id), Some(Topic::Actions), Some(Topic::Control(id)))?;
     let peers = net.endpoint(Member::Agent(id), Some(Topic::Peers), Some(Topic::Peers))?;

@@ -372,6 +372,34 @@ impl IpcNetwork {
     }
 }
 
+impl IpcNetwork {
+    /// Whether every service of `topics` exists (a host's bridge, or a launcher, created them).
+    pub fn topics_exist(&self, topics: &[Topic]) -> Result<bool, TransportError> {
+        use iceoryx2::prelude::MessagingPattern;
+        use iceoryx2::service::Service as _;
+        let fail = |e| TransportError::backend("look up an iceoryx2 service", format!("{e:?}"));
+        for t in topics {
+            let name = t.service_name(&self.inner.run_id);
+            let pubsub = Svc::does_exist(
+                &service_name(&name)?,
+                &self.inner.config,
+                MessagingPattern::PublishSubscribe,
+            )
+            .map_err(fail)?;
+            let event = Svc::does_exist(
+                &service_name(&format!("{name}/event"))?,
+                &self.inner.config,
+                MessagingPattern::Event,
+            )
+            .map_err(fail)?;
+            if !(pubsub && event) {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+}
+
 /// A run's publish-subscribe service's factory.
 type PubSubOf = PubSubFactory<Svc, [u8], ()>;
 /// An iceoryx2 event service's factory.

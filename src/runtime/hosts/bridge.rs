@@ -31,6 +31,10 @@ pub struct BridgeArgs {
     pub agents: Vec<u32>,
     /// zenoh's lease, ms (`None`: zenoh's default).
     pub lease_ms: Option<u64>,
+    /// Stop after this long without a link to the world, ms (`None`: run until told to stop).
+    ///
+    /// For bridges started by hand, which no launcher stops at the end of the run.
+    pub linger_ms: Option<u64>,
 }
 
 /// What the bridge refused, over all its directions.
@@ -99,7 +103,8 @@ async fn zenoh_to_ipc(
     }
 }
 
-/// The bridge of host `args.host`: runs until SIGTERM or SIGINT (or until the launcher dies).
+/// The bridge of host `args.host`: runs until SIGTERM or SIGINT, until the launcher dies when it
+/// started the bridge, or (with `linger_ms`) once it has had no link to the world that long.
 ///
 /// Must be called within a multi-threaded tokio runtime.
 pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> Result<(), RunError> {
@@ -191,6 +196,10 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
     let _up = declare(format!("up/{host}")).await?;
     let mut tokens = Tokens::new(run_id);
     let mut ready = None;
+    let mut world_zid: Option<String> = None;
+    let mut last_linked = BTreeSet::new();
+    let mut world_seen = tokio::time::Instant::now();
+    let linger = args.linger_ms.map(Duration::from_millis);
     tracing::debug!(%host, %zid, "bridge up");
     let outcome = loop {
         if ready.is_none() {
@@ -200,6 +209,8 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
                 .into_iter()
                 .all(|w| tokens.zid(&w).is_some_and(|z| linked.contains(z)));
             if all {
+                world_zid = tokens.zid("world").map(str::to_owned);
+                world_seen = tokio::time::Instant::now();
                 ready = Some(declare(format!("ready/{host}")).await?);
                 tracing::debug!(%host, "bridge ready");
             }
@@ -207,8 +218,24 @@ pub async fn bridge_main(args: BridgeArgs, key: RunKey, scenario: Scenario) -> R
         let poll = if ready.is_none() {
             Duration::from_millis(50)
         } else {
-            Duration::from_secs(3600)
+            Duration::from_millis(500)
         };
+        // With --linger-ms, the world is gone when this bridge has had no link to it that long
+        // (its liveliness token alone is no proof: zenoh may withdraw a copy of it that came by
+        // another host).
+        if let (Some(_), Some(world), Some(linger)) = (&ready, &world_zid, linger) {
+            let linked = linked_peers(&session).await;
+            if linked != last_linked {
+                tracing::debug!(%host, ?linked, "linked peers changed");
+                last_linked = linked.clone();
+            }
+            if linked.contains(world) {
+                world_seen = tokio::time::Instant::now();
+            } else if world_seen.elapsed() > linger {
+                tracing::info!(%host, "no link to the world for --linger-ms; the bridge stops");
+                break Ok(());
+            }
+        }
         tokio::select! {
             Some(ev) = events.recv() => tokens.take(ev),
             _ = tokio::time::sleep(poll) => {}

@@ -12,6 +12,7 @@
 //! listen = "tcp/10.77.0.2:7447"           # this host's zenoh endpoint
 //! agents = [0, 1, 2, 3]                   # which agents run there
 //! # exe = "/opt/hetsearch/bin/hetsearch"  # the binary there (default: this one's path)
+//! # start = "manual"                      # started by hand: the launcher prints the commands
 //! ```
 
 use std::collections::BTreeMap;
@@ -51,6 +52,21 @@ pub struct Host {
     /// The `hetsearch` binary on the host. Default: the launcher's own path.
     #[serde(default)]
     pub exe: Option<PathBuf>,
+    /// Who starts the host's bridge and agents: the launcher (through `exec`), or a person.
+    #[serde(default)]
+    pub start: Start,
+}
+
+/// Who starts a host's processes.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Start {
+    /// The launcher, through the host's `exec` prefix.
+    #[default]
+    Launcher,
+    /// By hand: the launcher writes the host's input file and prints the commands to run there,
+    /// then waits for the host as for any other (`runtime.connect_timeout_ms`).
+    Manual,
 }
 
 /// A hosts file that cannot be used: one line, naming the file and the key.
@@ -178,6 +194,13 @@ mod tests {
         assert_eq!(f.host_of(3).map(|h| h.name.as_str()), Some("b"));
         assert_eq!(f.host[0].exec, ["ip", "netns", "exec", "hs-a"]);
         assert!(f.host[1].exec.is_empty());
+        assert_eq!(f.host[0].start, Start::Launcher);
+        let manual = HostsFile::parse(
+            &TWO.replace("agents = [2, 3]", "agents = [2, 3]\nstart = \"manual\""),
+            4,
+        )
+        .unwrap();
+        assert_eq!(manual.host[1].start, Start::Manual);
     }
 
     #[test]
