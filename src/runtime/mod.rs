@@ -8,6 +8,7 @@
 //! is marked or at `max_ticks`. [`tasks::run`] runs agents as tokio tasks over the in-process
 //! transport.
 
+pub mod child;
 pub mod episode;
 #[cfg(feature = "zenoh")]
 pub mod hosts;

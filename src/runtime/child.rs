@@ -1,0 +1,193 @@
+//! The entry points of the processes a launcher starts (`hetsearch agent`, `hetsearch bridge`)
+//! and of hosts mode's launcher, for the command line: each prints its one-line error and returns
+//! the exit code.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use crate::config::Scenario;
+use crate::runtime::{self, Progress};
+
+/// The run key and the scenario, from standard input (as a launcher hands them).
+pub fn child_input(who: &str) -> Result<(crate::transport::auth::RunKey, Scenario), ExitCode> {
+    let mut input = Vec::new();
+    if let Err(e) = std::io::Read::read_to_end(&mut std::io::stdin(), &mut input) {
+        eprintln!("error: {who}: reading the scenario: {e}");
+        return Err(ExitCode::FAILURE);
+    }
+    runtime::processes::read_input(&input).map_err(|e| {
+        eprintln!("error: {who}: standard input: {e}");
+        ExitCode::from(2)
+    })
+}
+
+/// `hetsearch bridge`'s flags.
+pub struct BridgeFlags {
+    /// `--run-id`.
+    pub run_id: String,
+    /// `--host`.
+    pub host: String,
+    /// `--listen`.
+    pub listen: String,
+    /// `--connect`.
+    pub connect: Vec<String>,
+    /// `--others`.
+    pub others: Vec<String>,
+    /// `--agents`.
+    pub agents: Vec<u32>,
+    /// `--lease-ms`.
+    pub lease_ms: Option<u64>,
+    /// `--linger-ms`.
+    pub linger_ms: Option<u64>,
+}
+
+#[cfg(feature = "zenoh")]
+pub fn bridge(f: BridgeFlags) -> ExitCode {
+    let who = format!("bridge {}", f.host);
+    let (key, scenario) = match child_input(&who) {
+        Ok(read) => read,
+        Err(code) => return code,
+    };
+    // zenoh needs a multi-thread runtime; two workers carry a host's traffic.
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: {who}: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let args = runtime::hosts::BridgeArgs {
+        run_id: f.run_id,
+        host: f.host,
+        listen: f.listen,
+        connect: f.connect,
+        others: f.others,
+        agents: f.agents,
+        lease_ms: f.lease_ms,
+        linger_ms: f.linger_ms,
+    };
+    match rt.block_on(runtime::hosts::bridge_main(args, key, scenario)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(not(feature = "zenoh"))]
+pub fn bridge(f: BridgeFlags) -> ExitCode {
+    let _ = (
+        f.run_id,
+        f.listen,
+        f.connect,
+        f.others,
+        f.agents,
+        f.lease_ms,
+        f.linger_ms,
+    );
+    eprintln!("error: bridge {}: {NO_ZENOH}", f.host);
+    ExitCode::from(2)
+}
+
+/// The error of hosts mode in a build without zenoh.
+#[cfg(not(feature = "zenoh"))]
+const NO_ZENOH: &str =
+    "runtime.mode: \"hosts\" needs hetsearch built with `--features zenoh`; allowed here: tasks, processes";
+
+pub fn agent(run_id: &str, id: u32, host: Option<&str>) -> ExitCode {
+    let (key, scenario) = match child_input(&format!("agent {id}")) {
+        Ok(read) => read,
+        Err(code) => return code,
+    };
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: agent {id}: cannot start the tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(runtime::processes::agent_main(run_id, id, host, key, scenario)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The hosts file at `path`, checked for a team of `team`.
+#[cfg(feature = "zenoh")]
+pub type Hosts = runtime::hosts::HostsFile;
+#[cfg(not(feature = "zenoh"))]
+pub type Hosts = ();
+
+#[cfg(feature = "zenoh")]
+pub fn load_hosts(path: &std::path::Path, team: usize) -> Result<Hosts, ExitCode> {
+    runtime::hosts::HostsFile::load(path, team).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })
+}
+
+#[cfg(not(feature = "zenoh"))]
+pub fn load_hosts(_path: &std::path::Path, _team: usize) -> Result<Hosts, ExitCode> {
+    eprintln!("error: {NO_ZENOH}");
+    Err(ExitCode::from(2))
+}
+
+#[cfg(feature = "zenoh")]
+pub async fn run_hosts(
+    scenario: Arc<Scenario>,
+    hosts: Option<Hosts>,
+    run_id: Option<String>,
+    out: &Path,
+    progress: &mut dyn Progress,
+) -> Result<runtime::RunRecord, runtime::RunError> {
+    let hosts = hosts.ok_or_else(|| runtime::RunError::Launch("hosts mode without a hosts file".into()))?;
+    let exe =
+        std::env::current_exe().map_err(|e| runtime::RunError::Launch(format!("cannot find this executable: {e}")))?;
+    let launch = runtime::hosts::Launch {
+        exe,
+        run_id: run_id.unwrap_or_else(runtime::processes::fresh_run_id),
+        hosts,
+        inputs: out.join("hosts"),
+    };
+    tracing::info!(run_id = %launch.run_id, hosts = launch.hosts.host.len(), "launching over hosts");
+    runtime::hosts::run(scenario, &launch, progress).await
+}
+
+#[cfg(not(feature = "zenoh"))]
+pub async fn run_hosts(
+    _scenario: Arc<Scenario>,
+    _hosts: Option<Hosts>,
+    _run_id: Option<String>,
+    _out: &Path,
+    _progress: &mut dyn Progress,
+) -> Result<runtime::RunRecord, runtime::RunError> {
+    Err(runtime::RunError::Launch(NO_ZENOH.into()))
+}
+
+/// The multi-thread tokio runtime a run (or a training episode) uses.
+///
+/// It has `runtime.threads` workers, 0 meaning one per core. A runtime that cannot start is a clear
+/// error.
+pub fn runtime_for(scenario: &Scenario) -> Result<tokio::runtime::Runtime, ExitCode> {
+    let threads = runtime::worker_threads(scenario);
+    let mut builder = if threads == 1 {
+        tokio::runtime::Builder::new_current_thread()
+    } else {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.worker_threads(threads);
+        b
+    };
+    builder.enable_all().build().map_err(|e| {
+        eprintln!("error: cannot start the tokio runtime: {e}");
+        ExitCode::FAILURE
+    })
+}
