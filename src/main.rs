@@ -14,7 +14,7 @@ use std::sync::Arc;
 use clap::{Parser, Subcommand};
 
 use hetsearch::config::{FaultConfig, RuntimeMode, Scenario};
-use hetsearch::runtime::child::{agent, bridge, load_hosts, run_hosts, runtime_for, BridgeFlags};
+use hetsearch::runtime::child::{agent, bridge, load_hosts, run_hosts, runtime_for, BridgeArgs};
 use hetsearch::runtime::{self, Progress};
 
 /// Heterogeneous multi-agent search: decentralised agents, lossy links, consensus.
@@ -224,7 +224,7 @@ fn main() -> ExitCode {
             agents,
             lease_ms,
             linger_ms,
-        } => bridge(BridgeFlags {
+        } => bridge(BridgeArgs {
             run_id,
             host,
             listen,

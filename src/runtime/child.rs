@@ -22,29 +22,32 @@ pub fn child_input(who: &str) -> Result<(crate::transport::auth::RunKey, Scenari
     })
 }
 
-/// `hetsearch bridge`'s flags.
-pub struct BridgeFlags {
-    /// `--run-id`.
+/// What a bridge is started with (`hetsearch bridge`'s flags).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BridgeArgs {
+    /// The run id.
     pub run_id: String,
-    /// `--host`.
+    /// This host's name.
     pub host: String,
-    /// `--listen`.
+    /// This host's zenoh endpoint.
     pub listen: String,
-    /// `--connect`.
+    /// The world's endpoint and the other hosts'.
     pub connect: Vec<String>,
-    /// `--others`.
+    /// The names of the other hosts, whose bridges this one waits for.
     pub others: Vec<String>,
-    /// `--agents`.
+    /// The agents on this host.
     pub agents: Vec<u32>,
-    /// `--lease-ms`.
+    /// zenoh's lease, ms (`None`: zenoh's default).
     pub lease_ms: Option<u64>,
-    /// `--linger-ms`.
+    /// Stop after this long without a link to the world, ms (`None`: run until told to stop).
+    ///
+    /// For bridges started by hand, which no launcher stops at the end of the run.
     pub linger_ms: Option<u64>,
 }
 
 #[cfg(feature = "zenoh")]
-pub fn bridge(f: BridgeFlags) -> ExitCode {
-    let who = format!("bridge {}", f.host);
+pub fn bridge(args: BridgeArgs) -> ExitCode {
+    let who = format!("bridge {}", args.host);
     let (key, scenario) = match child_input(&who) {
         Ok(read) => read,
         Err(code) => return code,
@@ -61,16 +64,6 @@ pub fn bridge(f: BridgeFlags) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let args = runtime::hosts::BridgeArgs {
-        run_id: f.run_id,
-        host: f.host,
-        listen: f.listen,
-        connect: f.connect,
-        others: f.others,
-        agents: f.agents,
-        lease_ms: f.lease_ms,
-        linger_ms: f.linger_ms,
-    };
     match rt.block_on(runtime::hosts::bridge_main(args, key, scenario)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -81,17 +74,8 @@ pub fn bridge(f: BridgeFlags) -> ExitCode {
 }
 
 #[cfg(not(feature = "zenoh"))]
-pub fn bridge(f: BridgeFlags) -> ExitCode {
-    let _ = (
-        f.run_id,
-        f.listen,
-        f.connect,
-        f.others,
-        f.agents,
-        f.lease_ms,
-        f.linger_ms,
-    );
-    eprintln!("error: bridge {}: {NO_ZENOH}", f.host);
+pub fn bridge(args: BridgeArgs) -> ExitCode {
+    eprintln!("error: bridge {}: {NO_ZENOH}", args.host);
     ExitCode::from(2)
 }
 

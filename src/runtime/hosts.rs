@@ -55,7 +55,7 @@ use tokio::sync::mpsc;
 
 pub mod file;
 
-use super::processes::{host_sizing, Shutdown};
+use super::processes::{host_sizing, reap, Shutdown};
 use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
 use crate::config::Scenario;
 use crate::model;
@@ -66,7 +66,7 @@ use crate::transport::{Member, Network, Topic, TransportError};
 pub use file::{Host, HostsError, HostsFile, Start};
 
 mod bridge;
-pub use bridge::{bridge_main, BridgeArgs};
+pub use bridge::bridge_main;
 
 /// How to launch a hosts-mode run.
 #[derive(Debug, Clone)]
@@ -164,7 +164,7 @@ async fn start_on(
     input: &[u8],
     report: u32,
     exited: &mpsc::UnboundedSender<(u32, String)>,
-    reapers: &mut Vec<tokio::task::JoinHandle<()>>,
+    reapers: &mut Vec<(u32, tokio::task::JoinHandle<()>)>,
 ) -> Result<Started, RunError> {
     let exe = host.exe.as_deref().unwrap_or(exe);
     let mut cmd = match host.exec.split_first() {
@@ -190,14 +190,17 @@ async fn start_on(
         }
     }
     let tx = exited.clone();
-    reapers.push(tokio::spawn(async move {
-        let status = child.wait().await;
-        let why = match status {
-            Ok(s) => s.to_string(),
-            Err(e) => e.to_string(),
-        };
-        let _ = tx.send((report, why));
-    }));
+    reapers.push((
+        report,
+        tokio::spawn(async move {
+            let status = child.wait().await;
+            let why = match status {
+                Ok(s) => s.to_string(),
+                Err(e) => e.to_string(),
+            };
+            let _ = tx.send((report, why));
+        }),
+    ));
     Ok(Started { pid })
 }
 
@@ -420,10 +423,9 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     } else {
         Duration::ZERO
     };
-    reap(reapers, grace, || {
-        for pid in pids.lock().unwrap_or_else(PoisonError::into_inner).values() {
-            kill(*pid, libc::SIGKILL);
-        }
+    reap(reapers, grace, |id| {
+        let pid = pids.lock().unwrap_or_else(PoisonError::into_inner).get(id).copied();
+        kill(pid.flatten(), libc::SIGKILL);
     })
     .await;
     // From here on a bridge that exits was told to.
@@ -485,12 +487,20 @@ fn print_manual(
 
 /// Stop the bridges (SIGTERM, then SIGKILL after 5 s), reap them, and remove what the hosts on
 /// this machine (network namespaces, `exec = []`) left of the run.
-async fn stop_hosts(bridges: &[Option<u32>], reapers: Vec<tokio::task::JoinHandle<()>>, hosts: &[Host], run_id: &str) {
-    for &pid in bridges {
-        kill(pid, libc::SIGTERM);
+async fn stop_hosts(
+    bridges: &[Option<u32>],
+    reapers: Vec<(u32, tokio::task::JoinHandle<()>)>,
+    hosts: &[Host],
+    run_id: &str,
+) {
+    // Only bridges not reaped yet: a reaped pid may be another process's by now.
+    for (h, r) in &reapers {
+        if !r.is_finished() {
+            kill(bridges[*h as usize], libc::SIGTERM);
+        }
     }
-    reap(reapers, Duration::from_secs(5), || {
-        bridges.iter().for_each(|&p| kill(p, libc::SIGKILL))
+    reap(reapers, Duration::from_secs(5), |&h| {
+        kill(bridges[h as usize], libc::SIGKILL)
     })
     .await;
     for host in hosts {
@@ -499,23 +509,6 @@ async fn stop_hosts(bridges: &[Option<u32>], reapers: Vec<tokio::task::JoinHandl
             let _ = ipc::cleanup_dead_nodes_of_run(&domain);
             let _ = ipc::remove_run_services(&domain);
         }
-    }
-}
-
-/// Wait up to `grace` for every reaper; then `kill` the rest, and wait for them.
-async fn reap(reapers: Vec<tokio::task::JoinHandle<()>>, grace: Duration, kill: impl FnOnce()) {
-    let deadline = tokio::time::Instant::now() + grace;
-    let mut remaining = Vec::new();
-    for mut r in reapers {
-        if tokio::time::timeout_at(deadline, &mut r).await.is_err() {
-            remaining.push(r);
-        }
-    }
-    if !remaining.is_empty() {
-        kill();
-    }
-    for r in remaining {
-        let _ = r.await;
     }
 }
 

@@ -154,19 +154,8 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     } else {
         Duration::ZERO
     };
-    let deadline = tokio::time::Instant::now() + grace;
-    let mut remaining = Vec::new();
-    for (i, mut r) in reapers.into_iter().enumerate() {
-        if tokio::time::timeout_at(deadline, &mut r).await.is_err() {
-            remaining.push((i as u32, r));
-        }
-    }
-    for (id, _) in &remaining {
-        supervisor.signal(*id, libc::SIGKILL);
-    }
-    for (_, r) in remaining {
-        let _ = r.await;
-    }
+    let reapers = reapers.into_iter().enumerate().map(|(i, r)| (i as u32, r)).collect();
+    reap(reapers, grace, |&id| supervisor.signal(id, libc::SIGKILL)).await;
     drop(controls);
     drop(actions);
     drop(services);
@@ -179,6 +168,23 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     result
+}
+
+/// Wait up to `grace` for every reaper; then `kill` those still running, and wait for them.
+pub(crate) async fn reap<T>(reapers: Vec<(T, tokio::task::JoinHandle<()>)>, grace: Duration, mut kill: impl FnMut(&T)) {
+    let deadline = tokio::time::Instant::now() + grace;
+    let mut remaining = Vec::new();
+    for (id, mut r) in reapers {
+        if tokio::time::timeout_at(deadline, &mut r).await.is_err() {
+            remaining.push((id, r));
+        }
+    }
+    for (id, _) in &remaining {
+        kill(id);
+    }
+    for (_, r) in remaining {
+        let _ = r.await;
+    }
 }
 
 /// SIGINT and SIGTERM, registered when created.

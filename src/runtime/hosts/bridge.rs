@@ -7,35 +7,13 @@ use std::time::Duration;
 
 use super::{host_network, linked_peers, live_key, watch_tokens, Tokens};
 use crate::config::Scenario;
+use crate::runtime::child::BridgeArgs;
 use crate::runtime::processes::Shutdown;
 use crate::runtime::{tasks, RunError};
 use crate::transport::auth::RunKey;
 use crate::transport::ipc::{self, IpcEndpoint};
 use crate::transport::zenoh::{self as zn, SessionSettings, ZenohEndpoint, ZenohNetwork};
 use crate::transport::{Endpoint, Member, Network, Origin, Rejected, Topic, TransportError, WORLD};
-
-/// What a bridge is started with (`hetsearch bridge`'s flags).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct BridgeArgs {
-    /// The run id.
-    pub run_id: String,
-    /// This host's name.
-    pub host: String,
-    /// This host's zenoh endpoint.
-    pub listen: String,
-    /// The world's endpoint and the other hosts'.
-    pub connect: Vec<String>,
-    /// The names of the other hosts, whose bridges this one waits for.
-    pub others: Vec<String>,
-    /// The agents on this host.
-    pub agents: Vec<u32>,
-    /// zenoh's lease, ms (`None`: zenoh's default).
-    pub lease_ms: Option<u64>,
-    /// Stop after this long without a link to the world, ms (`None`: run until told to stop).
-    ///
-    /// For bridges started by hand, which no launcher stops at the end of the run.
-    pub linger_ms: Option<u64>,
-}
 
 /// What the bridge refused, over all its directions.
 type Refused = Arc<Mutex<Rejected>>;
