@@ -85,33 +85,7 @@ enum Command {
     /// Started by the launcher through the host's exec prefix; reads the run key and the scenario
     /// on standard input, as an agent does. Stops on SIGTERM.
     #[command(hide = true)]
-    Bridge {
-        /// The run id.
-        #[arg(long)]
-        run_id: String,
-        /// This host's name in the hosts file.
-        #[arg(long)]
-        host: String,
-        /// This host's zenoh endpoint, e.g. tcp/10.77.0.2:7447.
-        #[arg(long)]
-        listen: String,
-        /// An endpoint to connect to: the world's, and every other host's.
-        #[arg(long)]
-        connect: Vec<String>,
-        /// The other hosts' names, whose bridges this one waits for: a,b,c.
-        #[arg(long, value_delimiter = ',')]
-        others: Vec<String>,
-        /// The agents on this host: 0,1,2.
-        #[arg(long, value_delimiter = ',', required = true)]
-        agents: Vec<u32>,
-        /// zenoh's lease, milliseconds.
-        #[arg(long)]
-        lease_ms: Option<u64>,
-        /// Stop after this long without a link to the world, milliseconds (a bridge started by
-        /// hand; without it the bridge runs until SIGTERM).
-        #[arg(long)]
-        linger_ms: Option<u64>,
-    },
+    Bridge(BridgeArgs),
     /// Train the TD policy's models.
     ///
     /// N episodes of real runs on fresh worlds (world seeds 1,000,000 + SEED + episode, disjoint
@@ -215,25 +189,7 @@ fn main() -> ExitCode {
             run(scenario, out, quiet, run_id, hosts)
         }
         Command::Agent { run_id, id, host } => agent(&run_id, id, host.as_deref()),
-        Command::Bridge {
-            run_id,
-            host,
-            listen,
-            connect,
-            others,
-            agents,
-            lease_ms,
-            linger_ms,
-        } => bridge(BridgeArgs {
-            run_id,
-            host,
-            listen,
-            connect,
-            others,
-            agents,
-            lease_ms,
-            linger_ms,
-        }),
+        Command::Bridge(args) => bridge(args),
         Command::Train {
             config,
             episodes,

@@ -22,26 +22,33 @@ pub fn child_input(who: &str) -> Result<(crate::transport::auth::RunKey, Scenari
     })
 }
 
-/// What a bridge is started with (`hetsearch bridge`'s flags).
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// What a bridge is started with: `hetsearch bridge`'s flags.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
 pub struct BridgeArgs {
     /// The run id.
+    #[arg(long)]
     pub run_id: String,
-    /// This host's name.
+    /// This host's name in the hosts file.
+    #[arg(long)]
     pub host: String,
-    /// This host's zenoh endpoint.
+    /// This host's zenoh endpoint, e.g. tcp/10.77.0.2:7447.
+    #[arg(long)]
     pub listen: String,
-    /// The world's endpoint and the other hosts'.
+    /// An endpoint to connect to: the world's, and every other host's.
+    #[arg(long)]
     pub connect: Vec<String>,
-    /// The names of the other hosts, whose bridges this one waits for.
+    /// The other hosts' names, whose bridges this one waits for: a,b,c.
+    #[arg(long, value_delimiter = ',')]
     pub others: Vec<String>,
-    /// The agents on this host.
+    /// The agents on this host: 0,1,2.
+    #[arg(long, value_delimiter = ',', required = true)]
     pub agents: Vec<u32>,
-    /// zenoh's lease, ms (`None`: zenoh's default).
+    /// zenoh's lease, milliseconds (default: zenoh's).
+    #[arg(long)]
     pub lease_ms: Option<u64>,
-    /// Stop after this long without a link to the world, ms (`None`: run until told to stop).
-    ///
-    /// For bridges started by hand, which no launcher stops at the end of the run.
+    /// Stop after this long without a link to the world, milliseconds (a bridge started by
+    /// hand; without it the bridge runs until SIGTERM).
+    #[arg(long)]
     pub linger_ms: Option<u64>,
 }
 

@@ -55,7 +55,7 @@ use tokio::sync::mpsc;
 
 pub mod file;
 
-use super::processes::{host_sizing, reap, Shutdown};
+use super::processes::{grace_after, host_sizing, reap, Shutdown};
 use super::{drive, tasks, Progress, RunError, RunRecord, Supervisor};
 use crate::config::Scenario;
 use crate::model;
@@ -418,11 +418,7 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         _ = shutdown.recv() => Err(RunError::Interrupted),
     };
     // Agents exit after their final report; then the bridges are told to stop.
-    let grace = if result.is_ok() {
-        Duration::from_secs(5)
-    } else {
-        Duration::ZERO
-    };
+    let grace = grace_after(&result);
     reap(reapers, grace, |id| {
         let pid = pids.lock().unwrap_or_else(PoisonError::into_inner).get(id).copied();
         kill(pid.flatten(), libc::SIGKILL);

@@ -149,11 +149,7 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
     };
     // Children exit after their final report; give them a moment (none after an interrupt, when
     // no stop was sent), then kill and reap the rest.
-    let grace = if result.is_ok() {
-        Duration::from_secs(5)
-    } else {
-        Duration::ZERO
-    };
+    let grace = grace_after(&result);
     let reapers = reapers.into_iter().enumerate().map(|(i, r)| (i as u32, r)).collect();
     reap(reapers, grace, |&id| supervisor.signal(id, libc::SIGKILL)).await;
     drop(controls);
@@ -168,6 +164,17 @@ pub async fn run(scenario: Arc<Scenario>, launch: &Launch, progress: &mut dyn Pr
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     result
+}
+
+/// How long children get to exit by themselves after the world's loop: 5 s after a run that
+/// ended (they exit after their final report), none after a failure or an interrupt (no stop was
+/// sent).
+pub(crate) fn grace_after<T>(result: &Result<T, RunError>) -> Duration {
+    if result.is_ok() {
+        Duration::from_secs(5)
+    } else {
+        Duration::ZERO
+    }
 }
 
 /// Wait up to `grace` for every reaper; then `kill` those still running, and wait for them.

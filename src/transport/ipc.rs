@@ -678,12 +678,7 @@ impl IpcEndpoint {
     /// Publish a frame another member sealed, as it is (a bridge forwarding it from another
     /// host). The caller has verified it; receivers verify it again.
     pub fn publish_frame(&mut self, frame: &[u8]) -> Result<(), TransportError> {
-        if frame.len() > self.max_message + auth::TRAILER {
-            return Err(TransportError::TooLarge {
-                size: frame.len(),
-                limit: self.max_message + auth::TRAILER,
-            });
-        }
+        TransportError::check_size(frame.len(), self.max_message + auth::TRAILER)?;
         let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
         p.send(Some(frame))
     }
@@ -734,12 +729,7 @@ impl IpcEndpoint {
 
 impl Endpoint for IpcEndpoint {
     fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > self.max_message {
-            return Err(TransportError::TooLarge {
-                size: bytes.len(),
-                limit: self.max_message,
-            });
-        }
+        TransportError::check_size(bytes.len(), self.max_message)?;
         let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
         p.seq += 1;
         p.frame.resize(bytes.len() + auth::TRAILER, 0);

@@ -625,12 +625,7 @@ fn at_most<S: Slots>(
 
 impl<S: Slots> Endpoint for LocalEndpoint<S> {
     fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > self.max_message {
-            return Err(TransportError::TooLarge {
-                size: bytes.len(),
-                limit: self.max_message,
-            });
-        }
+        TransportError::check_size(bytes.len(), self.max_message)?;
         let topic = self.publish.as_ref().ok_or(TransportError::NotOpened("publisher"))?;
         let record = Record::new(self.origin, bytes);
         {

@@ -98,6 +98,15 @@ pub enum TransportError {
 }
 
 impl TransportError {
+    /// `TooLarge` when `size` bytes exceed `limit`.
+    pub fn check_size(size: usize, limit: usize) -> Result<(), TransportError> {
+        if size > limit {
+            Err(TransportError::TooLarge { size, limit })
+        } else {
+            Ok(())
+        }
+    }
+
     /// A backend failure with context.
     pub fn backend(context: &'static str, detail: impl std::fmt::Display) -> Self {
         TransportError::Backend {

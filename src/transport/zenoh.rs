@@ -196,7 +196,7 @@ impl ZenohNetwork {
     /// Open an endpoint of `member` whose subscriber also ignores frames sealed by `skip`.
     ///
     /// A bridge subscribes to the peers it also forwards to: frames of its own host's agents
-    /// come back from its own session, and are not news.
+    /// come back from its own session, and are skipped.
     pub fn endpoint_skipping(
         &self,
         member: Member,
@@ -412,12 +412,7 @@ impl ZenohEndpoint {
 
 impl Endpoint for ZenohEndpoint {
     fn publish(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        if bytes.len() > self.max_message {
-            return Err(TransportError::TooLarge {
-                size: bytes.len(),
-                limit: self.max_message,
-            });
-        }
+        TransportError::check_size(bytes.len(), self.max_message)?;
         let p = self.publ.as_mut().ok_or(TransportError::NotOpened("publisher"))?;
         p.seq += 1;
         let frame = p.key.seal(bytes, p.member, p.seq);
