@@ -172,7 +172,11 @@ fn final_report(agent: u32) -> Vec<u8> {
 }
 
 fn stop() -> Vec<u8> {
-    wire::encode(&Control::Stop { version: wire::VERSION }).expect("encode")
+    wire::encode(&Control::Stop {
+        version: wire::VERSION,
+        peers_sent: Vec::new(),
+    })
+    .expect("encode")
 }
 
 /// The measurement that once panicked an agent: a footprint far off the grid.
@@ -193,6 +197,7 @@ fn off_grid(tick: u64) -> Vec<u8> {
             cover: Vec::new(),
         },
         snapshot: false,
+        peers_sent: Vec::new(),
     })
     .expect("encode")
 }

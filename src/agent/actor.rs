@@ -4,10 +4,12 @@
 //! core.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use tokio::sync::{mpsc, oneshot};
+use tokio::time::Instant;
 
-use super::{Agent, AgentError, Intake, Sensed};
+use super::{Agent, AgentError, Intake, Mailbox, Sensed};
 use crate::config::{RewardConfig, Scenario};
 use crate::grid::{Grid, Move};
 use crate::model::TdModel;
@@ -142,6 +144,29 @@ fn publish_maps<C: Endpoint>(control: &mut C, a: &Agent, tick: u64, full: bool) 
     Ok(())
 }
 
+/// After taking in what `peers` had: whether to take in again, once more has come.
+///
+/// No while every peer's messages that `sent` counts are in ([`Mailbox::heard_all`]); nor at
+/// `until`, when the missing ones are given up on (and said so).
+async fn wait_for_peers<P: Endpoint>(
+    peers: &mut P,
+    mailbox: &mut Mailbox,
+    sent: &[u64],
+    until: Instant,
+) -> Result<bool, AgentError> {
+    if mailbox.heard_all(sent) {
+        return Ok(false);
+    }
+    match tokio::time::timeout_at(until, peers.readable()).await {
+        Ok(r) => r.map(|()| true).map_err(AgentError::from),
+        Err(_) => {
+            let missing = mailbox.give_up(sent);
+            tracing::debug!(missing, "peer messages the world counted did not come in time");
+            Ok(false)
+        }
+    }
+}
+
 /// The actor loop of one agent.
 ///
 /// Wait for the world's control messages; on each measurement, drain the peers' messages, step,
@@ -184,6 +209,10 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
     // Control messages refused before the agent exists (with a given prior, it is built at the
     // first measurement), counted with its traffic once it does.
     let mut refused = DropCounts::default();
+    // How long it waits for the peer messages a control message says were published: at most
+    // half the world's deadline, so that its action is still in time, and a second (on a LAN
+    // they take well under a millisecond; a host cut off costs this once).
+    let catch_up = Duration::from_millis(scenario.config.runtime.deadline_ms / 2).min(Duration::from_secs(1));
     loop {
         control.readable().await?;
         control.drain(&mut |m| {
@@ -214,6 +243,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     tick,
                     measurement,
                     snapshot,
+                    peers_sent,
                     ..
                 } => {
                     if agent.is_none() {
@@ -224,8 +254,14 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     measured = Some(tick);
                     a.mailbox.count_refused(&mut refused);
                     a.mailbox.at(measurement.pos);
-                    let (mailbox, fused) = a.mailbox_and_fused();
-                    intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
+                    let until = Instant::now() + catch_up;
+                    loop {
+                        let (mailbox, fused) = a.mailbox_and_fused();
+                        intake.take_in(&mut peers, mailbox, tick, Some(fused))?;
+                        if !wait_for_peers(&mut peers, mailbox, &peers_sent, until).await? {
+                            break;
+                        }
+                    }
                     peers.take_rejected().count_into(&mut a.mailbox.counters.dropped);
                     let inbox = a.mailbox.deliver(tick, measurement.pos);
                     let out = match pilot.as_mut() {
@@ -264,7 +300,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                     };
                     control.publish(&wire::encode(&act)?)?;
                 }
-                Control::Stop { .. } => {
+                Control::Stop { peers_sent, .. } => {
                     if agent.is_none() {
                         agent = Some(build(&scenario, id, model.as_ref(), &mut prior, pilot.is_some())?);
                     }
@@ -272,7 +308,13 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                         // What peers sent at the last tick is in by now (they publish before they
                         // act, and the world stops after their acts): take it in and count its
                         // drops, so the final counts do not depend on who drained first.
-                        intake.take_in(&mut peers, &mut a.mailbox, last_tick, None)?;
+                        let until = Instant::now() + catch_up;
+                        loop {
+                            intake.take_in(&mut peers, &mut a.mailbox, last_tick, None)?;
+                            if !wait_for_peers(&mut peers, &mut a.mailbox, &peers_sent, until).await? {
+                                break;
+                            }
+                        }
                         peers.take_rejected().count_into(&mut a.mailbox.counters.dropped);
                         a.mailbox.count_refused(&mut refused);
                         a.mailbox.count_early(u64::MAX);

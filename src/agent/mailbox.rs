@@ -129,6 +129,18 @@ impl Batch for Segment<'_, PeerSlots> {
     }
 }
 
+/// What a mailbox heard from one peer, against what the world said it published.
+#[derive(Debug, Clone, Copy, Default)]
+struct Heard {
+    /// Messages [`Mailbox::receive`] took in from it, whatever became of them.
+    got: u64,
+    /// Messages given up on ([`Mailbox::give_up`]).
+    lost: u64,
+    /// Given up on, and nothing heard since: not waited for until it is heard again (a host cut
+    /// off costs one wait, not one a tick).
+    silent: bool,
+}
+
 /// Receive-side state: validation, the sender's membership, link model, delay queue, deduplication.
 #[derive(Debug)]
 pub struct Mailbox {
@@ -152,6 +164,8 @@ pub struct Mailbox {
     /// tick do not depend on whether a peer published before or after this agent drained. Each is
     /// (tick, cause, how many).
     early: Vec<(u64, DropCause, u64)>,
+    /// Per agent id, what it heard from that agent: see [`Heard`] and [`wire::PeersSent`].
+    heard: Vec<Heard>,
 }
 
 impl Mailbox {
@@ -171,7 +185,41 @@ impl Mailbox {
             counters: MessageCounters::default(),
             here: None,
             early: Vec::new(),
+            heard: Vec::new(),
         }
+    }
+
+    /// Whether, from every peer, it has taken in (or given up on) at least as many messages as
+    /// `sent` says that peer published ([`wire::PeersSent`]; empty: nothing to wait for).
+    ///
+    /// Counts what comes through [`Mailbox::receive`], as from any transport's endpoint, not
+    /// whole segments of the in-process log, whose world never sends the counts.
+    pub fn heard_all(&self, sent: &[u64]) -> bool {
+        let me = self.me as usize;
+        sent.iter().enumerate().all(|(j, &n)| {
+            let h = self.heard.get(j).copied().unwrap_or_default();
+            j == me || h.silent || h.got.saturating_add(h.lost) >= n
+        })
+    }
+
+    /// Give up on the messages `sent` says peers published that have not come: they were lost
+    /// on the way (an inbox overflowed, a host was cut off). A peer given up on is not waited for
+    /// again until a message from it comes in. Returns how many messages.
+    pub fn give_up(&mut self, sent: &[u64]) -> u64 {
+        if self.heard.len() < sent.len() {
+            self.heard.resize(sent.len(), Heard::default());
+        }
+        let mut missing = 0;
+        for (j, &n) in sent.iter().enumerate() {
+            let h = &mut self.heard[j];
+            let short = n.saturating_sub(h.got.saturating_add(h.lost));
+            if j != self.me as usize && short > 0 {
+                h.lost += short;
+                h.silent = true;
+                missing += short;
+            }
+        }
+        missing
     }
 
     /// Count drops another part of the agent made (its control messages), emptying `drops`.
@@ -211,6 +259,15 @@ impl Mailbox {
             bytes,
             parse,
         } = m;
+        let n = self.scenario.team_size();
+        if let Some(j) = usize::try_from(origin).ok().and_then(|o| o.checked_sub(1)).filter(|&j| j < n) {
+            if self.heard.len() < n {
+                self.heard.resize(n, Heard::default());
+            }
+            let h = &mut self.heard[j];
+            h.got += 1;
+            h.silent = false;
+        }
         if let Some(pos) = self.here {
             // Large teams with a finite radio range: most messages are out of reach, and are
             // dropped on their header alone, before their body is decoded. The header is read

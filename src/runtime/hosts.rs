@@ -33,6 +33,19 @@
 //! does not hold the run key can connect to a zenoh endpoint, and can read the run's traffic
 //! (zenoh here has no TLS), but nothing it publishes is handed to any member.
 //!
+//! # The same run as in one host
+//!
+//! In one host a peer message is in every receiver's queue when its publish returns, before its
+//! sender acts, so the world's next control message never overtakes it. Across hosts it can: the
+//! message goes host to host, the action host to world and the next control world to host. So
+//! here the world's control messages say how many peer messages each agent had published by its
+//! last action (`wire::PeersSent`), and an agent takes those in before it steps,
+//! waiting at most a second (half `runtime.deadline_ms` if less). A peer whose messages do not
+//! come in that time is given up on, and not waited for again until it is heard (a host cut off
+//! costs one wait). The world also waits up to two seconds for the final report of an agent
+//! whose process it saw end, as the report may still be on its way. A lossless run over hosts is
+//! then the same run as in tasks mode.
+//!
 //! # Start-up
 //!
 //! The launcher opens the world's session and endpoints, then starts every host's bridge through
@@ -228,7 +241,23 @@ impl Supervisor for HostsSupervisor {
             .copied();
         kill(pid.flatten(), libc::SIGKILL);
     }
+
+    /// A peer message goes host to host, its sender's action host to world, and the world's next
+    /// control world to host: the control can come first.
+    fn reorders_peers(&self) -> bool {
+        true
+    }
+
+    /// An agent's final report goes through its host's bridge and zenoh; its exit is seen at
+    /// once. Under load the report can take a while.
+    fn final_grace(&self) -> Duration {
+        FINAL_GRACE
+    }
 }
+
+/// How long the world waits for the final report of an agent that has exited (see
+/// [`Supervisor::final_grace`]).
+const FINAL_GRACE: Duration = Duration::from_secs(2);
 
 /// Run a scenario over the hosts of `launch`.
 ///

@@ -1,4 +1,7 @@
 //! The world's lockstep loop: measure, send, wait for every live agent's action, apply.
+//!
+//! Over 600 lines: the loop is one function whose state (positions, counts, claims, the common
+//! map) every phase of a tick reads and writes; split, each phase would take a dozen of them.
 
 use crate::belief::{map_error, Belief, FixedSensor, MapError, PredictScratch, Smoother};
 use crate::config::{FaultConfig, PriorKind, Scenario, StopRule};
@@ -16,6 +19,7 @@ use tokio::sync::mpsc;
 
 mod assembly;
 
+use super::frame::{Common, Frame};
 use super::record::{mean_error, rms_difference, sampled_agents};
 use super::{AgentMaps, Progress, Reassignment, RunError, RunRecord, Supervisor, TimelineRow};
 use assembly::{Assembly, Part};
@@ -39,6 +43,12 @@ fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
         return None;
     }
     Some(action)
+}
+
+/// What a control message says of the peer messages published so far: with `reorders`, each
+/// agent's count from its last action (`counters[a][0]`); else nothing.
+fn peers_sent(counters: &[[u64; 4]], reorders: bool) -> wire::PeersSent {
+    counters.iter().filter(|_| reorders).map(|c| c[0]).collect()
 }
 
 /// Sleep until `at`; with `timed` false, forever.
@@ -214,6 +224,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             })
         };
         let snapshot = tick % every == 0;
+        let peers_sent = peers_sent(&counters, supervisor.reorders_peers());
         let blind = cfg
             .faults
             .iter()
@@ -263,6 +274,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 tick,
                 measurement: m,
                 snapshot: snapshot && sampled.contains(&a),
+                peers_sent: peers_sent.clone(),
             };
             controls[a as usize].publish(&wire::encode(&msg)?)?;
             waiting.insert(a);
@@ -374,18 +386,19 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 }
             }
         }
-        let complete: Vec<Grid<f32>> = snaps
-            .values()
-            .filter(|s| s.rows == h)
-            .filter_map(|s| Grid::from_vec(w, h, s.mean.clone()))
+        let mut complete: Vec<(u32, Grid<f32>, f64)> = snaps
+            .iter()
+            .filter(|(_, s)| s.rows == h)
+            .filter_map(|(&a, s)| Some((a, Grid::from_vec(w, h, s.mean.clone())?, 0.0)))
             .collect();
-        let errors: Vec<MapError> = complete.iter().map(|g| map_error(&world.field, g)).collect();
+        let errors: Vec<MapError> = complete.iter().map(|g| map_error(&world.field, &g.1)).collect();
+        let mut reference = None;
         if !complete.is_empty() {
-            let reference = common.predict(&smoother, &mut scratch).mean;
-            divergence = complete
-                .iter()
-                .map(|g| rms_difference(g, &reference))
-                .max_by(f64::total_cmp);
+            let r = reference.insert(common.predict(&smoother, &mut scratch));
+            for (_, g, d) in complete.iter_mut() {
+                *d = rms_difference(g, &r.mean);
+            }
+            divergence = complete.iter().map(|g| g.2).max_by(f64::total_cmp);
             let ch = common.field_hash();
             agreeing = Some(hashes.values().filter(|&&x| x == ch).count());
         }
@@ -448,6 +461,23 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             agreeing,
             live: live.len(),
         });
+        if let Some(row) = timeline.last() {
+            progress.frame(&Frame {
+                tick,
+                positions: &pos,
+                marks: &marks,
+                marked_at: &marked_at,
+                counters: &counters,
+                live: &live,
+                claims: &claims,
+                row,
+                common: reference.as_ref().map(|predicted| Common {
+                    belief: &common,
+                    predicted,
+                    agents: &complete,
+                }),
+            });
+        }
         progress.tick(tick, marked);
         let found = marked == marked_at.len() && cfg.runtime.stop == StopRule::Found;
         if found || live.is_empty() {
@@ -457,13 +487,19 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let wall_seconds = start.elapsed().as_secs_f64();
 
     // Stop: collect final reports and the sampled agents' final maps.
+    let stop = wire::encode(&Control::Stop {
+        version: wire::VERSION,
+        peers_sent: peers_sent(&counters, supervisor.reorders_peers()),
+    })?;
     for &a in &live {
-        controls[a as usize].publish(&wire::encode(&Control::Stop { version: wire::VERSION })?)?;
+        controls[a as usize].publish(&stop)?;
     }
     let mut waiting: BTreeSet<u32> = live.clone();
     let mut assemblies: BTreeMap<u32, Assembly> = BTreeMap::new();
     let stop_deadline = tokio::time::Instant::now() + deadline.max(Duration::from_secs(5));
-    let mut gone: Vec<u32> = Vec::new();
+    // Agents whose process ended, and until when their final report is still awaited.
+    let grace = supervisor.final_grace();
+    let mut gone: BTreeMap<u32, tokio::time::Instant> = BTreeMap::new();
     while !waiting.is_empty() {
         actions.drain(&mut |m| match admit(m, &mut refused) {
             Some(Action::Final { agent, mut report, .. }) if waiting.remove(&agent) => {
@@ -504,15 +540,21 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             _ => {}
         })?;
         actions.take_rejected().count_into(&mut refused);
-        for d in gone.drain(..) {
-            waiting.remove(&d);
-        }
+        let now = tokio::time::Instant::now();
+        gone.retain(|d, until| {
+            if *until <= now {
+                waiting.remove(d);
+            }
+            *until > now && waiting.contains(d)
+        });
         if waiting.is_empty() {
             break;
         }
+        let next_gone = gone.values().min().copied().unwrap_or(stop_deadline);
         tokio::select! {
             r = actions.readable() => r?,
-            Some(d) = deaths.recv() => gone.push(d),
+            Some(d) = deaths.recv() => { gone.insert(d, tokio::time::Instant::now() + grace); }
+            _ = tokio::time::sleep_until(next_gone), if next_gone < stop_deadline => {}
             _ = tokio::time::sleep_until(stop_deadline) => {
                 tracing::warn!(agents = ?waiting, "no final report before the deadline");
                 break;

@@ -10,6 +10,7 @@
 
 pub mod child;
 pub mod episode;
+pub mod frame;
 #[cfg(feature = "zenoh")]
 pub mod hosts;
 mod lockstep;
@@ -19,6 +20,8 @@ pub mod tasks;
 
 pub use lockstep::drive;
 pub use record::{rms_difference, sampled_agents, AgentMaps, Reassignment, RunRecord, TimelineRow};
+
+use std::time::Duration;
 
 use crate::transport::TransportError;
 use crate::wire;
@@ -58,6 +61,22 @@ pub trait Supervisor: Send {
     fn deadlines(&self) -> bool {
         true
     }
+
+    /// Whether the world's control message can reach an agent before the peer messages that its
+    /// peers published before their last action. Default: no (one process, or one host, where
+    /// a publish is in every receiver's queue when it returns).
+    ///
+    /// Where it can (hosts mode), the world tells each agent how many peer messages every peer
+    /// had published (`wire::PeersSent`), and the agent takes those in before it acts.
+    fn reorders_peers(&self) -> bool {
+        false
+    }
+
+    /// How long the world still waits for the final report of an agent whose process has ended.
+    /// Default: not at all (its report, published before it exited, is already in).
+    fn final_grace(&self) -> Duration {
+        Duration::ZERO
+    }
 }
 
 /// Progress callbacks, e.g. a progress bar. The no-op implementation is `()`.
@@ -75,9 +94,41 @@ pub trait Progress: Send {
     /// Called after each tick's moves with every agent's position and, per target, the tick it
     /// was first marked at (the truth: for figures of a run under way, never for an agent).
     fn moved(&mut self, _tick: u64, _positions: &[crate::grid::Pos], _marked_at: &[Option<u64>]) {}
+
+    /// Called after each tick (after [`Progress::moved`]) with what the world knows of it: for a
+    /// replay or a live view ([`frame::Frame`]).
+    fn frame(&mut self, _frame: &frame::Frame<'_>) {}
 }
 
 impl Progress for () {}
+
+/// Both, in order: e.g. a progress bar and a replay's recorder.
+impl<A: Progress, B: Progress> Progress for (A, B) {
+    fn tick(&mut self, tick: u64, marked: usize) {
+        self.0.tick(tick, marked);
+        self.1.tick(tick, marked);
+    }
+
+    fn measured(&mut self, tick: u64, waiting: &std::collections::BTreeSet<u32>) {
+        self.0.measured(tick, waiting);
+        self.1.measured(tick, waiting);
+    }
+
+    fn lost(&mut self, tick: u64, agent: u32) {
+        self.0.lost(tick, agent);
+        self.1.lost(tick, agent);
+    }
+
+    fn moved(&mut self, tick: u64, positions: &[crate::grid::Pos], marked_at: &[Option<u64>]) {
+        self.0.moved(tick, positions, marked_at);
+        self.1.moved(tick, positions, marked_at);
+    }
+
+    fn frame(&mut self, frame: &frame::Frame<'_>) {
+        self.0.frame(frame);
+        self.1.frame(frame);
+    }
+}
 
 /// The worker threads a run of `scenario` uses in this process: `runtime.threads`, where 0 means
 /// one for a team of at most [`crate::config::SINGLE_THREAD_TEAM`] agents (the lockstep hand-offs

@@ -107,13 +107,28 @@ pub enum Control {
         measurement: Measurement,
         /// Whether to send the predicted map (as [`Action::MapRows`]) before the action.
         snapshot: bool,
+        /// How many peer messages each agent had published by its last action, indexed by agent
+        /// id; empty where the transport delivers a peer message before its sender's action can
+        /// reach the world (tasks and processes modes). See [`PeersSent`].
+        peers_sent: PeersSent,
     },
     /// The run is over: send the final report and exit.
     Stop {
         /// Protocol version.
         version: u8,
+        /// As in [`Control::Measure`], at the last tick.
+        peers_sent: PeersSent,
     },
 }
+
+/// Peer messages published per agent, as the world last heard from each in its action.
+///
+/// In hosts mode a peer message and its sender's action travel different paths (host to host,
+/// and host to world to host), so the world's next control message can overtake it. An agent
+/// given these counts first takes in, from each peer, at least as many messages as that peer
+/// had published (or waits a bounded time), so that it acts on what it would have had in a
+/// single host, and a lossless run is the same run in every mode.
+pub type PeersSent = Vec<u64>;
 
 /// An agent's final report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -41,7 +41,7 @@ use serde::{de::DeserializeOwned, Serialize};
 
 pub use counters::{DropCause, DropCounts, MessageCounters};
 pub use digest::VersionVector;
-pub use messages::{Action, Control, FinalReport, Header, PeerBody, PeerMessage, MAX_REPAIR};
+pub use messages::{Action, Control, FinalReport, Header, PeerBody, PeerMessage, PeersSent, MAX_REPAIR};
 pub use parse::{accept, peek_header, receive_peer, versioned_header, Parsed};
 pub use peer::{decode_peer, encode_peer, HEAD};
 pub use validate::{validate_control, validate_observation, validate_peer, MAX_READING};

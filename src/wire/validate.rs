@@ -123,13 +123,19 @@ pub(super) fn validate_body(msg: &PeerMessage, scenario: &Scenario, tick: u64) -
 /// A measurement's tick must follow the last one; its footprint is the receiver's sensor around
 /// a position on the grid (or, when the run is blind, the empty one at that position), with one
 /// bounded reading per cell and alarms inside it. A prior's rows must lie in the grid, with one
-/// finite mean and one finite, positive variance per cell.
+/// finite mean and one finite, positive variance per cell. Peer counts are none or one per agent.
 pub fn validate_control(c: &Control, scenario: &Scenario, me: u32, last: Option<u64>) -> Result<(), DropCause> {
     let version = match c {
-        Control::Prior { version, .. } | Control::Measure { version, .. } | Control::Stop { version } => *version,
+        Control::Prior { version, .. } | Control::Measure { version, .. } | Control::Stop { version, .. } => *version,
     };
     if version != VERSION {
         return Err(DropCause::Version);
+    }
+    // Peer counts: none, or one per agent of the team.
+    if let Control::Measure { peers_sent, .. } | Control::Stop { peers_sent, .. } = c {
+        if !peers_sent.is_empty() && peers_sent.len() != scenario.team_size() {
+            return Err(DropCause::OutOfRange);
+        }
     }
     let (w, h) = (scenario.config.world.width, scenario.config.world.height);
     match c {

@@ -79,11 +79,15 @@ async fn control_from_a_non_world_or_off_the_grid_is_refused_and_the_agent_goes_
             tick,
             measurement: m,
             snapshot: false,
+        peers_sent: Vec::new(),
         })
         .expect("encode")
     };
     let genuine = |tick: u64| sensor.measure(&w, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
-    let stop = wire::encode(&Control::Stop { version: wire::VERSION }).expect("encode");
+    let stop = wire::encode(&Control::Stop {
+        version: wire::VERSION,
+        peers_sent: Vec::new(),
+    }).expect("encode");
     // Not the world: a stop and a measurement.
     impostor.publish(&stop).expect("publish");
     impostor.publish(&measure(0, genuine(0))).expect("publish");
@@ -132,6 +136,7 @@ fn validate_control_names_each_cause() {
         tick,
         measurement,
         snapshot: false,
+        peers_sent: Vec::new(),
     };
     let check = |ctl: &Control, last| wire::validate_control(ctl, &s, 0, last);
     assert_eq!(check(&c(0, m.clone()), None), Ok(()));
@@ -172,6 +177,81 @@ fn validate_control_names_each_cause() {
     assert_eq!(check(&prior([0, 2], -1.0), None), Err(DropCause::NonFinite));
     let old = Control::Stop {
         version: wire::VERSION + 1,
+        peers_sent: Vec::new(),
     };
     assert_eq!(check(&old, None), Err(DropCause::Version));
+    let short = Control::Stop {
+        version: wire::VERSION,
+        peers_sent: vec![0; s.team_size() - 1],
+    };
+    assert_eq!(check(&short, None), Err(DropCause::OutOfRange), "peer counts not one per agent");
+}
+
+/// Told how many peer messages its peers published, an agent takes them in before it acts.
+///
+/// The world's measurement for tick 1 says agent 1 had published one message; that message
+/// comes only after the measurement (as in hosts mode, where the world's control can overtake a
+/// peer's message). The agent's action at tick 1 counts it delivered; without the counts, it
+/// acts at once and counts nothing.
+#[tokio::test(flavor = "current_thread")]
+async fn an_agent_takes_in_the_peer_messages_the_world_counted_before_it_acts() {
+    let (s, w, _) = setup();
+    let net = LocalNetwork::new(crate::runtime::tasks::sizing(&s));
+    let mut world = net
+        .endpoint(Member::World, Some(Topic::Control(0)), None)
+        .expect("world");
+    let mut peer = net.endpoint(Member::Agent(1), Some(Topic::Peers), None).expect("peer");
+    let mut actions = Actions {
+        endpoint: net
+            .endpoint(Member::World, None, Some(Topic::Actions))
+            .expect("actions"),
+        queue: VecDeque::new(),
+    };
+    let control = net
+        .endpoint(Member::Agent(0), Some(Topic::Actions), Some(Topic::Control(0)))
+        .expect("control");
+    let peers = net
+        .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
+        .expect("peers");
+    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage, None));
+    assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
+    let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
+    let n = s.team_size();
+    let measure = |tick: u64, peers_sent: Vec<u64>| {
+        let m = sensor.measure(&w, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
+        wire::encode(&Control::Measure {
+            version: wire::VERSION,
+            tick,
+            measurement: m,
+            snapshot: false,
+            peers_sent,
+        })
+        .expect("encode")
+    };
+    world.publish(&measure(0, vec![0; n])).expect("publish");
+    let Action::Act { counters, .. } = actions.next().await else {
+        panic!("an action at tick 0");
+    };
+    assert_eq!(counters[1], 0, "nothing delivered yet");
+    let mut sent = vec![0; n];
+    sent[1] = 1;
+    world.publish(&measure(1, sent.clone())).expect("publish");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let message = super::observation(&s, &w, 1, 0, 0);
+    peer.publish(&wire::encode_peer(&message).expect("encode"))
+        .expect("publish");
+    let Action::Act { tick: 1, counters, .. } = actions.next().await else {
+        panic!("an action at tick 1");
+    };
+    assert_eq!(counters[1], 1, "agent 1's message of tick 0, delivered at tick 1");
+    world
+        .publish(
+            &wire::encode(&Control::Stop {
+                version: wire::VERSION,
+                peers_sent: sent,
+            })
+            .expect("encode"),
+        )
+        .expect("publish");
+    agent.await.expect("agent task").expect("agent ran to its stop");
 }

@@ -428,3 +428,33 @@ fn messages_beyond_reach_are_counted_without_being_looked_at() {
     m.count_early(now + 1);
     assert_eq!(m.counters.dropped.get(&DropCause::Range), Some(&100));
 }
+
+/// What the world counts a peer published is waited for until it is heard or given up on; a
+/// peer given up on is not waited for again until a message from it comes in.
+#[test]
+fn peer_counts_are_met_by_messages_heard_or_given_up_and_silence_is_waited_for_once() {
+    let (s, w, _) = setup();
+    let mut m = Mailbox::new(s.clone(), 0);
+    let n = s.team_size();
+    let mut sent = vec![0; n];
+    assert!(m.heard_all(&sent), "nothing published: nothing to wait for");
+    // Its own count is never waited for.
+    sent[0] = 5;
+    assert!(m.heard_all(&sent));
+    sent[1] = 2;
+    m.receive(incoming(origin_of(1), &observation_bytes(&s, &w, 1, 0, 0, Pos::new(5, 5))), 1, None);
+    assert!(!m.heard_all(&sent), "one of agent 1's two messages is in");
+    m.receive(incoming(origin_of(1), &observation_bytes(&s, &w, 1, 1, 0, Pos::new(5, 5))), 1, None);
+    assert!(m.heard_all(&sent), "both are");
+    // Agent 1 is cut off: three more counted, none comes.
+    sent[1] = 5;
+    assert!(!m.heard_all(&sent));
+    assert_eq!(m.give_up(&sent), 3);
+    sent[1] = 6;
+    assert!(m.heard_all(&sent), "silent since it was given up on: not waited for");
+    // Heard again: waited for again, the given-up messages counted as come.
+    m.receive(incoming(origin_of(1), &observation_bytes(&s, &w, 1, 2, 1, Pos::new(5, 5))), 2, None);
+    assert!(m.heard_all(&sent), "2 heard + 3 given up + 1 heard = 6");
+    sent[1] = 7;
+    assert!(!m.heard_all(&sent));
+}
