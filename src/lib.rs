@@ -14,8 +14,8 @@
 //!
 //! The modules in stage order. The rule, checked by `tests/layering.rs`: a file uses only
 //! files of its own module and of modules listed before it, no two files use each other
-//! through any chain, and tokio appears only in `agent`'s actor loop, `transport`, `runtime`
-//! and the binary. Test code (inline `#[cfg(test)]` modules, `tests.rs` files) may use anything.
+//! through any chain, and tokio appears only in `agent`'s actor loop, `transport`, `runtime`,
+//! `view` (its server) and the binary. Test code (inline `#[cfg(test)]` modules, `tests.rs` files) may use anything.
 //!
 //! - [`grid`]: dense grids, cell positions, windows, and the action space (`Move`).
 //! - `rng`: named, seeded random streams — the only source of randomness.
@@ -44,6 +44,8 @@
 //! - [`experiment`]: many runs in parallel — `compare` (policies on held-out seeds) and `sweep`
 //!   (resumable parameter sweeps with scaling fits) — on its job pool.
 //! - [`train`]: training TD models over episodes of real runs on fresh worlds, on that pool.
+//! - [`view`]: the web view (a run replayed from its `replay.bin`, or live) and the report's
+//!   click-to-sample tool, served on localhost; animations of a replay.
 //!
 //! # The API
 //!
@@ -70,6 +72,7 @@ pub mod report;
 pub mod runtime;
 pub mod train;
 pub mod transport;
+pub mod view;
 
 // The stages' insides: private to the crate, unless the `internals` feature makes them public
 // (hidden from these docs) for the crate's own tests and benches, which turn it on through their

@@ -12,6 +12,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
+use hetsearch::view::cli::RunView;
 
 use hetsearch::config::{FaultConfig, RuntimeMode, Scenario};
 use hetsearch::runtime::child::{agent, bridge, load_hosts, run_hosts, runtime_for, BridgeArgs};
@@ -64,7 +65,15 @@ enum Command {
         /// Cut the links between two groups from tick T1 to T2: `0,1/2,3@T1..T2`.
         #[arg(long, value_name = "G1/G2@T1..T2")]
         partition: Vec<String>,
+        /// Serve the web view live while the run goes (and after it, until Ctrl-C).
+        #[arg(long)]
+        view: bool,
+        /// With --view: where the page listens.
+        #[command(flatten)]
+        listen_view: hetsearch::view::cli::Listen,
     },
+    /// See a run in the browser: its replay, or the click-to-sample tool; or write an animation.
+    View(hetsearch::view::cli::ViewArgs),
     /// Run one agent of a processes-mode run.
     ///
     /// Started by the launcher; reads the scenario as JSON on standard input.
@@ -165,6 +174,8 @@ fn main() -> ExitCode {
             kill,
             pause,
             partition,
+            view,
+            listen_view,
         } => {
             if let Some(s) = seed {
                 set.push(format!("seed={s}"));
@@ -186,8 +197,9 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            run(scenario, out, quiet, run_id, hosts)
+            run(scenario, out, quiet, run_id, hosts, view.then_some(listen_view))
         }
+        Command::View(args) => hetsearch::view::cli::view(args),
         Command::Agent { run_id, id, host } => agent(&run_id, id, host.as_deref()),
         Command::Bridge(args) => bridge(args),
         Command::Train {
@@ -336,6 +348,7 @@ fn run(
     quiet: bool,
     run_id: Option<String>,
     hosts: Option<PathBuf>,
+    view: Option<hetsearch::view::cli::Listen>,
 ) -> ExitCode {
     let mode = scenario.config.runtime.mode;
     let hosts = match (mode, hosts) {
@@ -369,8 +382,15 @@ fn run(
         );
         b
     };
-    let mut progress = Bar(bar, targets);
     let scenario = Arc::new(scenario);
+    let run_view = match rt.block_on(RunView::start(&scenario, &out, view.as_ref())) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut progress = (Bar(bar, targets), run_view);
     let record = rt.block_on(async {
         match mode {
             RuntimeMode::Tasks => runtime::tasks::run(scenario.clone(), &mut progress).await,
@@ -388,7 +408,7 @@ fn run(
             RuntimeMode::Hosts => run_hosts(scenario.clone(), hosts, run_id, &out, &mut progress).await,
         }
     });
-    progress.0.finish_and_clear();
+    progress.0 .0.finish_and_clear();
     let record = match record {
         Ok(r) => r,
         Err(e) => {
@@ -403,6 +423,11 @@ fn run(
             return ExitCode::FAILURE;
         }
     };
+    let mut run_view = progress.1;
+    if let Err(e) = run_view.finish(&out) {
+        eprintln!("error: writing the replay: {e}");
+        return ExitCode::FAILURE;
+    }
     if !quiet {
         let all = results
             .ticks_to_mark_all
@@ -428,6 +453,10 @@ fn run(
             println!("lost: {}", lost.join(", "));
         }
         println!("report: {}", out.display());
+    }
+    if run_view.is_live() {
+        println!("the run is over; the page stays up until Ctrl-C");
+        let _ = rt.block_on(tokio::signal::ctrl_c());
     }
     ExitCode::SUCCESS
 }

@@ -17,6 +17,7 @@ use crate::runtime::RunRecord;
 use crate::wire::DropCause;
 
 mod plots;
+pub mod replay;
 mod timeline;
 
 pub use plots::ground_truth_pixels;

@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Files (relative to `src/`, without `.rs`) where tokio may appear.
-const TOKIO_ALLOWED: [&str; 4] = ["agent/actor", "transport/", "runtime/", "main"];
+const TOKIO_ALLOWED: [&str; 5] = ["agent/actor", "transport/", "runtime/", "view/", "main"];
 
 /// The source files of `src/`, as module paths (`["policy", "td"]`) to their text.
 fn sources() -> BTreeMap<Vec<String>, (PathBuf, String)> {

@@ -15,6 +15,10 @@ pub struct ReportConfig {
     pub every: u32,
     /// Write PNG figures. Default true.
     pub figures: bool,
+    /// Record a replay (`replay.bin`, what `hetsearch view` plays). Default: unset, on when its
+    /// estimated size is at most 64 MiB (`report::replay::enabled`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replay: Option<bool>,
 }
 
 impl Default for ReportConfig {
@@ -22,6 +26,7 @@ impl Default for ReportConfig {
         Self {
             every: 20,
             figures: true,
+            replay: None,
         }
     }
 }

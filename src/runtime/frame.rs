@@ -45,3 +45,58 @@ pub struct Common<'a> {
     /// Each sampled agent's own predicted mean, with its RMS difference from the common mean.
     pub agents: &'a [(u32, Grid<f32>, f64)],
 }
+
+/// [`Common`], owned.
+type OwnedCommon = (Belief, Predicted, Vec<(u32, Grid<f32>, f64)>);
+
+/// A [`Frame`] that owns its data: to take it from the world's task to the caller's.
+#[derive(Debug, Clone)]
+pub struct OwnedFrame {
+    tick: u64,
+    positions: Vec<Pos>,
+    marks: BTreeMap<u32, Vec<Pos>>,
+    marked_at: Vec<Option<u64>>,
+    counters: Vec<[u64; 4]>,
+    live: BTreeSet<u32>,
+    claims: BTreeMap<u32, Vec<u32>>,
+    row: TimelineRow,
+    common: Option<OwnedCommon>,
+}
+
+impl OwnedFrame {
+    /// A copy of `f`.
+    pub fn of(f: &Frame<'_>) -> Self {
+        Self {
+            tick: f.tick,
+            positions: f.positions.to_vec(),
+            marks: f.marks.clone(),
+            marked_at: f.marked_at.to_vec(),
+            counters: f.counters.to_vec(),
+            live: f.live.clone(),
+            claims: f.claims.clone(),
+            row: f.row.clone(),
+            common: f
+                .common
+                .map(|c| (c.belief.clone(), c.predicted.clone(), c.agents.to_vec())),
+        }
+    }
+
+    /// The frame it holds.
+    pub fn frame(&self) -> Frame<'_> {
+        Frame {
+            tick: self.tick,
+            positions: &self.positions,
+            marks: &self.marks,
+            marked_at: &self.marked_at,
+            counters: &self.counters,
+            live: &self.live,
+            claims: &self.claims,
+            row: &self.row,
+            common: self.common.as_ref().map(|(belief, predicted, agents)| Common {
+                belief,
+                predicted,
+                agents,
+            }),
+        }
+    }
+}

@@ -98,6 +98,12 @@ pub trait Progress: Send {
     /// Called after each tick (after [`Progress::moved`]) with what the world knows of it: for a
     /// replay or a live view ([`frame::Frame`]).
     fn frame(&mut self, _frame: &frame::Frame<'_>) {}
+
+    /// Whether [`Progress::frame`] does anything. Default: no. Where the world runs in a task of
+    /// its own (tasks mode), a frame is copied across only for a progress that wants it.
+    fn wants_frames(&self) -> bool {
+        false
+    }
 }
 
 impl Progress for () {}
@@ -127,6 +133,10 @@ impl<A: Progress, B: Progress> Progress for (A, B) {
     fn frame(&mut self, frame: &frame::Frame<'_>) {
         self.0.frame(frame);
         self.1.frame(frame);
+    }
+
+    fn wants_frames(&self) -> bool {
+        self.0.wants_frames() || self.1.wants_frames()
     }
 }
 

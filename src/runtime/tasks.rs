@@ -7,6 +7,7 @@ use std::time::Instant;
 use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
+use super::frame::{Frame, OwnedFrame};
 use super::{drive, Progress, RunError, RunRecord, Supervisor};
 use crate::agent::{run_agent, BySegment, Intake, PeerSlots, Pilot};
 use crate::config::Scenario;
@@ -95,15 +96,27 @@ where
     N: Network,
     I: Intake<N::Endpoint> + Clone + 'static,
 {
-    // Progress reaches the caller through a channel, once per tick.
-    let (tick_tx, mut ticks) = mpsc::unbounded_channel();
+    // Progress reaches the caller through a channel, once per tick (with frames, twice).
+    let (tx, mut told) = mpsc::unbounded_channel();
     let pilots = (0..scenario.team_size()).map(|_| None).collect();
-    let mut world = spawn(scenario, models, net, intake, pilots, Forward(tick_tx), true)?;
+    let forward = Forward {
+        tx,
+        frames: progress.wants_frames(),
+    };
+    let mut world = spawn(scenario, models, net, intake, pilots, forward, true)?;
+    let tell = |t: Told, progress: &mut dyn Progress| match t {
+        Told::Tick(tick, marked) => progress.tick(tick, marked),
+        Told::Frame(f) => progress.frame(&f.frame()),
+    };
     loop {
         tokio::select! {
             biased;
-            Some((tick, marked)) = ticks.recv() => progress.tick(tick, marked),
+            Some(t) = told.recv() => tell(t, progress),
             r = &mut world => {
+                // What the world told just before it ended.
+                while let Ok(t) = told.try_recv() {
+                    tell(t, progress);
+                }
                 return r.map_err(|e| RunError::Launch(format!("the world's task failed: {e}")))?;
             }
         }
@@ -177,12 +190,27 @@ where
     }))
 }
 
-/// Progress of the world's task, sent on to the caller.
-struct Forward(mpsc::UnboundedSender<(u64, usize)>);
+/// What the world's task tells the caller's progress.
+enum Told {
+    Tick(u64, usize),
+    Frame(Box<OwnedFrame>),
+}
+
+/// Progress of the world's task, sent on to the caller: ticks, and frames if it wants them.
+struct Forward {
+    tx: mpsc::UnboundedSender<Told>,
+    frames: bool,
+}
 
 impl Progress for Forward {
     fn tick(&mut self, tick: u64, marked: usize) {
-        let _ = self.0.send((tick, marked));
+        let _ = self.tx.send(Told::Tick(tick, marked));
+    }
+
+    fn frame(&mut self, frame: &Frame<'_>) {
+        if self.frames {
+            let _ = self.tx.send(Told::Frame(Box::new(OwnedFrame::of(frame))));
+        }
     }
 }
 
