@@ -483,7 +483,7 @@ impl<'r> Painter<'r> {
             Layer::None => 0,
             Layer::Responsible => class(snap.and_then(|s| s.responsible.get(i)).map(|&k| u32::from(k))),
             Layer::Owners => {
-                let tile_of = (i / gw / tile) * gw + (i % gw) / tile;
+                let tile_of = (i / gw / tile) * gw.div_ceil(tile) + (i % gw) / tile;
                 class(snap.and_then(|s| s.owners.get(tile_of)).copied())
             }
             _ => bytes.and_then(|m| m.get(i)).map_or(NO_DATA, |&b| level(b)),
