@@ -253,10 +253,10 @@ const SHADED0: u8 = LAYER0 + LEVELS as u8;
 
 const OVERLAY_RGB: [[u8; 3]; 5] = [[0, 0, 0], [255, 255, 255], [150, 150, 150], [215, 40, 40], [50, 50, 50]];
 /// What a canopy cell is mixed with, and how much: a dark green, as the figures hatch it.
-const CANOPY_RGB: [u8; 3] = [20, 60, 25];
-const CANOPY_MIX: f32 = 0.35;
-/// The ground of [`Layer::None`], and the colour of a cell without data.
+const CANOPY: ([u8; 3], f32) = ([20, 60, 25], 0.35);
+/// The ground of [`Layer::None`].
 const GROUND_RGB: [u8; 3] = [245, 245, 245];
+/// A cell without data: before the first snapshot, or of a tile no one claims.
 const NO_DATA_RGB: [u8; 3] = [215, 215, 215];
 /// How much category colours are lightened (as the report's category maps do).
 const CATEGORY_TINT: f32 = 0.45;
@@ -312,7 +312,7 @@ fn colors(layer: Layer) -> Vec<[u8; 3]> {
     for i in 0..LEVELS {
         let c = level_rgb(layer, i);
         pal[usize::from(LAYER0) + i] = c;
-        pal[usize::from(SHADED0) + i] = mix(c, CANOPY_RGB, CANOPY_MIX);
+        pal[usize::from(SHADED0) + i] = mix(c, CANOPY.0, CANOPY.1);
     }
     pal
 }
