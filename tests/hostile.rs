@@ -147,6 +147,7 @@ fn act(agent: u32, tick: u64) -> Vec<u8> {
         mv: Move { dx: 1, dy: 0 },
         marks: (0..9).map(|i| Pos::new(i % 3, i / 3)).collect(),
         counters: [0; 4],
+        dropped: Default::default(),
         field_hash: Some(0),
         owned: Vec::new(),
     })

@@ -15,7 +15,7 @@
 
 mod common;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::process::CommandExt;
@@ -111,13 +111,15 @@ fn get_json(url: &str, path: &str) -> Value {
 // The hetsearch side: a run directory and a server.
 // ---------------------------------------------------------------------------------------------
 
-/// The `--set` overrides of a replayed run: a fraction of a second, with drops (lossy links)
-/// and a target marked on the way, so that every count on the page changes along the run.
-const REPLAY: [&str; 4] = [
+/// The `--set` overrides of a replayed run: a fraction of a second, with drops (lossy links, and
+/// a partition from tick 20 to 60) and a target marked on the way, so that every count on the
+/// page changes along the run.
+const REPLAY: [&str; 5] = [
     "max_ticks=150",
     "report.every=10",
     "report.replay=true",
     "comms.loss=0.2",
+    r#"faults=[{ kind = "partition", groups = [[0, 1], [2, 3]], from = 20, to = 60 }]"#,
 ];
 
 /// The `--set` overrides of a live run: 60 ticks paced to 9 s (`runtime.tick_ms`), so that the
@@ -582,6 +584,17 @@ fn totals_up_to(ticks: &[Value], t: u64) -> (u64, u64, u64, u64) {
     (marked, sent, delivered, dropped)
 }
 
+/// Tick `t`'s drops by cause, from `/api/ticks`: every agent's counts of each cause added.
+fn causes_at(ticks: &[Value], t: u64) -> BTreeMap<String, u64> {
+    let mut out = BTreeMap::new();
+    let r = ticks.iter().find(|r| r["tick"].as_u64() == Some(t)).expect("the tick");
+    for d in r["dropped_by_cause"].as_array().expect("dropped_by_cause") {
+        let cause = d[1].as_str().expect("a cause's name").to_string();
+        *out.entry(cause).or_insert(0) += d[2].as_u64().expect("a count");
+    }
+    out
+}
+
 /// The number after `word` in `text` (`marked 3` → 3).
 fn number_after(text: &str, word: &str) -> Option<u64> {
     let at = text.find(word)? + word.len();
@@ -690,8 +703,13 @@ fn the_replay_slider_shows_that_ticks_counts() {
             .find(|r| r["targets_marked"].as_u64() > Some(0))
             .map(tick_of)
             .expect("the run marks a target");
+        // A tick of the partition (20..60) at which it dropped messages, beside the link's loss.
+        let cut = (20..60)
+            .find(|&t| causes_at(ticks, t).contains_key("partition"))
+            .expect("the partition drops messages");
         let mut pictures = BTreeSet::new();
-        for t in [marked - 1, marked, last] {
+        let shown_ticks = BTreeSet::from([marked - 1, marked, cut, last]);
+        for &t in &shown_ticks {
             show_tick(&b, t).await;
             b.settle().await;
             b.screenshot(&format!("tick-{t}")).await;
@@ -715,12 +733,33 @@ fn the_replay_slider_shows_that_ticks_counts() {
                     "#counts at tick {t} shows `{word} {want}`: {counts:?}"
                 );
             }
+            let shown = b.text("tick-causes").await;
+            let want = causes_at(ticks, t);
+            for (cause, n) in &want {
+                assert_eq!(
+                    number_after(&shown, cause),
+                    Some(*n),
+                    "#tick-causes at tick {t} shows `{cause} {n}`: {shown:?}"
+                );
+            }
+            if want.is_empty() {
+                assert!(
+                    shown.ends_with("none"),
+                    "#tick-causes at tick {t} shows none: {shown:?}"
+                );
+            }
+            let detail = b.text("detail").await;
+            assert_eq!(
+                detail.contains("partition {0,1} | {2,3}"),
+                (20..60).contains(&t),
+                "#detail names the partition only while it holds (tick {t}): {detail:?}"
+            );
             pictures.insert(b.picture("map").await);
         }
         assert_eq!(
             pictures.len(),
-            3,
-            "the map differs between the three ticks: {pictures:?}"
+            shown_ticks.len(),
+            "the map differs between the ticks {shown_ticks:?}: {pictures:?}"
         );
         let errors = b.console_errors();
         assert!(errors.is_empty(), "moving the slider logs no errors: {errors:#?}");

@@ -295,6 +295,7 @@ pub async fn run_agent<C: Endpoint, P: Endpoint, I: Intake<P>>(
                         mv: out.mv,
                         marks: out.marks,
                         counters: [c.sent, c.delivered, c.dropped_total(), c.repair_bytes],
+                        dropped: c.dropped.clone(),
                         field_hash: snapshot.then(|| a.belief().field_hash()),
                         owned: a.owned_tile_indices(),
                     };

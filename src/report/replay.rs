@@ -4,9 +4,9 @@
 //!
 //! - once, the [`Header`]: the grid, the kinds and agents, the truth and the canopy (as bytes),
 //!   the targets and decoys, and the scenario's faults;
-//! - per tick, a [`TickRecord`]: every agent's position, its marks, and its peer messages sent,
-//!   delivered and dropped since the last tick (deltas, so each is a byte or two), the agents
-//!   lost, and the tick's totals and map error;
+//! - per tick, a [`TickRecord`]: every agent's position, its marks, its peer messages sent,
+//!   delivered and dropped since the last tick (deltas, so each is a byte or two) and those drops
+//!   by cause, the agents lost, and the tick's totals and map error;
 //! - every `report.every` ticks (when the sampled agents' maps come in), a [`Snapshot`]: the
 //!   common map's mean and variance, its responsible map (kind per cell), the tile owners, and
 //!   each sampled agent's own mean with its divergence from the common one.
@@ -28,10 +28,11 @@ use crate::decompose::Decomposer;
 use crate::grid::Grid;
 use crate::runtime::frame::Frame;
 use crate::runtime::Progress;
+use crate::wire::{DropCause, DropCounts};
 use crate::world::World;
 
 /// The version this build writes and reads.
-pub const REPLAY_VERSION: u16 = 1;
+pub const REPLAY_VERSION: u16 = 2;
 
 /// The file's first bytes.
 const MAGIC: &[u8; 8] = b"HSREPLAY";
@@ -130,6 +131,8 @@ pub struct TickRecord {
     pub marks: Vec<(u32, [u16; 2])>,
     /// Per agent, peer messages sent, delivered and dropped since the last tick.
     pub messages: Vec<[u32; 3]>,
+    /// Those drops by cause: `(agent, cause, count)`, without the zeros, by agent then cause.
+    pub dropped_by_cause: Vec<(u32, DropCause, u32)>,
     /// Agents lost this tick.
     pub lost: Vec<u32>,
     /// Targets marked so far.
@@ -221,7 +224,9 @@ impl Replay {
         }
         for (i, t) in self.ticks.iter().enumerate() {
             let marks_inside = t.marks.iter().all(|(a, p)| (*a as usize) < n && inside(p));
+            let causes_ok = t.dropped_by_cause.iter().all(|(a, _, _)| (*a as usize) < n);
             if t.tick != i as u64
+                || !causes_ok
                 || t.pos.len() != n
                 || t.messages.len() != n
                 || !t.pos.iter().all(inside)
@@ -337,6 +342,7 @@ pub struct Recorder {
     replay: Replay,
     decomposer: Decomposer,
     last: Vec<[u64; 3]>,
+    last_dropped: Vec<DropCounts>,
     live: Vec<bool>,
     sink: Option<Sink>,
 }
@@ -396,6 +402,7 @@ impl Recorder {
             },
             decomposer: Decomposer::new(&scenario.kinds, &scenario.config.decompose),
             last: vec![[0; 3]; n],
+            last_dropped: vec![DropCounts::default(); n],
             live: vec![true; n],
             sink: None,
         }
@@ -442,6 +449,17 @@ impl Progress for Recorder {
             messages.push([d(c[0], l[0]), d(c[1], l[1]), d(c[2], l[2])]);
             *l = [c[0], c[1], c[2]];
         }
+        let mut dropped_by_cause = Vec::new();
+        for (a, now) in f.dropped.iter().enumerate().take(n) {
+            let was = &mut self.last_dropped[a];
+            for cause in DropCause::ALL {
+                let d = now.count(cause).saturating_sub(was.count(cause));
+                if d > 0 {
+                    dropped_by_cause.push((a as u32, cause, u32::try_from(d).unwrap_or(u32::MAX)));
+                }
+            }
+            was.clone_from(now);
+        }
         let mut lost = Vec::new();
         for (a, was) in self.live.iter_mut().enumerate() {
             let now = f.live.contains(&(a as u32));
@@ -460,6 +478,7 @@ impl Progress for Recorder {
                 .flat_map(|(&a, m)| m.iter().map(move |&p| (a, cell(p))))
                 .collect(),
             messages,
+            dropped_by_cause,
             lost,
             targets_marked: r.targets_marked as u32,
             coverage: r.coverage as f32,

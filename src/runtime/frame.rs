@@ -8,6 +8,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use crate::belief::{Belief, Predicted};
 use crate::grid::{Grid, Pos};
+use crate::wire::DropCounts;
 
 use super::TimelineRow;
 
@@ -25,6 +26,8 @@ pub struct Frame<'a> {
     /// Per agent, its counts as of its last action: peer messages sent, delivered, dropped, and
     /// repair bytes sent.
     pub counters: &'a [[u64; 4]],
+    /// Per agent, its drops by cause as of its last action.
+    pub dropped: &'a [DropCounts],
     /// Agents still in the run.
     pub live: &'a BTreeSet<u32>,
     /// The tiles each agent claimed in its last action.
@@ -57,6 +60,7 @@ pub struct OwnedFrame {
     marks: BTreeMap<u32, Vec<Pos>>,
     marked_at: Vec<Option<u64>>,
     counters: Vec<[u64; 4]>,
+    dropped: Vec<DropCounts>,
     live: BTreeSet<u32>,
     claims: BTreeMap<u32, Vec<u32>>,
     row: TimelineRow,
@@ -72,6 +76,7 @@ impl OwnedFrame {
             marks: f.marks.clone(),
             marked_at: f.marked_at.to_vec(),
             counters: f.counters.to_vec(),
+            dropped: f.dropped.to_vec(),
             live: f.live.clone(),
             claims: f.claims.clone(),
             row: f.row.clone(),
@@ -89,6 +94,7 @@ impl OwnedFrame {
             marks: &self.marks,
             marked_at: &self.marked_at,
             counters: &self.counters,
+            dropped: &self.dropped,
             live: &self.live,
             claims: &self.claims,
             row: &self.row,

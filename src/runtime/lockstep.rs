@@ -94,6 +94,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     let mut covered_count = 0usize;
     let mut timeline = Vec::new();
     let mut counters: Vec<[u64; 4]> = vec![[0; 4]; n];
+    let mut dropped: Vec<DropCounts> = vec![DropCounts::default(); n];
     let mut claims: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
     let tile = cfg.decompose.tile.max(1);
     let mut claim_tracker = ClaimTracker::new(scenario.kinds.len(), w.div_ceil(tile) * h.div_ceil(tile));
@@ -302,6 +303,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     mv,
                     marks: mk,
                     counters: c,
+                    dropped: d,
                     field_hash,
                     owned,
                     ..
@@ -310,6 +312,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                     moves.insert(agent, mv);
                     marks.insert(agent, mk);
                     counters[agent as usize] = c;
+                    dropped[agent as usize] = d;
                     if let Some(fh) = field_hash {
                         hashes.insert(agent, fh);
                     }
@@ -468,6 +471,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
                 marks: &marks,
                 marked_at: &marked_at,
                 counters: &counters,
+                dropped: &dropped,
                 live: &live,
                 claims: &claims,
                 row,

@@ -96,17 +96,20 @@ where
     N: Network,
     I: Intake<N::Endpoint> + Clone + 'static,
 {
-    // Progress reaches the caller through a channel, once per tick (with frames, twice).
+    // Progress reaches the caller through a channel, once per tick.
     let (tx, mut told) = mpsc::unbounded_channel();
     let pilots = (0..scenario.team_size()).map(|_| None).collect();
     let forward = Forward {
         tx,
         frames: progress.wants_frames(),
+        frame: None,
     };
     let mut world = spawn(scenario, models, net, intake, pilots, forward, true)?;
-    let tell = |t: Told, progress: &mut dyn Progress| match t {
-        Told::Tick(tick, marked) => progress.tick(tick, marked),
-        Told::Frame(f) => progress.frame(&f.frame()),
+    let tell = |Told(tick, marked, frame): Told, progress: &mut dyn Progress| {
+        if let Some(f) = frame {
+            progress.frame(&f.frame());
+        }
+        progress.tick(tick, marked);
     };
     loop {
         tokio::select! {
@@ -190,26 +193,28 @@ where
     }))
 }
 
-/// What the world's task tells the caller's progress.
-enum Told {
-    Tick(u64, usize),
-    Frame(Box<OwnedFrame>),
-}
+/// What the world's task tells the caller's progress at the end of a tick: the tick, the
+/// targets marked, and the tick's frame if the caller wants frames.
+struct Told(u64, usize, Option<Box<OwnedFrame>>);
 
 /// Progress of the world's task, sent on to the caller: ticks, and frames if it wants them.
+///
+/// The world gives a tick's frame just before the tick: both go in one message, so the caller's
+/// task is woken once a tick, with frames or without.
 struct Forward {
     tx: mpsc::UnboundedSender<Told>,
     frames: bool,
+    frame: Option<Box<OwnedFrame>>,
 }
 
 impl Progress for Forward {
     fn tick(&mut self, tick: u64, marked: usize) {
-        let _ = self.tx.send(Told::Tick(tick, marked));
+        let _ = self.tx.send(Told(tick, marked, self.frame.take()));
     }
 
     fn frame(&mut self, frame: &Frame<'_>) {
         if self.frames {
-            let _ = self.tx.send(Told::Frame(Box::new(OwnedFrame::of(frame))));
+            self.frame = Some(Box::new(OwnedFrame::of(frame)));
         }
     }
 }

@@ -162,6 +162,12 @@ impl DropCounts {
         Some(&self.0[cause.index()]).filter(|&&n| n > 0)
     }
 
+    /// The count of `cause`, zero included.
+    #[inline]
+    pub fn count(&self, cause: DropCause) -> u64 {
+        self.0[cause.index()]
+    }
+
     /// The causes with a drop, in order, with their counts.
     pub fn iter(&self) -> impl Iterator<Item = (DropCause, u64)> + '_ {
         DropCause::ALL.into_iter().zip(self.0).filter(|&(_, n)| n > 0)

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-use super::counters::MessageCounters;
+use super::counters::{DropCounts, MessageCounters};
 use super::digest::VersionVector;
 use crate::grid::{Move, Pos};
 use crate::ownership::Claims;
@@ -199,6 +199,8 @@ pub enum Action {
         /// Peer messages sent, delivered to it and dropped at it, and the bytes of repair
         /// traffic (digests and retransmissions) it sent.
         counters: [u64; 4],
+        /// Its cumulative drops by cause (their total is `counters[2]`).
+        dropped: DropCounts,
         /// Hash of its field belief's accumulators, with snapshots.
         field_hash: Option<u64>,
         /// Tiles it owns (row-major tile indices), with ownership negotiation on.

@@ -47,7 +47,7 @@ pub use peer::{decode_peer, encode_peer, HEAD};
 pub use validate::{validate_control, validate_observation, validate_peer, MAX_READING};
 
 /// Protocol version; a message of another version is dropped.
-pub const VERSION: u8 = 4;
+pub const VERSION: u8 = 5;
 
 /// Largest encoded message, bytes.
 ///

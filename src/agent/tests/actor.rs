@@ -255,3 +255,70 @@ async fn an_agent_takes_in_the_peer_messages_the_world_counted_before_it_acts() 
         .expect("publish");
     agent.await.expect("agent task").expect("agent ran to its stop");
 }
+
+/// An agent's action carries its drops by cause, adding up to the drops it counts.
+///
+/// A peer's garbage before tick 0 is a malformed drop in the act at tick 0; a message of another
+/// protocol version before tick 1 is a version drop in the act at tick 1, beside the first.
+#[tokio::test(flavor = "current_thread")]
+async fn an_action_carries_the_agents_drops_by_cause() {
+    let (s, w, _) = setup();
+    let net = LocalNetwork::new(crate::runtime::tasks::sizing(&s));
+    let mut world = net
+        .endpoint(Member::World, Some(Topic::Control(0)), None)
+        .expect("world");
+    let mut peer = net.endpoint(Member::Agent(1), Some(Topic::Peers), None).expect("peer");
+    let mut actions = Actions {
+        endpoint: net
+            .endpoint(Member::World, None, Some(Topic::Actions))
+            .expect("actions"),
+        queue: VecDeque::new(),
+    };
+    let control = net
+        .endpoint(Member::Agent(0), Some(Topic::Actions), Some(Topic::Control(0)))
+        .expect("control");
+    let peers = net
+        .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
+        .expect("peers");
+    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage, None));
+    assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
+    let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
+    let measure = |tick: u64| {
+        let m = sensor.measure(&w, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
+        wire::encode(&Control::Measure {
+            version: wire::VERSION,
+            tick,
+            measurement: m,
+            snapshot: false,
+            peers_sent: Vec::new(),
+        })
+        .expect("encode")
+    };
+    peer.publish(b"not a message at all").expect("publish");
+    world.publish(&measure(0)).expect("publish");
+    let Action::Act { counters, dropped, .. } = actions.next().await else {
+        panic!("an action at tick 0");
+    };
+    assert_eq!(dropped.count(DropCause::Malformed), 1, "{dropped:?}");
+    assert_eq!(counters[2], dropped.total());
+    let mut other = wire::encode_peer(&super::observation(&s, &w, 1, 0, 0)).expect("encode");
+    other[0] = wire::VERSION + 1;
+    peer.publish(&other).expect("publish");
+    world.publish(&measure(1)).expect("publish");
+    let Action::Act { tick: 1, counters, dropped, .. } = actions.next().await else {
+        panic!("an action at tick 1");
+    };
+    assert_eq!(dropped.count(DropCause::Malformed), 1, "{dropped:?}");
+    assert_eq!(dropped.count(DropCause::Version), 1, "{dropped:?}");
+    assert_eq!(counters[2], 2);
+    world
+        .publish(
+            &wire::encode(&Control::Stop {
+                version: wire::VERSION,
+                peers_sent: Vec::new(),
+            })
+            .expect("encode"),
+        )
+        .expect("publish");
+    agent.await.expect("agent task").expect("agent ran to its stop");
+}

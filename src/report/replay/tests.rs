@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use super::*;
 use crate::config::Scenario;
+use crate::wire::{DropCause, DropCounts};
 
 fn recorded(sets: &[&str]) -> (Arc<Scenario>, crate::runtime::RunRecord, Replay) {
     let sets: Vec<String> = sets.iter().map(|&s| s.into()).collect();
@@ -55,6 +56,48 @@ fn a_recorded_run_has_every_tick_and_sample_and_reads_back_the_same() {
     let bytes = write(dir.path(), &replay).expect("write");
     assert!(bytes > 0);
     assert_eq!(read(&dir.path().join(FILE)).expect("read"), replay);
+}
+
+/// Each tick's drops come by cause: a partition's only while it holds, the link's loss
+/// throughout, each agent's causes adding up to its drops that tick, and no more than the
+/// agents' final reports count.
+#[test]
+fn drops_are_recorded_per_tick_by_cause() {
+    let (s, record, replay) = recorded(&[
+        "max_ticks=40",
+        "runtime.stop=\"max_ticks\"",
+        "comms.loss=0.3",
+        r#"faults=[{ kind = "partition", groups = [[0, 1], [2, 3]], from = 10, to = 20 }]"#,
+    ]);
+    let n = s.team_size();
+    let mut total = DropCounts::default();
+    for t in &replay.ticks {
+        let mut per_agent = vec![0u64; n];
+        for &(a, cause, count) in &t.dropped_by_cause {
+            assert!(count > 0, "tick {}: a zero is not recorded", t.tick);
+            per_agent[a as usize] += u64::from(count);
+            total.add(cause, u64::from(count));
+            if cause == DropCause::Partition {
+                assert!((10..=20).contains(&t.tick), "a partition drop at tick {}", t.tick);
+            }
+        }
+        let drops: Vec<u64> = t.messages.iter().map(|m| u64::from(m[2])).collect();
+        assert_eq!(per_agent, drops, "tick {}: causes add up to each agent's drops", t.tick);
+    }
+    assert!(total.count(DropCause::Partition) > 0, "the partition dropped messages");
+    assert!(total.count(DropCause::Loss) > 0, "the lossy link dropped messages");
+    let mut finals = DropCounts::default();
+    for f in record.finals.iter().flatten() {
+        for (cause, k) in f.messages.dropped.iter() {
+            finals.add(cause, k);
+        }
+    }
+    for cause in DropCause::ALL {
+        assert!(
+            total.count(cause) <= finals.count(cause),
+            "{cause:?}: at most the final count"
+        );
+    }
 }
 
 /// A file that is not a replay, a replay of another version, and damaged bytes are each one
