@@ -105,7 +105,7 @@ fn main() {
     println!("| scenario | agents | ticks | cells | replay.bin bytes | bytes per agent-tick |");
     println!("|---|---|---|---|---|---|");
     let ticks = if quick() { "max_ticks=50" } else { "max_ticks=300" };
-    let cases: [(&str, Vec<&str>); 2] = [
+    let cases: [(&str, Vec<&str>); 3] = [
         (
             "default",
             vec![
@@ -113,6 +113,17 @@ fn main() {
                 "runtime.stop=\"max_ticks\"",
                 "report.replay=true",
                 "report.figures=false",
+            ],
+        ),
+        (
+            "default, loss 0.2, a partition 50..150 (drops by cause each tick)",
+            vec![
+                ticks,
+                "runtime.stop=\"max_ticks\"",
+                "report.replay=true",
+                "report.figures=false",
+                "comms.loss=0.2",
+                r#"faults=[{ kind = "partition", groups = [[0, 1], [2, 3]], from = 50, to = 150 }]"#,
             ],
         ),
         (
@@ -143,7 +154,7 @@ fn main() {
     println!();
     println!("## run --view against run, default scenario, back to back");
     println!();
-    let rounds = if quick() { 3 } else { 15 };
+    let rounds = if quick() { 3 } else { 61 };
     let sets = ["report.figures=false"];
     let bare = ["report.figures=false", "report.replay=false"];
     let (mut plain, mut viewed, mut unrecorded) = (Vec::new(), Vec::new(), Vec::new());
