@@ -252,7 +252,8 @@ fn readings(w: &World, sensor: &Sensor, n: usize, seed: u64) -> Readings {
         );
         seen[at] = true;
         let m = sensor.measure(w, at, &mut rng);
-        samples.extend(samples_from_measurement(sensor, &m));
+        // The world has no canopy: every reading has open ground's noise.
+        samples.extend(samples_from_measurement(sensor, &m, |_, _| false));
         belief_input.push(m);
     }
     Readings {

@@ -406,16 +406,21 @@ fn check_params(p: &GpParams) -> Result<(), GpError> {
     Ok(())
 }
 
-/// The readings of a measurement as GP samples.
+/// The readings of a measurement as GP samples, with the noise the fast map gives them.
 ///
-/// Each sample is a cell of the footprint, its reading, and its noise variance `σ0²/w` (the inverse
-/// of the reading's precision).
-pub fn samples_from_measurement(sensor: &Sensor, m: &Measurement) -> Vec<Sample> {
+/// Each sample is a cell of the footprint, its reading, and its noise variance: the inverse of the
+/// reading's precision, `σ0²/w` on open ground and `σ0²/(w·(1 − occlusion))` for a cell
+/// `covered(j, cell)` says is under canopy (`j` is the cell's place in the footprint, row-major),
+/// as the sensor's covered tables give it to a belief.
+pub fn samples_from_measurement(sensor: &Sensor, m: &Measurement, covered: impl Fn(usize, Pos) -> bool) -> Vec<Sample> {
+    let (open, under) = (sensor.precisions(), &sensor.covered().precision);
     m.rect
         .cells()
         .zip(&m.readings)
-        .map(|(c, &z)| {
-            let lam = f64::from(sensor.precisions()[sensor.offset_index(m.pos, c)]);
+        .enumerate()
+        .map(|(j, (c, &z))| {
+            let o = sensor.offset_index(m.pos, c);
+            let lam = f64::from(if covered(j, c) { under[o] } else { open[o] });
             (c, f64::from(z), 1.0 / lam)
         })
         .collect()

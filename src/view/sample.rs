@@ -41,7 +41,7 @@ use crate::decompose::Decomposer;
 use crate::gp::{samples_from_measurement, ExactGp, GpParams, Sample};
 use crate::grid::Pos;
 use crate::rng::{self, Purpose};
-use crate::sensor::Sensor;
+use crate::sensor::{self, Measurement, Sensor};
 use crate::world::{Prior, World};
 
 /// The page.
@@ -265,10 +265,7 @@ impl Sampler {
             0,
         );
         let m = self.sensors[k].measure(&self.world, pos, &mut r);
-        let readings: Vec<Sample> = samples_from_measurement(&self.sensors[k], &m)
-            .into_iter()
-            .filter(|&(_, z, v)| z.is_finite() && v.is_finite() && v > 0.0)
-            .collect();
+        let readings = self.gp_readings(k, &m);
         let new = readings.iter().filter(|s| self.gp_prec[self.cell(s.0)] == 0.0).count();
         if self.gp_cells + new > self.limits.gp_cells {
             return Err(SampleError::GpFull {
@@ -287,6 +284,21 @@ impl Sampler {
         self.clicks.push((pos, k));
         self.refresh();
         Ok(())
+    }
+
+    /// Kind `k`'s measurement `m` as GP samples, each with the noise the belief fuses it with:
+    /// under canopy by the cover the reading reports when the run learns the canopy, else by the
+    /// canopy the belief knows. Readings that are not finite are left out.
+    fn gp_readings(&self, k: usize, m: &Measurement) -> Vec<Sample> {
+        let reported = (!m.cover.is_empty()).then(|| sensor::cover_mask(&m.cover, m.rect.area()));
+        let covered = |j: usize, c: Pos| match &reported {
+            Some(mask) => mask.get(j).is_some_and(|&v| v != 0),
+            None => self.belief.covered_at(self.cell(c)),
+        };
+        samples_from_measurement(&self.sensors[k], m, covered)
+            .into_iter()
+            .filter(|&(_, z, v)| z.is_finite() && v.is_finite() && v > 0.0)
+            .collect()
     }
 
     /// Forget every reading.

@@ -278,7 +278,7 @@ fn repeated_cells_merged_give_the_gp_of_every_reading() {
         let sensor = Sensor::new(&sc.kinds[k as usize].sensor);
         let mut r = rng::stream(sc.config.seed, Purpose::Sensor, k as u64, i as u64, 0);
         let m = sensor.measure(&s.world, Pos::new(x as i32, y as i32), &mut r);
-        all.extend(samples_from_measurement(&sensor, &m));
+        all.extend(s.gp_readings(k as usize, &m));
     }
     assert!(s.gp_cells < all.len(), "the clicks overlap");
     let (w, h) = (s.world.width(), s.world.height());
@@ -292,6 +292,48 @@ fn repeated_cells_merged_give_the_gp_of_every_reading() {
     for (i, (a, b)) in merged.var.as_slice().iter().zip(every.var.as_slice()).enumerate() {
         assert!((a - b).abs() < 1e-4, "variance at cell {i}: {a} vs {b}");
     }
+}
+
+/// The exact GP weighs each reading as the fast map does: under canopy a reading is noisier, and
+/// the precision the GP adds at every cell is the precision the belief added there.
+#[test]
+fn the_gp_gives_each_reading_the_fast_maps_noise_under_canopy_and_in_the_open() {
+    let sc = scenario();
+    let mut s = Sampler::new(sc.clone());
+    let (w, h) = (s.world.width(), s.world.height());
+    let covered: Vec<usize> = (0..w * h).filter(|&i| s.belief.covered_at(i)).collect();
+    assert!(
+        !covered.is_empty() && covered.len() < w * h,
+        "the default world has canopy and open ground"
+    );
+    // Clicks at a covered cell and an open one, with both kinds.
+    let open = (0..w * h).find(|i| !s.belief.covered_at(*i)).expect("an open cell");
+    for (n, &i) in [covered[covered.len() / 2], open].iter().enumerate() {
+        for k in 0..sc.kinds.len() {
+            s.sample((i % w) as i64, (i / w) as i64, k as i64)
+                .unwrap_or_else(|e| panic!("click {n}: {e}"));
+        }
+    }
+    let added = s.belief.reading_precision();
+    let (mut under, mut outside) = (0, 0);
+    for (i, (&gp, &fast)) in s.gp_prec.iter().zip(added.as_slice()).enumerate() {
+        let fast = f64::from(fast);
+        assert!(
+            (gp - fast).abs() <= 1e-4 * fast.max(1.0),
+            "cell {i}: GP precision {gp}, fast map {fast}"
+        );
+        if gp > 0.0 {
+            if s.belief.covered_at(i) {
+                under += 1;
+            } else {
+                outside += 1;
+            }
+        }
+    }
+    assert!(
+        under > 0 && outside > 0,
+        "readings under canopy ({under}) and in the open ({outside})"
+    );
 }
 
 #[test]
