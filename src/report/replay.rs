@@ -595,4 +595,4 @@ pub fn unit_grid(width: u32, height: u32, bytes: &[u8]) -> Option<Grid<f32>> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -10,13 +10,9 @@ use crate::report::replay::{self, Recorder};
 
 /// A run directory holding a real replay of a short run, and `results.json`.
 fn run_dir() -> tempfile::TempDir {
-    let sets: Vec<String> = ["max_ticks=30", "report.every=10"].iter().map(|&s| s.into()).collect();
-    let s = Arc::new(Scenario::default_with(&sets).expect("scenario"));
-    let mut rec = Recorder::new(&s);
-    let rt = tokio::runtime::Runtime::new().expect("runtime");
-    rt.block_on(crate::runtime::tasks::run(s, &mut rec)).expect("run");
+    let (_, _, recorded) = replay::tests::recorded(&["max_ticks=30", "report.every=10"]);
     let dir = tempfile::tempdir().expect("tempdir");
-    replay::write(dir.path(), &rec.finish()).expect("write");
+    replay::write(dir.path(), &recorded).expect("write");
     std::fs::write(dir.path().join("results.json"), "{\"messages\": {}}").expect("results");
     dir
 }

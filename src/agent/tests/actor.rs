@@ -3,16 +3,19 @@
 //! They cover who may send control, and what the world's messages must be.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::time::Duration;
 
 use super::setup;
-use crate::agent::{run_agent, EachMessage};
+use crate::agent::{run_agent, AgentError, EachMessage};
+use crate::config::Scenario;
 use crate::grid::{Pos, Rect};
 use crate::rng::{self, Purpose};
 use crate::sensor::{Measurement, Sensor};
-use crate::transport::local::LocalNetwork;
+use crate::transport::local::{LocalEndpoint, LocalNetwork};
 use crate::transport::{Endpoint, Member, Network, Topic};
 use crate::wire::{self, Action, Control, DropCause, FinalReport};
+use crate::world::World;
 
 /// Agent 0's actions as the world receives them, one at a time.
 struct Actions<E> {
@@ -187,6 +190,86 @@ fn validate_control_names_each_cause() {
     assert_eq!(check(&short, None), Err(DropCause::OutOfRange), "peer counts not one per agent");
 }
 
+/// Agent 0 running in a task, with the world's ends of its control and action topics and agent
+/// 1's end of the peer topic.
+struct Rig {
+    scenario: Arc<Scenario>,
+    world: World,
+    control: LocalEndpoint,
+    peer: LocalEndpoint,
+    actions: Actions<LocalEndpoint>,
+    agent: tokio::task::JoinHandle<Result<(), AgentError>>,
+}
+
+impl Rig {
+    /// Agent 0 of the test scenario, started, its hello taken.
+    async fn start() -> Self {
+        let (scenario, world, _) = setup();
+        let net = LocalNetwork::new(crate::runtime::tasks::sizing(&scenario));
+        let control = net
+            .endpoint(Member::World, Some(Topic::Control(0)), None)
+            .expect("world");
+        let peer = net.endpoint(Member::Agent(1), Some(Topic::Peers), None).expect("peer");
+        let mut actions = Actions {
+            endpoint: net
+                .endpoint(Member::World, None, Some(Topic::Actions))
+                .expect("actions"),
+            queue: VecDeque::new(),
+        };
+        let agent_control = net
+            .endpoint(Member::Agent(0), Some(Topic::Actions), Some(Topic::Control(0)))
+            .expect("control");
+        let peers = net
+            .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
+            .expect("peers");
+        let agent = tokio::spawn(run_agent(
+            scenario.clone(),
+            0,
+            None,
+            agent_control,
+            peers,
+            EachMessage,
+            None,
+        ));
+        assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
+        Self {
+            scenario,
+            world,
+            control,
+            peer,
+            actions,
+            agent,
+        }
+    }
+
+    /// The world measures agent 0 at (5, 5) for `tick`, with these peer counts.
+    fn measure(&mut self, tick: u64, peers_sent: Vec<u64>) {
+        let s = &self.scenario;
+        let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
+        let m = sensor.measure(&self.world, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
+        let bytes = wire::encode(&Control::Measure {
+            version: wire::VERSION,
+            tick,
+            measurement: m,
+            snapshot: false,
+            peers_sent,
+        })
+        .expect("encode");
+        self.control.publish(&bytes).expect("publish");
+    }
+
+    /// The world stops agent 0, which must end without an error.
+    async fn stop(mut self, peers_sent: Vec<u64>) {
+        let bytes = wire::encode(&Control::Stop {
+            version: wire::VERSION,
+            peers_sent,
+        })
+        .expect("encode");
+        self.control.publish(&bytes).expect("publish");
+        self.agent.await.expect("agent task").expect("agent ran to its stop");
+    }
+}
+
 /// Told how many peer messages its peers published, an agent takes them in before it acts.
 ///
 /// The world's measurement for tick 1 says agent 1 had published one message; that message
@@ -195,65 +278,26 @@ fn validate_control_names_each_cause() {
 /// acts at once and counts nothing.
 #[tokio::test(flavor = "current_thread")]
 async fn an_agent_takes_in_the_peer_messages_the_world_counted_before_it_acts() {
-    let (s, w, _) = setup();
-    let net = LocalNetwork::new(crate::runtime::tasks::sizing(&s));
-    let mut world = net
-        .endpoint(Member::World, Some(Topic::Control(0)), None)
-        .expect("world");
-    let mut peer = net.endpoint(Member::Agent(1), Some(Topic::Peers), None).expect("peer");
-    let mut actions = Actions {
-        endpoint: net
-            .endpoint(Member::World, None, Some(Topic::Actions))
-            .expect("actions"),
-        queue: VecDeque::new(),
-    };
-    let control = net
-        .endpoint(Member::Agent(0), Some(Topic::Actions), Some(Topic::Control(0)))
-        .expect("control");
-    let peers = net
-        .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
-        .expect("peers");
-    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage, None));
-    assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
-    let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
-    let n = s.team_size();
-    let measure = |tick: u64, peers_sent: Vec<u64>| {
-        let m = sensor.measure(&w, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
-        wire::encode(&Control::Measure {
-            version: wire::VERSION,
-            tick,
-            measurement: m,
-            snapshot: false,
-            peers_sent,
-        })
-        .expect("encode")
-    };
-    world.publish(&measure(0, vec![0; n])).expect("publish");
-    let Action::Act { counters, .. } = actions.next().await else {
+    let mut r = Rig::start().await;
+    let n = r.scenario.team_size();
+    r.measure(0, vec![0; n]);
+    let Action::Act { counters, .. } = r.actions.next().await else {
         panic!("an action at tick 0");
     };
     assert_eq!(counters[1], 0, "nothing delivered yet");
     let mut sent = vec![0; n];
     sent[1] = 1;
-    world.publish(&measure(1, sent.clone())).expect("publish");
+    r.measure(1, sent.clone());
     tokio::time::sleep(Duration::from_millis(300)).await;
-    let message = super::observation(&s, &w, 1, 0, 0);
-    peer.publish(&wire::encode_peer(&message).expect("encode"))
+    let message = super::observation(&r.scenario, &r.world, 1, 0, 0);
+    r.peer
+        .publish(&wire::encode_peer(&message).expect("encode"))
         .expect("publish");
-    let Action::Act { tick: 1, counters, .. } = actions.next().await else {
+    let Action::Act { tick: 1, counters, .. } = r.actions.next().await else {
         panic!("an action at tick 1");
     };
     assert_eq!(counters[1], 1, "agent 1's message of tick 0, delivered at tick 1");
-    world
-        .publish(
-            &wire::encode(&Control::Stop {
-                version: wire::VERSION,
-                peers_sent: sent,
-            })
-            .expect("encode"),
-        )
-        .expect("publish");
-    agent.await.expect("agent task").expect("agent ran to its stop");
+    r.stop(sent).await;
 }
 
 /// An agent's action carries its drops by cause, adding up to the drops it counts.
@@ -262,63 +306,23 @@ async fn an_agent_takes_in_the_peer_messages_the_world_counted_before_it_acts() 
 /// protocol version before tick 1 is a version drop in the act at tick 1, beside the first.
 #[tokio::test(flavor = "current_thread")]
 async fn an_action_carries_the_agents_drops_by_cause() {
-    let (s, w, _) = setup();
-    let net = LocalNetwork::new(crate::runtime::tasks::sizing(&s));
-    let mut world = net
-        .endpoint(Member::World, Some(Topic::Control(0)), None)
-        .expect("world");
-    let mut peer = net.endpoint(Member::Agent(1), Some(Topic::Peers), None).expect("peer");
-    let mut actions = Actions {
-        endpoint: net
-            .endpoint(Member::World, None, Some(Topic::Actions))
-            .expect("actions"),
-        queue: VecDeque::new(),
-    };
-    let control = net
-        .endpoint(Member::Agent(0), Some(Topic::Actions), Some(Topic::Control(0)))
-        .expect("control");
-    let peers = net
-        .endpoint(Member::Agent(0), Some(Topic::Peers), Some(Topic::Peers))
-        .expect("peers");
-    let agent = tokio::spawn(run_agent(s.clone(), 0, None, control, peers, EachMessage, None));
-    assert!(matches!(actions.next().await, Action::Hello { agent: 0, .. }));
-    let sensor = Sensor::new(&s.kinds[s.agents[0].kind].sensor);
-    let measure = |tick: u64| {
-        let m = sensor.measure(&w, Pos::new(5, 5), &mut rng::stream(1, Purpose::Test, 0, tick, 0));
-        wire::encode(&Control::Measure {
-            version: wire::VERSION,
-            tick,
-            measurement: m,
-            snapshot: false,
-            peers_sent: Vec::new(),
-        })
-        .expect("encode")
-    };
-    peer.publish(b"not a message at all").expect("publish");
-    world.publish(&measure(0)).expect("publish");
-    let Action::Act { counters, dropped, .. } = actions.next().await else {
+    let mut r = Rig::start().await;
+    r.peer.publish(b"not a message at all").expect("publish");
+    r.measure(0, Vec::new());
+    let Action::Act { counters, dropped, .. } = r.actions.next().await else {
         panic!("an action at tick 0");
     };
     assert_eq!(dropped.count(DropCause::Malformed), 1, "{dropped:?}");
     assert_eq!(counters[2], dropped.total());
-    let mut other = wire::encode_peer(&super::observation(&s, &w, 1, 0, 0)).expect("encode");
+    let mut other = wire::encode_peer(&super::observation(&r.scenario, &r.world, 1, 0, 0)).expect("encode");
     other[0] = wire::VERSION + 1;
-    peer.publish(&other).expect("publish");
-    world.publish(&measure(1)).expect("publish");
-    let Action::Act { tick: 1, counters, dropped, .. } = actions.next().await else {
+    r.peer.publish(&other).expect("publish");
+    r.measure(1, Vec::new());
+    let Action::Act { tick: 1, counters, dropped, .. } = r.actions.next().await else {
         panic!("an action at tick 1");
     };
     assert_eq!(dropped.count(DropCause::Malformed), 1, "{dropped:?}");
     assert_eq!(dropped.count(DropCause::Version), 1, "{dropped:?}");
     assert_eq!(counters[2], 2);
-    world
-        .publish(
-            &wire::encode(&Control::Stop {
-                version: wire::VERSION,
-                peers_sent: Vec::new(),
-            })
-            .expect("encode"),
-        )
-        .expect("publish");
-    agent.await.expect("agent task").expect("agent ran to its stop");
+    r.stop(Vec::new()).await;
 }

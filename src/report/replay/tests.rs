@@ -6,7 +6,9 @@ use super::*;
 use crate::config::Scenario;
 use crate::wire::{DropCause, DropCounts};
 
-fn recorded(sets: &[&str]) -> (Arc<Scenario>, crate::runtime::RunRecord, Replay) {
+/// A tasks-mode run of the default scenario with these `--set` overrides, with its replay (the
+/// view's tests record theirs here too).
+pub(crate) fn recorded(sets: &[&str]) -> (Arc<Scenario>, crate::runtime::RunRecord, Replay) {
     let sets: Vec<String> = sets.iter().map(|&s| s.into()).collect();
     let s = Arc::new(Scenario::default_with(&sets).expect("scenario"));
     let mut rec = Recorder::new(&s);

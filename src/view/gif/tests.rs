@@ -1,26 +1,15 @@
 //! Tests of the animation: a real run's replay painted and encoded, read back with the decoder.
 
-use std::sync::{Arc, OnceLock};
+use std::sync::OnceLock;
 
 use super::*;
-use crate::config::Scenario;
-use crate::report::replay::{Recorder, TickRecord};
+use crate::report::replay::tests::recorded;
+use crate::report::replay::TickRecord;
 
 /// A 40-tick default-scenario run (canopy and decoys included), recorded once for every test.
 fn replay() -> &'static Replay {
     static REPLAY: OnceLock<Replay> = OnceLock::new();
-    REPLAY.get_or_init(|| {
-        let sets = ["max_ticks=40", "report.every=10", "runtime.stop=\"max_ticks\""].map(String::from);
-        let s = Arc::new(Scenario::default_with(&sets).expect("scenario"));
-        let mut rec = Recorder::new(&s);
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .expect("runtime");
-        rt.block_on(crate::runtime::tasks::run(s, &mut rec)).expect("run");
-        rec.finish()
-    })
+    REPLAY.get_or_init(|| recorded(&["max_ticks=40", "report.every=10", "runtime.stop=\"max_ticks\""]).2)
 }
 
 fn opts(layer: Layer) -> GifOptions {

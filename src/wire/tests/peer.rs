@@ -22,7 +22,7 @@ const FIXED_HEADER: Header = Header {
 /// Version; sender 300 (a tag and 2 bytes); seq 70,000 (a tag and 4); tick 2³³ (a tag and 8);
 /// x −3 and y 200, zigzagged to 5 and 400.
 const HEADER_BYTES: [u8; 22] = [
-    4, //
+    crate::wire::VERSION, // the protocol version
     251, 44, 1, //
     252, 112, 17, 1, 0, //
     253, 0, 0, 0, 0, 2, 0, 0, 0, //
