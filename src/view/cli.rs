@@ -26,6 +26,24 @@ impl Listen {
     fn addr(&self) -> SocketAddr {
         SocketAddr::new(self.bind, self.port)
     }
+
+    /// The warning for an address other machines can reach (the page has no login), if it is one.
+    fn exposure(&self) -> Option<String> {
+        (!self.bind.is_loopback()).then(|| {
+            format!(
+                "warning: listening on {}, not on this machine only: anyone who can reach it can read the run \
+                 (the page has no login)",
+                self.bind
+            )
+        })
+    }
+
+    /// [`Listen::exposure`], on stderr.
+    fn warn_if_exposed(&self) {
+        if let Some(w) = self.exposure() {
+            eprintln!("{w}");
+        }
+    }
 }
 
 /// `hetsearch view`.
@@ -100,6 +118,7 @@ fn serve_until_stopped(app: axum::Router, listen: &Listen, what: &str) -> ExitCo
             Err(e) => return fail(e),
         };
         println!("serving {what} on {}", url(&listener));
+        listen.warn_if_exposed();
         tokio::select! {
             r = serve(listener, app) => match r {
                 Ok(()) => ExitCode::SUCCESS,
@@ -197,6 +216,7 @@ impl RunView {
         let listener = bind(listen.addr()).await?;
         let (recorder, state) = ViewState::live(Recorder::new(scenario), out);
         println!("serving the run live on {}", url(&listener));
+        listen.warn_if_exposed();
         let app = router(state.clone());
         tokio::spawn(async move {
             if let Err(e) = serve(listener, app).await {
@@ -237,6 +257,26 @@ impl Progress for RunView {
     fn frame(&mut self, frame: &Frame<'_>) {
         if let Some(r) = self.recorder.as_mut() {
             r.frame(frame);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Only an address other machines can reach draws the warning.
+    #[test]
+    fn only_a_reachable_address_is_warned_of() {
+        let at = |ip: &str| Listen {
+            port: 0,
+            bind: ip.parse().expect("an address"),
+        };
+        assert_eq!(at("127.0.0.1").exposure(), None);
+        assert_eq!(at("::1").exposure(), None);
+        for ip in ["0.0.0.0", "10.1.2.3", "::"] {
+            let w = at(ip).exposure().unwrap_or_default();
+            assert!(w.contains(ip) && w.contains("no login"), "{ip}: {w:?}");
         }
     }
 }
