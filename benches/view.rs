@@ -21,14 +21,8 @@ fn quick() -> bool {
     std::env::var_os("HETSEARCH_BENCH_QUICK").is_some()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+fn median(v: &[f64]) -> f64 {
+    hetsearch::stats::median(v).unwrap_or(f64::NAN)
 }
 
 fn results(dir: &Path) -> serde_json::Value {
@@ -170,11 +164,7 @@ fn main() {
         run(&c, &bare);
         unrecorded.push(tps(&c));
     }
-    let (p, v, u) = (
-        median(plain.clone()),
-        median(viewed.clone()),
-        median(unrecorded.clone()),
-    );
+    let (p, v, u) = (median(&plain), median(&viewed), median(&unrecorded));
     println!("| | runs | median ticks/s | min | max |");
     println!("|---|---|---|---|---|");
     let row = |name: &str, xs: &[f64], m: f64| {

@@ -10,7 +10,7 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{CanopyConfig, PriorKind, WorldConfig};
+use crate::config::{CanopyConfig, PriorKind, ScenarioConfig, WorldConfig};
 use crate::grid::{Grid, Pos};
 use crate::rng::{self, Purpose};
 
@@ -278,6 +278,13 @@ impl World {
     /// Grid height, cells.
     pub fn height(&self) -> usize {
         self.field.height()
+    }
+
+    /// [`World::prior`] as `cfg` configures it: its `world.prior` kind, belief prior and prior
+    /// noise, and its seed.
+    pub fn configured_prior(&self, cfg: &ScenarioConfig) -> Prior {
+        let b = &cfg.belief;
+        self.prior(cfg.world.prior, b.prior_mean, b.prior_var, cfg.world.prior_noise, cfg.seed)
     }
 
     /// The belief every agent starts from.

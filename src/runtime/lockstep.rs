@@ -157,14 +157,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
         }
     }
     if cfg.world.prior == PriorKind::Given {
-        let b = &cfg.belief;
-        let prior = world.prior(
-            PriorKind::Given,
-            b.prior_mean,
-            b.prior_var,
-            cfg.world.prior_noise,
-            cfg.seed,
-        );
+        let prior = world.configured_prior(cfg);
         let per = wire::rows_per_chunk(w, 8);
         for &a in &live {
             let mut y0 = 0;
@@ -183,13 +176,7 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
     }
 
     let b = &cfg.belief;
-    let central_prior = world.prior(
-        cfg.world.prior,
-        b.prior_mean,
-        b.prior_var,
-        cfg.world.prior_noise,
-        cfg.seed,
-    );
+    let central_prior = world.configured_prior(cfg);
     let mut common = Belief::for_scenario(scenario, &central_prior);
     let fixed: Vec<FixedSensor> = sensors.iter().map(FixedSensor::new).collect();
     let smoother = Smoother::new(b.length_scale);

@@ -176,13 +176,7 @@ impl Sampler {
         let cfg = &scenario.config;
         let world = World::generate(&cfg.world, cfg.seed);
         let b = &cfg.belief;
-        let prior = world.prior(
-            cfg.world.prior,
-            b.prior_mean,
-            b.prior_var,
-            cfg.world.prior_noise,
-            cfg.seed,
-        );
+        let prior = world.configured_prior(cfg);
         let sensors: Vec<Sensor> = scenario.kinds.iter().map(|k| Sensor::new(&k.sensor)).collect();
         let gp_params = GpParams {
             length_scale: b.length_scale,
