@@ -37,6 +37,8 @@ fn sweep(file: &Path, out: &Path) -> Output {
         .expect("spawn")
 }
 
+/// The median written out again, not `hetsearch::stats::median`: the test checks the sweep's
+/// medians against an oracle that does not share their code.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();

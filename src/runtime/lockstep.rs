@@ -42,7 +42,20 @@ fn admit(m: Message<'_>, refused: &mut DropCounts) -> Option<Action> {
         refused.add(DropCause::Forged, 1);
         return None;
     }
+    // An action's drops by cause are its drop count split up; counts that disagree are not
+    // recorded as though they did.
+    if let Action::Act { counters, dropped, .. } = &action {
+        if dropped.total() != counters[2] {
+            refused.add(DropCause::Malformed, 1);
+            return None;
+        }
+    }
     Some(action)
+}
+
+/// Column `i` of the agents' counters summed, saturating: the counts come from the agents.
+fn column(counters: &[[u64; 4]], i: usize) -> u64 {
+    counters.iter().fold(0, |s, c| s.saturating_add(c[i]))
 }
 
 /// What a control message says of the peer messages published so far: with `reorders`, each
@@ -443,10 +456,10 @@ pub async fn drive<C: Endpoint, A: Endpoint>(
             rmse: last_error.map(|e| e.rmse),
             coverage: covered_count as f64 / (w * h) as f64,
             targets_marked: marked,
-            sent: counters.iter().map(|c| c[0]).sum(),
-            delivered: counters.iter().map(|c| c[1]).sum(),
-            dropped: counters.iter().map(|c| c[2]).sum(),
-            repair_bytes: counters.iter().map(|c| c[3]).sum(),
+            sent: column(&counters, 0),
+            delivered: column(&counters, 1),
+            dropped: column(&counters, 2),
+            repair_bytes: column(&counters, 3),
             divergence,
             agreeing,
             live: live.len(),

@@ -173,9 +173,9 @@ impl DropCounts {
         DropCause::ALL.into_iter().zip(self.0).filter(|&(_, n)| n > 0)
     }
 
-    /// All drops.
+    /// All drops (saturating: the counts may come from a peer).
     pub fn total(&self) -> u64 {
-        self.0.iter().sum()
+        self.0.iter().fold(0, |s, &n| s.saturating_add(n))
     }
 
     /// The counts as a map from cause to count, without the zeros.
@@ -218,15 +218,20 @@ impl MessageCounters {
         self.dropped.total()
     }
 
-    /// Add another agent's counters.
+    /// Add another agent's counters, saturating: an agent's report is bytes from outside the
+    /// world, and a count near `u64::MAX` must not overflow the sum.
     pub fn add(&mut self, o: &MessageCounters) {
-        self.sent += o.sent;
-        self.sent_bytes += o.sent_bytes;
-        self.delivered += o.delivered;
-        self.delivered_bytes += o.delivered_bytes;
-        self.fused += o.fused;
-        self.repair_bytes += o.repair_bytes;
-        self.ownership_bytes += o.ownership_bytes;
+        for (s, n) in [
+            (&mut self.sent, o.sent),
+            (&mut self.sent_bytes, o.sent_bytes),
+            (&mut self.delivered, o.delivered),
+            (&mut self.delivered_bytes, o.delivered_bytes),
+            (&mut self.fused, o.fused),
+            (&mut self.repair_bytes, o.repair_bytes),
+            (&mut self.ownership_bytes, o.ownership_bytes),
+        ] {
+            *s = s.saturating_add(n);
+        }
         for (k, v) in o.dropped.iter() {
             self.dropped.add(k, v);
         }

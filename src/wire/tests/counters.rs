@@ -37,6 +37,25 @@ fn causes_are_listed_once_in_order() {
     assert!(DropCause::ALL.windows(2).all(|w| w[0] < w[1]));
 }
 
+/// Counts from a peer near `u64::MAX` saturate when totalled or added, never overflow.
+#[test]
+fn counts_from_a_peer_saturate() {
+    let mut d = DropCounts::default();
+    d.add(DropCause::Loss, u64::MAX);
+    d.add(DropCause::Range, 5);
+    assert_eq!(d.total(), u64::MAX);
+    let huge = MessageCounters {
+        sent: u64::MAX,
+        fused: u64::MAX - 1,
+        dropped: d,
+        ..MessageCounters::default()
+    };
+    let mut sum = huge.clone();
+    sum.add(&huge);
+    assert_eq!((sum.sent, sum.fused, sum.dropped_total()), (u64::MAX, u64::MAX, u64::MAX));
+    assert_eq!(sum.dropped.count(DropCause::Range), 10);
+}
+
 proptest::proptest! {
     /// Drop counts behave as the map of causes to non-zero counts they stand for.
     ///
