@@ -86,6 +86,9 @@ pub struct ViewArgs {
     /// --gif: leave out the canopy.
     #[arg(long)]
     pub no_canopy: bool,
+    /// --gif: leave out the partitions (each side's agents ringed, the cut between them).
+    #[arg(long)]
+    pub no_partitions: bool,
     /// Where the page listens.
     #[command(flatten)]
     pub listen: Listen,
@@ -156,6 +159,7 @@ pub fn view(args: ViewArgs) -> ExitCode {
             canopy: !args.no_canopy,
             targets: !args.no_targets,
             trails: !args.no_trails,
+            partitions: !args.no_partitions,
             scale: args.scale,
             step: args.step,
             delay_ms: args.delay_ms,

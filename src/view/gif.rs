@@ -10,6 +10,8 @@
 //! - trails: each agent's path up to the tick, in its kind's colour;
 //! - targets as rings, filled white once marked; decoys as diamonds, filled red once (falsely)
 //!   marked;
+//! - while a partition fault holds, each side's agents ringed in the side's colour (blue, then
+//!   yellow, as the page draws them) and a dashed blue cut between the two sides' centres;
 //! - agents as dots in their kind's colour, black-rimmed; a lost agent grey and crossed;
 //! - a thin bar along the bottom edge, white up to the tick's share of the run.
 //!
@@ -19,6 +21,7 @@
 //! indices, and after the first each holds only the rectangle that changed, its unchanged pixels
 //! transparent; the encoding is fast and the file small.
 
+mod draw;
 #[cfg(test)]
 mod tests;
 
@@ -27,8 +30,10 @@ use std::collections::BTreeSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::config::FaultConfig;
 use crate::figures::category_color;
 use crate::report::replay::{Header, Replay, Snapshot};
+use draw::{centre, diamond_depth, disc_depth, ring, Canvas};
 
 /// The most frames [`write_gif`] writes; past it, it raises the step.
 pub const MAX_FRAMES: usize = 2000;
@@ -72,6 +77,8 @@ pub struct GifOptions {
     pub targets: bool,
     /// Draw each agent's trajectory up to the frame's tick; default true.
     pub trails: bool,
+    /// While a partition fault holds, ring each side's agents and draw the cut; default true.
+    pub partitions: bool,
     /// Pixels per cell, `1..=16`; default 4.
     pub scale: u32,
     /// Ticks per frame, at least 1; default 1. [`write_gif`] raises it to keep at most
@@ -90,6 +97,7 @@ impl Default for GifOptions {
             canopy: true,
             targets: true,
             trails: true,
+            partitions: true,
             scale: 4,
             step: 1,
             delay_ms: 40,
@@ -241,6 +249,8 @@ const WHITE: u8 = 1;
 const LOST: u8 = 2;
 const RED: u8 = 3;
 const BAR: u8 = 4;
+/// The two sides of a partition.
+const SIDE: [u8; 2] = [5, 6];
 /// Never painted: a frame's transparent index, and the trail buffer's "no trail".
 const CLEAR: u8 = 15;
 const KIND0: u8 = 16;
@@ -251,7 +261,11 @@ const LEVELS: usize = 112;
 const NO_DATA: u8 = LEVELS as u8 - 1;
 const SHADED0: u8 = LAYER0 + LEVELS as u8;
 
-const OVERLAY_RGB: [[u8; 3]; 5] = [[0, 0, 0], [255, 255, 255], [150, 150, 150], [215, 40, 40], [50, 50, 50]];
+#[rustfmt::skip]
+const OVERLAY_RGB: [[u8; 3]; 7] = [
+    [0, 0, 0], [255, 255, 255], [150, 150, 150], [215, 40, 40], [50, 50, 50],
+    [66, 165, 245], [255, 238, 88],
+];
 /// What a canopy cell is mixed with, and how much: a dark green, as the figures hatch it.
 const CANOPY: ([u8; 3], f32) = ([20, 60, 25], 0.35);
 /// The ground of [`Layer::None`].
@@ -340,6 +354,24 @@ struct Painter<'r> {
     lost: Vec<bool>,
     next: u64,
     frame: Vec<u8>,
+    /// The replay's partition faults: each side's agents (those in the team), from, to.
+    cuts: Vec<([Vec<usize>; 2], u64, u64)>,
+}
+
+/// The partition faults of a replay's scenario, each side kept to agents in the team.
+///
+/// The faults are JSON from a file: ones that do not parse are not drawn (as on the page).
+fn partitions(hd: &Header) -> Vec<([Vec<usize>; 2], u64, u64)> {
+    let faults: Vec<FaultConfig> = serde_json::from_str(&hd.faults_json).unwrap_or_default();
+    let team = hd.agents.len();
+    let within = |g: Vec<usize>| g.into_iter().filter(|&a| a < team).collect();
+    faults
+        .into_iter()
+        .filter_map(|f| match f {
+            FaultConfig::Partition { groups, from, to } => Some((groups.map(within), from, to)),
+            _ => None,
+        })
+        .collect()
 }
 
 impl<'r> Painter<'r> {
@@ -372,6 +404,7 @@ impl<'r> Painter<'r> {
             lost: vec![false; hd.agents.len()],
             next: 0,
             frame: vec![0; n],
+            cuts: if opts.partitions { partitions(hd) } else { Vec::new() },
         })
     }
 
@@ -417,6 +450,29 @@ impl<'r> Painter<'r> {
             }
         }
         let r = s.max(2);
+        for (sides, ..) in self.cuts.iter().filter(|(_, from, to)| (*from..*to).contains(&t)) {
+            let at: [Vec<(i32, i32)>; 2] = sides.clone().map(|g| {
+                g.iter()
+                    .filter_map(|&a| now.pos.get(a))
+                    .map(|p| centre(hd.height, s, *p))
+                    .collect()
+            });
+            if let (Some(c0), Some(c1)) = (mean_point(&at[0]), mean_point(&at[1])) {
+                // The perpendicular bisector of the two centres, across the frame.
+                let (mx, my, dx, dy) = ((c0.0 + c1.0) / 2.0, (c0.1 + c1.1) / 2.0, c1.0 - c0.0, c1.1 - c0.1);
+                let k = (self.w.max(self.h) as f32) / dx.hypot(dy).max(1e-3);
+                let end = |sign: f32| ((mx - sign * dy * k) as i32, (my + sign * dx * k) as i32);
+                canvas.dashed(end(1.0), end(-1.0), (s / 4).max(1), 3 * s.max(2), SIDE[0]);
+            }
+            for (side, points) in at.iter().enumerate() {
+                for &c in points {
+                    canvas.stamp(c, r + 1 + 2 * bw.ceil() as i32, |dx, dy| {
+                        let d = disc_depth(r + 1 + 2 * bw.ceil() as i32, dx, dy);
+                        (d > 0.0 && d < 1.5 * bw).then_some(SIDE[side])
+                    });
+                }
+            }
+        }
         for (a, p) in now.pos.iter().enumerate() {
             let lost = self.lost.get(a) == Some(&true);
             let fill = if lost { LOST } else { kind_color(hd, a) };
@@ -506,95 +562,16 @@ impl<'r> Painter<'r> {
     }
 }
 
+/// The mean of `points`; `None` for none.
+fn mean_point(points: &[(i32, i32)]) -> Option<(f32, f32)> {
+    let n = points.len() as f32;
+    let (x, y) = points
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.0 as f32, y + p.1 as f32));
+    (!points.is_empty()).then(|| (x / n, y / n))
+}
+
 /// The colour (index) of agent `a`'s kind.
 fn kind_color(hd: &Header, a: usize) -> u8 {
     KIND0 + (hd.agents.get(a).map_or(0, |i| usize::from(i.kind)) % KINDS) as u8
-}
-
-/// The centre pixel of cell `p`, row 0 at the bottom.
-fn centre(grid_h: u32, s: i32, p: [u16; 2]) -> (i32, i32) {
-    let y = grid_h as i32 - 1 - i32::from(p[1]);
-    (i32::from(p[0]) * s + s / 2, y * s + s / 2)
-}
-
-/// How deep `(dx, dy)` lies inside a disc of radius `r`, pixels; not positive outside.
-fn disc_depth(r: i32, dx: i32, dy: i32) -> f32 {
-    r as f32 + 0.5 - ((dx * dx + dy * dy) as f32).sqrt()
-}
-
-/// How deep `(dx, dy)` lies inside a diamond of taxicab radius `r`, pixels; not positive outside.
-fn diamond_depth(r: i32, dx: i32, dy: i32) -> f32 {
-    (r as f32 + 0.5 - (dx.abs() + dy.abs()) as f32) / std::f32::consts::SQRT_2
-}
-
-/// A target's or decoy's colour at depth `d` inside it: a black rim, then white; marked, filled
-/// with `fill`; not, a black inner rim and hollow.
-fn ring(d: f32, bw: f32, filled: bool, fill: u8) -> Option<u8> {
-    match d {
-        d if d <= 0.0 => None,
-        d if d < bw => Some(BLACK),
-        _ if filled => Some(if fill == WHITE || d >= 2.0 * bw { fill } else { WHITE }),
-        d if d < 2.0 * bw => Some(WHITE),
-        d if d < 3.0 * bw => Some(BLACK),
-        _ => None,
-    }
-}
-
-/// A frame's pixels as palette indices, drawn on with clipping.
-struct Canvas<'a> {
-    px: &'a mut [u8],
-    w: i32,
-    h: i32,
-}
-
-impl<'a> Canvas<'a> {
-    /// The canvas of `px`, `w` pixels a row.
-    fn over(px: &'a mut [u8], w: usize) -> Self {
-        let h = (px.len() / w.max(1)) as i32;
-        Self { px, w: w as i32, h }
-    }
-
-    fn put(&mut self, x: i32, y: i32, c: u8) {
-        if (0..self.w).contains(&x) && (0..self.h).contains(&y) {
-            self.px[(y * self.w + x) as usize] = c;
-        }
-    }
-
-    /// The square of half-size `r` around `(cx, cy)`: `paint` gets each pixel's offset from it.
-    fn stamp(&mut self, (cx, cy): (i32, i32), r: i32, paint: impl Fn(i32, i32) -> Option<u8>) {
-        for dy in -r..=r {
-            for dx in -r..=r {
-                if let Some(c) = paint(dx, dy) {
-                    self.put(cx + dx, cy + dy, c);
-                }
-            }
-        }
-    }
-
-    /// A line from `a` to `b` (Bresenham), `width` pixels thick.
-    fn line(&mut self, a: (i32, i32), b: (i32, i32), width: i32, c: u8) {
-        let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
-        let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
-        let (mut x, mut y, mut err) = (a.0, a.1, dx + dy);
-        let lo = -(width - 1) / 2;
-        loop {
-            for oy in lo..lo + width {
-                for ox in lo..lo + width {
-                    self.put(x + ox, y + oy, c);
-                }
-            }
-            if (x, y) == b {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
-    }
 }

@@ -357,3 +357,59 @@ fn bad_options_and_paths_are_refused_with_their_reason() {
     );
     assert!(!out.exists(), "nothing written on a refused option");
 }
+
+/// While a partition holds, each side's agents are ringed in the side's colour and the cut is
+/// drawn; before and after it, and with `partitions` off, the frame is as without it. Faults
+/// that do not parse, or that name agents outside the team, draw nothing and do not fail.
+#[test]
+fn a_partition_rings_each_side_and_draws_the_cut_while_it_holds() {
+    let mut r = replay().clone();
+    let team = r.header.agents.len();
+    assert!(team >= 2, "the default team has agents on both sides");
+    let with = GifOptions {
+        trails: false,
+        targets: false,
+        ..opts(Layer::None)
+    };
+    let without = GifOptions {
+        partitions: false,
+        ..with.clone()
+    };
+    let before = (pixels(&r, &with, 20), pixels(&r, &with, 5));
+    assert_eq!(before.0, pixels(&r, &without, 20), "no partition fault, nothing drawn");
+    let side = |g: std::ops::Range<usize>| g.map(|a| a.to_string()).collect::<Vec<_>>().join(",");
+    r.header.faults_json = format!(
+        r#"[{{"kind":"partition","groups":[[{}],[{},999]],"from":10,"to":30}},{{"kind":"blind","from":0,"to":3}}]"#,
+        side(0..team / 2),
+        side(team / 2..team)
+    );
+    let (inside, plain) = (pixels(&r, &with, 20), pixels(&r, &without, 20));
+    let changed: Vec<[u8; 3]> = inside
+        .chunks(3)
+        .zip(plain.chunks(3))
+        .filter(|(a, b)| a != b)
+        .map(|(a, _)| [a[0], a[1], a[2]])
+        .collect();
+    let count = |c: [u8; 3]| changed.iter().filter(|&&p| p == c).count();
+    let (blue, yellow) = (OVERLAY_RGB[usize::from(SIDE[0])], OVERLAY_RGB[usize::from(SIDE[1])]);
+    assert!(
+        count(blue) > 20 && count(yellow) > 20,
+        "rings: {} blue, {} yellow",
+        count(blue),
+        count(yellow)
+    );
+    assert_eq!(
+        count(blue) + count(yellow),
+        changed.len(),
+        "only rings and the cut are added"
+    );
+    assert_eq!(pixels(&r, &with, 5), before.1, "not before the partition");
+    assert_eq!(pixels(&r, &with, 30), pixels(&r, &without, 30), "not once it heals");
+    for junk in [
+        "not json",
+        r#"[{"kind":"partition","groups":[[],[]],"from":0,"to":40}]"#,
+    ] {
+        r.header.faults_json = junk.into();
+        assert_eq!(pixels(&r, &with, 20), plain, "{junk}");
+    }
+}
