@@ -17,7 +17,7 @@ mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::TcpStream;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -257,12 +257,6 @@ fn clear_screenshots(test: &str) {
     }
 }
 
-/// A free TCP port on 127.0.0.1 (bound, read, released).
-fn free_port() -> u16 {
-    let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
-    listener.local_addr().expect("addr").port()
-}
-
 /// A canvas's pixels, summarised: a hash of all of them and how many distinct colours it holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 struct Picture {
@@ -297,14 +291,13 @@ impl Browser {
         };
         clear_screenshots(test);
         let profile = tempfile::tempdir().expect("profile dir");
-        let port = free_port();
-        let driver_at = format!("127.0.0.1:{port}");
+        // Port 0: chromedriver binds a port the system picks and logs it. A port picked here
+        // and released could be taken (by another test's view server) before chromedriver binds
+        // it, and the session would then be asked of whatever listens there.
+        let log_path = profile.path().join("chromedriver.log");
         let child = Command::new(driver)
-            .arg(format!("--port={port}"))
-            .arg(format!(
-                "--log-path={}",
-                profile.path().join("chromedriver.log").display()
-            ))
+            .arg("--port=0")
+            .arg(format!("--log-path={}", log_path.display()))
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -313,6 +306,27 @@ impl Browser {
             .expect("spawn chromedriver");
         // From here on, a panic kills the group: the guard holds the child before any wait.
         let mut guard = DriverGuard(Some(child));
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let port = loop {
+            let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+            let said = log
+                .lines()
+                .find_map(|l| l.split("started successfully on port ").nth(1));
+            if let Some(port) = said.and_then(|p| p.trim().trim_end_matches('.').parse::<u16>().ok()) {
+                break port;
+            }
+            let exited = guard.0.as_mut().and_then(|c| c.try_wait().ok().flatten());
+            assert!(
+                exited.is_none(),
+                "chromedriver exited ({exited:?}) before listening; its log:\n{log}"
+            );
+            assert!(
+                Instant::now() < deadline,
+                "chromedriver did not listen within 20 s; its log:\n{log}"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        let driver_at = format!("127.0.0.1:{port}");
         let deadline = Instant::now() + Duration::from_secs(20);
         while TcpStream::connect(&driver_at).is_err() {
             assert!(
@@ -340,7 +354,7 @@ impl Browser {
             .connect(&format!("http://{driver_at}"))
             .await
             .unwrap_or_else(|e| {
-                let log = std::fs::read_to_string(profile.path().join("chromedriver.log")).unwrap_or_default();
+                let log = std::fs::read_to_string(&log_path).unwrap_or_default();
                 let tail: Vec<&str> = log
                     .lines()
                     .rev()
