@@ -40,9 +40,9 @@ use super::{Endpoint, Member, Message, Network, Origin, Rejected, Sizing, Topic,
 /// How a zenoh session of a run connects.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SessionSettings {
-    /// Endpoints this session listens on, e.g. `tcp/10.77.0.2:7447`.
+    /// Endpoints the session listens on, e.g. `tcp/10.77.0.2:7447`.
     pub listen: Vec<String>,
-    /// Endpoints this session connects to (retried until they answer).
+    /// Endpoints the session connects to (retried until they answer).
     pub connect: Vec<String>,
     /// zenoh's lease, in milliseconds: a link silent this long is closed. `None`: zenoh's default
     /// (10 s).
